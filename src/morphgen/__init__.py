@@ -1,0 +1,27 @@
+"""morphgen: evolve generalist controllers across robot morphologies with training schedules.
+
+``import morphgen`` registers the gymnasium ids ``morphgen/BipedalWalker-v0``,
+``morphgen/Walker2d-v0`` and ``morphgen/Ant-v0``. Training and run loading load lazily so that
+importing the package stays cheap.
+"""
+
+from __future__ import annotations
+
+from morphgen import tasks
+
+__version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    if name == "train":
+        from morphgen.evolution import train
+
+        return train
+    if name == "load_run":
+        from morphgen.runstore import load_run
+
+        return load_run
+    raise AttributeError(f"module 'morphgen' has no attribute {name!r}")
+
+
+__all__ = ["__version__", "load_run", "tasks", "train"]

@@ -1,0 +1,160 @@
+"""What a task is: two morphology parameters, their ranges, and the grids built from them.
+
+Grid rows are morphologies, columns are parameters in the task's order. Every grid lists
+parameter 1 varying fastest, then parameter 2 (the order of the discrete incremental schedule).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+Morphology = Mapping[str, float] | Sequence[float] | np.ndarray | None
+
+_DECIMALS = 10
+
+
+@dataclass(frozen=True)
+class Param:
+    """One morphology parameter, in the simulator's own units."""
+
+    name: str
+    default: float
+    unit: str
+    train: tuple[float, float]
+    outer: tuple[float, float]
+    step: float
+    limits: tuple[float, float]
+    """Physically possible values; anything outside is rejected."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """A morphology-parameterised control task and its morphology grids."""
+
+    name: str
+    env_id: str
+    params: tuple[Param, ...]
+    obs_dim: int
+    act_dim: int
+    env_factory: Callable[..., object] = field(repr=False)
+    """Builds the unwrapped environment: ``env_factory(morphology=..., **env_kwargs)``."""
+    stdev_init: float = 0.1
+    validation_points: int = 6
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.params)
+
+    @property
+    def defaults(self) -> np.ndarray:
+        return np.array([p.default for p in self.params], dtype=np.float64)
+
+    @property
+    def train_low(self) -> np.ndarray:
+        return np.array([p.train[0] for p in self.params], dtype=np.float64)
+
+    @property
+    def train_high(self) -> np.ndarray:
+        return np.array([p.train[1] for p in self.params], dtype=np.float64)
+
+    def morphology(self, morphology: Morphology = None) -> np.ndarray:
+        """Validate a morphology (mapping, sequence or None) and return it as a vector.
+
+        Omitted parameters take their default. Raises ValueError naming the parameter and the
+        allowed range for unknown names, non-finite, non-positive or impossible values.
+        """
+        values = self.defaults.copy()
+        if morphology is None:
+            return values
+        if isinstance(morphology, Mapping):
+            for key, value in morphology.items():
+                if key not in self.param_names:
+                    raise ValueError(
+                        f"unknown morphology parameter {key!r} for task {self.name!r}; "
+                        f"allowed: {', '.join(self.param_names)}"
+                    )
+                values[self.param_names.index(key)] = self._check(self.param_names.index(key), value)
+            return values
+        seq = list(np.asarray(morphology, dtype=object).ravel())
+        if len(seq) > len(self.params):
+            raise ValueError(
+                f"task {self.name!r} takes at most {len(self.params)} morphology values "
+                f"({', '.join(self.param_names)}), got {len(seq)}"
+            )
+        for i, value in enumerate(seq):
+            values[i] = self._check(i, value)
+        return values
+
+    def _check(self, index: int, value: object) -> float:
+        p = self.params[index]
+        lo, hi = p.limits
+        try:
+            v = float(value)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"morphology parameter {p.name!r} must be a number in [{lo}, {hi}] {p.unit}, got {value!r}"
+            ) from None
+        if not math.isfinite(v) or v <= 0 or not lo <= v <= hi:
+            raise ValueError(
+                f"morphology parameter {p.name!r} must be finite, positive and in [{lo}, {hi}] {p.unit}, "
+                f"got {value!r}"
+            )
+        return v
+
+    def with_train_box(self, box: Mapping[str, Sequence[float]]) -> Task:
+        """This task with some training ranges replaced, e.g. ``{"leg_width": (8, 16)}``."""
+        params = list(self.params)
+        for key, bounds in box.items():
+            if key not in self.param_names:
+                raise ValueError(
+                    f"train_box: unknown parameter {key!r} for task {self.name!r}; "
+                    f"allowed: {', '.join(self.param_names)}"
+                )
+            i = self.param_names.index(key)
+            if len(bounds) != 2:
+                raise ValueError(f"train_box.{key} must be [low, high], got {list(bounds)!r}")
+            lo, hi = self._check(i, bounds[0]), self._check(i, bounds[1])
+            if lo >= hi:
+                raise ValueError(f"train_box.{key}: low ({lo}) must be below high ({hi})")
+            params[i] = dataclasses.replace(params[i], train=(lo, hi))
+        return dataclasses.replace(self, params=tuple(params))
+
+    def train_grid(self) -> np.ndarray:
+        """Every step-spaced point of the training box (robustness, in-distribution)."""
+        return _grid([_stepped(p.train, p.step) for p in self.params])
+
+    def outer_grid(self) -> np.ndarray:
+        """Every step-spaced point of the outer ranges."""
+        return _grid([_stepped(p.outer, p.step) for p in self.params])
+
+    def test_set(self) -> np.ndarray:
+        """The outer grid minus every point inside the training box (generalization)."""
+        grid = self.outer_grid()
+        eps = 1e-9
+        inside = np.all((grid >= self.train_low - eps) & (grid <= self.train_high + eps), axis=1)
+        return grid[~inside]
+
+    def validation_grid(self) -> np.ndarray:
+        """``validation_points`` evenly spaced values per parameter across the training box."""
+        n = self.validation_points
+        return _grid([np.round(np.linspace(p.train[0], p.train[1], n), _DECIMALS) for p in self.params])
+
+    def make_env(self, morphology: Morphology = None, **env_kwargs: object) -> object:
+        """The unwrapped environment at this morphology (no time limit, no checker wrappers)."""
+        return self.env_factory(morphology=morphology, **env_kwargs)
+
+
+def _stepped(bounds: tuple[float, float], step: float) -> np.ndarray:
+    lo, hi = bounds
+    n = round((hi - lo) / step) + 1
+    return np.round(lo + step * np.arange(n), _DECIMALS)
+
+
+def _grid(axes: list[np.ndarray]) -> np.ndarray:
+    mesh = np.meshgrid(*reversed(axes), indexing="ij")
+    return np.stack([m.ravel() for m in reversed(mesh)], axis=1)

@@ -1,0 +1,60 @@
+"""walker2d: gymnasium's Walker2d-v5 (MuJoCo) with thigh and shin capsule half-lengths as parameters.
+
+Both legs change together; each child body moves to its new segment end and the torso starts
+so high that the feet rest just above the floor (torso z = 0.1 + 2 shin + 2 thigh + 0.2).
+"""
+
+from __future__ import annotations
+
+import mujoco
+from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
+from gymnasium.utils import EzPickle
+
+from morphgen.tasks.base import Morphology, Param, Task
+from morphgen.tasks.mujoco_model import MorphologyModelMixin
+
+THIGH0, SHIN0 = 0.225, 0.25
+
+
+class MorphWalker2d(MorphologyModelMixin, Walker2dEnv):
+    """Walker2d-v5 at a given (thigh, shin) morphology; gymnasium's env at the default."""
+
+    def __init__(self, morphology: Morphology = None, **kwargs):
+        self.morphology = TASK.morphology(morphology)
+        kwargs = {**ENV_KWARGS, **kwargs}
+        Walker2dEnv.__init__(self, **kwargs)
+        EzPickle.__init__(self, self.morphology.tolist(), **kwargs)
+
+    @staticmethod
+    def _spec_editor(spec: mujoco.MjSpec, morphology: tuple[float, ...]) -> None:
+        thigh, shin = morphology
+        d_thigh, d_shin = thigh - THIGH0, shin - SHIN0
+        lift = 2 * d_thigh + 2 * d_shin
+        spec.body("torso").pos[2] += lift
+        spec.joint("rootz").ref += lift
+        for root in ("rootx", "rootz"):
+            spec.joint(root).pos[2] -= lift
+        for side in ("", "_left"):
+            thigh_geom = spec.geom(f"thigh{side}_geom")
+            thigh_geom.pos[2] *= thigh / THIGH0
+            thigh_geom.size[1] *= thigh / THIGH0
+            spec.body(f"leg{side}").pos[2] -= 2 * d_thigh + d_shin
+            spec.joint(f"leg{side}_joint").pos[2] *= shin / SHIN0
+            spec.geom(f"leg{side}_geom").size[1] *= shin / SHIN0
+            spec.body(f"foot{side}").pos[2] -= d_shin
+
+
+TASK = Task(
+    name="walker2d",
+    env_id="morphgen/Walker2d-v0",
+    params=(
+        Param("thigh", THIGH0, "m", train=(0.3, 0.425), outer=(0.225, 0.5), step=0.025, limits=(0.05, 1.4)),
+        Param("shin", SHIN0, "m", train=(0.4, 0.65), outer=(0.25, 0.8), step=0.05, limits=(0.05, 1.4)),
+    ),
+    obs_dim=17,
+    act_dim=6,
+    env_factory=MorphWalker2d,
+    stdev_init=0.1,
+)
+
+ENV_KWARGS: dict[str, object] = {"healthy_reward": 0.0, "healthy_z_range": (0.8, 6.0)}

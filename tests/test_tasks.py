@@ -1,0 +1,234 @@
+"""Tasks: equivalence with gymnasium, env contract, morphology really changes the body, grids."""
+
+import itertools
+import math
+import warnings
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import morphgen  # noqa: F401  (registers the ids)
+from morphgen import tasks
+from morphgen.tasks import ant as ant_task
+from morphgen.tasks import mujoco_model
+
+REFERENCE = {
+    "bipedal": ("BipedalWalker-v3", {}),
+    "walker2d": ("Walker2d-v5", {"healthy_reward": 0.0, "healthy_z_range": (0.8, 6.0)}),
+    "ant": (
+        "Ant-v5",
+        {"healthy_reward": 0.0, "healthy_z_range": (0.2, 5.0), "include_cfrc_ext_in_observation": False},
+    ),
+}
+
+
+def corners(task):
+    (lo1, hi1), (lo2, hi2) = (p.outer for p in task.params)
+    return [(lo1, lo2), (hi1, lo2), (lo1, hi2), (hi1, hi2)]
+
+
+def box_centre(task):
+    return tuple((task.train_low + task.train_high) / 2)
+
+
+@pytest.mark.parametrize("name", tasks.names())
+def test_default_morphology_reproduces_gymnasium(name):
+    task = tasks.get(name)
+    ref_id, ref_kwargs = REFERENCE[name]
+    rng = np.random.default_rng(123)
+    compared, episode = 0, 0
+    while compared < 400:
+        ours = gym.make(task.env_id)
+        ref = gym.make(ref_id, max_episode_steps=tasks.MAX_EPISODE_STEPS, **ref_kwargs)
+        seed = 1000 + episode
+        o1, _ = ours.reset(seed=seed)
+        o2, _ = ref.reset(seed=seed)
+        assert np.array_equal(o1, o2)
+        for _ in range(1000):
+            action = rng.uniform(-1, 1, task.act_dim).astype(np.float32) * 0.6
+            s1, s2 = ours.step(action), ref.step(action)
+            assert np.array_equal(s1[0], s2[0]), f"observation differs at step {compared}"
+            assert s1[1] == s2[1] and s1[2] == s2[2] and s1[3] == s2[3]
+            compared += 1
+            if s1[2] or s1[3]:
+                break
+        ours.close()
+        ref.close()
+        episode += 1
+    assert compared >= 300
+
+
+def test_default_mujoco_models_are_bitwise_gymnasiums():
+    for name in ("walker2d", "ant"):
+        ours = tasks.get(name).make_env().model
+        ref = gym.make(REFERENCE[name][0]).unwrapped.model
+        for attr in ("body_pos", "geom_size", "geom_pos", "jnt_pos", "qpos0", "body_mass", "body_inertia"):
+            assert np.array_equal(getattr(ours, attr), getattr(ref, attr)), (name, attr)
+
+
+@pytest.mark.parametrize("name", tasks.names())
+def test_check_env_at_default_corners_and_centre(name):
+    task = tasks.get(name)
+    for morph in [None, *corners(task), box_centre(task)]:
+        env = task.make_env(morphology=morph)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            check_env(env, skip_render_check=True)
+        env.close()
+
+
+@pytest.mark.parametrize("name", tasks.names())
+def test_corners_start_above_floor_and_survive_zero_action(name):
+    task = tasks.get(name)
+    for morph, seed in itertools.product(corners(task), range(3)):
+        env = gym.make(task.env_id, morphology=morph)
+        env.reset(seed=seed)
+        raw = env.unwrapped
+        if name == "bipedal":
+            assert not raw.game_over and raw.hull.position.y > raw.legs[1].position.y
+        else:
+            assert raw.data.ncon == 0, f"{morph}: body starts inside the floor"
+        for _ in range(10):
+            _, _, terminated, _, _ = env.step(np.zeros(task.act_dim, dtype=np.float32))
+            assert not terminated, f"{name} {morph} terminated in its first 10 steps"
+        env.close()
+
+
+@pytest.mark.parametrize("morph", [(0.225, 0.25), (0.5, 0.8), (0.3, 0.65)])
+def test_walker2d_feet_rest_just_above_floor(morph):
+    env = tasks.get("walker2d").make_env(morphology=morph)
+    env.reset(seed=0)
+    mujoco.mj_resetData(env.model, env.data)
+    mujoco.mj_forward(env.model, env.data)
+    foot = env.data.geom("foot_geom")
+    radius = env.model.geom("foot_geom").size[0]
+    assert foot.xpos[2] - radius == pytest.approx(0.04, abs=1e-9)
+
+
+def test_bipedal_leg_fixtures_follow_morphology():
+    env = tasks.get("bipedal").make_env(morphology={"leg_width": 12, "leg_height": 40})
+    env.reset(seed=0)
+    upper, lower = env.legs[0], env.legs[1]
+
+    def extent(body):
+        verts = np.array(body.fixtures[0].shape.vertices)
+        return verts.max(axis=0) - verts.min(axis=0)
+
+    assert np.allclose(extent(upper), (12 / 30, 40 / 30))
+    assert np.allclose(extent(lower), (0.8 * 12 / 30, 40 / 30))
+    hip = env.joints[0]
+    assert np.allclose(hip.anchorA, env.hull.GetWorldPoint((0, -8 / 30)))
+
+
+def test_bipedal_morphologies_coexist_in_one_process():
+    small = tasks.get("bipedal").make_env(morphology=(4, 20))
+    large = tasks.get("bipedal").make_env(morphology=(20, 50))
+    small.reset(seed=0)
+    large.reset(seed=0)
+    assert small.legs[0].fixtures[0].shape.vertices != large.legs[0].fixtures[0].shape.vertices
+
+
+def test_walker2d_segments_follow_morphology():
+    thigh, shin = 0.4, 0.6
+    m = tasks.get("walker2d").make_env(morphology=(thigh, shin)).model
+    for side in ("", "_left"):
+        assert m.geom(f"thigh{side}_geom").size[1] == pytest.approx(thigh)
+        assert m.geom(f"thigh{side}_geom").pos[2] == pytest.approx(-thigh)
+        assert m.geom(f"leg{side}_geom").size[1] == pytest.approx(shin)
+        assert m.body(f"leg{side}").pos[2] == pytest.approx(-(2 * thigh + shin))
+        assert m.jnt_pos[m.joint(f"leg{side}_joint").id][2] == pytest.approx(shin)
+        assert m.body(f"foot{side}").pos[2] == pytest.approx(-(shin + 0.1))
+    assert m.body("torso").pos[2] == pytest.approx(0.1 + 2 * shin + 2 * thigh + 0.2)
+
+
+def test_ant_segments_follow_morphology():
+    upper, lower = 1.2, 1.5
+    m = tasks.get("ant").make_env(morphology={"upper_leg": upper, "lower_leg": lower}).model
+    for hip_body, leg_geom, ankle_geom in ant_task.LEGS:
+        assert m.geom(leg_geom).size[1] == pytest.approx(upper * math.sqrt(2) / 2)
+        assert m.geom(ankle_geom).size[1] == pytest.approx(lower * math.sqrt(2) / 2)
+        ankle_body = m.geom(ankle_geom).bodyid[0]
+        assert np.allclose(np.abs(m.body_pos[ankle_body][:2]), (upper, upper))
+        assert m.body_parentid[ankle_body] == m.body(hip_body).id
+    assert m.body("torso").pos[2] == pytest.approx(ant_task.torso_height(upper, lower))
+    assert ant_task.torso_height(0.2, 0.4) == 0.75
+
+
+def test_compiled_models_are_cached_per_morphology_but_private():
+    task = tasks.get("walker2d")
+    a, b = task.make_env(morphology=(0.3, 0.5)), task.make_env(morphology=(0.3, 0.5))
+    assert a.model is not b.model
+    a.model.opt.timestep = 0.5
+    assert b.model.opt.timestep == 0.002
+
+
+EXPECTED_SIZES = {"bipedal": (36, 64, 100), "walker2d": (36, 108, 144), "ant": (121, 203, 324)}
+
+
+@pytest.mark.parametrize("name", tasks.names())
+def test_grid_sizes_and_contents(name):
+    task = tasks.get(name)
+    train, test, outer, val = task.train_grid(), task.test_set(), task.outer_grid(), task.validation_grid()
+    assert (len(train), len(test), len(outer)) == EXPECTED_SIZES[name]
+    assert val.shape == (36, 2)
+    inside = lambda g: np.all((g >= task.train_low - 1e-9) & (g <= task.train_high + 1e-9), axis=1)  # noqa: E731
+    assert inside(train).all() and inside(val).all() and not inside(test).any()
+    assert len({tuple(r) for r in outer}) == len(outer)
+    assert {tuple(r) for r in test} | {tuple(r) for r in train} == {tuple(r) for r in outer}
+    for grid in (train, val, outer):
+        assert np.all(np.diff(grid[: len(np.unique(grid[:, 0])), 0]) > 0), "parameter 1 varies fastest"
+    for i, p in enumerate(task.params):
+        assert np.isclose(val[:, i].min(), p.train[0]) and np.isclose(val[:, i].max(), p.train[1])
+
+
+def test_validation_grid_values():
+    assert np.allclose(np.unique(tasks.get("ant").validation_grid()[:, 0]), [0.5, 0.7, 0.9, 1.1, 1.3, 1.5])
+    for name in ("bipedal", "walker2d"):
+        task = tasks.get(name)
+        assert np.array_equal(task.validation_grid(), task.train_grid())
+
+
+@pytest.mark.parametrize(
+    ("morph", "match"),
+    [
+        ({"leg_length": 3}, "unknown morphology parameter 'leg_length'.*leg_width, leg_height"),
+        ({"leg_width": float("nan")}, "'leg_width' must be finite.*\\[1.0, 40.0\\]"),
+        ({"leg_height": -4}, "'leg_height' must be finite, positive"),
+        ((8, 500), "'leg_height'.*\\[4.0, 100.0\\]"),
+        ((8, 34, 1), "at most 2 morphology values"),
+        ({"leg_width": "wide"}, "'leg_width' must be a number"),
+    ],
+)
+def test_bad_morphology_is_rejected_with_the_parameter_named(morph, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("morphgen/BipedalWalker-v0", morphology=morph)
+
+
+def test_bad_mujoco_morphology_builds_nothing():
+    compiled_before = mujoco_model._compiled.cache_info().currsize
+    with pytest.raises(ValueError, match="'upper_leg'"):
+        gym.make("morphgen/Ant-v0", morphology={"upper_leg": 0.0})
+    with pytest.raises(ValueError, match="'shin'"):
+        tasks.get("walker2d").make_env(morphology={"shin": float("inf")})
+    assert mujoco_model._compiled.cache_info().currsize == compiled_before
+
+
+def test_unknown_task_lists_allowed_names():
+    with pytest.raises(ValueError, match="unknown task 'hopper'; allowed: bipedal, walker2d, ant"):
+        tasks.get("hopper")
+
+
+def test_episode_settings_are_overridable():
+    env = gym.make("morphgen/Walker2d-v0", healthy_reward=1.0, max_episode_steps=5)
+    env.reset(seed=0)
+    _, reward, *_ = env.step(np.zeros(6, dtype=np.float32))
+    assert env.unwrapped._healthy_reward == 1.0
+    assert reward > 0.5
+    for _ in range(4):
+        *_, truncated, _ = env.step(np.zeros(6, dtype=np.float32))
+    assert truncated
+    assert gym.make("morphgen/Ant-v0").observation_space.shape == (27,)
+    assert gym.make("morphgen/Ant-v0", include_cfrc_ext_in_observation=True).observation_space.shape == (105,)
