@@ -44,6 +44,9 @@ class Task:
     env_factory: Callable[..., object] = field(repr=False)
     """Builds the unwrapped environment: ``env_factory(morphology=..., **env_kwargs)``."""
     stdev_init: float = 0.1
+    """The optimiser's initial step size for this task (paper: 0.1, ant 0.01)."""
+    generations: int = 5000
+    """The paper's number of generations for this task."""
     validation_points: int = 6
 
     @property
@@ -101,8 +104,7 @@ class Task:
             ) from None
         if not math.isfinite(v) or v <= 0 or not lo <= v <= hi:
             raise ValueError(
-                f"morphology parameter {p.name!r} must be finite, positive and in [{lo}, {hi}] {p.unit}, "
-                f"got {value!r}"
+                f"morphology parameter {p.name!r} must be finite, positive and in [{lo}, {hi}] {p.unit}, got {value!r}"
             )
         return v
 

@@ -135,4 +135,5 @@ TASK = Task(
     act_dim=4,
     env_factory=MorphBipedalWalker,
     stdev_init=0.1,
+    generations=3000,
 )

@@ -1,0 +1,102 @@
+"""The ``morphgen`` command: parse arguments, then call one function per sub-command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+from typing import Any
+
+from morphgen import config as cfgmod
+
+# flag: dotted config key
+_FLAGS = {
+    "task": "task",
+    "schedule": "schedule.name",
+    "seed": "seed",
+    "generations": "generations",
+    "popsize": "optimizer.popsize",
+    "optimizer": "optimizer.name",
+    "backend": "evaluation.backend",
+    "workers": "evaluation.workers",
+    "ray_address": "evaluation.ray_address",
+    "max_steps": "evaluation.max_steps",
+    "checkpoint_every": "checkpoint_every",
+}
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _train(args: argparse.Namespace) -> int:
+    from morphgen.evolution import train
+
+    if args.resume:
+        given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k != "generations" and getattr(args, k) is not None]
+        if given or args.config or args.set or args.out:
+            raise cfgmod.ConfigError(
+                f"--resume takes only --generations; drop {' '.join(given) or '--config/--set/--out'}"
+            )
+        summary = train(resume=args.resume, generations=args.generations, progress=not args.quiet)
+    else:
+        if not args.out:
+            raise cfgmod.ConfigError("--out DIR is required (or --resume DIR)")
+        data = cfgmod.load_toml(args.config) if args.config else {}
+        for flag, key in _FLAGS.items():
+            value = getattr(args, flag)
+            if value is not None:
+                if flag == "schedule" and data.get("schedule", {}).get("name") not in (None, value):
+                    data["schedule"] = {}
+                cfgmod.set_dotted(data, key, value)
+        for item in args.set:
+            key, sep, text = item.partition("=")
+            if not sep:
+                raise cfgmod.ConfigError(f"--set expects KEY=VALUE, got {item!r}")
+            cfgmod.set_dotted(data, key.strip(), _parse_value(text.strip()))
+        summary = train(cfgmod.from_dict(data), out=args.out, force=args.force, progress=not args.quiet)
+    print(summary.line())
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    tr = sub.add_parser("train", help="evolve one generalist controller (Algorithm 1)")
+    tr.add_argument("--task", help="bipedal, walker2d or ant")
+    tr.add_argument("--schedule", help="random, incremental, uniform, gaussian, cauchy, beta, bandit (mab)")
+    tr.add_argument("--seed", type=int)
+    tr.add_argument("--generations", type=int, help="default: the paper's for the task")
+    tr.add_argument("--popsize", type=int, help="default: 4 + floor(3 ln n)")
+    tr.add_argument("--optimizer", help="xnes (default), snes, cmaes, pgpe")
+    tr.add_argument("--backend", help="processes (default), serial, ray")
+    tr.add_argument("--workers", type=int, help="default: every core")
+    tr.add_argument("--ray-address", dest="ray_address", help="auto or HOST:PORT of a running Ray cluster")
+    tr.add_argument("--max-steps", dest="max_steps", type=int, help="episode cap (default 1000)")
+    tr.add_argument("--checkpoint-every", dest="checkpoint_every", type=int)
+    tr.add_argument("--config", help="a TOML file of settings; flags and --set override it")
+    tr.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="e.g. schedule.gamma=0.02")
+    tr.add_argument("--out", help="the run directory to create")
+    tr.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its newest checkpoint")
+    tr.add_argument("--force", action="store_true", help="replace an existing run directory")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.set_defaults(func=_train)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from morphgen.runstore import RunDirError
+
+    try:
+        return args.func(args)
+    except (ValueError, RunDirError) as exc:
+        print(f"morphgen: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

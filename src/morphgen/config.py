@@ -1,0 +1,225 @@
+"""Typed run settings: TOML or dict in, validated before any work, fully resolved JSON out.
+
+Every error names the field (``optimizer.popsize``, ``schedule.sigma_fraction``, ...) and, where
+there is a fixed set, the allowed values. ``resolve`` fills the paper's per-task defaults.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from morphgen import schedules, tasks
+from morphgen.controller import ACTIVATIONS
+from morphgen.evaluation import backends
+from morphgen.optimizer import ALGORITHMS
+
+EPISODE_SEEDS = ("independent", "shared")
+
+
+class ConfigError(ValueError):
+    """A setting that is unknown or out of range; the message names it."""
+
+
+@dataclass
+class ScheduleConfig:
+    name: str = "random"
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class OptimizerConfig:
+    name: str = "xnes"
+    popsize: int | None = None
+    """None: 4 + floor(3 ln n)."""
+    stdev_init: float | None = None
+    """None: the task's (0.1; ant 0.01)."""
+    center_init: float = 1e-5
+    """Initial centre uniform in [-center_init, center_init]."""
+    options: dict[str, Any] = field(default_factory=dict)
+    """Extra keyword arguments for the EvoTorch searcher."""
+
+
+@dataclass
+class ControllerConfig:
+    hidden: int = 20
+    hidden_activation: str = "tanh"
+
+
+@dataclass
+class EvaluationConfig:
+    backend: str = "processes"
+    workers: int | None = None
+    """None: every core."""
+    ray_address: str | None = None
+    max_steps: int = tasks.MAX_EPISODE_STEPS
+    episode_seeds: str = "independent"
+    """independent: a reset seed per episode (the paper); shared: one per generation (common random numbers)."""
+
+
+@dataclass
+class RunConfig:
+    task: str = "bipedal"
+    seed: int = 0
+    generations: int | None = None
+    """None: the paper's (bipedal 3000, walker2d and ant 5000)."""
+    checkpoint_every: int = 10
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    train_box: dict[str, list[float]] = field(default_factory=dict)
+    """Training ranges to replace, e.g. {"leg_width": [8, 16]}."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments for the environments (episode settings)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+_SECTIONS = {
+    "schedule": ScheduleConfig,
+    "optimizer": OptimizerConfig,
+    "controller": ControllerConfig,
+    "evaluation": EvaluationConfig,
+}
+
+
+def from_dict(data: dict[str, Any]) -> RunConfig:
+    """Build and validate a RunConfig from nested dicts (as read from TOML or JSON)."""
+    data = dict(data)
+    top = {f.name for f in dataclasses.fields(RunConfig)}
+    _reject_unknown(data, top, "the top level")
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in _SECTIONS:
+            if not isinstance(value, dict):
+                raise ConfigError(f"[{key}] must be a table, got {value!r}")
+            kwargs[key] = _section(key, value)
+        else:
+            kwargs[key] = value
+    cfg = RunConfig(**kwargs)
+    validate(cfg)
+    return cfg
+
+
+def _section(name: str, value: dict[str, Any]) -> Any:
+    value = dict(value)
+    if name == "schedule":
+        sched = ScheduleConfig(name=value.pop("name", "random"))
+        sched.settings = dict(value.pop("settings", {}), **value)
+        return sched
+    cls = _SECTIONS[name]
+    _reject_unknown(value, {f.name for f in dataclasses.fields(cls)}, f"[{name}]")
+    return cls(**value)
+
+
+def _reject_unknown(data: dict[str, Any], allowed: set[str], where: str) -> None:
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(f"unknown key {key!r} in {where}; allowed: {', '.join(sorted(allowed))}")
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML config file into a dict (validated later by ``from_dict``)."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+
+
+def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    """``set_dotted(d, "optimizer.popsize", 30)``: an override written as a dotted key."""
+    *path, last = dotted.split(".")
+    node = data
+    for part in path:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"{dotted}: {part!r} is not a table")
+    node[last] = value
+
+
+def _int_at_least(name: str, value: Any, low: int) -> None:
+    if not isinstance(value, int) or isinstance(value, bool) or value < low:
+        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def _positive(name: str, value: Any) -> None:
+    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+        raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def validate(cfg: RunConfig) -> None:
+    """Raise ConfigError naming the first bad field; check everything that can be checked cheaply."""
+    try:
+        task = tasks.get(cfg.task)
+    except ValueError as exc:
+        raise ConfigError(f"task: {exc}") from None
+    _int_at_least("seed", cfg.seed, 0)
+    if cfg.generations is not None:
+        _int_at_least("generations", cfg.generations, 1)
+    _int_at_least("checkpoint_every", cfg.checkpoint_every, 1)
+    try:
+        task = task.with_train_box(cfg.train_box)
+        schedules.make(
+            cfg.schedule.name, task.train_low, task.train_high, task.validation_grid(), **cfg.schedule.settings
+        )
+        backends.check(cfg.evaluation.backend, cfg.evaluation.workers)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    opt = cfg.optimizer
+    if opt.name not in ALGORITHMS:
+        raise ConfigError(f"optimizer.name: unknown optimizer {opt.name!r}; allowed: {', '.join(ALGORITHMS)}")
+    if opt.popsize is not None:
+        _int_at_least("optimizer.popsize", opt.popsize, 2)
+    if opt.stdev_init is not None:
+        _positive("optimizer.stdev_init", opt.stdev_init)
+    _positive("optimizer.center_init", opt.center_init)
+    _int_at_least("controller.hidden", cfg.controller.hidden, 1)
+    if cfg.controller.hidden_activation not in ACTIVATIONS:
+        raise ConfigError(
+            f"controller.hidden_activation must be one of {', '.join(ACTIVATIONS)}, "
+            f"got {cfg.controller.hidden_activation!r}"
+        )
+    ev = cfg.evaluation
+    _int_at_least("evaluation.max_steps", ev.max_steps, 1)
+    if ev.episode_seeds not in EPISODE_SEEDS:
+        raise ConfigError(
+            f"evaluation.episode_seeds must be one of {', '.join(EPISODE_SEEDS)}, got {ev.episode_seeds!r}"
+        )
+    if ev.ray_address is not None and ev.backend != "ray":
+        raise ConfigError("evaluation.ray_address is only used with evaluation.backend = 'ray'")
+    if not isinstance(cfg.env, dict):
+        raise ConfigError(f"[env] must be a table of environment keyword arguments, got {cfg.env!r}")
+    try:
+        task.make_env(**cfg.env).close()
+    except TypeError as exc:
+        raise ConfigError(f"env: {exc}") from None
+
+
+def resolve(cfg: RunConfig) -> RunConfig:
+    """A copy with the per-task and computed defaults filled in and the schedule name canonical."""
+    from morphgen.controller import Controller
+    from morphgen.optimizer import default_popsize
+
+    task = tasks.get(cfg.task)
+    out = dataclasses.replace(cfg)
+    out.schedule = dataclasses.replace(cfg.schedule, name=schedules.canonical(cfg.schedule.name))
+    out.schedule.settings = {**schedules.settings_of(cfg.schedule.name), **cfg.schedule.settings}
+    if out.generations is None:
+        out.generations = task.generations
+    n = Controller(task.obs_dim, task.act_dim, cfg.controller.hidden).n_weights
+    out.optimizer = dataclasses.replace(
+        cfg.optimizer,
+        popsize=cfg.optimizer.popsize or default_popsize(n),
+        stdev_init=cfg.optimizer.stdev_init or task.stdev_init,
+    )
+    out.train_box = {p.name: list(p.train) for p in task.with_train_box(cfg.train_box).params}
+    return out

@@ -1,0 +1,79 @@
+"""The controller: a one-hidden-layer feed-forward network, flat for the optimiser, batched for rollouts.
+
+Flat layout of one candidate's weights: W1 (obs x hidden, row-major), b1 (hidden),
+W2 (hidden x act, row-major), b2 (act). The output layer always uses tanh (actions in [-1, 1]).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ACTIVATIONS = ("tanh", "identity")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Shape and activation of the network; the weights live elsewhere."""
+
+    obs_dim: int
+    act_dim: int
+    hidden: int = 20
+    hidden_activation: str = "tanh"
+
+    def __post_init__(self) -> None:
+        if self.hidden < 1:
+            raise ValueError(f"controller.hidden must be >= 1, got {self.hidden}")
+        if self.hidden_activation not in ACTIVATIONS:
+            raise ValueError(
+                f"controller.hidden_activation must be one of {', '.join(ACTIVATIONS)}, got {self.hidden_activation!r}"
+            )
+
+    @property
+    def n_weights(self) -> int:
+        return (self.obs_dim + 1) * self.hidden + (self.hidden + 1) * self.act_dim
+
+    def policy(self, weights: np.ndarray) -> BatchPolicy:
+        """A batched policy for ``weights`` of shape (K, n_weights): one call acts for all K."""
+        return BatchPolicy(self, weights)
+
+
+class BatchPolicy:
+    """K networks acting on K observations with one batched call and no per-call allocation.
+
+    Rows can be swapped, so a rollout can keep its still-running episodes in a prefix.
+    """
+
+    def __init__(self, controller: Controller, weights: np.ndarray):
+        weights = np.asarray(weights, dtype=np.float64)
+        if weights.ndim != 2 or weights.shape[1] != controller.n_weights:
+            raise ValueError(f"weights must have shape (K, {controller.n_weights}), got {weights.shape}")
+        k, i, h, o = len(weights), controller.obs_dim, controller.hidden, controller.act_dim
+        cuts = np.cumsum([i * h, h, h * o])
+        w1, b1, w2, b2 = np.split(weights, cuts, axis=1)
+        self.w1 = np.ascontiguousarray(w1.reshape(k, i, h))
+        self.b1 = np.ascontiguousarray(b1.reshape(k, 1, h))
+        self.w2 = np.ascontiguousarray(w2.reshape(k, h, o))
+        self.b2 = np.ascontiguousarray(b2.reshape(k, 1, o))
+        self.obs = np.zeros((k, 1, i))
+        self._hidden = np.zeros((k, 1, h))
+        self._out = np.zeros((k, 1, o))
+        self._tanh_hidden = controller.hidden_activation == "tanh"
+
+    def act(self, n: int) -> np.ndarray:
+        """Actions (n, act_dim) for the observations in ``self.obs[:n]``."""
+        hid, out = self._hidden[:n], self._out[:n]
+        np.matmul(self.obs[:n], self.w1[:n], out=hid)
+        np.add(hid, self.b1[:n], out=hid)
+        if self._tanh_hidden:
+            np.tanh(hid, out=hid)
+        np.matmul(hid, self.w2[:n], out=out)
+        np.add(out, self.b2[:n], out=out)
+        np.tanh(out, out=out)
+        return out[:, 0, :]
+
+    def swap(self, a: int, b: int) -> None:
+        """Exchange rows a and b (weights and pending observation)."""
+        for arr in (self.w1, self.b1, self.w2, self.b2, self.obs):
+            arr[[a, b]] = arr[[b, a]]

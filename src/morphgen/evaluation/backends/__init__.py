@@ -1,0 +1,63 @@
+"""Backends run an EpisodeBatch somewhere: ``serial`` (this process), ``processes`` (the default:
+persistent workers on every core) or ``ray`` (a local or existing Ray cluster).
+
+Every backend returns the same results for the same batch: an episode is fixed by its row.
+Adding a backend is one new module defining a class ``(workers, address)`` with ``run``/``close``,
+plus one line in ``_BACKENDS``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import itertools
+import os
+from typing import Protocol
+
+from morphgen.evaluation.rollout import EpisodeBatch, EpisodeResults
+
+# name: (module, class)
+_BACKENDS = {
+    "serial": ("morphgen.evaluation.backends.serial", "SerialBackend"),
+    "processes": ("morphgen.evaluation.backends.processes", "ProcessBackend"),
+    "ray": ("morphgen.evaluation.backends.ray_cluster", "RayBackend"),
+}
+
+
+class Backend(Protocol):
+    workers: int
+
+    def run(self, batch: EpisodeBatch) -> EpisodeResults: ...
+
+    def close(self) -> None: ...
+
+
+def names() -> tuple[str, ...]:
+    return tuple(_BACKENDS)
+
+
+def check(name: str, workers: int | None) -> None:
+    """ValueError naming the field if ``name`` or ``workers`` is not allowed."""
+    if name not in _BACKENDS:
+        raise ValueError(f"evaluation.backend: unknown backend {name!r}; allowed: {', '.join(_BACKENDS)}")
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
+        raise ValueError(f"evaluation.workers must be an integer >= 1, got {workers!r}")
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def make(name: str, workers: int | None = None, ray_address: str | None = None) -> Backend:
+    """Start backend ``name`` with ``workers`` workers (default: every core)."""
+    check(name, workers)
+    module, cls = _BACKENDS[name]
+    backend_cls = getattr(importlib.import_module(module), cls)
+    return backend_cls(workers=workers or default_workers(), address=ray_address)
+
+
+def chunks(n: int, parts: int) -> list[tuple[int, int]]:
+    """Split range(n) into at most ``parts`` contiguous, nearly equal (start, stop) slices."""
+    parts = max(1, min(n, parts))
+    edges = [round(i * n / parts) for i in range(parts + 1)]
+    return [(a, b) for a, b in itertools.pairwise(edges) if b > a]

@@ -1,0 +1,122 @@
+"""Batched episodes: K environments stepped in lock-step, one network call per step for all of them.
+
+An episode is fixed by (morphology, weights, reset seed) alone, so any split of a batch over
+workers, and any reuse of environments, gives the same returns and lengths.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from morphgen import tasks
+from morphgen.controller import Controller
+
+
+@dataclass(frozen=True)
+class EpisodeBatch:
+    """K episodes to run: row k is morphology k with weights k from reset seed k."""
+
+    task: str
+    controller: Controller
+    morphologies: np.ndarray  # (K, n_params)
+    weights: np.ndarray  # (K, n_weights)
+    seeds: np.ndarray  # (K,) integers
+    max_steps: int
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.seeds)
+
+    def rows(self, start: int, stop: int) -> EpisodeBatch:
+        """Episodes start..stop-1 as a batch of their own."""
+        return EpisodeBatch(
+            self.task,
+            self.controller,
+            self.morphologies[start:stop],
+            self.weights[start:stop],
+            self.seeds[start:stop],
+            self.max_steps,
+            self.env_kwargs,
+        )
+
+
+@dataclass
+class EpisodeResults:
+    returns: np.ndarray  # (K,) float64
+    lengths: np.ndarray  # (K,) int64
+
+    @staticmethod
+    def concat(parts: list[EpisodeResults]) -> EpisodeResults:
+        return EpisodeResults(np.concatenate([p.returns for p in parts]), np.concatenate([p.lengths for p in parts]))
+
+
+class EnvPool:
+    """Environments kept across batches, keyed by task, settings and morphology (least recent evicted)."""
+
+    def __init__(self, max_morphologies: int = 96):
+        self.max_morphologies = max_morphologies
+        self._envs: OrderedDict[tuple, list[Any]] = OrderedDict()
+
+    def take(self, task: str, env_kwargs: dict[str, Any], morphologies: np.ndarray) -> list[Any]:
+        """One environment per row of ``morphologies``, built only when none is free to reuse."""
+        needed: dict[tuple, int] = {}
+        out = []
+        for morph in morphologies:
+            key = (task, tuple(sorted(env_kwargs.items())), tuple(float(v) for v in morph))
+            envs = self._envs.setdefault(key, [])
+            self._envs.move_to_end(key)
+            used = needed.get(key, 0)
+            if used == len(envs):
+                envs.append(tasks.get(task).make_env(morphology=morph, **env_kwargs))
+            out.append(envs[used])
+            needed[key] = used + 1
+        while len(self._envs) > self.max_morphologies:
+            _, evicted = self._envs.popitem(last=False)
+            for env in evicted:
+                env.close()
+        return out
+
+    def close(self) -> None:
+        for envs in self._envs.values():
+            for env in envs:
+                env.close()
+        self._envs.clear()
+
+
+def run_batch(batch: EpisodeBatch, pool: EnvPool) -> EpisodeResults:
+    """Run every episode of ``batch`` to termination or ``max_steps``; finished ones leave the batch."""
+    k = len(batch)
+    envs = pool.take(batch.task, batch.env_kwargs, batch.morphologies)
+    policy = batch.controller.policy(batch.weights)
+    returns = np.zeros(k)
+    lengths = np.zeros(k, dtype=np.int64)
+    slot_episode = np.arange(k)  # which episode each slot of the running prefix holds
+    for slot, env in enumerate(envs):
+        obs, _ = env.reset(seed=int(batch.seeds[slot]))
+        policy.obs[slot, 0] = obs
+    active = k
+    finished: list[int] = []
+    while active:
+        actions = policy.act(active)
+        for slot in range(active):
+            obs, reward, terminated, truncated, _ = envs[slot].step(actions[slot])
+            episode = slot_episode[slot]
+            returns[episode] += reward
+            lengths[episode] += 1
+            if terminated or truncated or lengths[episode] >= batch.max_steps:
+                finished.append(slot)
+            else:
+                policy.obs[slot, 0] = obs
+        for slot in reversed(finished):
+            last = active - 1
+            if slot != last:
+                envs[slot], envs[last] = envs[last], envs[slot]
+                slot_episode[[slot, last]] = slot_episode[[last, slot]]
+                policy.swap(slot, last)
+            active -= 1
+        finished.clear()
+    return EpisodeResults(returns, lengths)

@@ -1,0 +1,281 @@
+"""Algorithm 1 for one run: schedule -> morphology -> rollouts -> optimiser and schedule -> run store.
+
+Every random draw derives from the run seed and the generation number (episode seeds, the
+schedule's draws) or lives in checkpointed state (the optimiser's sampler), so a run resumed
+from any checkpoint, or extended, equals one run straight through.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import platform
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from morphgen import config as cfgmod
+from morphgen import schedules, tasks
+from morphgen.controller import Controller
+from morphgen.evaluation import EpisodeBatch, backends
+from morphgen.optimizer import Optimizer
+from morphgen.runstore import RunDirError, RunStore, load_run
+
+# Independent random streams derived from (seed, stream, generation).
+_POPULATION, _VALIDATION, _SCHEDULE, _OPTIMIZER = range(4)
+_PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
+
+
+def _stream(seed: int, stream: int, generation: int = 0) -> np.random.SeedSequence:
+    return np.random.SeedSequence([seed, stream, generation])
+
+
+def episode_seeds(seed: int, stream: int, generation: int, n: int, shared: bool) -> np.ndarray:
+    """Reset seeds for ``n`` episodes of one phase of one generation."""
+    seeds = _stream(seed, stream, generation).generate_state(n, dtype=np.uint32).astype(np.int64)
+    return np.full(n, seeds[0]) if shared else seeds
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for pkg in _PACKAGES:
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+@dataclasses.dataclass
+class Summary:
+    """What a finished (or paused) run reports in one line."""
+
+    path: Path
+    generations: int
+    final_f: float
+    generalists: int
+    steps_per_s: float
+
+    def line(self) -> str:
+        return (
+            f"{self.generations} generations: final generalist validation f = {self.final_f:.2f}, "
+            f"generalist set size {self.generalists}, {self.steps_per_s:,.0f} env-steps/s; files in {self.path}"
+        )
+
+
+class Trainer:
+    """The state of one run between generations."""
+
+    def __init__(self, cfg: cfgmod.RunConfig, store: RunStore, backend: backends.Backend):
+        self.cfg, self.store, self.backend = cfg, store, backend
+        self.task = tasks.get(cfg.task).with_train_box(cfg.train_box)
+        self.controller = Controller(
+            self.task.obs_dim, self.task.act_dim, cfg.controller.hidden, cfg.controller.hidden_activation
+        )
+        self.validation = self.task.validation_grid()
+        self.schedule = schedules.make(
+            cfg.schedule.name,
+            self.task.train_low,
+            self.task.train_high,
+            self.validation,
+            **cfg.schedule.settings,
+        )
+        opt = cfg.optimizer
+        opt_seed = int(_stream(cfg.seed, _OPTIMIZER).generate_state(1)[0])
+        self.optimizer = Optimizer(
+            opt.name,
+            self.controller.n_weights,
+            popsize=opt.popsize,
+            stdev_init=opt.stdev_init,
+            center_init=opt.center_init,
+            seed=opt_seed,
+            options=opt.options,
+        )
+        self.generation = 0
+        self.best_f = np.inf
+        self.g_generations: list[int] = []
+        self.g_f: list[float] = []
+        self.g_weights: list[np.ndarray] = []
+
+    def _batch(self, morphologies: np.ndarray, weights: np.ndarray, seeds: np.ndarray) -> EpisodeBatch:
+        ev = self.cfg.evaluation
+        return EpisodeBatch(self.cfg.task, self.controller, morphologies, weights, seeds, ev.max_steps, self.cfg.env)
+
+    def step(self) -> dict[str, Any]:
+        """Run one generation of Algorithm 1 and return its table row."""
+        i, cfg = self.generation, self.cfg
+        shared = cfg.evaluation.episode_seeds == "shared"
+        start = time.perf_counter()
+        morphology = self.schedule.propose(i, np.random.default_rng(_stream(cfg.seed, _SCHEDULE, i)))
+        steps = 0
+
+        def evaluate(weights: np.ndarray) -> np.ndarray:
+            nonlocal steps
+            seeds = episode_seeds(cfg.seed, _POPULATION, i, len(weights), shared)
+            res = self.backend.run(self._batch(np.tile(morphology, (len(weights), 1)), weights, seeds))
+            steps += int(res.lengths.sum())
+            return -res.returns
+
+        population, scores = self.optimizer.step(evaluate)
+        best = population[int(np.argmin(scores))]
+        v = len(self.validation)
+        seeds = episode_seeds(cfg.seed, _VALIDATION, i, v, shared)
+        res = self.backend.run(self._batch(self.validation, np.tile(best, (v, 1)), seeds))
+        steps += int(res.lengths.sum())
+        val_scores = -res.returns
+        f = float(val_scores.mean())
+        grew = f < self.best_f
+        if grew:
+            self.best_f = f
+            self.g_generations.append(i)
+            self.g_f.append(f)
+            self.g_weights.append(best.copy())
+            self.store.write_generalists(self.g_generations, self.g_f, self.g_weights)
+        self.schedule.observe(i, morphology, f)
+        self.generation += 1
+        wall = time.perf_counter() - start
+        row: dict[str, Any] = {"generation": i}
+        row.update({f"m_{name}": float(val) for name, val in zip(self.task.param_names, morphology, strict=True)})
+        row.update(
+            {
+                "pop_best": float(scores.min()),
+                "pop_median": float(np.median(scores)),
+                "f": f,
+                "best_f": float(self.best_f),
+                "g_grew": bool(grew),
+                "env_steps": steps,
+                "wall_s": wall,
+            }
+        )
+        row.update({f"val_{k:02d}": float(s) for k, s in enumerate(val_scores)})
+        row.update(self.schedule.record())
+        self.store.append_row(row)
+        return row
+
+    def checkpoint(self) -> None:
+        arrays = {f"opt/{k}": v for k, v in self.optimizer.state().items()}
+        arrays["g_weights"] = np.asarray(self.g_weights, dtype=np.float64).reshape(-1, self.controller.n_weights)
+        meta = {
+            "generation": self.generation,
+            "best_f": self.best_f if np.isfinite(self.best_f) else None,
+            "g_generations": self.g_generations,
+            "g_f": self.g_f,
+            "schedule": self.schedule.state(),
+        }
+        self.store.save_checkpoint(self.generation, arrays, meta)
+
+    def restore(self) -> None:
+        """Continue from the newest checkpoint (or from scratch if there is none)."""
+        found = self.store.load_checkpoint()
+        if found is None:
+            self.store.keep_rows(0)
+            return
+        generation, arrays, meta = found
+        if generation > self.cfg.generations:
+            raise ValueError(f"generations: the run already has {generation} generations; ask for at least that many")
+        self.optimizer.load_state({k[4:]: v for k, v in arrays.items() if k.startswith("opt/")})
+        self.schedule.load_state(meta["schedule"])
+        self.generation = generation
+        self.best_f = np.inf if meta["best_f"] is None else float(meta["best_f"])
+        self.g_generations = [int(g) for g in meta["g_generations"]]
+        self.g_f = [float(x) for x in meta["g_f"]]
+        self.g_weights = list(arrays["g_weights"])
+        self.store.write_generalists(self.g_generations, self.g_f, self.g_weights)
+        self.store.keep_rows(generation)
+
+
+def train(
+    config: cfgmod.RunConfig | dict[str, Any] | None = None,
+    *,
+    out: str | Path | None = None,
+    resume: str | Path | None = None,
+    generations: int | None = None,
+    force: bool = False,
+    progress: bool = True,
+    **overrides: Any,
+) -> Summary:
+    """Train one generalist (Algorithm 1), writing the run directory ``out`` as it goes.
+
+    ``train(task="bipedal", schedule="beta", generations=3000, seed=0, out="runs/x")`` starts a run;
+    ``train(resume="runs/x", generations=4000)`` continues one from its newest checkpoint.
+    """
+    if resume is not None:
+        if config is not None or overrides or out is not None:
+            raise ValueError("resume takes only the run directory and, optionally, generations")
+        path = Path(resume)
+        try:
+            data = load_run(path).config
+        except RunDirError as exc:
+            raise RunDirError(f"cannot resume: {exc}") from None
+        data = {k: v for k, v in data.items() if k != "versions"}
+        if generations is not None:
+            data["generations"] = generations
+        cfg = cfgmod.from_dict(data)
+    else:
+        if out is None:
+            raise ValueError("out: a run directory is required (or resume=DIR)")
+        cfg = _build(config, overrides, generations)
+        path = Path(out)
+    cfg = cfgmod.resolve(cfg)
+    store = RunStore(path)
+    if resume is None and not force:
+        store.refuse_existing()
+    torch.set_num_threads(1)
+    ev = cfg.evaluation
+    backend = backends.make(ev.backend, ev.workers, ev.ray_address)
+    try:
+        trainer = Trainer(cfg, store, backend)
+        if resume is None:
+            store.create({**cfg.to_dict(), "versions": _versions()}, force=force)
+        else:
+            trainer.restore()
+            store.write_config({**cfg.to_dict(), "versions": _versions()})
+        return _loop(trainer, progress)
+    finally:
+        backend.close()
+
+
+def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> cfgmod.RunConfig:
+    data = config.to_dict() if isinstance(config, cfgmod.RunConfig) else dict(config or {})
+    for key, value in overrides.items():
+        if key == "schedule" and isinstance(value, str):
+            current = data.get("schedule", {})
+            value = {**current, "name": value} if current.get("name") == value else {"name": value}
+        data[key] = value
+    if generations is not None:
+        data["generations"] = generations
+    return cfgmod.from_dict(data)
+
+
+def _loop(trainer: Trainer, progress: bool) -> Summary:
+    cfg = trainer.cfg
+    total = cfg.generations
+    steps, wall = 0, 0.0
+    bar = tqdm(
+        total=total,
+        initial=trainer.generation,
+        disable=not progress,
+        unit="gen",
+        dynamic_ncols=True,
+        desc=f"{cfg.task}/{cfg.schedule.name}",
+    )
+    with bar:
+        while trainer.generation < total:
+            row = trainer.step()
+            steps += row["env_steps"]
+            wall += row["wall_s"]
+            if trainer.generation % cfg.checkpoint_every == 0 or trainer.generation == total:
+                trainer.checkpoint()
+            bar.update(1)
+            bar.set_postfix(f=f"{row['f']:.1f}", best=f"{trainer.best_f:.1f}", steps_s=f"{steps / wall:,.0f}")
+    return Summary(
+        trainer.store.path,
+        trainer.generation,
+        float(trainer.best_f),
+        len(trainer.g_generations),
+        steps / wall if wall else 0.0,
+    )

@@ -1,0 +1,100 @@
+"""bandit (alias mab): Thompson sampling over the grid, one Beta(alpha_k, beta_k) arm per morphology.
+
+After each generation the reward is r = 1 if the validation score f improved (strictly lower) on
+the mean f of the preceding ``window`` generations (fewer at the start, r = 0 in the first); every
+arm decays toward the prior by ``gamma``, then the chosen arm gets alpha += r, beta += 1 - r.
+``reward_rule = "authors"`` instead compares with a mean that includes the current f and counts
+ties as wins, as the paper's code does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from morphgen.schedules import positive, register
+
+REWARD_RULES = ("paper", "authors")
+
+
+@register("bandit", "mab")
+@dataclass
+class Bandit:
+    low: np.ndarray
+    high: np.ndarray
+    grid: np.ndarray
+    prior_alpha: float = 1.0
+    prior_beta: float = 1.0
+    gamma: float = 0.01
+    window: int = 10
+    reward_rule: str = "paper"
+    alpha: np.ndarray = field(init=False)
+    beta: np.ndarray = field(init=False)
+    counts: np.ndarray = field(init=False)
+    history: list[float] = field(init=False, default_factory=list)
+    arm: int = field(init=False, default=-1)
+    reward: int = field(init=False, default=0)
+
+    def __post_init__(self) -> None:
+        self.prior_alpha = positive("prior_alpha", self.prior_alpha)
+        self.prior_beta = positive("prior_beta", self.prior_beta)
+        if not isinstance(self.gamma, int | float) or not 0 <= self.gamma <= 1:
+            raise ValueError(f"schedule.gamma must be in [0, 1], got {self.gamma!r}")
+        if not isinstance(self.window, int) or isinstance(self.window, bool) or self.window < 1:
+            raise ValueError(f"schedule.window must be an integer >= 1, got {self.window!r}")
+        if self.reward_rule not in REWARD_RULES:
+            raise ValueError(f"schedule.reward_rule must be one of {', '.join(REWARD_RULES)}, got {self.reward_rule!r}")
+        n = len(self.grid)
+        self.alpha = np.full(n, self.prior_alpha)
+        self.beta = np.full(n, self.prior_beta)
+        self.counts = np.zeros(n, dtype=np.int64)
+
+    def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
+        draws = rng.beta(self.alpha, self.beta)
+        best = np.flatnonzero(draws == draws.max())
+        self.arm = int(best[0] if len(best) == 1 else rng.choice(best))
+        return self.grid[self.arm].copy()
+
+    def observe(self, generation: int, morphology: np.ndarray, f: float) -> None:
+        self.reward = self._reward(f)
+        self.history = [*self.history, float(f)][-self.window :]
+        g = self.gamma
+        self.alpha = (1 - g) * self.alpha + g * self.prior_alpha
+        self.beta = (1 - g) * self.beta + g * self.prior_beta
+        self.alpha[self.arm] += self.reward
+        self.beta[self.arm] += 1 - self.reward
+        self.counts[self.arm] += 1
+
+    def _reward(self, f: float) -> int:
+        if self.reward_rule == "authors":
+            window = [*self.history, f][-self.window :]
+            return int(f <= np.mean(window))
+        if not self.history:
+            return 0
+        return int(f < np.mean(self.history[-self.window :]))
+
+    def record(self) -> dict[str, float]:
+        row: dict[str, float] = {"arm": self.arm, "reward": self.reward}
+        row.update({f"alpha_{k:02d}": a for k, a in enumerate(self.alpha)})
+        row.update({f"beta_{k:02d}": b for k, b in enumerate(self.beta)})
+        return row
+
+    def state(self) -> dict[str, Any]:
+        return {
+            "alpha": self.alpha.tolist(),
+            "beta": self.beta.tolist(),
+            "counts": self.counts.tolist(),
+            "history": list(self.history),
+            "arm": self.arm,
+            "reward": self.reward,
+        }
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.alpha = np.array(state["alpha"], dtype=np.float64)
+        self.beta = np.array(state["beta"], dtype=np.float64)
+        self.counts = np.array(state["counts"], dtype=np.int64)
+        self.history = [float(v) for v in state["history"]]
+        self.arm = int(state["arm"])
+        self.reward = int(state["reward"])

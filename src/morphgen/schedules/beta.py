@@ -1,0 +1,27 @@
+"""beta: low + (high - low) x Beta(alpha, beta) per parameter; alpha = beta = 0.1 favours the edges."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from morphgen.schedules import positive, register
+from morphgen.schedules.stateless import Stateless
+
+
+@register("beta")
+@dataclass
+class Beta(Stateless):
+    low: np.ndarray
+    high: np.ndarray
+    grid: np.ndarray
+    alpha: float = 0.1
+    beta: float = 0.1
+
+    def __post_init__(self) -> None:
+        self.alpha = positive("alpha", self.alpha)
+        self.beta = positive("beta", self.beta)
+
+    def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
+        return self.low + (self.high - self.low) * rng.beta(self.alpha, self.beta, size=len(self.low))

@@ -1,0 +1,26 @@
+"""cauchy: like gaussian but Cauchy (heavier tails), scale = scale_fraction x range, truncated."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from morphgen.schedules import positive, register, truncated
+from morphgen.schedules.stateless import Stateless
+
+
+@register("cauchy")
+@dataclass
+class Cauchy(Stateless):
+    low: np.ndarray
+    high: np.ndarray
+    grid: np.ndarray
+    scale_fraction: float = 0.25
+
+    def __post_init__(self) -> None:
+        self.scale_fraction = positive("scale_fraction", self.scale_fraction)
+
+    def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
+        centre, scale = (self.low + self.high) / 2, self.scale_fraction * (self.high - self.low)
+        return truncated(lambda n: centre + scale * rng.standard_cauchy(size=(n, len(centre))), self.low, self.high)

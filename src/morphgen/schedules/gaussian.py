@@ -1,0 +1,26 @@
+"""gaussian: centred in the training box, sigma = sigma_fraction x range per parameter, truncated."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from morphgen.schedules import positive, register, truncated
+from morphgen.schedules.stateless import Stateless
+
+
+@register("gaussian")
+@dataclass
+class Gaussian(Stateless):
+    low: np.ndarray
+    high: np.ndarray
+    grid: np.ndarray
+    sigma_fraction: float = 0.25
+
+    def __post_init__(self) -> None:
+        self.sigma_fraction = positive("sigma_fraction", self.sigma_fraction)
+
+    def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
+        centre, sigma = (self.low + self.high) / 2, self.sigma_fraction * (self.high - self.low)
+        return truncated(lambda n: rng.normal(centre, sigma, size=(n, len(centre))), self.low, self.high)

@@ -1,0 +1,241 @@
+"""Algorithm 1 end to end: files, determinism, resume after SIGKILL, checkpoints, bad config."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import morphgen
+from morphgen import config as cfgmod
+from morphgen.cli import main as cli_main
+from morphgen.runstore import RunDirError
+
+TIMING = ["wall_s"]
+
+
+def small(task="bipedal", schedule="random", generations=3, **extra):
+    """A short real run: real simulators, small population, short episodes."""
+    data = {
+        "task": task,
+        "seed": 7,
+        "generations": generations,
+        "checkpoint_every": 2,
+        "schedule": {"name": schedule},
+        "optimizer": {"popsize": 6},
+        "evaluation": {"backend": "serial", "max_steps": 40},
+    }
+    data.update(extra)
+    return data
+
+
+def table(path):
+    return pd.read_csv(Path(path) / "generations.csv").drop(columns=TIMING)
+
+
+@pytest.mark.parametrize("task", ["bipedal", "walker2d", "ant"])
+def test_short_run_writes_every_file(tmp_path, task):
+    out = tmp_path / task
+    summary = morphgen.train(small(task, "bandit"), out=out, progress=False)
+    for name in ("config.json", "generations.csv", "generalists.npz", "checkpoint.json", "schedule.json"):
+        assert (out / name).exists(), name
+    run = morphgen.load_run(out)
+    cfg = run.config
+    assert cfg["task"] == task and cfg["seed"] == 7 and cfg["generations"] == 3
+    assert cfg["optimizer"]["stdev_init"] == (0.01 if task == "ant" else 0.1)
+    assert cfg["schedule"]["settings"]["gamma"] == 0.01 and "torch" in cfg["versions"]
+    df = run.generations
+    assert list(df["generation"]) == [0, 1, 2]
+    assert {"pop_best", "pop_median", "f", "best_f", "g_grew", "env_steps", "wall_s", "arm"} <= set(df.columns)
+    assert len([c for c in df.columns if c.startswith("val_")]) == 36
+    assert len([c for c in df.columns if c.startswith("alpha_")]) == 36
+    assert np.allclose(df["f"], df[[f"val_{k:02d}" for k in range(36)]].mean(axis=1))
+    assert (df["env_steps"] > 0).all() and (df["env_steps"] <= (6 + 36) * 40).all()
+    assert df["g_grew"].iloc[0]
+    assert len(run.generalists) == df["g_grew"].sum() == summary.generalists
+    assert run.generalists[0][0] == 0
+    assert run.final.shape == (
+        morphgen.tasks.get(task).obs_dim * 20
+        + 20
+        + 20 * morphgen.tasks.get(task).act_dim
+        + morphgen.tasks.get(task).act_dim,
+    )
+    assert summary.final_f == pytest.approx(df["best_f"].iloc[-1])
+    state = json.loads((out / "schedule.json").read_text())
+    assert sum(state["counts"]) == 3
+    assert df["f"].min() == pytest.approx(summary.final_f)
+
+
+@pytest.mark.parametrize("task", ["bipedal", "walker2d", "ant"])
+def test_same_seed_gives_identical_table(tmp_path, task):
+    morphgen.train(small(task, "uniform"), out=tmp_path / "a", progress=False)
+    morphgen.train(small(task, "uniform"), out=tmp_path / "b", progress=False)
+    pd.testing.assert_frame_equal(table(tmp_path / "a"), table(tmp_path / "b"), check_exact=True)
+    morphgen.train(small(task, "uniform", seed=8), out=tmp_path / "c", progress=False)
+    assert not table(tmp_path / "a").equals(table(tmp_path / "c"))
+
+
+def test_extending_a_run_equals_running_it_straight(tmp_path):
+    morphgen.train(small(schedule="bandit", generations=5), out=tmp_path / "straight", progress=False)
+    morphgen.train(small(schedule="bandit", generations=3), out=tmp_path / "ext", progress=False)
+    summary = morphgen.train(resume=tmp_path / "ext", generations=5, progress=False)
+    assert summary.generations == 5
+    pd.testing.assert_frame_equal(table(tmp_path / "straight"), table(tmp_path / "ext"), check_exact=True)
+    a, b = morphgen.load_run(tmp_path / "straight"), morphgen.load_run(tmp_path / "ext")
+    assert np.array_equal(a.final, b.final)
+    assert [g for g, _ in a.generalists] == [g for g, _ in b.generalists]
+    assert b.config["generations"] == 5
+
+
+def test_shared_episode_seeds_option(tmp_path):
+    data = small(evaluation={"backend": "serial", "max_steps": 40, "episode_seeds": "shared"})
+    morphgen.train(data, out=tmp_path / "crn", progress=False)
+    morphgen.train(small(), out=tmp_path / "ind", progress=False)
+    assert not table(tmp_path / "crn").equals(table(tmp_path / "ind"))
+
+
+def _cli(*args):
+    return [sys.executable, "-m", "morphgen.cli", *map(str, args)]
+
+
+def test_resume_after_sigkill_equals_uninterrupted_run(tmp_path):
+    args = [
+        "--task",
+        "bipedal",
+        "--schedule",
+        "bandit",
+        "--seed",
+        "3",
+        "--popsize",
+        "6",
+        "--backend",
+        "serial",
+        "--max-steps",
+        "40",
+        "--checkpoint-every",
+        "2",
+        "--quiet",
+    ]
+    straight, killed = tmp_path / "straight", tmp_path / "killed"
+    subprocess.run(_cli("train", *args, "--generations", "9", "--out", straight), check=True)
+    proc = subprocess.Popen(_cli("train", *args, "--generations", "9", "--out", killed))
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        rows = (killed / "generations.csv").read_text().count("\n") - 1 if (killed / "generations.csv").exists() else 0
+        if rows >= 5:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    partial = morphgen.load_run(killed).generations
+    assert 5 <= len(partial) < 9, "killed mid-way"
+    subprocess.run(_cli("train", "--resume", killed, "--quiet"), check=True)
+    pd.testing.assert_frame_equal(table(straight), table(killed), check_exact=True)
+    assert np.array_equal(morphgen.load_run(straight).final, morphgen.load_run(killed).final)
+
+
+def test_corrupted_or_truncated_checkpoint_is_refused(tmp_path):
+    out = tmp_path / "run"
+    morphgen.train(small(generations=2), out=out, progress=False)
+    manifest = json.loads((out / "checkpoint.json").read_text())
+    ckpt = out / manifest["file"]
+    good = ckpt.read_bytes()
+    ckpt.write_bytes(good[: len(good) // 2])
+    with pytest.raises(RunDirError, match="corrupted or truncated"):
+        morphgen.train(resume=out, generations=4, progress=False)
+    flipped = bytearray(good)
+    flipped[len(flipped) // 3] ^= 0xFF
+    ckpt.write_bytes(bytes(flipped))
+    with pytest.raises(RunDirError, match="corrupted or truncated.*not used"):
+        morphgen.train(resume=out, generations=4, progress=False)
+    (out / "checkpoint.json").write_text("{not json")
+    with pytest.raises(RunDirError, match="checkpoint.json is corrupted"):
+        morphgen.train(resume=out, generations=4, progress=False)
+    assert len(morphgen.load_run(out).generations) == 2, "the refused resume left the table alone"
+
+
+def test_existing_run_directory_needs_force(tmp_path, capsys):
+    out = tmp_path / "run"
+    morphgen.train(small(generations=1), out=out, progress=False)
+    before = (out / "generations.csv").read_bytes()
+    with pytest.raises(RunDirError, match="already exists.*--force"):
+        morphgen.train(small(generations=1), out=out, progress=False)
+    assert (out / "generations.csv").read_bytes() == before
+    code = cli_main(["train", "--task", "bipedal", "--generations", "1", "--out", str(out), "--quiet"])
+    assert code == 2 and "already exists" in capsys.readouterr().err
+    morphgen.train(small(generations=2, seed=1), out=out, force=True, progress=False)
+    assert len(morphgen.load_run(out).generations) == 2
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"schedule": {"name": "zigzag"}}, "schedule.name: unknown schedule 'zigzag'; allowed: random"),
+        ({"task": "hopper"}, "task: unknown task 'hopper'; allowed: bipedal, walker2d, ant"),
+        ({"schedule": {"name": "gaussian", "sigma_fraction": 0}}, "schedule.sigma_fraction"),
+        ({"generations": 0}, "generations must be an integer >= 1"),
+        ({"train_box": {"leg_width": [17, 7]}}, "train_box.leg_width: low .* must be below high"),
+        ({"optimizer": {"popsize": 6, "sigma": 1}}, "unknown key 'sigma' in \\[optimizer\\]"),
+        ({"colour": "red"}, "unknown key 'colour' in the top level"),
+        (
+            {"evaluation": {"backend": "gpu"}},
+            "evaluation.backend: unknown backend 'gpu'; allowed: serial, processes, ray",
+        ),
+        ({"evaluation": {"workers": 0}}, "evaluation.workers must be an integer >= 1"),
+        ({"optimizer": {"name": "adam"}}, "optimizer.name: unknown optimizer 'adam'; allowed: xnes"),
+        ({"env": {"gravity": 3}}, "env: .*gravity"),
+    ],
+)
+def test_bad_config_fails_before_any_work(tmp_path, change, match):
+    data = {**small(), **change}
+    with pytest.raises(cfgmod.ConfigError, match=match):
+        morphgen.train(data, out=tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+
+
+def test_unknown_toml_key_names_the_field(tmp_path, capsys):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('task = "walker2d"\n[schedule]\nname = "gaussian"\nsigma_fraction = 0.2\n[optimizer]\npopsiz = 4\n')
+    code = cli_main(["train", "--config", str(cfg), "--out", str(tmp_path / "run")])
+    assert code == 2
+    assert (
+        "unknown key 'popsiz' in [optimizer]; allowed: center_init, name, options, popsize" in capsys.readouterr().err
+    )
+    assert not (tmp_path / "run").exists()
+
+
+def test_cli_config_file_flags_and_set(tmp_path, capsys):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(
+        'task = "walker2d"\ngenerations = 2\n[schedule]\nname = "gaussian"\nsigma_fraction = 0.2\n'
+        '[optimizer]\npopsize = 6\n[evaluation]\nbackend = "serial"\nmax_steps = 30\n'
+    )
+    out = tmp_path / "run"
+    code = cli_main(
+        [
+            "train",
+            "--config",
+            str(cfg),
+            "--seed",
+            "4",
+            "--set",
+            "schedule.sigma_fraction=0.1",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    assert "final generalist validation f" in capsys.readouterr().out
+    run = morphgen.load_run(out)
+    assert run.config["task"] == "walker2d" and run.config["seed"] == 4
+    assert run.config["schedule"]["settings"]["sigma_fraction"] == 0.1
+    assert cli_main(["train", "--resume", str(out), "--generations", "3", "--quiet"]) == 0
+    assert len(morphgen.load_run(out).generations) == 3
