@@ -1,0 +1,209 @@
+"""Throughput of morphgen's evaluation engine against plain gymnasium and a naive reference loop.
+
+Per task, at the default morphology (the population phase of (d) at the training box's centre):
+  (a) raw_steps_per_s           a bare gymnasium loop with random actions, one core
+  (b) batched_steps_per_s       morphgen's batched rollout of a population on one worker; batched_over_raw = b / a
+  (c) parallel_over_batched     the processes backend on every core, relative to (b)
+  (d) generation_speedup_vs_naive  seconds per full generation (population + 36 validations) of a naive
+      reference written here in the style of the paper's authors' code (a fresh env per evaluation, an
+      unbatched network call per step, a serial population, validation spread over every core) divided by
+      morphgen's (processes backend). The optimiser's update is left out of both: it is the same code.
+Every figure is the median of several repetitions, measured in this one run.
+
+    python benchmarks/throughput.py [--quick] [--json] [--tasks bipedal,walker2d]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import statistics
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import morphgen  # noqa: F401  (registers the environments)
+from morphgen import tasks
+from morphgen.controller import Controller
+from morphgen.evaluation import EnvPool, EpisodeBatch, run_batch
+from morphgen.evaluation.backends import default_workers
+from morphgen.evaluation.backends.processes import ProcessBackend
+from morphgen.optimizer import default_popsize
+
+
+def raw_steps_per_s(task: tasks.Task, steps: int, cap: int, seed: int) -> float:
+    env = gym.make(task.env_id, max_episode_steps=cap)
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for i in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset(seed=seed + i)
+    elapsed = time.perf_counter() - start
+    env.close()
+    return steps / elapsed
+
+
+def population(controller: Controller, k: int, seed: int) -> np.ndarray:
+    """Candidates as xNES samples them early in a run: centre ~ 0, step size 0.1."""
+    return np.random.default_rng(seed).normal(0.0, 0.1, size=(k, controller.n_weights))
+
+
+def batch_for(task, controller, morphs, weights, seeds, cap) -> EpisodeBatch:
+    return EpisodeBatch(task.name, controller, morphs, weights, seeds, cap)
+
+
+def timed(fn) -> tuple[float, object]:
+    start = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - start, out
+
+
+# --- the naive reference, in the style of the authors' code -------------------------------------------
+
+
+def naive_feedforward(w1: np.ndarray, w2: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    inputs = np.ones((len(obs) + 1, 1))
+    inputs[1:, 0] = obs
+    hidden = np.ones((w1.shape[0] + 1, 1))
+    hidden[1:, 0] = np.tanh(w1 @ inputs)[:, 0]
+    return np.tanh(w2 @ hidden).flatten()
+
+
+def naive_episode(args: tuple) -> tuple[float, int]:
+    env_id, morph, weights, obs_dim, hidden, seed, cap = args
+    n1 = hidden * (obs_dim + 1)
+    w1 = weights[:n1].reshape(hidden, obs_dim + 1)
+    w2 = weights[n1:].reshape(-1, hidden + 1)
+    env = gym.make(env_id, morphology=morph, max_episode_steps=cap)
+    obs, _ = env.reset(seed=int(seed))
+    total, steps, done = 0.0, 0, False
+    while not done:
+        obs, reward, terminated, truncated, _ = env.step(naive_feedforward(w1, w2, obs))
+        total += reward
+        steps += 1
+        done = terminated or truncated
+    env.close()
+    return total, steps
+
+
+def naive_generation(task, controller, centre, weights, seeds, val_seeds, cap, pool) -> int:
+    jobs = [(task.env_id, centre, w, task.obs_dim, controller.hidden, s, cap) for w, s in zip(weights, seeds)]
+    results = [naive_episode(job) for job in jobs]
+    best = weights[int(np.argmax([r for r, _ in results]))]
+    val = [
+        (task.env_id, m, best, task.obs_dim, controller.hidden, s, cap)
+        for m, s in zip(task.validation_grid(), val_seeds)
+    ]
+    results += pool.map(naive_episode, val)
+    return sum(n for _, n in results)
+
+
+# --- morphgen's generation ------------------------------------------------------------------------------
+
+
+def morphgen_generation(task, controller, centre, weights, seeds, val_seeds, cap, backend) -> int:
+    pop = backend.run(batch_for(task, controller, np.tile(centre, (len(weights), 1)), weights, seeds, cap))
+    best = weights[int(np.argmax(pop.returns))]
+    grid = task.validation_grid()
+    val = backend.run(batch_for(task, controller, grid, np.tile(best, (len(grid), 1)), val_seeds, cap))
+    return int(pop.lengths.sum() + val.lengths.sum())
+
+
+def bench_task(name: str, reps: int, cap: int, raw_steps: int, backend, pool) -> dict[str, float]:
+    task = tasks.get(name)
+    controller = Controller(task.obs_dim, task.act_dim)
+    k = default_popsize(controller.n_weights)
+    default = task.defaults[None, :]
+    rng_seeds = np.arange(k) + 1000
+
+    raw = [raw_steps_per_s(task, raw_steps, cap, seed=r) for r in range(reps)]
+
+    pool_envs = EnvPool()
+    weights = population(controller, k, 0)
+    one = batch_for(task, controller, np.repeat(default, k, axis=0), weights, rng_seeds, cap)
+    run_batch(one, pool_envs)  # build the environments once, as a run does in its first generation
+    batched = []
+    for r in range(reps):
+        b = batch_for(task, controller, np.repeat(default, k, axis=0), population(controller, k, r), rng_seeds + r, cap)
+        dt, res = timed(lambda b=b: run_batch(b, pool_envs))
+        batched.append(res.lengths.sum() / dt)
+
+    wide = backend.workers * k
+    parallel = []
+    for r in range(reps + 1):
+        b = batch_for(
+            task,
+            controller,
+            np.repeat(default, wide, axis=0),
+            population(controller, wide, r),
+            np.arange(wide) + 50 * r,
+            cap,
+        )
+        dt, res = timed(lambda b=b: backend.run(b))
+        if r:  # the first repetition builds the workers' environments
+            parallel.append(res.lengths.sum() / dt)
+
+    centre = (task.train_low + task.train_high) / 2
+    ours, naive = [], []
+    for r in range(reps + 1):
+        w = population(controller, k, 100 + r)
+        seeds, val_seeds = np.arange(k) + 7 * r, np.arange(36) + 9 * r
+        args = (task, controller, centre, w, seeds, val_seeds, cap)
+        t_ours, _ = timed(lambda args=args: morphgen_generation(*args, backend))
+        t_naive, _ = timed(lambda args=args: naive_generation(*args, pool))
+        if r:
+            ours.append(t_ours)
+            naive.append(t_naive)
+
+    med = statistics.median
+    return {
+        "raw_steps_per_s": med(raw),
+        "batched_steps_per_s": med(batched),
+        "batched_over_raw": med(batched) / med(raw),
+        "parallel_steps_per_s": med(parallel),
+        "parallel_over_batched": med(parallel) / med(batched),
+        "generation_s_morphgen": med(ours),
+        "generation_s_naive": med(naive),
+        "generation_speedup_vs_naive": med(naive) / med(ours),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="short episodes and few repetitions (< 2 minutes)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object keyed by task and figure")
+    parser.add_argument("--tasks", default=",".join(tasks.names()))
+    args = parser.parse_args()
+    reps, cap, raw_steps = (3, 200, 3000) if args.quick else (5, 1000, 20000)
+    cores = default_workers()
+    backend = ProcessBackend(cores)
+    results: dict[str, object] = {"cores": cores, "episode_cap": cap, "repetitions": reps}
+    with mp.get_context("spawn").Pool(cores) as pool:
+        for name in args.tasks.split(","):
+            results[name] = bench_task(name, reps, cap, raw_steps, backend, pool)
+    backend.close()
+    if args.json:
+        print(json.dumps(results, indent=2))
+        return
+    print(f"cores: {cores}   episode cap: {cap} steps   median of {reps} repetitions")
+    header = (
+        f"{'task':9} {'(a) raw/s':>10} {'(b) batched/s':>14} {'b/a':>6} {'(c) procs/s':>12} {'c/b':>6} "
+        f"{'(d) naive s':>12} {'ours s':>8} {'speedup':>8}"
+    )
+    print(header)
+    for name in args.tasks.split(","):
+        r = results[name]
+        print(
+            f"{name:9} {r['raw_steps_per_s']:>10,.0f} {r['batched_steps_per_s']:>14,.0f} "
+            f"{r['batched_over_raw']:>6.2f} {r['parallel_steps_per_s']:>12,.0f} {r['parallel_over_batched']:>6.2f} "
+            f"{r['generation_s_naive']:>12.2f} {r['generation_s_morphgen']:>8.2f} "
+            f"{r['generation_speedup_vs_naive']:>7.2f}x"
+        )
+
+
+if __name__ == "__main__":
+    main()

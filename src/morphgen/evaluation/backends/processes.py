@@ -1,0 +1,122 @@
+"""processes: persistent worker processes, one per core, fed small slices of a batch on demand.
+
+Each worker keeps its environments between batches. A slice goes to whichever worker is free,
+so no core idles while another finishes a long episode. A worker that dies (killed, out of
+memory) is replaced and its slice re-run; since an episode is fixed by its row, the results
+are the same as without the fault.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import traceback
+from collections import deque
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from multiprocessing.process import BaseProcess
+
+from morphgen.evaluation.backends import chunks
+from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
+
+SLICES_PER_WORKER = 3
+_CTX = mp.get_context("spawn")
+
+
+def _worker_main(conn: Connection) -> None:
+    pool = EnvPool()
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:
+            break
+        if msg is None:
+            break
+        key, batch = msg
+        try:
+            conn.send((key, run_batch(batch, pool)))
+        except Exception as exc:
+            exc.add_note(f"raised in a morphgen worker process:\n{traceback.format_exc()}")
+            conn.send((key, exc))
+    pool.close()
+
+
+@dataclass
+class _Worker:
+    process: BaseProcess
+    conn: Connection
+
+
+class ProcessBackend:
+    def __init__(self, workers: int, address: str | None = None):
+        self.workers = workers
+        self._pool = [self._spawn() for _ in range(workers)]
+        self.restarts = 0
+
+    @staticmethod
+    def _spawn() -> _Worker:
+        parent, child = _CTX.Pipe()
+        proc = _CTX.Process(target=_worker_main, args=(child,), daemon=True, name="morphgen-worker")
+        proc.start()
+        child.close()
+        return _Worker(proc, parent)
+
+    def worker_pids(self) -> list[int]:
+        return [w.process.pid for w in self._pool if w.process.pid is not None]
+
+    def _replace(self, index: int) -> None:
+        old = self._pool[index]
+        old.conn.close()
+        old.process.join(timeout=1)
+        self._pool[index] = self._spawn()
+        self.restarts += 1
+
+    def run(self, batch: EpisodeBatch) -> EpisodeResults:
+        slices = chunks(len(batch), self.workers * SLICES_PER_WORKER)
+        todo = deque(range(len(slices)))
+        results: dict[int, EpisodeResults] = {}
+        busy: dict[int, int] = {}  # worker index -> slice index
+        while len(results) < len(slices):
+            for w in range(len(self._pool)):
+                if w in busy or not todo:
+                    continue
+                key = todo.popleft()
+                start, stop = slices[key]
+                try:
+                    self._pool[w].conn.send((key, batch.rows(start, stop)))
+                    busy[w] = key
+                except (BrokenPipeError, OSError):
+                    todo.appendleft(key)
+                    self._replace(w)
+            waitables = {self._pool[w].conn: w for w in busy}
+            waitables.update({self._pool[w].process.sentinel: w for w in busy})
+            for ready in wait(list(waitables)):
+                w = waitables[ready]
+                if w not in busy:
+                    continue
+                worker = self._pool[w]
+                try:
+                    if not worker.conn.poll():
+                        raise EOFError
+                    key, result = worker.conn.recv()
+                except (EOFError, OSError):
+                    todo.appendleft(busy.pop(w))
+                    self._replace(w)
+                    continue
+                del busy[w]
+                if isinstance(result, Exception):
+                    raise result
+                results[key] = result
+        return EpisodeResults.concat([results[k] for k in range(len(slices))])
+
+    def close(self) -> None:
+        for worker in self._pool:
+            try:
+                worker.conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        for worker in self._pool:
+            worker.process.join(timeout=5)
+            if worker.process.is_alive():
+                worker.process.kill()
+            worker.conn.close()
+        self._pool = []

@@ -1,0 +1,71 @@
+"""ray: slices of a batch as Ray tasks, on a local Ray or an existing cluster (``address``).
+
+Ray reuses its worker processes, so each keeps its environments between batches. A task whose
+worker or node dies is retried by Ray itself (``max_retries``); an episode is fixed by its row,
+so a retried slice returns what the lost one would have.
+"""
+
+from __future__ import annotations
+
+import socket
+
+from morphgen.evaluation.backends import chunks
+from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
+
+SLICES_PER_WORKER = 3
+MAX_RETRIES = 5
+CONNECT_TIMEOUT_S = 3.0
+
+_POOL: EnvPool | None = None
+
+
+def _run_slice(batch: EpisodeBatch) -> EpisodeResults:
+    global _POOL
+    if _POOL is None:
+        _POOL = EnvPool()
+    return run_batch(batch, _POOL)
+
+
+def _check_reachable(address: str) -> None:
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit():
+        raise ValueError(f"evaluation.ray_address must be 'auto' or HOST:PORT, got {address!r}")
+    try:
+        with socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S):
+            pass
+    except OSError as exc:
+        raise ValueError(
+            f"evaluation.ray_address: no Ray cluster answers at {address} ({exc}); "
+            "start one with `ray start --head` or drop --ray-address for a local Ray"
+        ) from None
+
+
+class RayBackend:
+    def __init__(self, workers: int, address: str | None = None):
+        import ray
+
+        self._ray = ray
+        self._owns_ray = False
+        if not ray.is_initialized():
+            if address is None:
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
+            else:
+                if address != "auto":
+                    _check_reachable(address)
+                try:
+                    ray.init(address=address, log_to_driver=False, configure_logging=False)
+                except ConnectionError as exc:
+                    raise ValueError(f"evaluation.ray_address: {exc}") from None
+            self._owns_ray = True
+        self.workers = workers if address is None else max(1, int(ray.cluster_resources().get("CPU", workers)))
+        self._remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_run_slice)
+
+    def run(self, batch: EpisodeBatch) -> EpisodeResults:
+        slices = chunks(len(batch), self.workers * SLICES_PER_WORKER)
+        refs = [self._remote.remote(batch.rows(start, stop)) for start, stop in slices]
+        return EpisodeResults.concat(self._ray.get(refs))
+
+    def close(self) -> None:
+        if self._owns_ray:
+            self._ray.shutdown()
+            self._owns_ray = False

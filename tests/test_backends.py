@@ -1,0 +1,165 @@
+"""Evaluation engine: batched = one at a time, every backend alike, faults survived, bad input refused fast."""
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import morphgen
+from morphgen import config as cfgmod
+from morphgen import tasks
+from morphgen.controller import Controller
+from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
+from morphgen.evaluation.backends.processes import ProcessBackend
+
+
+def mixed_batch(task_name, k=9, cap=120, seed=0):
+    """Candidates on several morphologies; large weights so that some episodes end early."""
+    task = tasks.get(task_name)
+    ctl = Controller(task.obs_dim, task.act_dim)
+    rng = np.random.default_rng(seed)
+    grid = task.validation_grid()
+    morphs = grid[rng.integers(len(grid), size=k)]
+    weights = rng.normal(0, 0.8, size=(k, ctl.n_weights))
+    return EpisodeBatch(task_name, ctl, morphs, weights, rng.integers(0, 2**31, size=k), cap)
+
+
+@pytest.mark.parametrize(("task", "some_end_early"), [("bipedal", True), ("walker2d", True), ("ant", False)])
+def test_batched_rollout_equals_one_env_at_a_time(task, some_end_early):
+    batch = mixed_batch(task)
+    together = run_batch(batch, EnvPool())
+    alone = [run_batch(batch.rows(i, i + 1), EnvPool()) for i in range(len(batch))]
+    assert np.array_equal(together.returns, np.concatenate([a.returns for a in alone]))
+    assert np.array_equal(together.lengths, np.concatenate([a.lengths for a in alone]))
+    assert (len(set(together.lengths.tolist())) > 1) == some_end_early, "finished episodes leave the batch"
+
+
+def test_reused_environments_give_the_same_episodes():
+    batch = mixed_batch("bipedal", seed=3)
+    pool = EnvPool()
+    first = run_batch(batch, pool)
+    run_batch(mixed_batch("bipedal", seed=4), pool)
+    again = run_batch(batch, pool)
+    assert np.array_equal(first.returns, again.returns) and np.array_equal(first.lengths, again.lengths)
+
+
+def test_policy_matches_the_network_formula():
+    ctl = Controller(5, 3, hidden=4)
+    w = np.random.default_rng(1).normal(size=(2, ctl.n_weights))
+    obs = np.random.default_rng(2).normal(size=(2, 5))
+    policy = ctl.policy(w)
+    policy.obs[:, 0] = obs
+    got = policy.act(2).copy()
+    linear = Controller(5, 3, hidden=4, hidden_activation="identity").policy(w)
+    linear.obs[:, 0] = obs
+    got_linear = linear.act(2).copy()
+    for k in range(2):
+        w1, b1 = w[k, :20].reshape(5, 4), w[k, 20:24]
+        w2, b2 = w[k, 24:36].reshape(4, 3), w[k, 36:]
+        assert np.allclose(got[k], np.tanh(np.tanh(obs[k] @ w1 + b1) @ w2 + b2))
+        assert np.allclose(got_linear[k], np.tanh((obs[k] @ w1 + b1) @ w2 + b2))
+    assert not np.allclose(got, got_linear)
+
+
+def run_cfg(backend, **ev):
+    return {
+        "task": "bipedal",
+        "seed": 11,
+        "generations": 3,
+        "schedule": {"name": "bandit"},
+        "optimizer": {"popsize": 6},
+        "evaluation": {"backend": backend, "workers": 2, "max_steps": 60, **ev},
+    }
+
+
+def table(path):
+    return pd.read_csv(path / "generations.csv").drop(columns=["wall_s"])
+
+
+def test_serial_processes_and_ray_give_identical_tables(tmp_path):
+    for name in ("serial", "processes", "ray"):
+        morphgen.train(run_cfg(name), out=tmp_path / name, progress=False)
+    serial = table(tmp_path / "serial")
+    pd.testing.assert_frame_equal(serial, table(tmp_path / "processes"), check_exact=True)
+    pd.testing.assert_frame_equal(serial, table(tmp_path / "ray"), check_exact=True)
+
+
+class KillOneWorker(ProcessBackend):
+    """Kills a worker while the first large batch is running."""
+
+    kills_seen: list[int] = []
+
+    def run(self, batch):
+        if len(batch) < 30 or KillOneWorker.kills_seen:
+            return super().run(batch)
+        restarts = self.restarts
+        victim = self.worker_pids()[0]
+        threading.Timer(0.15, os.kill, (victim, signal.SIGKILL)).start()
+        result = super().run(batch)
+        assert self.restarts == restarts + 1, "the worker died during this batch and was replaced"
+        KillOneWorker.kills_seen.append(victim)
+        return result
+
+
+def test_killing_a_worker_mid_generation_changes_nothing(tmp_path, monkeypatch):
+    cfg = run_cfg("processes", max_steps=300)
+    morphgen.train(cfg, out=tmp_path / "clean", progress=False)
+    real_make = backends.make
+    monkeypatch.setattr(backends, "make", lambda name, workers=None, address=None: KillOneWorker(workers or 2))
+    morphgen.train(cfg, out=tmp_path / "faulty", progress=False)
+    monkeypatch.setattr(backends, "make", real_make)
+    assert KillOneWorker.kills_seen, "a worker was killed"
+    pd.testing.assert_frame_equal(table(tmp_path / "clean"), table(tmp_path / "faulty"), check_exact=True)
+
+
+def test_a_worker_killed_between_batches_is_replaced():
+    backend = ProcessBackend(2)
+    try:
+        batch = mixed_batch("walker2d", k=6, cap=40)
+        first = backend.run(batch)
+        victim = backend.worker_pids()[1]
+        os.kill(victim, signal.SIGKILL)
+        time.sleep(0.2)
+        again = backend.run(batch)
+        assert victim not in backend.worker_pids()
+        assert np.array_equal(first.returns, again.returns)
+    finally:
+        backend.close()
+
+
+def test_worker_errors_are_reported_not_retried():
+    backend = ProcessBackend(1)
+    try:
+        bad = EpisodeBatch("walker2d", Controller(17, 6), np.array([[0.3, 0.5]]), np.zeros((1, 5)), np.array([0]), 10)
+        with pytest.raises(ValueError, match="weights must have shape"):
+            backend.run(bad)
+    finally:
+        backend.close()
+
+
+def test_unanswered_ray_address_fails_fast_before_any_generation(tmp_path):
+    start = time.monotonic()
+    with pytest.raises(ValueError, match="evaluation.ray_address: no Ray cluster answers at 127.0.0.1:9"):
+        morphgen.train(run_cfg("ray", ray_address="127.0.0.1:9"), out=tmp_path / "run", progress=False)
+    assert time.monotonic() - start < 10
+    assert not (tmp_path / "run").exists()
+    with pytest.raises(ValueError, match="'auto' or HOST:PORT"):
+        morphgen.train(run_cfg("ray", ray_address="nowhere"), out=tmp_path / "run", progress=False)
+
+
+@pytest.mark.parametrize(
+    ("ev", "match"),
+    [
+        ({"backend": "threads"}, "evaluation.backend: unknown backend 'threads'; allowed: serial, processes, ray"),
+        ({"workers": 0}, "evaluation.workers must be an integer >= 1, got 0"),
+        ({"backend": "processes", "ray_address": "auto"}, "ray_address is only used with evaluation.backend = 'ray'"),
+    ],
+)
+def test_bad_backend_settings_are_refused_before_work(tmp_path, ev, match):
+    with pytest.raises(cfgmod.ConfigError, match=match):
+        morphgen.train({**run_cfg("serial"), "evaluation": ev}, out=tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
