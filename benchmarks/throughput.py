@@ -91,12 +91,14 @@ def naive_episode(args: tuple) -> tuple[float, int]:
 
 
 def naive_generation(task, controller, centre, weights, seeds, val_seeds, cap, pool) -> int:
-    jobs = [(task.env_id, centre, w, task.obs_dim, controller.hidden, s, cap) for w, s in zip(weights, seeds)]
+    jobs = [
+        (task.env_id, centre, w, task.obs_dim, controller.hidden, s, cap) for w, s in zip(weights, seeds, strict=True)
+    ]
     results = [naive_episode(job) for job in jobs]
     best = weights[int(np.argmax([r for r, _ in results]))]
     val = [
         (task.env_id, m, best, task.obs_dim, controller.hidden, s, cap)
-        for m, s in zip(task.validation_grid(), val_seeds)
+        for m, s in zip(task.validation_grid(), val_seeds, strict=True)
     ]
     results += pool.map(naive_episode, val)
     return sum(n for _, n in results)

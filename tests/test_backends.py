@@ -4,6 +4,7 @@ import os
 import signal
 import threading
 import time
+from typing import ClassVar
 
 import numpy as np
 import pandas as pd
@@ -91,7 +92,7 @@ def test_serial_processes_and_ray_give_identical_tables(tmp_path):
 class KillOneWorker(ProcessBackend):
     """Kills a worker while the first large batch is running."""
 
-    kills_seen: list[int] = []
+    kills_seen: ClassVar[list[int]] = []
 
     def run(self, batch):
         if len(batch) < 30 or KillOneWorker.kills_seen:

@@ -8,6 +8,7 @@ are the same as without the fault.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import traceback
 from collections import deque
@@ -110,10 +111,8 @@ class ProcessBackend:
 
     def close(self) -> None:
         for worker in self._pool:
-            try:
+            with contextlib.suppress(BrokenPipeError, OSError):
                 worker.conn.send(None)
-            except (BrokenPipeError, OSError):
-                pass
         for worker in self._pool:
             worker.process.join(timeout=5)
             if worker.process.is_alive():
