@@ -2,13 +2,15 @@
 
 Per task, at the default morphology (the population phase of (d) at the training box's centre):
   (a) raw_steps_per_s           a bare gymnasium loop with random actions, one core
-  (b) batched_steps_per_s       morphgen's batched rollout of a population on one worker; batched_over_raw = b / a
-  (c) parallel_over_batched     the processes backend on every core, relative to (b)
+  (b) batched_steps_per_s       morphgen's batched rollout on one worker (a population per core, lock-step);
+                                batched_over_raw = b / a
+  (c) parallel_over_batched     the processes backend on every core running the same batches, relative to (b)
   (d) generation_speedup_vs_naive  seconds per full generation (population + 36 validations) of a naive
       reference written here in the style of the paper's authors' code (a fresh env per evaluation, an
       unbatched network call per step, a serial population, validation spread over every core) divided by
       morphgen's (processes backend). The optimiser's update is left out of both: it is the same code.
-Every figure is the median of several repetitions, measured in this one run.
+Every figure is the median of several repetitions, measured in this one run; (d) is the median of the
+per-repetition ratios, both loops doing the same episodes in each repetition.
 
     python benchmarks/throughput.py [--quick] [--json] [--tasks bipedal,walker2d]
 """
@@ -115,39 +117,36 @@ def morphgen_generation(task, controller, centre, weights, seeds, val_seeds, cap
     return int(pop.lengths.sum() + val.lengths.sum())
 
 
-def bench_task(name: str, reps: int, cap: int, raw_steps: int, backend, pool) -> dict[str, float]:
+def bench_task(name: str, reps: int, cap: int, raw_steps: int, batches: int, backend, pool) -> dict[str, float]:
     task = tasks.get(name)
     controller = Controller(task.obs_dim, task.act_dim)
     k = default_popsize(controller.n_weights)
     default = task.defaults[None, :]
-    rng_seeds = np.arange(k) + 1000
 
     raw = [raw_steps_per_s(task, raw_steps, cap, seed=r) for r in range(reps)]
 
+    # (b) and (c) run the very same batches: a population per core, as xNES samples them early in a run;
+    # each repetition runs several batches so that it is long enough to time.
     pool_envs = EnvPool()
-    weights = population(controller, k, 0)
-    one = batch_for(task, controller, np.repeat(default, k, axis=0), weights, rng_seeds, cap)
-    run_batch(one, pool_envs)  # build the environments once, as a run does in its first generation
-    batched = []
-    for r in range(reps):
-        b = batch_for(task, controller, np.repeat(default, k, axis=0), population(controller, k, r), rng_seeds + r, cap)
-        dt, res = timed(lambda b=b: run_batch(b, pool_envs))
-        batched.append(res.lengths.sum() / dt)
-
     wide = backend.workers * k
-    parallel = []
+    batched, parallel = [], []
     for r in range(reps + 1):
-        b = batch_for(
-            task,
-            controller,
-            np.repeat(default, wide, axis=0),
-            population(controller, wide, r),
-            np.arange(wide) + 50 * r,
-            cap,
-        )
-        dt, res = timed(lambda b=b: backend.run(b))
-        if r:  # the first repetition builds the workers' environments
-            parallel.append(res.lengths.sum() / dt)
+        group = [
+            batch_for(
+                task,
+                controller,
+                np.repeat(default, wide, axis=0),
+                population(controller, wide, 10 * r + j),
+                np.arange(wide) + 50 * (10 * r + j),
+                cap,
+            )
+            for j in range(batches)
+        ]
+        dt_b, res_b = timed(lambda group=group: [run_batch(b, pool_envs) for b in group])
+        dt_c, res_c = timed(lambda group=group: [backend.run(b) for b in group])
+        if r:  # the first repetition builds the environments, as a run's first generation does
+            batched.append(sum(res.lengths.sum() for res in res_b) / dt_b)
+            parallel.append(sum(res.lengths.sum() for res in res_c) / dt_c)
 
     centre = (task.train_low + task.train_high) / 2
     ours, naive = [], []
@@ -170,8 +169,20 @@ def bench_task(name: str, reps: int, cap: int, raw_steps: int, backend, pool) ->
         "parallel_over_batched": med(parallel) / med(batched),
         "generation_s_morphgen": med(ours),
         "generation_s_naive": med(naive),
-        "generation_speedup_vs_naive": med(naive) / med(ours),
+        "generation_speedup_vs_naive": med([n / o for n, o in zip(naive, ours, strict=True)]),
     }
+
+
+def warm_up(names: list[str], backend, pool) -> None:
+    """Let every worker finish starting (imports, first environments) before anything is timed."""
+    for name in names:
+        task = tasks.get(name)
+        controller = Controller(task.obs_dim, task.act_dim)
+        n = 4 * backend.workers
+        weights = population(controller, n, 0)
+        backend.run(batch_for(task, controller, np.repeat(task.defaults[None, :], n, axis=0), weights, np.arange(n), 5))
+        jobs = [(task.env_id, task.defaults, w, task.obs_dim, controller.hidden, 0, 5) for w in weights]
+        pool.map(naive_episode, jobs)
 
 
 def main() -> None:
@@ -180,13 +191,14 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object keyed by task and figure")
     parser.add_argument("--tasks", default=",".join(tasks.names()))
     args = parser.parse_args()
-    reps, cap, raw_steps = (3, 200, 3000) if args.quick else (5, 1000, 20000)
+    reps, cap, raw_steps, batches = (3, 200, 3000, 2) if args.quick else (5, 1000, 20000, 2)
     cores = default_workers()
     backend = ProcessBackend(cores)
     results: dict[str, object] = {"cores": cores, "episode_cap": cap, "repetitions": reps}
     with mp.get_context("spawn").Pool(cores) as pool:
+        warm_up(args.tasks.split(","), backend, pool)
         for name in args.tasks.split(","):
-            results[name] = bench_task(name, reps, cap, raw_steps, backend, pool)
+            results[name] = bench_task(name, reps, cap, raw_steps, batches, backend, pool)
     backend.close()
     if args.json:
         print(json.dumps(results, indent=2))

@@ -34,8 +34,9 @@ def box_centre(task):
     return tuple((task.train_low + task.train_high) / 2)
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
 @pytest.mark.parametrize("name", tasks.names())
-def test_default_morphology_reproduces_gymnasium(name):
+def test_default_morphology_reproduces_gymnasium(name, dtype):
     task = tasks.get(name)
     ref_id, ref_kwargs = REFERENCE[name]
     rng = np.random.default_rng(123)
@@ -48,7 +49,7 @@ def test_default_morphology_reproduces_gymnasium(name):
         o2, _ = ref.reset(seed=seed)
         assert np.array_equal(o1, o2)
         for _ in range(1000):
-            action = rng.uniform(-1, 1, task.act_dim).astype(np.float32) * 0.6
+            action = (rng.uniform(-1.2, 1.2, task.act_dim) * (rng.random(task.act_dim) > 0.1)).astype(dtype)
             s1, s2 = ours.step(action), ref.step(action)
             assert np.array_equal(s1[0], s2[0]), f"observation differs at step {compared}"
             assert s1[1] == s2[1] and s1[2] == s2[2] and s1[3] == s2[3]

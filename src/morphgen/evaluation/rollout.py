@@ -88,35 +88,39 @@ class EnvPool:
 
 
 def run_batch(batch: EpisodeBatch, pool: EnvPool) -> EpisodeResults:
-    """Run every episode of ``batch`` to termination or ``max_steps``; finished ones leave the batch."""
+    """Run every episode of ``batch`` to termination or ``max_steps``; finished ones leave the batch.
+
+    All episodes start together, so every one still running has taken the same number of steps.
+    """
     k = len(batch)
     envs = pool.take(batch.task, batch.env_kwargs, batch.morphologies)
     policy = batch.controller.policy(batch.weights)
-    returns = np.zeros(k)
-    lengths = np.zeros(k, dtype=np.int64)
-    slot_episode = np.arange(k)  # which episode each slot of the running prefix holds
+    returns = [0.0] * k
+    lengths = [0] * k
+    slot_episode = list(range(k))  # which episode each slot of the running prefix holds
+    obs_rows = policy.obs[:, 0]
     for slot, env in enumerate(envs):
-        obs, _ = env.reset(seed=int(batch.seeds[slot]))
-        policy.obs[slot, 0] = obs
-    active = k
+        obs_rows[slot] = env.reset(seed=int(batch.seeds[slot]))[0]
+    active, t = k, 0
     finished: list[int] = []
     while active:
         actions = policy.act(active)
+        t += 1
+        last_step = t >= batch.max_steps
         for slot in range(active):
             obs, reward, terminated, truncated, _ = envs[slot].step(actions[slot])
             episode = slot_episode[slot]
             returns[episode] += reward
-            lengths[episode] += 1
-            if terminated or truncated or lengths[episode] >= batch.max_steps:
+            if terminated or truncated or last_step:
+                lengths[episode] = t
                 finished.append(slot)
             else:
-                policy.obs[slot, 0] = obs
+                obs_rows[slot] = obs
         for slot in reversed(finished):
-            last = active - 1
-            if slot != last:
-                envs[slot], envs[last] = envs[last], envs[slot]
-                slot_episode[[slot, last]] = slot_episode[[last, slot]]
-                policy.swap(slot, last)
             active -= 1
+            if slot != active:
+                envs[slot], envs[active] = envs[active], envs[slot]
+                slot_episode[slot], slot_episode[active] = slot_episode[active], slot_episode[slot]
+                policy.swap(slot, active)
         finished.clear()
-    return EpisodeResults(returns, lengths)
+    return EpisodeResults(np.array(returns, dtype=np.float64), np.array(lengths, dtype=np.int64))

@@ -7,6 +7,8 @@ terrain, lidar and reward are gymnasium's own.
 
 from __future__ import annotations
 
+import math
+
 import Box2D
 import numpy as np
 from Box2D.b2 import fixtureDef, polygonShape, revoluteJointDef
@@ -25,8 +27,28 @@ class _LidarCallback(Box2D.b2.rayCastCallback):
         return fraction
 
 
+# Lidar ray ends relative to the hull, exactly as gymnasium computes them at every step.
+_LIDAR_OFFSETS = [
+    (math.sin(1.5 * i / 10.0) * gbw.LIDAR_RANGE, math.cos(1.5 * i / 10.0) * gbw.LIDAR_RANGE) for i in range(10)
+]
+_SPEEDS = (gbw.SPEED_HIP, gbw.SPEED_KNEE, gbw.SPEED_HIP, gbw.SPEED_KNEE)
+
+
+def _sign(a: float) -> float:
+    return float((a > 0) - (a < 0)) if a == a else a
+
+
+def _unit_clip(a: float) -> float:
+    return min(max(abs(a), 0.0), 1.0)
+
+
 class MorphBipedalWalker(gbw.BipedalWalker):
-    """BipedalWalker whose legs are ``leg_width`` x ``leg_height`` pixels (before /SCALE)."""
+    """BipedalWalker whose legs are ``leg_width`` x ``leg_height`` pixels (before /SCALE).
+
+    ``step`` takes a float64 action through a path that does gymnasium's arithmetic on Python
+    floats instead of numpy scalars (same results, a fraction of the overhead); any other action
+    goes through gymnasium's own ``step``.
+    """
 
     def __init__(self, morphology: Morphology = None, render_mode: str | None = None, hardcore: bool = False):
         self.morphology = TASK.morphology(morphology)
@@ -122,6 +144,61 @@ class MorphBipedalWalker(gbw.BipedalWalker):
         if self.render_mode == "human":
             self.render()
         return self.step(np.array([0, 0, 0, 0]))[0], {}
+
+    def step(self, action: np.ndarray):
+        if not (isinstance(action, np.ndarray) and action.dtype == np.float64) or self.render_mode == "human":
+            return super().step(action)
+        acts = action.tolist()
+        for joint, speed, a in zip(self.joints, _SPEEDS, acts, strict=True):
+            joint.motorSpeed = speed * _sign(a)
+            joint.maxMotorTorque = gbw.MOTORS_TORQUE * _unit_clip(a)
+
+        self.world.Step(1.0 / gbw.FPS, 6 * 30, 2 * 30)
+
+        pos = self.hull.position
+        vel = self.hull.linearVelocity
+        x, y = pos[0], pos[1]
+        for lidar, (dx, dy) in zip(self.lidar, _LIDAR_OFFSETS, strict=True):
+            lidar.fraction = 1.0
+            lidar.p1 = pos
+            lidar.p2 = (x + dx, y - dy)
+            self.world.RayCast(lidar, lidar.p1, lidar.p2)
+        joints, legs = self.joints, self.legs
+        state = [
+            self.hull.angle,
+            2.0 * self.hull.angularVelocity / gbw.FPS,
+            0.3 * vel.x * (gbw.VIEWPORT_W / gbw.SCALE) / gbw.FPS,
+            0.3 * vel.y * (gbw.VIEWPORT_H / gbw.SCALE) / gbw.FPS,
+            joints[0].angle,
+            joints[0].speed / gbw.SPEED_HIP,
+            joints[1].angle + 1.0,
+            joints[1].speed / gbw.SPEED_KNEE,
+            1.0 if legs[1].ground_contact else 0.0,
+            joints[2].angle,
+            joints[2].speed / gbw.SPEED_HIP,
+            joints[3].angle + 1.0,
+            joints[3].speed / gbw.SPEED_KNEE,
+            1.0 if legs[3].ground_contact else 0.0,
+        ]
+        state += [lidar.fraction for lidar in self.lidar]
+        self.scroll = x - gbw.VIEWPORT_W / gbw.SCALE / 5
+
+        shaping = 130 * x / gbw.SCALE
+        shaping -= 5.0 * abs(state[0])
+        reward = 0
+        if self.prev_shaping is not None:
+            reward = shaping - self.prev_shaping
+        self.prev_shaping = shaping
+        for a in acts:
+            reward -= 0.00035 * gbw.MOTORS_TORQUE * _unit_clip(a)
+
+        terminated = False
+        if self.game_over or x < 0:
+            reward = -100
+            terminated = True
+        if x > (gbw.TERRAIN_LENGTH - gbw.TERRAIN_GRASS) * gbw.TERRAIN_STEP:
+            terminated = True
+        return np.array(state, dtype=np.float32), reward, terminated, False, {}
 
 
 TASK = Task(

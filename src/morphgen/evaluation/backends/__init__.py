@@ -9,7 +9,6 @@ plus one line in ``_BACKENDS``.
 from __future__ import annotations
 
 import importlib
-import itertools
 import os
 from typing import Protocol
 
@@ -56,8 +55,14 @@ def make(name: str, workers: int | None = None, ray_address: str | None = None) 
     return backend_cls(workers=workers or default_workers(), address=ray_address)
 
 
-def chunks(n: int, parts: int) -> list[tuple[int, int]]:
-    """Split range(n) into at most ``parts`` contiguous, nearly equal (start, stop) slices."""
-    parts = max(1, min(n, parts))
-    edges = [round(i * n / parts) for i in range(parts + 1)]
-    return [(a, b) for a, b in itertools.pairwise(edges) if b > a]
+def guided_chunks(n: int, workers: int) -> list[tuple[int, int]]:
+    """Split range(n) into shrinking slices: each takes 1/(2 x workers) of what is left.
+
+    Large slices first keep batches big; small ones last let every worker finish together.
+    """
+    out, start = [], 0
+    while start < n:
+        size = max(1, -(-(n - start) // (2 * workers)))
+        out.append((start, start + size))
+        start += size
+    return out

@@ -1,9 +1,9 @@
-"""processes: persistent worker processes, one per core, fed small slices of a batch on demand.
+"""processes: persistent worker processes, one per core, fed slices of a batch on demand.
 
 Each worker keeps its environments between batches. A slice goes to whichever worker is free,
-so no core idles while another finishes a long episode. A worker that dies (killed, out of
-memory) is replaced and its slice re-run; since an episode is fixed by its row, the results
-are the same as without the fault.
+and slices shrink toward the end of a batch, so no core idles while another finishes a long
+episode. A worker that dies (killed, out of memory) is replaced and its slice re-run; since an
+episode is fixed by its row, the results are the same as without the fault.
 """
 
 from __future__ import annotations
@@ -16,10 +16,9 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 
-from morphgen.evaluation.backends import chunks
+from morphgen.evaluation.backends import guided_chunks
 from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
-SLICES_PER_WORKER = 3
 _CTX = mp.get_context("spawn")
 
 
@@ -72,7 +71,7 @@ class ProcessBackend:
         self.restarts += 1
 
     def run(self, batch: EpisodeBatch) -> EpisodeResults:
-        slices = chunks(len(batch), self.workers * SLICES_PER_WORKER)
+        slices = guided_chunks(len(batch), self.workers)
         todo = deque(range(len(slices)))
         results: dict[int, EpisodeResults] = {}
         busy: dict[int, int] = {}  # worker index -> slice index

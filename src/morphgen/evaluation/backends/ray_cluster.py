@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import socket
 
-from morphgen.evaluation.backends import chunks
+from morphgen.evaluation.backends import guided_chunks
 from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
-SLICES_PER_WORKER = 3
 MAX_RETRIES = 5
 CONNECT_TIMEOUT_S = 3.0
 
@@ -61,7 +60,7 @@ class RayBackend:
         self._remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_run_slice)
 
     def run(self, batch: EpisodeBatch) -> EpisodeResults:
-        slices = chunks(len(batch), self.workers * SLICES_PER_WORKER)
+        slices = guided_chunks(len(batch), self.workers)
         refs = [self._remote.remote(batch.rows(start, stop)) for start, stop in slices]
         return EpisodeResults.concat(self._ray.get(refs))
 
