@@ -16,6 +16,7 @@ from morphgen import tasks
 from morphgen.controller import Controller
 from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.evaluation.backends.processes import ProcessBackend
+from morphgen.evaluation.backends.ray_cluster import RayBackend
 
 
 def mixed_batch(task_name, k=9, cap=120, seed=0):
@@ -164,3 +165,52 @@ def test_bad_backend_settings_are_refused_before_work(tmp_path, ev, match):
     with pytest.raises(cfgmod.ConfigError, match=match):
         morphgen.train({**run_cfg("serial"), "evaluation": ev}, out=tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
+
+
+def _ray_task_pids() -> list[int]:
+    """Processes whose title says they are running a morphgen slice as a Ray task."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                    if fh.read().startswith(b"ray::_run_slice"):
+                        pids.append(int(entry))
+            except OSError:
+                continue
+    return pids
+
+
+class KillOneRayWorker(RayBackend):
+    """Kills the Ray worker process of a running slice during the first large batch."""
+
+    killed: ClassVar[list[int]] = []
+
+    def run(self, batch):
+        if len(batch) < 30 or KillOneRayWorker.killed:
+            return super().run(batch)
+
+        def kill_one():
+            deadline = time.monotonic() + 5
+            while time.monotonic() < deadline:
+                pids = _ray_task_pids()
+                if pids:
+                    os.kill(pids[0], signal.SIGKILL)
+                    KillOneRayWorker.killed.append(pids[0])
+                    return
+                time.sleep(0.01)
+
+        killer = threading.Thread(target=kill_one)
+        killer.start()
+        result = super().run(batch)
+        killer.join()
+        return result
+
+
+def test_a_ray_worker_lost_mid_generation_changes_nothing(tmp_path, monkeypatch):
+    cfg = run_cfg("ray", max_steps=300)
+    morphgen.train(run_cfg("serial", max_steps=300), out=tmp_path / "clean", progress=False)
+    monkeypatch.setattr(backends, "make", lambda name, workers=None, address=None: KillOneRayWorker(workers or 2))
+    morphgen.train(cfg, out=tmp_path / "faulty", progress=False)
+    assert KillOneRayWorker.killed, "a Ray worker was killed while running a slice"
+    pd.testing.assert_frame_equal(table(tmp_path / "clean"), table(tmp_path / "faulty"), check_exact=True)

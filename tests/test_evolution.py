@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -239,3 +240,14 @@ def test_cli_config_file_flags_and_set(tmp_path, capsys):
     assert run.config["schedule"]["settings"]["sigma_fraction"] == 0.1
     assert cli_main(["train", "--resume", str(out), "--generations", "3", "--quiet"]) == 0
     assert len(morphgen.load_run(out).generations) == 3
+
+
+def test_readme_toml_example_is_a_valid_config_that_trains(tmp_path):
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    block = readme.split("```toml\n", 1)[1].split("```", 1)[0]
+    data = tomllib.loads(block)
+    cfg = cfgmod.from_dict(data)
+    assert cfg.task == "ant" and cfg.schedule.name == "gaussian" and cfg.env["healthy_z_range"] == [0.2, 5.0]
+    data.update(generations=1, optimizer={"popsize": 4}, evaluation={"backend": "serial", "max_steps": 5})
+    summary = morphgen.train(data, out=tmp_path / "run", progress=False)
+    assert summary.generations == 1

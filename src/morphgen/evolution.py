@@ -271,7 +271,7 @@ def _loop(trainer: Trainer, progress: bool) -> Summary:
             if trainer.generation % cfg.checkpoint_every == 0 or trainer.generation == total:
                 trainer.checkpoint()
             bar.update(1)
-            bar.set_postfix(f=f"{row['f']:.1f}", best=f"{trainer.best_f:.1f}", steps_s=f"{steps / wall:,.0f}")
+            bar.set_postfix_str(f"f={row['f']:.1f} best={trainer.best_f:.1f} steps/s={steps / wall:,.0f}")
     return Summary(
         trainer.store.path,
         trainer.generation,

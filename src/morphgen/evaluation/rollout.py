@@ -6,6 +6,7 @@ workers, and any reuse of environments, gives the same returns and lengths.
 
 from __future__ import annotations
 
+import json
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
@@ -65,8 +66,9 @@ class EnvPool:
         """One environment per row of ``morphologies``, built only when none is free to reuse."""
         needed: dict[tuple, int] = {}
         out = []
+        settings = json.dumps(env_kwargs, sort_keys=True, default=repr)
         for morph in morphologies:
-            key = (task, tuple(sorted(env_kwargs.items())), tuple(float(v) for v in morph))
+            key = (task, settings, tuple(float(v) for v in morph))
             envs = self._envs.setdefault(key, [])
             self._envs.move_to_end(key)
             used = needed.get(key, 0)
