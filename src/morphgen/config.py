@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from morphgen import schedules, tasks
-from morphgen.controller import ACTIVATIONS
+from morphgen.controller import ACTIVATIONS, Controller
 from morphgen.evaluation import backends
-from morphgen.optimizer import ALGORITHMS
+from morphgen.optimizer import ALGORITHMS, default_popsize
 
 EPISODE_SEEDS = ("independent", "shared")
 
@@ -206,9 +206,6 @@ def validate(cfg: RunConfig) -> None:
 
 def resolve(cfg: RunConfig) -> RunConfig:
     """A copy with the per-task and computed defaults filled in and the schedule name canonical."""
-    from morphgen.controller import Controller
-    from morphgen.optimizer import default_popsize
-
     task = tasks.get(cfg.task)
     out = dataclasses.replace(cfg)
     out.schedule = dataclasses.replace(cfg.schedule, name=schedules.canonical(cfg.schedule.name))

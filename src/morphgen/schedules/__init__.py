@@ -105,11 +105,11 @@ def positive(name: str, value: float) -> float:
     return float(value)
 
 
-def truncated(sample: Callable[[int], np.ndarray], low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """Draw from ``sample`` (n -> n values per parameter) until every parameter lies in [low, high]."""
-    out = sample(1)[0]
+def truncated(sample: Callable[[], np.ndarray], low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Redraw each parameter from ``sample`` (one value per parameter) until it lies in [low, high]."""
+    out = sample()
     bad = (out < low) | (out > high)
     while bad.any():
-        out = np.where(bad, sample(1)[0], out)
+        out = np.where(bad, sample(), out)
         bad = (out < low) | (out > high)
     return out

@@ -23,4 +23,4 @@ class Cauchy(Stateless):
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
         centre, scale = (self.low + self.high) / 2, self.scale_fraction * (self.high - self.low)
-        return truncated(lambda n: centre + scale * rng.standard_cauchy(size=(n, len(centre))), self.low, self.high)
+        return truncated(lambda: centre + scale * rng.standard_cauchy(len(centre)), self.low, self.high)

@@ -23,4 +23,4 @@ class Gaussian(Stateless):
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
         centre, sigma = (self.low + self.high) / 2, self.sigma_fraction * (self.high - self.low)
-        return truncated(lambda n: rng.normal(centre, sigma, size=(n, len(centre))), self.low, self.high)
+        return truncated(lambda: rng.normal(centre, sigma), self.low, self.high)
