@@ -251,3 +251,29 @@ def test_readme_toml_example_is_a_valid_config_that_trains(tmp_path):
     data.update(generations=1, optimizer={"popsize": 4}, evaluation={"backend": "serial", "max_steps": 5})
     summary = morphgen.train(data, out=tmp_path / "run", progress=False)
     assert summary.generations == 1
+
+
+def test_resume_may_move_to_another_backend_but_not_change_results(tmp_path, capsys):
+    morphgen.train(small(schedule="bandit", generations=4), out=tmp_path / "straight", progress=False)
+    morphgen.train(small(schedule="bandit", generations=2), out=tmp_path / "moved", progress=False)
+    code = cli_main(
+        [
+            "train",
+            "--resume",
+            str(tmp_path / "moved"),
+            "--generations",
+            "4",
+            "--backend",
+            "processes",
+            "--workers",
+            "2",
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    pd.testing.assert_frame_equal(table(tmp_path / "straight"), table(tmp_path / "moved"), check_exact=True)
+    assert morphgen.load_run(tmp_path / "moved").config["evaluation"]["backend"] == "processes"
+    with pytest.raises(cfgmod.ConfigError, match="evaluation.max_steps cannot change on resume"):
+        morphgen.train(resume=tmp_path / "moved", evaluation={"max_steps": 10}, progress=False)
+    assert cli_main(["train", "--resume", str(tmp_path / "moved"), "--seed", "3"]) == 2
+    assert "drop --seed" in capsys.readouterr().err

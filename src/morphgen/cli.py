@@ -25,6 +25,10 @@ _FLAGS = {
 }
 
 
+# flags a resumed run may change: evaluation.<key>
+_RESUME_FLAGS = {"backend": "backend", "workers": "workers", "ray_address": "ray_address"}
+
+
 def _parse_value(text: str) -> Any:
     try:
         return tomllib.loads(f"v = {text}")["v"]
@@ -36,12 +40,19 @@ def _train(args: argparse.Namespace) -> int:
     from morphgen.evolution import train
 
     if args.resume:
-        given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k != "generations" and getattr(args, k) is not None]
+        allowed = ("generations", *_RESUME_FLAGS)
+        given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k not in allowed and getattr(args, k) is not None]
         if given or args.config or args.set or args.out:
             raise cfgmod.ConfigError(
-                f"--resume takes only --generations; drop {' '.join(given) or '--config/--set/--out'}"
+                "--resume takes only --generations, --backend, --workers and --ray-address; "
+                f"drop {' '.join(given) or '--config/--set/--out'}"
             )
-        summary = train(resume=args.resume, generations=args.generations, progress=not args.quiet)
+        evaluation = {
+            key: getattr(args, flag) for flag, key in _RESUME_FLAGS.items() if getattr(args, flag) is not None
+        }
+        summary = train(
+            resume=args.resume, generations=args.generations, evaluation=evaluation, progress=not args.quiet
+        )
     else:
         if not args.out:
             raise cfgmod.ConfigError("--out DIR is required (or --resume DIR)")

@@ -28,6 +28,8 @@ from morphgen.runstore import RunDirError, RunStore, load_run
 # Independent random streams derived from (seed, stream, generation).
 _POPULATION, _VALIDATION, _SCHEDULE, _OPTIMIZER = range(4)
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
+# Settings a resumed run may change: where episodes run never changes what they return.
+RESUMABLE_EVALUATION = ("backend", "workers", "ray_address")
 
 
 def _stream(seed: int, stream: int, generation: int = 0) -> np.random.SeedSequence:
@@ -201,17 +203,27 @@ def train(
     """Train one generalist (Algorithm 1), writing the run directory ``out`` as it goes.
 
     ``train(task="bipedal", schedule="beta", generations=3000, seed=0, out="runs/x")`` starts a run;
-    ``train(resume="runs/x", generations=4000)`` continues one from its newest checkpoint.
+    ``train(resume="runs/x", generations=4000)`` continues one from its newest checkpoint, optionally
+    elsewhere: ``train(resume="runs/x", evaluation={"backend": "ray", "ray_address": "auto"})``.
     """
     if resume is not None:
+        evaluation = overrides.pop("evaluation", {})
         if config is not None or overrides or out is not None:
-            raise ValueError("resume takes only the run directory and, optionally, generations")
+            raise ValueError("resume takes only the run directory, generations and evaluation settings")
+        for key in evaluation:
+            if key not in RESUMABLE_EVALUATION:
+                raise cfgmod.ConfigError(
+                    f"evaluation.{key} cannot change on resume; allowed: {', '.join(RESUMABLE_EVALUATION)}"
+                )
         path = Path(resume)
         try:
             data = load_run(path).config
         except RunDirError as exc:
             raise RunDirError(f"cannot resume: {exc}") from None
         data = {k: v for k, v in data.items() if k != "versions"}
+        data["evaluation"] = {**data["evaluation"], **evaluation}
+        if "backend" in evaluation and evaluation["backend"] != "ray" and "ray_address" not in evaluation:
+            data["evaluation"]["ray_address"] = None
         if generations is not None:
             data["generations"] = generations
         cfg = cfgmod.from_dict(data)
