@@ -277,3 +277,13 @@ def test_resume_may_move_to_another_backend_but_not_change_results(tmp_path, cap
         morphgen.train(resume=tmp_path / "moved", evaluation={"max_steps": 10}, progress=False)
     assert cli_main(["train", "--resume", str(tmp_path / "moved"), "--seed", "3"]) == 2
     assert "drop --seed" in capsys.readouterr().err
+
+
+def test_naming_another_schedule_drops_the_previous_ones_settings():
+    data = {"schedule": {"name": "gaussian", "sigma_fraction": 0.2}}
+    cfgmod.set_dotted(data, "schedule.name", "gaussian")
+    assert data["schedule"] == {"name": "gaussian", "sigma_fraction": 0.2}
+    cfgmod.set_dotted(data, "schedule.name", "beta")
+    assert data["schedule"] == {"name": "beta"}
+    cfg = cfgmod.from_dict(data)
+    assert cfg.schedule.name == "beta" and cfg.schedule.settings == {}

@@ -25,10 +25,6 @@ _FLAGS = {
 }
 
 
-# flags a resumed run may change: evaluation.<key>
-_RESUME_FLAGS = {"backend": "backend", "workers": "workers", "ray_address": "ray_address"}
-
-
 def _parse_value(text: str) -> Any:
     try:
         return tomllib.loads(f"v = {text}")["v"]
@@ -37,19 +33,17 @@ def _parse_value(text: str) -> Any:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from morphgen.evolution import train
+    from morphgen.evolution import RESUMABLE_EVALUATION, train
 
     if args.resume:
-        allowed = ("generations", *_RESUME_FLAGS)
+        allowed = ("generations", *RESUMABLE_EVALUATION)
         given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k not in allowed and getattr(args, k) is not None]
         if given or args.config or args.set or args.out:
             raise cfgmod.ConfigError(
                 "--resume takes only --generations, --backend, --workers and --ray-address; "
                 f"drop {' '.join(given) or '--config/--set/--out'}"
             )
-        evaluation = {
-            key: getattr(args, flag) for flag, key in _RESUME_FLAGS.items() if getattr(args, flag) is not None
-        }
+        evaluation = {key: getattr(args, key) for key in RESUMABLE_EVALUATION if getattr(args, key) is not None}
         summary = train(
             resume=args.resume, generations=args.generations, evaluation=evaluation, progress=not args.quiet
         )
@@ -60,8 +54,6 @@ def _train(args: argparse.Namespace) -> int:
         for flag, key in _FLAGS.items():
             value = getattr(args, flag)
             if value is not None:
-                if flag == "schedule" and data.get("schedule", {}).get("name") not in (None, value):
-                    data["schedule"] = {}
                 cfgmod.set_dotted(data, key, value)
         for item in args.set:
             key, sep, text = item.partition("=")

@@ -136,7 +136,12 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 
 
 def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
-    """``set_dotted(d, "optimizer.popsize", 30)``: an override written as a dotted key."""
+    """``set_dotted(d, "optimizer.popsize", 30)``: an override written as a dotted key.
+
+    Naming another schedule (``schedule.name``) drops the settings given for the previous one.
+    """
+    if dotted == "schedule.name" and data.get("schedule", {}).get("name") not in (None, value):
+        data["schedule"] = {}
     *path, last = dotted.split(".")
     node = data
     for part in path:

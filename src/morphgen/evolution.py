@@ -255,9 +255,9 @@ def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> c
     data = config.to_dict() if isinstance(config, cfgmod.RunConfig) else dict(config or {})
     for key, value in overrides.items():
         if key == "schedule" and isinstance(value, str):
-            current = data.get("schedule", {})
-            value = {**current, "name": value} if current.get("name") == value else {"name": value}
-        data[key] = value
+            cfgmod.set_dotted(data, "schedule.name", value)
+        else:
+            data[key] = value
     if generations is not None:
         data["generations"] = generations
     return cfgmod.from_dict(data)
