@@ -133,12 +133,19 @@ def test_a_worker_killed_between_batches_is_replaced():
         backend.close()
 
 
-def test_worker_errors_are_reported_not_retried():
-    backend = ProcessBackend(1)
+def test_worker_errors_are_reported_not_retried_and_leave_no_stale_results():
+    backend = ProcessBackend(2)
     try:
-        bad = EpisodeBatch("walker2d", Controller(17, 6), np.array([[0.3, 0.5]]), np.zeros((1, 5)), np.array([0]), 10)
-        with pytest.raises(ValueError, match="weights must have shape"):
+        good = mixed_batch("walker2d", k=8, cap=40)
+        # the last row asks for an impossible body, which fails in whichever worker gets it
+        morphs = good.morphologies.copy()
+        morphs[-1, 0] = 0.0
+        bad = EpisodeBatch("walker2d", good.controller, morphs, good.weights, good.seeds, 40)
+        with pytest.raises(ValueError, match="morphology parameter 'thigh'"):
             backend.run(bad)
+        assert backend.restarts == 0
+        again = backend.run(good)
+        assert np.array_equal(again.returns, run_batch(good, EnvPool()).returns)
     finally:
         backend.close()
 

@@ -75,18 +75,12 @@ class ProcessBackend:
         todo = deque(range(len(slices)))
         results: dict[int, EpisodeResults] = {}
         busy: dict[int, int] = {}  # worker index -> slice index
-        while len(results) < len(slices):
-            for w in range(len(self._pool)):
-                if w in busy or not todo:
-                    continue
-                key = todo.popleft()
-                start, stop = slices[key]
-                try:
-                    self._pool[w].conn.send((key, batch.rows(start, stop)))
-                    busy[w] = key
-                except (BrokenPipeError, OSError):
-                    todo.appendleft(key)
-                    self._replace(w)
+        error: Exception | None = None
+        while busy or (error is None and len(results) < len(slices)):
+            if error is None:
+                self._dispatch(batch, slices, todo, busy)
+            if not busy:
+                continue
             waitables = {self._pool[w].conn: w for w in busy}
             waitables.update({self._pool[w].process.sentinel: w for w in busy})
             for ready in wait(list(waitables)):
@@ -104,9 +98,26 @@ class ProcessBackend:
                     continue
                 del busy[w]
                 if isinstance(result, Exception):
-                    raise result
-                results[key] = result
+                    error = error or result  # raised once every other worker has answered
+                else:
+                    results[key] = result
+        if error is not None:
+            raise error
         return EpisodeResults.concat([results[k] for k in range(len(slices))])
+
+    def _dispatch(self, batch: EpisodeBatch, slices: list[tuple[int, int]], todo: deque, busy: dict) -> None:
+        """Give every idle worker the next slice; a worker found dead is replaced first."""
+        for w in range(len(self._pool)):
+            if w in busy or not todo:
+                continue
+            key = todo.popleft()
+            start, stop = slices[key]
+            try:
+                self._pool[w].conn.send((key, batch.rows(start, stop)))
+                busy[w] = key
+            except (BrokenPipeError, OSError):
+                todo.appendleft(key)
+                self._replace(w)
 
     def close(self) -> None:
         for worker in self._pool:
