@@ -7,22 +7,18 @@ there is a fixed set, the allowed values. ``resolve`` fills the paper's per-task
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from morphgen import schedules, tasks
-from morphgen.controller import ACTIVATIONS, Controller
+from morphgen.checks import ConfigError, int_at_least, one_of, positive
+from morphgen.controller import Controller
 from morphgen.evaluation import backends
-from morphgen.optimizer import ALGORITHMS, default_popsize
+from morphgen.optimizer import check_name, default_popsize
 
 EPISODE_SEEDS = ("independent", "shared")
-
-
-class ConfigError(ValueError):
-    """A setting that is unknown or out of range; the message names it."""
 
 
 @dataclass
@@ -151,26 +147,16 @@ def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
     node[last] = value
 
 
-def _int_at_least(name: str, value: Any, low: int) -> None:
-    if not isinstance(value, int) or isinstance(value, bool) or value < low:
-        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
-
-
-def _positive(name: str, value: Any) -> None:
-    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
-
-
 def validate(cfg: RunConfig) -> None:
     """Raise ConfigError naming the first bad field; check everything that can be checked cheaply."""
     try:
         task = tasks.get(cfg.task)
     except ValueError as exc:
         raise ConfigError(f"task: {exc}") from None
-    _int_at_least("seed", cfg.seed, 0)
+    int_at_least("seed", cfg.seed, 0)
     if cfg.generations is not None:
-        _int_at_least("generations", cfg.generations, 1)
-    _int_at_least("checkpoint_every", cfg.checkpoint_every, 1)
+        int_at_least("generations", cfg.generations, 1)
+    int_at_least("checkpoint_every", cfg.checkpoint_every, 1)
     try:
         task = task.with_train_box(cfg.train_box)
         schedules.make(
@@ -180,25 +166,16 @@ def validate(cfg: RunConfig) -> None:
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     opt = cfg.optimizer
-    if opt.name not in ALGORITHMS:
-        raise ConfigError(f"optimizer.name: unknown optimizer {opt.name!r}; allowed: {', '.join(ALGORITHMS)}")
+    check_name(opt.name)
     if opt.popsize is not None:
-        _int_at_least("optimizer.popsize", opt.popsize, 2)
+        int_at_least("optimizer.popsize", opt.popsize, 2)
     if opt.stdev_init is not None:
-        _positive("optimizer.stdev_init", opt.stdev_init)
-    _positive("optimizer.center_init", opt.center_init)
-    _int_at_least("controller.hidden", cfg.controller.hidden, 1)
-    if cfg.controller.hidden_activation not in ACTIVATIONS:
-        raise ConfigError(
-            f"controller.hidden_activation must be one of {', '.join(ACTIVATIONS)}, "
-            f"got {cfg.controller.hidden_activation!r}"
-        )
+        positive("optimizer.stdev_init", opt.stdev_init)
+    positive("optimizer.center_init", opt.center_init)
+    Controller(task.obs_dim, task.act_dim, cfg.controller.hidden, cfg.controller.hidden_activation)
     ev = cfg.evaluation
-    _int_at_least("evaluation.max_steps", ev.max_steps, 1)
-    if ev.episode_seeds not in EPISODE_SEEDS:
-        raise ConfigError(
-            f"evaluation.episode_seeds must be one of {', '.join(EPISODE_SEEDS)}, got {ev.episode_seeds!r}"
-        )
+    int_at_least("evaluation.max_steps", ev.max_steps, 1)
+    one_of("evaluation.episode_seeds", ev.episode_seeds, EPISODE_SEEDS)
     if ev.ray_address is not None and ev.backend != "ray":
         raise ConfigError("evaluation.ray_address is only used with evaluation.backend = 'ray'")
     if not isinstance(cfg.env, dict):

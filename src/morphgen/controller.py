@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from morphgen.checks import int_at_least, one_of
+
 ACTIVATIONS = ("tanh", "identity")
 
 
@@ -23,12 +25,8 @@ class Controller:
     hidden_activation: str = "tanh"
 
     def __post_init__(self) -> None:
-        if self.hidden < 1:
-            raise ValueError(f"controller.hidden must be >= 1, got {self.hidden}")
-        if self.hidden_activation not in ACTIVATIONS:
-            raise ValueError(
-                f"controller.hidden_activation must be one of {', '.join(ACTIVATIONS)}, got {self.hidden_activation!r}"
-            )
+        int_at_least("controller.hidden", self.hidden, 1)
+        one_of("controller.hidden_activation", self.hidden_activation, ACTIVATIONS)
 
     @property
     def n_weights(self) -> int:

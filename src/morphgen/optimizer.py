@@ -17,6 +17,8 @@ from evotorch import Problem, SolutionBatch
 from evotorch.algorithms import CMAES, PGPE, SNES, XNES
 from evotorch.distributions import Distribution
 
+from morphgen.checks import ConfigError
+
 logging.getLogger("evotorch").setLevel(logging.WARNING)
 
 Evaluate = Callable[[np.ndarray], np.ndarray]
@@ -28,6 +30,12 @@ ALGORITHMS: dict[str, tuple[type, dict[str, Any]]] = {
     "cmaes": (CMAES, {}),
     "pgpe": (PGPE, {"center_learning_rate": 0.075, "stdev_learning_rate": 0.1, "optimizer": "clipup"}),
 }
+
+
+def check_name(name: str) -> None:
+    """ConfigError listing the optimisers if ``name`` is not one."""
+    if name not in ALGORITHMS:
+        raise ConfigError(f"optimizer.name: unknown optimizer {name!r}; allowed: {', '.join(ALGORITHMS)}")
 
 
 def default_popsize(n: int) -> int:
@@ -49,8 +57,7 @@ class Optimizer:
         seed: int,
         options: dict[str, Any] | None = None,
     ):
-        if name not in ALGORITHMS:
-            raise ValueError(f"optimizer.name: unknown optimizer {name!r}; allowed: {', '.join(ALGORITHMS)}")
+        check_name(name)
         cls, defaults = ALGORITHMS[name]
         self._evaluate: Evaluate | None = None
         self.problem = Problem(

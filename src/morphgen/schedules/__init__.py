@@ -98,13 +98,6 @@ def make(name: str, low: np.ndarray, high: np.ndarray, grid: np.ndarray, **setti
     return cls(low=np.asarray(low, float), high=np.asarray(high, float), grid=np.asarray(grid, float), **settings)
 
 
-def positive(name: str, value: float) -> float:
-    """``value`` as a float, or ValueError naming ``schedule.<name>`` if it is not > 0."""
-    if not isinstance(value, int | float) or isinstance(value, bool) or not np.isfinite(value) or value <= 0:
-        raise ValueError(f"schedule.{name} must be a finite number > 0, got {value!r}")
-    return float(value)
-
-
 def truncated(sample: Callable[[], np.ndarray], low: np.ndarray, high: np.ndarray) -> np.ndarray:
     """Redraw each parameter from ``sample`` (one value per parameter) until it lies in [low, high]."""
     out = sample()

@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from morphgen.schedules import positive, register
+from morphgen.checks import int_at_least, one_of, positive
+from morphgen.schedules import register
 
 REWARD_RULES = ("paper", "authors")
 
@@ -38,14 +39,12 @@ class Bandit:
     reward: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
-        self.prior_alpha = positive("prior_alpha", self.prior_alpha)
-        self.prior_beta = positive("prior_beta", self.prior_beta)
+        self.prior_alpha = positive("schedule.prior_alpha", self.prior_alpha)
+        self.prior_beta = positive("schedule.prior_beta", self.prior_beta)
         if not isinstance(self.gamma, int | float) or not 0 <= self.gamma <= 1:
             raise ValueError(f"schedule.gamma must be in [0, 1], got {self.gamma!r}")
-        if not isinstance(self.window, int) or isinstance(self.window, bool) or self.window < 1:
-            raise ValueError(f"schedule.window must be an integer >= 1, got {self.window!r}")
-        if self.reward_rule not in REWARD_RULES:
-            raise ValueError(f"schedule.reward_rule must be one of {', '.join(REWARD_RULES)}, got {self.reward_rule!r}")
+        int_at_least("schedule.window", self.window, 1)
+        one_of("schedule.reward_rule", self.reward_rule, REWARD_RULES)
         n = len(self.grid)
         self.alpha = np.full(n, self.prior_alpha)
         self.beta = np.full(n, self.prior_beta)

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen.schedules import positive, register
+from morphgen.checks import positive
+from morphgen.schedules import register
 from morphgen.schedules.stateless import Stateless
 
 
@@ -20,8 +21,8 @@ class Beta(Stateless):
     beta: float = 0.1
 
     def __post_init__(self) -> None:
-        self.alpha = positive("alpha", self.alpha)
-        self.beta = positive("beta", self.beta)
+        self.alpha = positive("schedule.alpha", self.alpha)
+        self.beta = positive("schedule.beta", self.beta)
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
         return self.low + (self.high - self.low) * rng.beta(self.alpha, self.beta, size=len(self.low))

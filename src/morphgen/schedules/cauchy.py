@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen.schedules import positive, register, truncated
+from morphgen.checks import positive
+from morphgen.schedules import register, truncated
 from morphgen.schedules.stateless import Stateless
 
 
@@ -19,7 +20,7 @@ class Cauchy(Stateless):
     scale_fraction: float = 0.25
 
     def __post_init__(self) -> None:
-        self.scale_fraction = positive("scale_fraction", self.scale_fraction)
+        self.scale_fraction = positive("schedule.scale_fraction", self.scale_fraction)
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
         centre, scale = (self.low + self.high) / 2, self.scale_fraction * (self.high - self.low)

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen.schedules import positive, register, truncated
+from morphgen.checks import positive
+from morphgen.schedules import register, truncated
 from morphgen.schedules.stateless import Stateless
 
 
@@ -19,7 +20,7 @@ class Gaussian(Stateless):
     sigma_fraction: float = 0.25
 
     def __post_init__(self) -> None:
-        self.sigma_fraction = positive("sigma_fraction", self.sigma_fraction)
+        self.sigma_fraction = positive("schedule.sigma_fraction", self.sigma_fraction)
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
         centre, sigma = (self.low + self.high) / 2, self.sigma_fraction * (self.high - self.low)

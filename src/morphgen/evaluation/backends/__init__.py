@@ -12,6 +12,7 @@ import importlib
 import os
 from typing import Protocol
 
+from morphgen.checks import ConfigError, int_at_least
 from morphgen.evaluation.rollout import EpisodeBatch, EpisodeResults
 
 # name: (module, class)
@@ -35,11 +36,11 @@ def names() -> tuple[str, ...]:
 
 
 def check(name: str, workers: int | None) -> None:
-    """ValueError naming the field if ``name`` or ``workers`` is not allowed."""
+    """ConfigError naming the field if ``name`` or ``workers`` is not allowed."""
     if name not in _BACKENDS:
-        raise ValueError(f"evaluation.backend: unknown backend {name!r}; allowed: {', '.join(_BACKENDS)}")
-    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
-        raise ValueError(f"evaluation.workers must be an integer >= 1, got {workers!r}")
+        raise ConfigError(f"evaluation.backend: unknown backend {name!r}; allowed: {', '.join(_BACKENDS)}")
+    if workers is not None:
+        int_at_least("evaluation.workers", workers, 1)
 
 
 def default_workers() -> int:

@@ -1,0 +1,32 @@
+"""Setting checks shared by every layer: each names the field and what it allows."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A setting that is unknown or out of range; the message names it."""
+
+
+def int_at_least(name: str, value: Any, low: int) -> int:
+    """``value`` if it is an integer >= ``low``; ConfigError naming ``name`` otherwise."""
+    if not isinstance(value, int) or isinstance(value, bool) or value < low:
+        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+    return value
+
+
+def positive(name: str, value: Any) -> float:
+    """``value`` as a float if it is a finite number > 0; ConfigError naming ``name`` otherwise."""
+    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+        raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def one_of(name: str, value: Any, allowed: Collection[str]) -> Any:
+    """``value`` if it is in ``allowed``; ConfigError listing them otherwise."""
+    if value not in allowed:
+        raise ConfigError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
+    return value
