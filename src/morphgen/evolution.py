@@ -239,13 +239,14 @@ def train(
     torch.set_num_threads(1)
     ev = cfg.evaluation
     backend = backends.make(ev.backend, ev.workers, ev.ray_address)
+    stored = {**cfg.to_dict(), "versions": _versions()}
     try:
         trainer = Trainer(cfg, store, backend)
         if resume is None:
-            store.create({**cfg.to_dict(), "versions": _versions()}, force=force)
+            store.create(stored, force=force)
         else:
             trainer.restore()
-            store.write_config({**cfg.to_dict(), "versions": _versions()})
+            store.write_config(stored)
         return _loop(trainer, progress)
     finally:
         backend.close()

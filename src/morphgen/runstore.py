@@ -87,7 +87,7 @@ class RunStore:
         elif self.path.exists():
             shutil.rmtree(self.path)
         self.path.mkdir(parents=True, exist_ok=True)
-        write_atomic(self.path / CONFIG, _json_bytes(config))
+        self.write_config(config)
 
     def write_config(self, config: dict[str, Any]) -> None:
         write_atomic(self.path / CONFIG, _json_bytes(config))
