@@ -30,7 +30,7 @@ def mixed_batch(task_name, k=9, cap=120, seed=0):
     return EpisodeBatch(task_name, ctl, morphs, weights, rng.integers(0, 2**31, size=k), cap)
 
 
-@pytest.mark.parametrize(("task", "some_end_early"), [("bipedal", True), ("walker2d", True), ("ant", False)])
+@pytest.mark.parametrize(("task", "some_end_early"), [("bipedal", True), ("walker2d", True), ("ant", True)])
 def test_batched_rollout_equals_one_env_at_a_time(task, some_end_early):
     batch = mixed_batch(task)
     together = run_batch(batch, EnvPool())

@@ -12,6 +12,7 @@ from morphgen import config as cfgmod
 # flag: dotted config key
 _FLAGS = {
     "task": "task",
+    "profile": "profile",
     "schedule": "schedule.name",
     "seed": "seed",
     "generations": "generations",
@@ -70,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     tr = sub.add_parser("train", help="evolve one generalist controller (Algorithm 1)")
     tr.add_argument("--task", help="bipedal, walker2d or ant")
+    tr.add_argument("--profile", help="gymnasium (default) or authors: whose bodies, network and validation")
     tr.add_argument("--schedule", help="random, incremental, uniform, gaussian, cauchy, beta, bandit (mab)")
     tr.add_argument("--seed", type=int)
     tr.add_argument("--generations", type=int, help="default: the paper's for the task")

@@ -2,11 +2,16 @@
 
 Every error names the field (``optimizer.popsize``, ``schedule.sigma_fraction``, ...) and, where
 there is a fixed set, the allowed values. ``resolve`` fills the paper's per-task defaults.
+
+A *profile* is a named set of defaults: ``"gymnasium"`` (gymnasium's bodies and episodes) or
+``"authors"`` (what the paper's numbers were produced with, read from the authors' code). It fills
+only the settings a config leaves out, so any one of them can still be set alone.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,8 +22,20 @@ from morphgen.checks import ConfigError, int_at_least, one_of, positive
 from morphgen.controller import Controller
 from morphgen.evaluation import backends
 from morphgen.optimizer import check_name, default_popsize
+from morphgen.seeds import VALIDATION_SEEDS
 
 EPISODE_SEEDS = ("independent", "shared")
+# What each profile sets beside the tasks' own environment settings (Task.profiles), with the
+# authors' file each comes from. A schedule entry applies only when that schedule is chosen.
+PROFILE_SETTINGS: dict[str, dict[str, Any]] = {
+    "gymnasium": {},
+    "authors": {
+        "controller.hidden_activation": "identity",  # nn.py: no activation on the hidden layer
+        "controller.output_bias_input": math.tanh(1.0),  # nn.py: the bias unit is tanh(ones)
+        "evaluation.validation_seeds": "zero",  # evo.py: every validation episode resets with seed 0
+        "schedule.incremental.order": "param2-fastest",  # utils.py: the grid's inner loop is parameter 2
+    },
+}
 
 
 @dataclass
@@ -31,9 +48,9 @@ class ScheduleConfig:
 class OptimizerConfig:
     name: str = "xnes"
     popsize: int | None = None
-    """None: 4 + floor(3 ln n)."""
+    """None: 4 + floor(3 ln n), EvoTorch's xNES default (the authors' code keeps it)."""
     stdev_init: float | None = None
-    """None: the task's (0.1; ant 0.01)."""
+    """None: the task's, from the authors' code (0.1; ant 0.01)."""
     center_init: float = 1e-5
     """Initial centre uniform in [-center_init, center_init]."""
     options: dict[str, Any] = field(default_factory=dict)
@@ -44,6 +61,9 @@ class OptimizerConfig:
 class ControllerConfig:
     hidden: int = 20
     hidden_activation: str = "tanh"
+    """tanh (the paper); identity (the authors' code)."""
+    output_bias_input: float = 1.0
+    """The output layer's bias input: 1 (the paper's plain bias); tanh(1) (the authors' code)."""
 
 
 @dataclass
@@ -55,11 +75,16 @@ class EvaluationConfig:
     max_steps: int = tasks.MAX_EPISODE_STEPS
     episode_seeds: str = "independent"
     """independent: a reset seed per episode (the paper); shared: one per generation (common random numbers)."""
+    validation_seeds: str = "fixed"
+    """fixed: the same reset seed per validation morphology at every generation, so f is not noisy;
+    per-generation: fresh ones each generation; zero: seed 0 everywhere (the authors' code)."""
 
 
 @dataclass
 class RunConfig:
     task: str = "bipedal"
+    profile: str = "gymnasium"
+    """gymnasium or authors: the defaults the settings below fall back to (module docstring)."""
     seed: int = 0
     generations: int | None = None
     """None: the paper's (bipedal 3000, walker2d and ant 5000)."""
@@ -90,6 +115,7 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
     data = dict(data)
     top = {f.name for f in dataclasses.fields(RunConfig)}
     _reject_unknown(data, top, "the top level")
+    data = apply_profile(data)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key in _SECTIONS:
@@ -101,6 +127,41 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
     cfg = RunConfig(**kwargs)
     validate(cfg)
     return cfg
+
+
+def apply_profile(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` with every setting its profile sets and ``data`` leaves out filled in."""
+    profile = data.get("profile", "gymnasium")
+    one_of("profile", profile, tuple(PROFILE_SETTINGS))
+    out = {key: dict(value) if isinstance(value, dict) else value for key, value in data.items()}
+    schedule = out.get("schedule", {})
+    try:
+        name = schedules.canonical(schedule.get("name", "random")) if isinstance(schedule, dict) else None
+    except ValueError:
+        name = None  # validate() names the unknown schedule
+    for dotted, value in PROFILE_SETTINGS[profile].items():
+        section, *rest = dotted.split(".")
+        if section == "schedule":
+            if rest[0] != name:
+                continue
+            rest = rest[1:]
+        node = out.setdefault(section, {})
+        if isinstance(node, dict):
+            node.setdefault(rest[0], value)
+    try:
+        task_env = tasks.get(out.get("task", "bipedal")).profile_env(profile)
+    except ValueError:
+        return out  # validate() names the unknown task
+    if isinstance(out.get("env", {}), dict):
+        out["env"] = {**task_env, **out.get("env", {})}
+    return out
+
+
+def controller_of(cfg: RunConfig) -> Controller:
+    """The network a run's config describes."""
+    task = tasks.get(cfg.task)
+    c = cfg.controller
+    return Controller(task.obs_dim, task.act_dim, c.hidden, c.hidden_activation, c.output_bias_input)
 
 
 def _section(name: str, value: dict[str, Any]) -> Any:
@@ -172,10 +233,11 @@ def validate(cfg: RunConfig) -> None:
     if opt.stdev_init is not None:
         positive("optimizer.stdev_init", opt.stdev_init)
     positive("optimizer.center_init", opt.center_init)
-    Controller(task.obs_dim, task.act_dim, cfg.controller.hidden, cfg.controller.hidden_activation)
+    controller_of(cfg)
     ev = cfg.evaluation
     int_at_least("evaluation.max_steps", ev.max_steps, 1)
     one_of("evaluation.episode_seeds", ev.episode_seeds, EPISODE_SEEDS)
+    one_of("evaluation.validation_seeds", ev.validation_seeds, VALIDATION_SEEDS)
     if ev.ray_address is not None and ev.backend != "ray":
         raise ConfigError("evaluation.ray_address is only used with evaluation.backend = 'ray'")
     if not isinstance(cfg.env, dict):
@@ -194,7 +256,7 @@ def resolve(cfg: RunConfig) -> RunConfig:
     out.schedule.settings = {**schedules.settings_of(cfg.schedule.name), **cfg.schedule.settings}
     if out.generations is None:
         out.generations = task.generations
-    n = Controller(task.obs_dim, task.act_dim, cfg.controller.hidden).n_weights
+    n = controller_of(cfg).n_weights
     out.optimizer = dataclasses.replace(
         cfg.optimizer,
         popsize=cfg.optimizer.popsize or default_popsize(n),

@@ -2,6 +2,8 @@
 
 Flat layout of one candidate's weights: W1 (obs x hidden, row-major), b1 (hidden),
 W2 (hidden x act, row-major), b2 (act). The output layer always uses tanh (actions in [-1, 1]).
+The paper puts tanh on the hidden layer too; the authors' network (nn.py) has none there and
+feeds the output layer's bias a constant tanh(1) instead of 1 (``output_bias_input``).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen.checks import int_at_least, one_of
+from morphgen.checks import ConfigError, int_at_least, one_of
 
 ACTIVATIONS = ("tanh", "identity")
 
@@ -23,10 +25,15 @@ class Controller:
     act_dim: int
     hidden: int = 20
     hidden_activation: str = "tanh"
+    output_bias_input: float = 1.0
+    """The constant the output layer's bias weights multiply (the authors': tanh(1))."""
 
     def __post_init__(self) -> None:
         int_at_least("controller.hidden", self.hidden, 1)
         one_of("controller.hidden_activation", self.hidden_activation, ACTIVATIONS)
+        value = self.output_bias_input
+        if not isinstance(value, int | float) or isinstance(value, bool) or not np.isfinite(value):
+            raise ConfigError(f"controller.output_bias_input must be a finite number, got {value!r}")
 
     @property
     def n_weights(self) -> int:
@@ -54,6 +61,8 @@ class BatchPolicy:
         self.b1 = np.ascontiguousarray(b1.reshape(k, 1, h))
         self.w2 = np.ascontiguousarray(w2.reshape(k, h, o))
         self.b2 = np.ascontiguousarray(b2.reshape(k, 1, o))
+        if controller.output_bias_input != 1.0:
+            self.b2 *= controller.output_bias_input
         self.obs = np.zeros((k, 1, i))
         self._hidden = np.zeros((k, 1, h))
         self._out = np.zeros((k, 1, o))

@@ -20,26 +20,14 @@ from tqdm import tqdm
 
 from morphgen import config as cfgmod
 from morphgen import schedules, tasks
-from morphgen.controller import Controller
+from morphgen import seeds as seedmod
 from morphgen.evaluation import EpisodeBatch, backends
 from morphgen.optimizer import Optimizer
 from morphgen.runstore import RunDirError, RunStore, load_run
 
-# Independent random streams derived from (seed, stream, generation).
-_POPULATION, _VALIDATION, _SCHEDULE, _OPTIMIZER = range(4)
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
 # Settings a resumed run may change: where episodes run never changes what they return.
 RESUMABLE_EVALUATION = ("backend", "workers", "ray_address")
-
-
-def _stream(seed: int, stream: int, generation: int = 0) -> np.random.SeedSequence:
-    return np.random.SeedSequence([seed, stream, generation])
-
-
-def episode_seeds(seed: int, stream: int, generation: int, n: int, shared: bool) -> np.ndarray:
-    """Reset seeds for ``n`` episodes of one phase of one generation."""
-    seeds = _stream(seed, stream, generation).generate_state(n, dtype=np.uint32).astype(np.int64)
-    return np.full(n, seeds[0]) if shared else seeds
 
 
 def _versions() -> dict[str, str]:
@@ -75,9 +63,7 @@ class Trainer:
     def __init__(self, cfg: cfgmod.RunConfig, store: RunStore, backend: backends.Backend):
         self.cfg, self.store, self.backend = cfg, store, backend
         self.task = tasks.get(cfg.task).with_train_box(cfg.train_box)
-        self.controller = Controller(
-            self.task.obs_dim, self.task.act_dim, cfg.controller.hidden, cfg.controller.hidden_activation
-        )
+        self.controller = cfgmod.controller_of(cfg)
         self.validation = self.task.validation_grid()
         self.schedule = schedules.make(
             cfg.schedule.name,
@@ -87,7 +73,7 @@ class Trainer:
             **cfg.schedule.settings,
         )
         opt = cfg.optimizer
-        opt_seed = int(_stream(cfg.seed, _OPTIMIZER).generate_state(1)[0])
+        opt_seed = int(seedmod.stream(cfg.seed, seedmod.OPTIMIZER).generate_state(1)[0])
         self.optimizer = Optimizer(
             opt.name,
             self.controller.n_weights,
@@ -107,28 +93,33 @@ class Trainer:
         ev = self.cfg.evaluation
         return EpisodeBatch(self.cfg.task, self.controller, morphologies, weights, seeds, ev.max_steps, self.cfg.env)
 
+    def validate(self, weights: np.ndarray, generation: int) -> tuple[np.ndarray, int]:
+        """Scores of ``weights`` on every validation morphology at ``generation``, and the env-steps taken."""
+        ev, v = self.cfg.evaluation, len(self.validation)
+        shared = ev.episode_seeds == "shared"
+        seeds = seedmod.validation_seeds(ev.validation_seeds, self.cfg.seed, generation, v, shared)
+        res = self.backend.run(self._batch(self.validation, np.tile(weights, (v, 1)), seeds))
+        return -res.returns, int(res.lengths.sum())
+
     def step(self) -> dict[str, Any]:
         """Run one generation of Algorithm 1 and return its table row."""
         i, cfg = self.generation, self.cfg
         shared = cfg.evaluation.episode_seeds == "shared"
         start = time.perf_counter()
-        morphology = self.schedule.propose(i, np.random.default_rng(_stream(cfg.seed, _SCHEDULE, i)))
+        morphology = self.schedule.propose(i, np.random.default_rng(seedmod.stream(cfg.seed, seedmod.SCHEDULE, i)))
         steps = 0
 
         def evaluate(weights: np.ndarray) -> np.ndarray:
             nonlocal steps
-            seeds = episode_seeds(cfg.seed, _POPULATION, i, len(weights), shared)
+            seeds = seedmod.episode_seeds(cfg.seed, seedmod.POPULATION, i, len(weights), shared)
             res = self.backend.run(self._batch(np.tile(morphology, (len(weights), 1)), weights, seeds))
             steps += int(res.lengths.sum())
             return -res.returns
 
         population, scores = self.optimizer.step(evaluate)
         best = population[int(np.argmin(scores))]
-        v = len(self.validation)
-        seeds = episode_seeds(cfg.seed, _VALIDATION, i, v, shared)
-        res = self.backend.run(self._batch(self.validation, np.tile(best, (v, 1)), seeds))
-        steps += int(res.lengths.sum())
-        val_scores = -res.returns
+        val_scores, val_steps = self.validate(best, i)
+        steps += val_steps
         f = float(val_scores.mean())
         grew = f < self.best_f
         if grew:

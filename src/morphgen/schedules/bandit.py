@@ -5,6 +5,9 @@ the mean f of the preceding ``window`` generations (fewer at the start, r = 0 in
 arm decays toward the prior by ``gamma``, then the chosen arm gets alpha += r, beta += 1 - r.
 ``reward_rule = "authors"`` instead compares with a mean that includes the current f and counts
 ties as wins, as the paper's code does.
+
+Sources of the defaults: the paper gives Thompson sampling, the reward, the decay rule and
+window = 10; the authors' code gives gamma = 0.01 and the Beta(1, 1) prior.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""beta: low + (high - low) x Beta(alpha, beta) per parameter; alpha = beta = 0.1 favours the edges."""
+"""beta: low + (high - low) x Beta(alpha, beta) per parameter; alpha = beta = 0.1 (the paper) favours the edges."""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""cauchy: like gaussian but Cauchy (heavier tails), scale = scale_fraction x range, truncated."""
+"""cauchy: like gaussian but Cauchy (heavier tails), scale = scale_fraction x range, truncated.
+
+The paper names the distribution; scale_fraction = 1/4 comes from the authors' code.
+"""
 
 from __future__ import annotations
 

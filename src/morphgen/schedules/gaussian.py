@@ -1,4 +1,7 @@
-"""gaussian: centred in the training box, sigma = sigma_fraction x range per parameter, truncated."""
+"""gaussian: centred in the training box, sigma = sigma_fraction x range per parameter, truncated.
+
+The paper gives the centre and a diagonal covariance; sigma_fraction = 1/4 comes from the authors' code.
+"""
 
 from __future__ import annotations
 

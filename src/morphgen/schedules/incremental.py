@@ -1,13 +1,20 @@
-"""discrete incremental: walk the grid in order (parameter 1 fastest, then parameter 2), wrapping."""
+"""discrete incremental: walk the grid in order, wrapping around.
+
+``order = "param1-fastest"`` (the paper's text: parameter 1 varies fastest, then parameter 2) or
+``"param2-fastest"`` (the authors' code walks its grid that way).
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from morphgen.checks import one_of
 from morphgen.schedules import register
 from morphgen.schedules.stateless import Stateless
+
+ORDERS = ("param1-fastest", "param2-fastest")
 
 
 @register("incremental")
@@ -16,6 +23,13 @@ class Incremental(Stateless):
     low: np.ndarray
     high: np.ndarray
     grid: np.ndarray
+    order: str = "param1-fastest"
+    _walk: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        one_of("schedule.order", self.order, ORDERS)
+        keys = self.grid.T if self.order == "param1-fastest" else self.grid.T[::-1]
+        self._walk = np.lexsort(keys)
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
-        return self.grid[generation % len(self.grid)].copy()
+        return self.grid[self._walk[generation % len(self.grid)]].copy()

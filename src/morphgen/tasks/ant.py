@@ -5,23 +5,38 @@ segment after the hip joint), ``lower_leg`` that of each ankle segment. The tors
 gymnasium's 0.75, raised for longer legs by the larger of two extra depths a longer leg reaches:
 its tip once the ankle settles at the far end (70 degrees) of its range, and the whole
 outstretched leg under the largest torso tilt gymnasium's reset noise can give.
+
+The torso's height is the free joint's own coordinate, so a world-frame reading would tell the
+controller its leg length: an ant rests with its ankles at the near end (30 degrees) of their
+range, so its standing height grows with the lower leg. By default (``height_obs = "relative"``)
+``obs[0]`` and the healthy-height check read the height minus that growth,
+``rest_raise(lower_leg)``, so a body resting on its legs reads the same at every size and a fall
+is measured from its own standing height; ``"world"`` reads the world height (the authors').
+The start is higher than the rest pose (clearance for the legs to settle), so right after a reset
+the reading still differs by size until the legs take the weight.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import mujoco
+import numpy as np
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.utils import EzPickle
 
+from morphgen.checks import one_of, positive
 from morphgen.tasks.base import Morphology, Param, Task
 from morphgen.tasks.mujoco_model import MorphologyModelMixin
 
 UPPER0, LOWER0 = 0.2, 0.4
+START0 = 0.75
 ANKLE_MAX = math.radians(70.0)
+ANKLE_REST = math.radians(30.0)
 # Reset noise of +-0.1 on each quaternion component tilts the torso by at most this angle.
 TILT_MAX = 2 * math.atan(math.hypot(0.1, 0.1) / 0.9)
+HEIGHT_OBS = ("relative", "world")
 LEGS = (
     ("aux_1", "left_leg_geom", "left_ankle_geom"),
     ("aux_2", "right_leg_geom", "right_ankle_geom"),
@@ -34,27 +49,53 @@ def torso_height(upper_leg: float, lower_leg: float) -> float:
     """Initial torso z: 0.75 plus the largest extra drop of legs longer than the default."""
     hanging = math.sin(ANKLE_MAX) * max(0.0, lower_leg - LOWER0)
     tilted = math.sin(TILT_MAX) * max(0.0, upper_leg + lower_leg - UPPER0 - LOWER0)
-    return 0.75 + math.sqrt(2.0) * max(hanging, tilted)
+    return START0 + math.sqrt(2.0) * max(hanging, tilted)
+
+
+def rest_raise(lower_leg: float) -> float:
+    """How much higher than the default's a torso rests on lower legs of this extent (ankles at 30 degrees)."""
+    return math.sqrt(2.0) * math.sin(ANKLE_REST) * (lower_leg - LOWER0)
 
 
 class MorphAnt(MorphologyModelMixin, AntEnv):
-    """Ant-v5 at a given (upper_leg, lower_leg) morphology; gymnasium's env at the default."""
+    """Ant-v5 at a given (upper_leg, lower_leg) morphology; gymnasium's env at the default.
 
-    def __init__(self, morphology: Morphology = None, **kwargs):
+    ``start_height`` (default: ``torso_height`` of the morphology) sets the torso's initial z;
+    ``height_obs`` is "relative" (default) or "world" (see the module docstring).
+    """
+
+    def __init__(self, morphology: Morphology = None, profile: str = "gymnasium", **kwargs: Any):
         self.morphology = TASK.morphology(morphology)
-        kwargs = {**ENV_KWARGS, **kwargs}
-        AntEnv.__init__(self, **kwargs)
-        EzPickle.__init__(self, self.morphology.tolist(), **kwargs)
+        settings = {**ENV_KWARGS, **TASK.profile_env(profile), **kwargs}
+        start = settings.pop("start_height", None)
+        start = torso_height(*self.morphology) if start is None else positive("env.start_height", start)
+        relative = one_of("env.height_obs", settings.pop("height_obs", "relative"), HEIGHT_OBS) == "relative"
+        self.body = (("start_height", start),)
+        self.height_offset = rest_raise(self.morphology[1]) if relative else 0.0
+        AntEnv.__init__(self, **settings)
+        EzPickle.__init__(self, self.morphology.tolist(), profile, **kwargs)
 
     @staticmethod
-    def _spec_editor(spec: mujoco.MjSpec, morphology: tuple[float, ...]) -> None:
+    def _spec_editor(spec: mujoco.MjSpec, morphology: tuple[float, ...], body: dict[str, Any]) -> None:
         upper, lower = morphology
-        spec.body("torso").pos[2] += torso_height(upper, lower) - torso_height(UPPER0, LOWER0)
+        spec.body("torso").pos[2] = body["start_height"]
         for hip_body, leg_geom, ankle_geom in LEGS:
             spec.geom(leg_geom).fromto[3:5] *= upper / UPPER0
             ankle_body = spec.body(hip_body).first_body()
             ankle_body.pos[0:2] *= upper / UPPER0
             spec.geom(ankle_geom).fromto[3:5] *= lower / LOWER0
+
+    @property
+    def is_healthy(self) -> bool:
+        state = self.state_vector()
+        min_z, max_z = self._healthy_z_range
+        return bool(np.isfinite(state).all() and min_z <= state[2] - self.height_offset <= max_z)
+
+    def _get_obs(self) -> np.ndarray:
+        obs = super()._get_obs()
+        if self.height_offset and self._exclude_current_positions_from_observation:
+            obs[0] -= self.height_offset
+        return obs
 
 
 TASK = Task(
@@ -68,6 +109,9 @@ TASK = Task(
     act_dim=8,
     env_factory=MorphAnt,
     stdev_init=0.01,
+    # Ants.zip: torso at z = 2 in every model file; ant_v4_modified.py: no contact cost without contact
+    # forces in the observation, and the world-frame torso height in obs[0].
+    profiles={"authors": {"start_height": 2.0, "contact_cost_weight": 0.0, "height_obs": "world"}},
 )
 
 ENV_KWARGS: dict[str, object] = {

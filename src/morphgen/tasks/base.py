@@ -15,6 +15,9 @@ import numpy as np
 
 Morphology = Mapping[str, float] | Sequence[float] | np.ndarray | None
 
+PROFILES = ("gymnasium", "authors")
+"""gymnasium: gymnasium's bodies and episodes; authors: what the paper's numbers were produced with."""
+
 _DECIMALS = 10
 
 
@@ -48,6 +51,8 @@ class Task:
     generations: int = 5000
     """The paper's number of generations for this task."""
     validation_points: int = 6
+    profiles: Mapping[str, Mapping[str, object]] = field(default_factory=dict, compare=False)
+    """Environment settings each profile other than "gymnasium" sets, e.g. {"authors": {"foot_friction": 0.9}}."""
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -145,6 +150,12 @@ class Task:
         """``validation_points`` evenly spaced values per parameter across the training box."""
         n = self.validation_points
         return _grid([np.round(np.linspace(p.train[0], p.train[1], n), _DECIMALS) for p in self.params])
+
+    def profile_env(self, profile: str) -> dict[str, object]:
+        """The environment settings ``profile`` sets for this task; ValueError naming the allowed profiles."""
+        if profile not in PROFILES:
+            raise ValueError(f"profile must be one of {', '.join(PROFILES)}, got {profile!r}")
+        return dict(self.profiles.get(profile, {}))
 
     def make_env(self, morphology: Morphology = None, **env_kwargs: object) -> object:
         """The unwrapped environment at this morphology (no time limit, no checker wrappers)."""

@@ -1,8 +1,10 @@
 """bipedal: gymnasium's BipedalWalker (Box2D) with leg width and leg height as parameters.
 
 gymnasium builds the legs from module constants; here each instance owns its leg fixtures, so
-walkers of many morphologies can live in one process. Hull, hip offset (LEG_DOWN), motors,
-terrain, lidar and reward are gymnasium's own.
+walkers of many morphologies can live in one process. Hull, motors, terrain, lidar and reward
+are gymnasium's own; so is the hip offset (LEG_DOWN = -8/30) unless ``hip_offset = "authors"``,
+the authors' -(width/30)/30 (bipedal_walker_modified.py divides by SCALE twice), which moves the
+hip anchors and the legs' start positions with the leg width.
 """
 
 from __future__ import annotations
@@ -15,7 +17,10 @@ from Box2D.b2 import fixtureDef, polygonShape, revoluteJointDef
 from gymnasium.envs.box2d import bipedal_walker as gbw
 from gymnasium.utils import EzPickle
 
+from morphgen.checks import one_of
 from morphgen.tasks.base import Morphology, Param, Task
+
+HIP_OFFSETS = ("gymnasium", "authors")
 
 
 class _LidarCallback(Box2D.b2.rayCastCallback):
@@ -50,12 +55,22 @@ class MorphBipedalWalker(gbw.BipedalWalker):
     goes through gymnasium's own ``step``.
     """
 
-    def __init__(self, morphology: Morphology = None, render_mode: str | None = None, hardcore: bool = False):
+    def __init__(
+        self,
+        morphology: Morphology = None,
+        profile: str = "gymnasium",
+        render_mode: str | None = None,
+        hardcore: bool = False,
+        hip_offset: str | None = None,
+    ):
         self.morphology = TASK.morphology(morphology)
+        hip_offset = TASK.profile_env(profile).get("hip_offset", "gymnasium") if hip_offset is None else hip_offset
+        one_of("env.hip_offset", hip_offset, HIP_OFFSETS)
         super().__init__(render_mode=render_mode, hardcore=hardcore)
-        EzPickle.__init__(self, self.morphology.tolist(), render_mode, hardcore)
+        EzPickle.__init__(self, self.morphology.tolist(), profile, render_mode, hardcore, hip_offset)
         width, height = self.morphology
         self.leg_w, self.leg_h = width / gbw.SCALE, height / gbw.SCALE
+        self.leg_down = gbw.LEG_DOWN if hip_offset == "gymnasium" else -self.leg_w / gbw.SCALE
         self._leg_fd = fixtureDef(
             shape=polygonShape(box=(self.leg_w / 2, self.leg_h / 2)),
             density=1.0,
@@ -87,7 +102,7 @@ class MorphBipedalWalker(gbw.BipedalWalker):
         self._generate_terrain(self.hardcore)
         self._generate_clouds()
 
-        leg_h, leg_down = self.leg_h, gbw.LEG_DOWN
+        leg_h, leg_down = self.leg_h, self.leg_down
         init_x = gbw.TERRAIN_STEP * gbw.TERRAIN_STARTPAD / 2
         init_y = gbw.TERRAIN_HEIGHT + 2 * leg_h
         self.hull = self.world.CreateDynamicBody(position=(init_x, init_y), fixtures=gbw.HULL_FD)
@@ -213,4 +228,5 @@ TASK = Task(
     env_factory=MorphBipedalWalker,
     stdev_init=0.1,
     generations=3000,
+    profiles={"authors": {"hip_offset": "authors"}},
 )

@@ -1,37 +1,50 @@
 """walker2d: gymnasium's Walker2d-v5 (MuJoCo) with thigh and shin capsule half-lengths as parameters.
 
 Both legs change together; each child body moves to its new segment end and the torso starts
-so high that the feet rest just above the floor (torso z = 0.1 + 2 shin + 2 thigh + 0.2).
+so high that the feet rest just above the floor (torso z = 0.1 + 2 shin + 2 thigh + 0.2). The
+``rootz`` reference stays gymnasium's 1.25 at every size, as in the authors' model files, so the
+height reading ``obs[0]`` and the fall check are relative to the body's own standing height: no
+observation tells the controller how long its legs are.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import mujoco
 from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
 from gymnasium.utils import EzPickle
 
+from morphgen.checks import positive
 from morphgen.tasks.base import Morphology, Param, Task
 from morphgen.tasks.mujoco_model import MorphologyModelMixin
 
 THIGH0, SHIN0 = 0.225, 0.25
+FEET = ("foot_geom", "foot_left_geom")
 
 
 class MorphWalker2d(MorphologyModelMixin, Walker2dEnv):
-    """Walker2d-v5 at a given (thigh, shin) morphology; gymnasium's env at the default."""
+    """Walker2d-v5 at a given (thigh, shin) morphology; gymnasium's env at the default.
 
-    def __init__(self, morphology: Morphology = None, **kwargs):
+    ``foot_friction`` (default: v5's 1.9) sets the sliding friction of both feet; the ``authors``
+    profile uses 0.9, as the authors' model files do.
+    """
+
+    def __init__(self, morphology: Morphology = None, profile: str = "gymnasium", **kwargs: Any):
         self.morphology = TASK.morphology(morphology)
-        kwargs = {**ENV_KWARGS, **kwargs}
-        Walker2dEnv.__init__(self, **kwargs)
-        EzPickle.__init__(self, self.morphology.tolist(), **kwargs)
+        settings = {**ENV_KWARGS, **TASK.profile_env(profile), **kwargs}
+        friction = settings.pop("foot_friction", None)
+        if friction is not None:
+            self.body = (("foot_friction", positive("env.foot_friction", friction)),)
+        Walker2dEnv.__init__(self, **settings)
+        EzPickle.__init__(self, self.morphology.tolist(), profile, **kwargs)
 
     @staticmethod
-    def _spec_editor(spec: mujoco.MjSpec, morphology: tuple[float, ...]) -> None:
+    def _spec_editor(spec: mujoco.MjSpec, morphology: tuple[float, ...], body: dict[str, Any]) -> None:
         thigh, shin = morphology
         d_thigh, d_shin = thigh - THIGH0, shin - SHIN0
         lift = 2 * d_thigh + 2 * d_shin
         spec.body("torso").pos[2] += lift
-        spec.joint("rootz").ref += lift
         for root in ("rootx", "rootz"):
             spec.joint(root).pos[2] -= lift
         for side in ("", "_left"):
@@ -42,6 +55,9 @@ class MorphWalker2d(MorphologyModelMixin, Walker2dEnv):
             spec.joint(f"leg{side}_joint").pos[2] *= shin / SHIN0
             spec.geom(f"leg{side}_geom").size[1] *= shin / SHIN0
             spec.body(f"foot{side}").pos[2] -= d_shin
+        if "foot_friction" in body:
+            for foot in FEET:
+                spec.geom(foot).friction[0] = body["foot_friction"]
 
 
 TASK = Task(
@@ -55,6 +71,7 @@ TASK = Task(
     act_dim=6,
     env_factory=MorphWalker2d,
     stdev_init=0.1,
+    profiles={"authors": {"foot_friction": 0.9}},  # Walkers.zip: friction="0.9 0.1 0.1" on every geom
 )
 
 ENV_KWARGS: dict[str, object] = {"healthy_reward": 0.0, "healthy_z_range": (0.8, 6.0)}
