@@ -9,6 +9,8 @@ Per task, at the default morphology (the population phase of (d) at the training
       reference written here in the style of the paper's authors' code (a fresh env per evaluation, an
       unbatched network call per step, a serial population, validation spread over every core) divided by
       morphgen's (processes backend). The optimiser's update is left out of both: it is the same code.
+  (e) worker_rss_mb / worker_start_s  resident memory of a processes-backend worker after a population of
+      the task (the largest over the workers), and the time from starting the workers to all of them answering.
 Every figure is the median of several repetitions, measured in this one run; (d) is the median of the
 per-repetition ratios, both loops doing the same episodes in each repetition.
 
@@ -22,6 +24,7 @@ import json
 import multiprocessing as mp
 import statistics
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -173,6 +176,31 @@ def bench_task(name: str, reps: int, cap: int, raw_steps: int, batches: int, bac
     }
 
 
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def worker_footprint(name: str, cap: int, cores: int) -> dict[str, float]:
+    """(e): fresh workers' start-up time, then their resident memory once they have run the task."""
+    task = tasks.get(name)
+    controller = Controller(task.obs_dim, task.act_dim)
+    start = time.perf_counter()
+    backend = ProcessBackend(cores)
+    backend.worker_modules()
+    started = time.perf_counter() - start
+    k = default_popsize(controller.n_weights)
+    batch = batch_for(
+        task, controller, np.repeat(task.defaults[None, :], k, axis=0), population(controller, k, 1), np.arange(k), cap
+    )
+    backend.run(batch)
+    rss = max(rss_mb(pid) for pid in backend.worker_pids())
+    backend.close()
+    return {"worker_rss_mb": rss, "worker_start_s": started}
+
+
 def warm_up(names: list[str], backend, pool) -> None:
     """Let every worker finish starting (imports, first environments) before anything is timed."""
     for name in names:
@@ -200,13 +228,15 @@ def main() -> None:
         for name in args.tasks.split(","):
             results[name] = bench_task(name, reps, cap, raw_steps, batches, backend, pool)
     backend.close()
+    for name in args.tasks.split(","):
+        results[name].update(worker_footprint(name, cap, cores))
     if args.json:
         print(json.dumps(results, indent=2))
         return
     print(f"cores: {cores}   episode cap: {cap} steps   median of {reps} repetitions")
     header = (
         f"{'task':9} {'(a) raw/s':>10} {'(b) batched/s':>14} {'b/a':>6} {'(c) procs/s':>12} {'c/b':>6} "
-        f"{'(d) naive s':>12} {'ours s':>8} {'speedup':>8}"
+        f"{'(d) naive s':>12} {'ours s':>8} {'speedup':>8} {'(e) MB':>7} {'start s':>8}"
     )
     print(header)
     for name in args.tasks.split(","):
@@ -215,7 +245,7 @@ def main() -> None:
             f"{name:9} {r['raw_steps_per_s']:>10,.0f} {r['batched_steps_per_s']:>14,.0f} "
             f"{r['batched_over_raw']:>6.2f} {r['parallel_steps_per_s']:>12,.0f} {r['parallel_over_batched']:>6.2f} "
             f"{r['generation_s_naive']:>12.2f} {r['generation_s_morphgen']:>8.2f} "
-            f"{r['generation_speedup_vs_naive']:>7.2f}x"
+            f"{r['generation_speedup_vs_naive']:>7.2f}x {r['worker_rss_mb']:>7.0f} {r['worker_start_s']:>8.2f}"
         )
 
 

@@ -1,7 +1,10 @@
 """Evaluation engine: batched = one at a time, every backend alike, faults survived, bad input refused fast."""
 
+import json
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from typing import ClassVar
@@ -221,3 +224,33 @@ def test_a_ray_worker_lost_mid_generation_changes_nothing(tmp_path, monkeypatch)
     morphgen.train(cfg, out=tmp_path / "faulty", progress=False)
     assert KillOneRayWorker.killed, "a Ray worker was killed while running a slice"
     pd.testing.assert_frame_equal(table(tmp_path / "clean"), table(tmp_path / "faulty"), check_exact=True)
+
+
+def test_a_live_worker_carries_the_simulators_not_torch(tmp_path):
+    script = tmp_path / "like_the_console_script.py"
+    script.write_text(
+        "import json, sys\n"
+        "import numpy as np\n"
+        "from morphgen.cli import main  # what the `morphgen` command imports: the training loop, torch\n"
+        "from morphgen import tasks\n"
+        "from morphgen.controller import Controller\n"
+        "from morphgen.evaluation import EpisodeBatch\n"
+        "from morphgen.evaluation.backends.processes import ProcessBackend\n"
+        "if __name__ == '__main__':\n"
+        "    assert 'torch' in sys.modules\n"
+        "    backend = ProcessBackend(2)\n"
+        "    for name in tasks.names():\n"
+        "        task = tasks.get(name)\n"
+        "        ctl = Controller(task.obs_dim, task.act_dim)\n"
+        "        w = np.zeros((4, ctl.n_weights))\n"
+        "        backend.run(EpisodeBatch(name, ctl, np.tile(task.defaults, (4, 1)), w, np.arange(4), 10))\n"
+        "    print(json.dumps(backend.worker_modules()))\n"
+        "    backend.close()\n"
+    )
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    workers = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert len(workers) == 2
+    for modules in workers:
+        assert {"gymnasium", "mujoco", "Box2D"} <= set(modules)
+        assert not {"torch", "evotorch", "pandas", "ray"} & set(modules)

@@ -191,7 +191,7 @@ def test_existing_run_directory_needs_force(tmp_path, capsys):
         ),
         ({"evaluation": {"workers": 0}}, "evaluation.workers must be an integer >= 1"),
         ({"optimizer": {"name": "adam"}}, "optimizer.name: unknown optimizer 'adam'; allowed: xnes"),
-        ({"env": {"gravity": 3}}, "env: .*gravity"),
+        ({"env": {"gravity": 3}}, "env.gravity: unknown setting for task .bipedal."),
     ],
 )
 def test_bad_config_fails_before_any_work(tmp_path, change, match):

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 import tomllib
 from typing import Any
 
 from morphgen import config as cfgmod
+from morphgen.checks import MorphgenError, Stopped
 
 # flag: dotted config key
 _FLAGS = {
@@ -93,14 +95,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command; morphgen's own errors and OS errors (disk full, permissions) are one line."""
     args = build_parser().parse_args(argv)
-    from morphgen.runstore import RunDirError
-
     try:
         return args.func(args)
-    except (ValueError, RunDirError) as exc:
+    except Stopped as exc:
+        print(f"morphgen: {exc}", file=sys.stderr)
+        return 128 + exc.signal
+    except MorphgenError as exc:
         print(f"morphgen: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename else ""
+        hint = "; free some space, then continue with --resume" if exc.errno == errno.ENOSPC else ""
+        print(f"morphgen: error: {exc.strerror or exc}{where}{hint}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

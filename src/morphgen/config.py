@@ -21,7 +21,7 @@ from morphgen import schedules, tasks
 from morphgen.checks import ConfigError, int_at_least, one_of, positive
 from morphgen.controller import Controller
 from morphgen.evaluation import backends
-from morphgen.optimizer import check_name, default_popsize
+from morphgen.optimizer import check_name, check_options, default_popsize
 from morphgen.seeds import VALIDATION_SEEDS
 
 EPISODE_SEEDS = ("independent", "shared")
@@ -188,6 +188,10 @@ def load_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(f"config file {path} does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config file {path} is a directory; --config takes a TOML file") from None
+    except OSError as exc:
+        raise ConfigError(f"config file {path} cannot be read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
 
@@ -218,16 +222,24 @@ def validate(cfg: RunConfig) -> None:
     if cfg.generations is not None:
         int_at_least("generations", cfg.generations, 1)
     int_at_least("checkpoint_every", cfg.checkpoint_every, 1)
+    if not isinstance(cfg.train_box, dict):
+        raise ConfigError(f"[train_box] must be a table of parameter = [low, high], got {cfg.train_box!r}")
+    for key, bounds in cfg.train_box.items():
+        if not isinstance(bounds, list | tuple) or len(bounds) != 2:
+            raise ConfigError(f"train_box.{key} must be [low, high], got {bounds!r}")
     try:
         task = task.with_train_box(cfg.train_box)
         schedules.make(
             cfg.schedule.name, task.train_low, task.train_high, task.validation_grid(), **cfg.schedule.settings
         )
-        backends.check(cfg.evaluation.backend, cfg.evaluation.workers)
+        backends.check(cfg.evaluation.backend, cfg.evaluation.workers, cfg.evaluation.ray_address)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     opt = cfg.optimizer
     check_name(opt.name)
+    if not isinstance(opt.options, dict):
+        raise ConfigError(f"[optimizer.options] must be a table, got {opt.options!r}")
+    check_options(opt.name, opt.options)
     if opt.popsize is not None:
         int_at_least("optimizer.popsize", opt.popsize, 2)
     if opt.stdev_init is not None:
@@ -243,8 +255,11 @@ def validate(cfg: RunConfig) -> None:
     if not isinstance(cfg.env, dict):
         raise ConfigError(f"[env] must be a table of environment keyword arguments, got {cfg.env!r}")
     try:
+        task.check_env_settings(cfg.env)
         task.make_env(**cfg.env).close()
-    except TypeError as exc:
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
         raise ConfigError(f"env: {exc}") from None
 
 

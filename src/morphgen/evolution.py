@@ -8,8 +8,13 @@ from any checkpoint, or extended, equals one run straight through.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import platform
+import signal
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -21,13 +26,23 @@ from tqdm import tqdm
 from morphgen import config as cfgmod
 from morphgen import schedules, tasks
 from morphgen import seeds as seedmod
+from morphgen.checks import ConfigError, RunDirError, Stopped
 from morphgen.evaluation import EpisodeBatch, backends
 from morphgen.optimizer import Optimizer
-from morphgen.runstore import RunDirError, RunStore, load_run
+from morphgen.runstore import RunLock, RunStore, read_config
 
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
 # Settings a resumed run may change: where episodes run never changes what they return.
 RESUMABLE_EVALUATION = ("backend", "workers", "ray_address")
+
+
+def fingerprint(cfg: cfgmod.RunConfig) -> str:
+    """SHA-256 of everything in a config that decides the run's numbers (not its length or where it runs)."""
+    data = cfg.to_dict()
+    data.pop("generations")
+    for key in RESUMABLE_EVALUATION:
+        data["evaluation"].pop(key)
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=repr).encode()).hexdigest()
 
 
 def _versions() -> dict[str, str]:
@@ -154,6 +169,7 @@ class Trainer:
         arrays["g_weights"] = np.asarray(self.g_weights, dtype=np.float64).reshape(-1, self.controller.n_weights)
         meta = {
             "generation": self.generation,
+            "config_sha256": fingerprint(self.cfg),
             "best_f": self.best_f if np.isfinite(self.best_f) else None,
             "g_generations": self.g_generations,
             "g_f": self.g_f,
@@ -169,7 +185,13 @@ class Trainer:
             return
         generation, arrays, meta = found
         if generation > self.cfg.generations:
-            raise ValueError(f"generations: the run already has {generation} generations; ask for at least that many")
+            raise ConfigError(f"generations: the run already has {generation} generations; ask for at least that many")
+        if meta.get("config_sha256") != fingerprint(self.cfg):
+            raise RunDirError(
+                f"{self.store.path}/config.json does not match the config its checkpoint was made with "
+                "(it was edited); the run cannot be resumed from it"
+            )
+        self.store.keep_rows(generation)
         self.optimizer.load_state({k[4:]: v for k, v in arrays.items() if k.startswith("opt/")})
         self.schedule.load_state(meta["schedule"])
         self.generation = generation
@@ -178,7 +200,6 @@ class Trainer:
         self.g_f = [float(x) for x in meta["g_f"]]
         self.g_weights = list(arrays["g_weights"])
         self.store.write_generalists(self.g_generations, self.g_f, self.g_weights)
-        self.store.keep_rows(generation)
 
 
 def train(
@@ -200,7 +221,7 @@ def train(
     if resume is not None:
         evaluation = overrides.pop("evaluation", {})
         if config is not None or overrides or out is not None:
-            raise ValueError("resume takes only the run directory, generations and evaluation settings")
+            raise ConfigError("resume takes only the run directory, generations and evaluation settings")
         for key in evaluation:
             if key not in RESUMABLE_EVALUATION:
                 raise cfgmod.ConfigError(
@@ -208,11 +229,11 @@ def train(
                 )
         path = Path(resume)
         try:
-            data = load_run(path).config
+            data = read_config(path)
         except RunDirError as exc:
             raise RunDirError(f"cannot resume: {exc}") from None
         data = {k: v for k, v in data.items() if k != "versions"}
-        data["evaluation"] = {**data["evaluation"], **evaluation}
+        data["evaluation"] = {**data.get("evaluation", {}), **evaluation}
         if "backend" in evaluation and evaluation["backend"] != "ray" and "ray_address" not in evaluation:
             data["evaluation"]["ray_address"] = None
         if generations is not None:
@@ -220,27 +241,68 @@ def train(
         cfg = cfgmod.from_dict(data)
     else:
         if out is None:
-            raise ValueError("out: a run directory is required (or resume=DIR)")
+            raise ConfigError("out: a run directory is required (or resume=DIR)")
         cfg = _build(config, overrides, generations)
         path = Path(out)
     cfg = cfgmod.resolve(cfg)
     store = RunStore(path)
-    if resume is None and not force:
-        store.refuse_existing()
+    if resume is None:
+        store.refuse_existing(force)
     torch.set_num_threads(1)
     ev = cfg.evaluation
     backend = backends.make(ev.backend, ev.workers, ev.ray_address)
     stored = {**cfg.to_dict(), "versions": _versions()}
+    lock = RunLock(path)
+    trainer: Trainer | None = None
+    aborted = False
     try:
-        trainer = Trainer(cfg, store, backend)
-        if resume is None:
-            store.create(stored, force=force)
-        else:
-            trainer.restore()
-            store.write_config(stored)
-        return _loop(trainer, progress)
+        with _stop_on_signals():
+            trainer = Trainer(cfg, store, backend)
+            if resume is None:
+                store.create(stored, force=force)
+                lock.acquire()
+            else:
+                lock.acquire()
+                store.remove_temporaries()
+                trainer.restore()
+                store.write_config(stored)
+            return _loop(trainer, progress, lock)
+    except BaseException as exc:
+        aborted = True
+        store.abandon()
+        if isinstance(exc, Stopped):
+            raise Stopped(_stopped_message(trainer, store), exc.signal) from None
+        raise
     finally:
-        backend.close()
+        lock.release()
+        backend.close(abort=aborted)
+
+
+def _stopped_message(trainer: Trainer | None, store: RunStore) -> str:
+    if trainer is None or not store.path.exists():
+        return "stopped before the first generation finished; nothing was kept"
+    found = store.load_checkpoint()
+    generation = 0 if found is None else found[0]
+    return f"stopped at generation {generation}; continue with `morphgen train --resume {store.path}`"
+
+
+@contextmanager
+def _stop_on_signals() -> Iterator[None]:
+    """Turn SIGINT and SIGTERM into ``Stopped`` in the main thread (elsewhere: leave them alone)."""
+
+    def stop(signum: int, _frame: object) -> None:
+        raise Stopped("stopped", signum)
+
+    try:
+        previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> cfgmod.RunConfig:
@@ -255,7 +317,7 @@ def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> c
     return cfgmod.from_dict(data)
 
 
-def _loop(trainer: Trainer, progress: bool) -> Summary:
+def _loop(trainer: Trainer, progress: bool, lock: RunLock) -> Summary:
     cfg = trainer.cfg
     total = cfg.generations
     steps, wall = 0, 0.0
@@ -270,6 +332,8 @@ def _loop(trainer: Trainer, progress: bool) -> Summary:
     with bar:
         while trainer.generation < total:
             row = trainer.step()
+            trainer.store.commit()
+            lock.heartbeat()
             steps += row["env_steps"]
             wall += row["wall_s"]
             if trainer.generation % cfg.checkpoint_every == 0 or trainer.generation == total:

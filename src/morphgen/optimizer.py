@@ -6,6 +6,7 @@ captured as plain arrays (no pickle) so a checkpoint restores the search exactly
 
 from __future__ import annotations
 
+import inspect
 import logging
 import math
 from collections.abc import Callable
@@ -36,6 +37,17 @@ def check_name(name: str) -> None:
     """ConfigError listing the optimisers if ``name`` is not one."""
     if name not in ALGORITHMS:
         raise ConfigError(f"optimizer.name: unknown optimizer {name!r}; allowed: {', '.join(ALGORITHMS)}")
+
+
+def check_options(name: str, options: dict[str, Any]) -> None:
+    """ConfigError naming an ``optimizer.options`` key that the EvoTorch searcher ``name`` does not take."""
+    cls, _ = ALGORITHMS[name]
+    taken = set(inspect.signature(cls.__init__).parameters) - {"self", "problem", "popsize", "stdev_init"}
+    for key in options:
+        if key not in taken:
+            raise ConfigError(
+                f"optimizer.options: unknown option {key!r} for {name}; allowed: {', '.join(sorted(taken))}"
+            )
 
 
 def default_popsize(n: int) -> int:

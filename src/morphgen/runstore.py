@@ -8,17 +8,27 @@ ever grows by whole lines and is rewritten atomically when a resume cuts it back
 - ``generalists.npz``  the generalist set G: ``generation``, ``f``, ``weights`` (one row per member)
 - ``checkpoint.json``  points at the newest ``checkpoints/gen-XXXXXX.npz`` with its SHA-256
 - ``schedule.json``    the schedule's state at the last checkpoint (the bandit: alpha, beta, counts)
+- ``run.lock``         while a process writes the run: its host, pid and start time
+
+A run directory is written by one process at a time (``RunLock``), checked when it is read back
+(``load_run``: header, consecutive generations, whole rows) and when it is resumed (the table must
+hold exactly the generations before the checkpoint; the checkpoint's SHA-256 covers its generation
+and a fingerprint of the config).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import fcntl
 import hashlib
 import io
 import json
 import os
 import shutil
+import socket
 import tempfile
+import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,22 +37,24 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from morphgen.checks import RunDirError
+
 CONFIG = "config.json"
 TABLE = "generations.csv"
 GENERALISTS = "generalists.npz"
 MANIFEST = "checkpoint.json"
 SCHEDULE = "schedule.json"
 CHECKPOINTS = "checkpoints"
-
-
-class RunDirError(RuntimeError):
-    """A run directory that cannot be used as asked (exists, missing, or corrupted)."""
+LOCK = "run.lock"
+LOCK_STALE_S = 900.0
+"""A lock held from another host counts as abandoned once its heartbeat is this old."""
+_TMP_GLOB = ".*.tmp"
 
 
 def write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never a mix."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP_GLOB[2:])
     try:
         os.fchmod(fd, 0o644)
         with os.fdopen(fd, "wb") as fh:
@@ -65,29 +77,86 @@ def _json_bytes(obj: Any) -> bytes:
     return (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode()
 
 
+def is_run_dir(path: Path) -> bool:
+    """Whether ``path`` holds a morphgen run (a config.json that morphgen wrote)."""
+    try:
+        return "morphgen" in json.loads((path / CONFIG).read_text()).get("versions", {})
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _check_writable_target(path: Path) -> None:
+    """RunDirError naming the path if a run directory cannot be made there."""
+    if path.exists() and not path.is_dir():
+        raise RunDirError(f"--out {path} is a file, not a directory")
+    parent = path
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise RunDirError(f"--out {path}: {parent} is a file, so no directory can be made under it")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise RunDirError(f"--out {path}: {parent} is not writable")
+
+
 class RunStore:
     """Writes one run directory."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self._columns: list[str] | None = None
+        self._replaced: Path | None = None
+        self.created = False
 
-    def refuse_existing(self) -> None:
-        """RunDirError if the directory exists and is not empty."""
-        if self.path.exists() and any(self.path.iterdir()):
+    def refuse_existing(self, force: bool = False) -> None:
+        """RunDirError if a new run cannot start here: a file, an unwritable place, or (without
+        ``force``) a non-empty directory; with ``force``, a non-empty directory that is not a run."""
+        _check_writable_target(self.path)
+        if not (self.path.exists() and any(self.path.iterdir())):
+            return
+        if not force:
             raise RunDirError(
                 f"{self.path} already exists and is not empty; use --force (force=True) to replace it, "
                 f"or --resume {self.path} to continue it"
             )
+        if not is_run_dir(self.path):
+            raise RunDirError(f"{self.path} is not a morphgen run directory; --force replaces only run directories")
+        lock = RunLock(self.path)
+        lock.acquire()  # RunDirError naming the holder if a process is writing it
+        lock.release()
 
     def create(self, config: dict[str, Any], force: bool = False) -> None:
-        """Start a new run directory; refuse an existing non-empty one unless ``force``."""
-        if not force:
-            self.refuse_existing()
-        elif self.path.exists():
-            shutil.rmtree(self.path)
+        """Start a new run directory. With ``force`` an existing run is moved aside, not deleted:
+        ``commit()`` deletes it once the new run has its first generation, ``abandon()`` restores it."""
+        self.refuse_existing(force)
+        if self.path.exists() and any(self.path.iterdir()):
+            self._replaced = self.path.with_name(f".{self.path.name}.replaced-{os.getpid()}")
+            os.replace(self.path, self._replaced)
         self.path.mkdir(parents=True, exist_ok=True)
+        self.created = True
         self.write_config(config)
+
+    def commit(self) -> None:
+        """The new run has started for real: delete the run it replaced."""
+        self.created = False
+        if self._replaced is not None:
+            shutil.rmtree(self._replaced, ignore_errors=True)
+            self._replaced = None
+
+    def abandon(self) -> None:
+        """A start that failed: remove what it made and put back the run it replaced."""
+        if not self.created:
+            return
+        shutil.rmtree(self.path, ignore_errors=True)
+        if self._replaced is not None:
+            os.replace(self._replaced, self.path)
+            self._replaced = None
+        self.created = False
+
+    def remove_temporaries(self) -> None:
+        """Delete half-written temporary files a killed process left (the caller holds the lock)."""
+        for folder in (self.path, self.path / CHECKPOINTS):
+            for tmp in folder.glob(_TMP_GLOB):
+                tmp.unlink(missing_ok=True)
 
     def write_config(self, config: dict[str, Any]) -> None:
         write_atomic(self.path / CONFIG, _json_bytes(config))
@@ -108,12 +177,19 @@ class RunStore:
             fh.flush()
 
     def keep_rows(self, n: int) -> None:
-        """Cut the table back to its first ``n`` generations (a resume restarts after them)."""
+        """Cut the table back to generations 0..n-1 for a resume from checkpoint ``n``.
+
+        RunDirError if the table does not hold each of those generations whole and in order.
+        """
         table = self.path / TABLE
-        if not table.exists():
+        if n == 0:
+            if table.exists():
+                write_atomic(table, b"")
+            self._columns = None
             return
-        lines = _complete_lines(table)
-        write_atomic(table, "".join(lines[: n + 1] if n > 0 else []).encode())
+        lines = _complete_lines(table) if table.exists() else []
+        rows = _check_table(table, lines, require=n)
+        write_atomic(table, "".join(lines[: rows[n - 1] + 1]).encode())
         self._columns = None
 
     def write_generalists(self, generations: list[int], fs: list[float], weights: list[np.ndarray]) -> None:
@@ -167,7 +243,15 @@ class RunStore:
                 arrays = {k: npz[k] for k in npz.files}
         except (ValueError, OSError, zipfile.BadZipFile) as exc:
             raise RunDirError(f"checkpoint {file} cannot be read ({exc}); it was not used") from None
-        meta = json.loads(arrays.pop("meta").tobytes())
+        try:
+            meta = json.loads(arrays.pop("meta").tobytes())
+        except (KeyError, ValueError) as exc:
+            raise RunDirError(f"checkpoint {file} has no readable metadata ({exc}); it was not used") from None
+        if meta.get("generation") != generation or file.name != f"gen-{generation:06d}.npz":
+            raise RunDirError(
+                f"{manifest_path} names generation {generation} and {manifest['file']}, but the checkpoint holds "
+                f"generation {meta.get('generation')}; it was altered and was not used"
+            )
         return generation, arrays, meta
 
 
@@ -181,6 +265,44 @@ def _complete_lines(table: Path) -> list[str]:
 
 def _header(table: Path) -> list[str]:
     return next(csv.reader([_complete_lines(table)[0]]))
+
+
+def _check_table(table: Path, lines: list[str], require: int | None = None) -> list[int]:
+    """Check a generations table: a header starting with ``generation``, then rows with every field,
+    generations 0, 1, 2, ... in order. Returns each generation's line index.
+
+    ``require``: at least that many generations must be present (a resume from checkpoint
+    ``require``); rows past them are not checked, since the resume cuts them off.
+    """
+    if not lines:
+        if require:
+            raise RunDirError(f"{table} is empty or missing, but the checkpoint needs generations 0-{require - 1}")
+        return []
+    header = next(csv.reader([lines[0]]))
+    if not header or header[0] != "generation":
+        raise RunDirError(f"{table}, line 1: the header is missing or damaged (it must start with 'generation')")
+    rows: list[int] = []
+    for number, fields in enumerate(csv.reader(lines[1:]), start=2):
+        if require is not None and len(rows) == require:
+            break
+        if len(fields) != len(header) or "" in fields:
+            raise RunDirError(f"{table}, line {number}: {len(fields)} of {len(header)} fields; the row is damaged")
+        try:
+            generation = int(fields[0])
+        except ValueError:
+            raise RunDirError(f"{table}, line {number}: generation {fields[0]!r} is not a number") from None
+        if generation != len(rows):
+            raise RunDirError(
+                f"{table}, line {number}: generation {generation} where {len(rows)} was expected "
+                "(rows are missing or out of order)"
+            )
+        rows.append(number - 1)
+    if require is not None and len(rows) < require:
+        raise RunDirError(
+            f"{table} holds generations 0-{len(rows) - 1} but the checkpoint needs 0-{require - 1}; "
+            "the run cannot be resumed exactly"
+        )
+    return rows
 
 
 @dataclass
@@ -200,17 +322,138 @@ class Run:
         return self.generalists[-1][1]
 
 
-def load_run(path: str | Path) -> Run:
-    """Read a run directory: config, per-generation table, generalist set."""
+def read_config(path: str | Path) -> dict[str, Any]:
+    """A run directory's config.json; RunDirError if there is none or it is damaged."""
     path = Path(path)
-    if not (path / CONFIG).exists():
+    if not (path / CONFIG).is_file():
         raise RunDirError(f"{path} is not a morphgen run directory (no {CONFIG})")
-    config = json.loads((path / CONFIG).read_text())
+    try:
+        config = json.loads((path / CONFIG).read_text())
+    except (ValueError, OSError) as exc:
+        raise RunDirError(f"{path / CONFIG} is damaged ({exc})") from None
+    if not isinstance(config, dict):
+        raise RunDirError(f"{path / CONFIG} is damaged (not a JSON object)")
+    return config
+
+
+def read_generalists(path: str | Path) -> list[tuple[int, np.ndarray]]:
+    """G from ``generalists.npz`` as (generation, weights) pairs; RunDirError if it is damaged."""
+    file = Path(path) / GENERALISTS
+    if not file.exists():
+        return []
+    try:
+        with np.load(file, allow_pickle=False) as npz:
+            return [(int(g), w.copy()) for g, w in zip(npz["generation"], npz["weights"], strict=True)]
+    except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise RunDirError(f"{file} is damaged ({exc}); `morphgen train --resume` rebuilds it") from None
+
+
+def load_run(path: str | Path) -> Run:
+    """Read a run directory: config, per-generation table, generalist set.
+
+    RunDirError naming the file (and line) if any of them is damaged; only a last table line cut
+    short by a kill mid-write is dropped, as the resume would drop it.
+    """
+    path = Path(path)
+    config = read_config(path)
     table = path / TABLE
     lines = _complete_lines(table) if table.exists() else []
-    frame = pd.read_csv(io.StringIO("".join(lines))) if lines else pd.DataFrame()
-    generalists: list[tuple[int, np.ndarray]] = []
-    if (path / GENERALISTS).exists():
-        with np.load(path / GENERALISTS, allow_pickle=False) as npz:
-            generalists = [(int(g), w.copy()) for g, w in zip(npz["generation"], npz["weights"], strict=True)]
-    return Run(path, config, frame, generalists)
+    _check_table(table, lines)
+    frame = pd.read_csv(io.StringIO("".join(lines))) if len(lines) > 1 else pd.DataFrame()
+    return Run(path, config, frame, read_generalists(path))
+
+
+def _process_start(pid: int) -> str | None:
+    """When process ``pid`` started (clock ticks since boot), to tell a live holder from a reused pid."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class RunLock:
+    """An exclusive lock on a run directory for the life of the writing process.
+
+    ``run.lock`` holds the holder's host, pid and start time. Locally an ``flock`` on it is the
+    lock (the kernel drops it when the process dies); on storage shared by several hosts where
+    flock does not reach, the holder's record and its heartbeat (the file's mtime, refreshed every
+    generation) stand in: a record from another host is honoured until it is ``LOCK_STALE_S`` old,
+    one from this host until its process is gone.
+    """
+
+    def __init__(self, path: str | Path):
+        self.file = Path(path) / LOCK
+        self._fd: int | None = None
+
+    def acquire(self) -> None:
+        while True:
+            fd = os.open(self.file, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise RunDirError(self._busy(self._holder(), "")) from None
+            if os.path.exists(self.file) and os.stat(self.file).st_ino == os.fstat(fd).st_ino:
+                break
+            os.close(fd)  # the holder removed the file as we opened it: try again on the new one
+        holder = self._holder()
+        if holder and not self._abandoned(holder):
+            os.close(fd)
+            raise RunDirError(self._busy(holder, " (its lock record is current)"))
+        record = {
+            "host": socket.gethostname(),
+            "pid": os.getpid(),
+            "process_start": _process_start(os.getpid()),
+            "since": time.strftime("%Y-%m-%d %H:%M:%S"),
+        }
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, _json_bytes(record), 0)
+        os.fsync(fd)
+        self._fd = fd
+
+    def heartbeat(self) -> None:
+        if self._fd is not None:
+            os.utime(self.file)
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        with contextlib.suppress(OSError):
+            self.file.unlink()
+        os.close(self._fd)
+        self._fd = None
+
+    def _holder(self) -> dict[str, Any]:
+        try:
+            holder = json.loads(self.file.read_text() or "{}")
+            return holder if isinstance(holder, dict) else {}
+        except (OSError, ValueError):
+            return {}
+
+    def _abandoned(self, holder: dict[str, Any]) -> bool:
+        if holder.get("host") != socket.gethostname():
+            try:
+                return time.time() - self.file.stat().st_mtime > LOCK_STALE_S
+            except OSError:
+                return True
+        pid = holder.get("pid")
+        if not isinstance(pid, int) or pid == os.getpid() or not _alive(pid):
+            return True
+        return holder.get("process_start") != _process_start(pid)
+
+    def _busy(self, holder: dict[str, Any], why: str) -> str:
+        who = f"pid {holder.get('pid', '?')} on host {holder.get('host', '?')} since {holder.get('since', '?')}"
+        return (
+            f"run directory {self.file.parent} is in use by {who}{why}; wait for it to finish or stop it "
+            f"(if that process is gone for good, delete {self.file})"
+        )

@@ -107,6 +107,7 @@ TASK = Task(
     ),
     obs_dim=27,
     act_dim=8,
+    own_settings=("start_height", "height_obs"),
     env_factory=MorphAnt,
     stdev_init=0.01,
     # Ants.zip: torso at z = 2 in every model file; ant_v4_modified.py: no contact cost without contact

@@ -7,11 +7,15 @@ parameter 1 varying fastest, then parameter 2 (the order of the discrete increme
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+
+from morphgen.checks import ConfigError
 
 Morphology = Mapping[str, float] | Sequence[float] | np.ndarray | None
 
@@ -53,6 +57,8 @@ class Task:
     validation_points: int = 6
     profiles: Mapping[str, Mapping[str, object]] = field(default_factory=dict, compare=False)
     """Environment settings each profile other than "gymnasium" sets, e.g. {"authors": {"foot_friction": 0.9}}."""
+    own_settings: tuple[str, ...] = ()
+    """Environment settings the env class reads from its keyword arguments (checked by the env itself)."""
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -157,9 +163,59 @@ class Task:
             raise ValueError(f"profile must be one of {', '.join(PROFILES)}, got {profile!r}")
         return dict(self.profiles.get(profile, {}))
 
+    def env_defaults(self) -> dict[str, Any]:
+        """Every keyword setting the environment takes, with its default (None: checked by the env)."""
+        out: dict[str, Any] = dict.fromkeys(self.own_settings)
+        for cls in reversed(getattr(self.env_factory, "__mro__", (self.env_factory,))):
+            init = cls.__dict__.get("__init__")
+            if init is None:
+                continue
+            for name, param in inspect.signature(init).parameters.items():
+                if param.kind is param.KEYWORD_ONLY or param.kind is param.POSITIONAL_OR_KEYWORD:
+                    out[name] = None if param.default is param.empty else param.default
+        for name in ("self", "morphology", "profile"):
+            out.pop(name, None)
+        return out
+
+    def check_env_settings(self, settings: Mapping[str, Any]) -> None:
+        """ConfigError naming ``env.<key>`` for an unknown setting or a value unlike the default's type;
+        a ``*_range`` must be [low, high] with low < high."""
+        defaults = self.env_defaults()
+        for key, value in settings.items():
+            if key not in defaults:
+                raise ConfigError(
+                    f"env.{key}: unknown setting for task {self.name!r}; allowed: {', '.join(sorted(defaults))}"
+                )
+            _check_like(f"env.{key}", value, defaults[key])
+
     def make_env(self, morphology: Morphology = None, **env_kwargs: object) -> object:
         """The unwrapped environment at this morphology (no time limit, no checker wrappers)."""
         return self.env_factory(morphology=morphology, **env_kwargs)
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_like(name: str, value: Any, default: Any) -> None:
+    """ConfigError naming ``name`` if ``value`` is not of the kind ``default`` is (None: any kind)."""
+    if default is None or isinstance(default, dict):
+        return
+    if isinstance(default, bool):
+        ok, kind = isinstance(value, bool), "true or false"
+    elif _is_number(default):
+        ok, kind = _is_number(value), "a finite number"
+    elif isinstance(default, str):
+        ok, kind = isinstance(value, str), "a string"
+    elif isinstance(default, tuple | list):
+        ok = isinstance(value, tuple | list) and len(value) == len(default) and all(_is_number(v) for v in value)
+        kind = f"a list of {len(default)} numbers"
+        if ok and name.endswith("_range") and len(value) == 2 and not value[0] < value[1]:
+            raise ConfigError(f"{name} must be [low, high] with low < high, got {list(value)!r}")
+    else:
+        return
+    if not ok:
+        raise ConfigError(f"{name} must be {kind} (like the default {default!r}), got {value!r}")
 
 
 def _stepped(bounds: tuple[float, float], step: float) -> np.ndarray:

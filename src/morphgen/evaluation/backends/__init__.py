@@ -28,19 +28,33 @@ class Backend(Protocol):
 
     def run(self, batch: EpisodeBatch) -> EpisodeResults: ...
 
-    def close(self) -> None: ...
+    def close(self, abort: bool = False) -> None:
+        """Release the workers; ``abort``: the run is stopping, do not wait for work under way."""
 
 
 def names() -> tuple[str, ...]:
     return tuple(_BACKENDS)
 
 
-def check(name: str, workers: int | None) -> None:
-    """ConfigError naming the field if ``name`` or ``workers`` is not allowed."""
+MAX_WORKERS_PER_CORE = 4
+
+
+def check(name: str, workers: int | None, ray_address: str | None = None) -> None:
+    """ConfigError naming the field if ``name`` or ``workers`` is not allowed.
+
+    Workers on this machine are bounded by ``MAX_WORKERS_PER_CORE`` per core: far more only
+    thrash (a cluster's size comes from the cluster, not from this setting).
+    """
     if name not in _BACKENDS:
         raise ConfigError(f"evaluation.backend: unknown backend {name!r}; allowed: {', '.join(_BACKENDS)}")
     if workers is not None:
         int_at_least("evaluation.workers", workers, 1)
+        cores = default_workers()
+        if ray_address is None and workers > MAX_WORKERS_PER_CORE * cores:
+            raise ConfigError(
+                f"evaluation.workers = {workers} is more than {MAX_WORKERS_PER_CORE} per core "
+                f"({cores} cores here); use at most {MAX_WORKERS_PER_CORE * cores}"
+            )
 
 
 def default_workers() -> int:
@@ -50,7 +64,7 @@ def default_workers() -> int:
 
 def make(name: str, workers: int | None = None, ray_address: str | None = None) -> Backend:
     """Start backend ``name`` with ``workers`` workers (default: every core)."""
-    check(name, workers)
+    check(name, workers, ray_address)
     module, cls = _BACKENDS[name]
     backend_cls = getattr(importlib.import_module(module), cls)
     return backend_cls(workers=workers or default_workers(), address=ray_address)

@@ -3,34 +3,55 @@
 Each worker keeps its environments between batches. A slice goes to whichever worker is free,
 and slices shrink toward the end of a batch, so no core idles while another finishes a long
 episode. A worker that dies (killed, out of memory) is replaced and its slice re-run; since an
-episode is fixed by its row, the results are the same as without the fault.
+episode is fixed by its row, the results are the same as without the fault. Workers that keep
+dying before they answer are an error, not a fault to retry.
+
+Workers are spawned without the parent's ``__main__``: they need only the rollout code, so a
+script that calls ``morphgen.train`` at top level is not re-run in each of them, and a worker
+carries numpy, gymnasium and the simulators, not torch or the training loop.
 """
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import signal
+import sys
 import traceback
+import types
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 
+from morphgen.checks import MorphgenError
 from morphgen.evaluation.backends import guided_chunks
 from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
 _CTX = mp.get_context("spawn")
+MAX_START_FAILURES = 3
+_MODULES = "modules"
+"""Workers that die before answering this many times in a row stop the run."""
+
+
+class WorkerError(MorphgenError):
+    """Episode workers cannot be kept alive."""
 
 
 def _worker_main(conn: Connection) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the run; workers just end
     pool = EnvPool()
     while True:
         try:
             msg = conn.recv()
-        except EOFError:
+        except (EOFError, OSError):
             break
         if msg is None:
             break
+        if msg == _MODULES:
+            conn.send(sorted(sys.modules))
+            continue
         key, batch = msg
         try:
             conn.send((key, run_batch(batch, pool)))
@@ -40,10 +61,22 @@ def _worker_main(conn: Connection) -> None:
     pool.close()
 
 
+@contextlib.contextmanager
+def _without_main() -> Iterator[None]:
+    """Hide ``__main__`` while a process is spawned, so the child does not import it again."""
+    main = sys.modules["__main__"]
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        sys.modules["__main__"] = main
+
+
 @dataclass
 class _Worker:
     process: BaseProcess
     conn: Connection
+    answered: bool = False
 
 
 class ProcessBackend:
@@ -51,22 +84,37 @@ class ProcessBackend:
         self.workers = workers
         self._pool = [self._spawn() for _ in range(workers)]
         self.restarts = 0
+        self._start_failures = 0
 
     @staticmethod
     def _spawn() -> _Worker:
         parent, child = _CTX.Pipe()
         proc = _CTX.Process(target=_worker_main, args=(child,), daemon=True, name="morphgen-worker")
-        proc.start()
+        with _without_main():
+            proc.start()
         child.close()
         return _Worker(proc, parent)
 
     def worker_pids(self) -> list[int]:
         return [w.process.pid for w in self._pool if w.process.pid is not None]
 
+    def worker_modules(self) -> list[list[str]]:
+        """The modules each live worker has imported (asked between batches; waits for start-up)."""
+        for worker in self._pool:
+            worker.conn.send(_MODULES)
+        return [worker.conn.recv() for worker in self._pool]
+
     def _replace(self, index: int) -> None:
         old = self._pool[index]
         old.conn.close()
         old.process.join(timeout=1)
+        if not old.answered:
+            self._start_failures += 1
+            if self._start_failures >= MAX_START_FAILURES:
+                raise WorkerError(
+                    f"episode workers died before answering {self._start_failures} times in a row "
+                    f"(last exit code {old.process.exitcode}); see the messages above"
+                )
         self._pool[index] = self._spawn()
         self.restarts += 1
 
@@ -97,6 +145,8 @@ class ProcessBackend:
                     self._replace(w)
                     continue
                 del busy[w]
+                worker.answered = True
+                self._start_failures = 0
                 if isinstance(result, Exception):
                     error = error or result  # raised once every other worker has answered
                 else:
@@ -119,10 +169,13 @@ class ProcessBackend:
                 todo.appendleft(key)
                 self._replace(w)
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         for worker in self._pool:
-            with contextlib.suppress(BrokenPipeError, OSError):
-                worker.conn.send(None)
+            if abort:
+                worker.process.kill()
+            else:
+                with contextlib.suppress(BrokenPipeError, OSError):
+                    worker.conn.send(None)
         for worker in self._pool:
             worker.process.join(timeout=5)
             if worker.process.is_alive():

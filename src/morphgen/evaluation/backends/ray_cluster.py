@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import socket
 
+from morphgen.checks import ConfigError
 from morphgen.evaluation.backends import guided_chunks
 from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
@@ -28,12 +29,12 @@ def _run_slice(batch: EpisodeBatch) -> EpisodeResults:
 def _check_reachable(address: str) -> None:
     host, sep, port = address.rpartition(":")
     if not sep or not port.isdigit():
-        raise ValueError(f"evaluation.ray_address must be 'auto' or HOST:PORT, got {address!r}")
+        raise ConfigError(f"evaluation.ray_address must be 'auto' or HOST:PORT, got {address!r}")
     try:
         with socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S):
             pass
     except OSError as exc:
-        raise ValueError(
+        raise ConfigError(
             f"evaluation.ray_address: no Ray cluster answers at {address} ({exc}); "
             "start one with `ray start --head` or drop --ray-address for a local Ray"
         ) from None
@@ -54,7 +55,7 @@ class RayBackend:
                 try:
                     ray.init(address=address, log_to_driver=False, configure_logging=False)
                 except ConnectionError as exc:
-                    raise ValueError(f"evaluation.ray_address: {exc}") from None
+                    raise ConfigError(f"evaluation.ray_address: {exc}") from None
             self._owns_ray = True
         self.workers = workers if address is None else max(1, int(ray.cluster_resources().get("CPU", workers)))
         self._remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_run_slice)
@@ -64,7 +65,7 @@ class RayBackend:
         refs = [self._remote.remote(batch.rows(start, stop)) for start, stop in slices]
         return EpisodeResults.concat(self._ray.get(refs))
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         if self._owns_ray:
             self._ray.shutdown()
             self._owns_ray = False

@@ -13,5 +13,5 @@ class SerialBackend:
     def run(self, batch: EpisodeBatch) -> EpisodeResults:
         return run_batch(batch, self._pool)
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         self._pool.close()

@@ -1,0 +1,390 @@
+"""No way to lose or corrupt a run: locks, self-checking files, safe --force, clean stops, one-line errors."""
+
+import errno
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import morphgen
+from morphgen import runstore
+from morphgen.checks import RunDirError
+from morphgen.cli import main as cli_main
+from morphgen.controller import Controller
+from morphgen.evaluation import EpisodeBatch
+from morphgen.evaluation.backends.processes import ProcessBackend, WorkerError
+from morphgen.evolution import Trainer
+
+FLAGS = ["--max-steps", "30", "--popsize", "4", "--backend", "serial", "--quiet", "--checkpoint-every", "2"]
+
+
+def cli(capsys, *args):
+    code = cli_main(list(args))
+    return code, capsys.readouterr().err
+
+
+def small(**extra):
+    data = {
+        "task": "bipedal",
+        "seed": 3,
+        "generations": 4,
+        "checkpoint_every": 2,
+        "optimizer": {"popsize": 4},
+        "evaluation": {"backend": "serial", "max_steps": 30},
+    }
+    data.update(extra)
+    return data
+
+
+def run_dir(tmp_path, name="run", generations=4):
+    out = tmp_path / name
+    morphgen.train(small(generations=generations), out=out, progress=False)
+    return out
+
+
+def snapshot(path):
+    return {p.relative_to(path): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
+
+
+def spawn_train(out, generations=400, backend="serial"):
+    cmd = [sys.executable, "-m", "morphgen.cli", "train", "--out", str(out), "--generations", str(generations)]
+    cmd += ["--max-steps", "200", "--popsize", "6", "--backend", backend, "--quiet", "--checkpoint-every", "1"]
+    if backend == "processes":
+        cmd += ["--workers", "2"]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def wait_rows(out, n, proc, timeout=120):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        table = out / "generations.csv"
+        if (out / "checkpoint.json").exists() and table.exists() and len(table.read_text().splitlines()) > n:
+            return
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.2)
+    raise AssertionError("the run did not get going")
+
+
+# 1. --force replaces only a run directory, only after every check, moving the old one aside first.
+
+
+def test_force_refuses_a_directory_that_is_not_a_run(tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("years of work")
+    code, err = cli(capsys, "train", "--out", str(mine), "--force", "--generations", "1", *FLAGS)
+    assert code == 2 and "not a morphgen run directory" in err
+    assert (mine / "thesis.tex").read_text() == "years of work"
+
+
+def test_force_checks_everything_before_touching_the_old_run(tmp_path, capsys):
+    out = run_dir(tmp_path)
+    before = snapshot(out)
+    code, err = cli(
+        capsys, "train", "--out", str(out), "--force", "--generations", "1", *FLAGS, "--set", 'env.hardcore="x"'
+    )
+    assert code == 2 and "env.hardcore" in err
+    assert snapshot(out) == before
+
+
+def test_force_replaces_a_run_and_leaves_nothing_of_the_old_one(tmp_path, capsys):
+    out = run_dir(tmp_path)
+    code, _ = cli(capsys, "train", "--out", str(out), "--force", "--generations", "1", "--seed", "9", *FLAGS)
+    assert code == 0
+    assert morphgen.load_run(out).config["seed"] == 9 and len(morphgen.load_run(out).generations) == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_a_forced_start_that_fails_puts_the_old_run_back(tmp_path, monkeypatch):
+    out = run_dir(tmp_path)
+    before = snapshot(out)
+
+    def boom(self):
+        raise RuntimeError("simulated crash in the first generation")
+
+    monkeypatch.setattr(Trainer, "step", boom)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        morphgen.train(small(seed=8), out=out, force=True, progress=False)
+    assert snapshot(out) == before
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+# 2. One writer per run directory.
+
+
+def test_a_run_directory_is_locked_while_a_process_writes_it(tmp_path, capsys):
+    out = tmp_path / "busy"
+    proc = spawn_train(out)
+    try:
+        wait_rows(out, 2, proc)
+        code, err = cli(capsys, "train", "--resume", str(out), "--quiet")
+        assert code == 2 and f"in use by pid {proc.pid} on host {socket.gethostname()}" in err
+        code, err = cli(capsys, "train", "--out", str(out), "--force", "--generations", "1", *FLAGS)
+        assert code == 2 and "in use by pid" in err
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    # The holder is gone: its lock is stale and the resume takes it.
+    assert (out / "run.lock").exists()
+    code, err = cli(capsys, "train", "--resume", str(out), "--generations", "3", "--quiet")
+    assert code == 0, err
+    assert not (out / "run.lock").exists()
+
+
+def test_a_lock_record_from_another_host_is_honoured_until_its_heartbeat_is_stale(tmp_path):
+    out = run_dir(tmp_path)
+    record = {"host": "node-7", "pid": 4242, "process_start": "1", "since": "2026-12-14 10:00:00"}
+    (out / "run.lock").write_text(json.dumps(record))
+    with pytest.raises(RunDirError, match="in use by pid 4242 on host node-7"):
+        morphgen.train(resume=out, generations=5, progress=False)
+    old = time.time() - runstore.LOCK_STALE_S - 60
+    os.utime(out / "run.lock", (old, old))
+    morphgen.train(resume=out, generations=5, progress=False)
+    assert len(morphgen.load_run(out).generations) == 5
+
+
+def test_a_lock_left_by_a_dead_process_on_this_host_is_taken(tmp_path):
+    out = run_dir(tmp_path)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    record = {"host": socket.gethostname(), "pid": int(dead.stdout), "process_start": "1", "since": "then"}
+    (out / "run.lock").write_text(json.dumps(record))
+    morphgen.train(resume=out, generations=5, progress=False)
+    assert len(morphgen.load_run(out).generations) == 5
+
+
+# 3-6. Resume and load_run check what they read.
+
+
+def _lines(out):
+    return (out / "generations.csv").read_text().splitlines(keepends=True)
+
+
+def test_resume_refuses_a_table_with_missing_rows(tmp_path):
+    out = run_dir(tmp_path, generations=4)
+    lines = _lines(out)
+    (out / "generations.csv").write_text("".join(lines[:2] + lines[3:]))  # generation 1 deleted
+    before = snapshot(out)
+    with pytest.raises(RunDirError, match="generations.csv, line 3: generation 2 where 1 was expected"):
+        morphgen.train(resume=out, generations=6, progress=False)
+    assert snapshot(out) == before
+
+
+def test_resume_refuses_a_table_shorter_than_its_checkpoint(tmp_path):
+    out = run_dir(tmp_path, generations=4)
+    (out / "generations.csv").write_text("".join(_lines(out)[:3]))
+    with pytest.raises(RunDirError, match="holds generations 0-1 but the checkpoint needs 0-3"):
+        morphgen.train(resume=out, generations=6, progress=False)
+
+
+def test_an_edited_checkpoint_generation_is_refused(tmp_path):
+    out = run_dir(tmp_path, generations=4)
+    manifest = json.loads((out / "checkpoint.json").read_text())
+    manifest["generation"] = 2
+    (out / "checkpoint.json").write_text(json.dumps(manifest))
+    with pytest.raises(RunDirError, match="names generation 2 .* holds generation 4; it was altered"):
+        morphgen.train(resume=out, generations=6, progress=False)
+
+
+def test_an_edited_config_is_refused_on_resume(tmp_path):
+    out = run_dir(tmp_path, generations=4)
+    config = json.loads((out / "config.json").read_text())
+    config["optimizer"]["stdev_init"] = 0.5
+    (out / "config.json").write_text(json.dumps(config))
+    with pytest.raises(RunDirError, match="does not match the config its checkpoint was made with"):
+        morphgen.train(resume=out, generations=6, progress=False)
+
+
+@pytest.mark.parametrize(
+    "damage,match",
+    [
+        (lambda lines: [*lines[:2], lines[2][: len(lines[2]) // 2] + "\n", *lines[3:]], "line 3: .* fields"),
+        (lambda lines: lines[:1] + lines[2:], "line 2: generation 1 where 0 was expected"),
+        (lambda lines: lines[1:], "line 1: the header is missing"),
+    ],
+    ids=["row-cut-in-the-middle", "rows-deleted", "header-missing"],
+)
+def test_load_run_refuses_a_damaged_table_naming_file_and_line(tmp_path, damage, match):
+    out = run_dir(tmp_path)
+    (out / "generations.csv").write_text("".join(damage(_lines(out))))
+    with pytest.raises(RunDirError, match=f"generations.csv, {match}"):
+        morphgen.load_run(out)
+
+
+def test_load_run_drops_only_a_last_line_cut_short(tmp_path):
+    out = run_dir(tmp_path)
+    lines = _lines(out)
+    (out / "generations.csv").write_text("".join(lines) + lines[-1][:40])
+    assert list(morphgen.load_run(out).generations["generation"]) == [0, 1, 2, 3]
+
+
+def test_truncated_config_and_generalists_are_reported_and_generalists_rebuilt_on_resume(tmp_path):
+    out = run_dir(tmp_path)
+    good_g = (out / "generalists.npz").read_bytes()
+    (out / "generalists.npz").write_bytes(good_g[: len(good_g) // 2])
+    with pytest.raises(RunDirError, match="generalists.npz is damaged"):
+        morphgen.load_run(out)
+    morphgen.train(resume=out, generations=4, progress=False)
+    assert np.array_equal(morphgen.load_run(out).final, np.load(out / "generalists.npz")["weights"][-1])
+    text = (out / "config.json").read_text()
+    (out / "config.json").write_text(text[: len(text) // 2])
+    with pytest.raises(RunDirError, match="config.json is damaged"):
+        morphgen.load_run(out)
+    with pytest.raises(RunDirError, match="cannot resume: .*config.json is damaged"):
+        morphgen.train(resume=out, generations=5, progress=False)
+
+
+def test_resume_removes_temporaries_a_kill_left(tmp_path):
+    out = run_dir(tmp_path)
+    stale = [out / ".generalists.npz.k1l2.tmp", out / "checkpoints" / ".gen-000004.npz.x9.tmp"]
+    for path in stale:
+        path.write_bytes(b"\0" * 1000)
+    morphgen.train(resume=out, generations=5, progress=False)
+    assert not any(path.exists() for path in stale)
+
+
+# 7-8. No hangs, no tracebacks.
+
+
+def test_a_script_without_the_main_guard_runs_on_the_processes_backend(tmp_path):
+    script = tmp_path / "study.py"
+    script.write_text(
+        textwrap.dedent(
+            f"""
+            import morphgen
+            morphgen.train(task="bipedal", generations=2, seed=1, out={str(tmp_path / "r")!r}, progress=False,
+                           optimizer={{"popsize": 4}},
+                           evaluation={{"backend": "processes", "workers": 2, "max_steps": 30}})
+            print("finished")
+            """
+        )
+    )
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.count("finished") == 1
+    assert len(morphgen.load_run(tmp_path / "r").generations) == 2
+
+
+def tiny_batch(k=4):
+    ctl = Controller(24, 4)
+    rng = np.random.default_rng(0)
+    return EpisodeBatch(
+        "bipedal", ctl, np.tile([8.0, 34.0], (k, 1)), rng.normal(size=(k, ctl.n_weights)), np.arange(k), 20
+    )
+
+
+def test_workers_that_die_at_start_up_stop_the_run(monkeypatch):
+    spawn = ProcessBackend._spawn
+
+    def dying():
+        worker = spawn()
+        worker.process.kill()
+        worker.process.join()
+        return worker
+
+    monkeypatch.setattr(ProcessBackend, "_spawn", staticmethod(dying))
+    backend = ProcessBackend(workers=2)
+    start = time.time()
+    with pytest.raises(WorkerError, match="died before answering 3 times in a row"):
+        backend.run(tiny_batch())
+    assert time.time() - start < 30
+    backend.close()
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_and_sigterm_stop_cleanly_with_one_line(tmp_path, sig, code):
+    out = tmp_path / "stopped"
+    proc = spawn_train(out, backend="processes")
+    wait_rows(out, 3, proc)
+    os.killpg(proc.pid, sig)  # like a terminal's Ctrl-C: the whole process group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    generation = json.loads((out / "checkpoint.json").read_text())["generation"]
+    assert lines[0] == f"morphgen: stopped at generation {generation}; continue with `morphgen train --resume {out}`"
+    assert not (out / "run.lock").exists()
+    morphgen.train(resume=out, generations=generation + 1, evaluation={"backend": "serial"}, progress=False)
+    assert len(morphgen.load_run(out).generations) == generation + 1
+
+
+# 9-10. One-line messages for bad places and bad settings; nonsense refused; failed starts leave nothing.
+
+
+def test_bad_out_places_get_one_line(tmp_path, capsys, monkeypatch):
+    file = tmp_path / "a-file"
+    file.write_text("x")
+    code, err = cli(capsys, "train", "--out", str(file), "--generations", "1", *FLAGS)
+    assert code == 2 and err == f"morphgen: error: --out {file} is a file, not a directory\n"
+    code, err = cli(capsys, "train", "--out", str(file / "run"), "--generations", "1", *FLAGS)
+    assert code == 2 and "is a file, so no directory can be made under it" in err
+    monkeypatch.setattr(runstore.os, "access", lambda path, mode: False)  # tests run as root
+    code, err = cli(capsys, "train", "--out", str(tmp_path / "ro" / "run"), "--generations", "1", *FLAGS)
+    assert code == 2 and f"{tmp_path} is not writable" in err
+    assert not (tmp_path / "ro").exists()
+
+
+def test_disk_full_is_one_line_and_loses_nothing(tmp_path, capsys, monkeypatch):
+    out = run_dir(tmp_path, generations=4)
+    real = runstore.write_atomic
+    calls = {"n": 0}
+
+    def full(path, data):
+        calls["n"] += 1
+        if calls["n"] > 3:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+        real(path, data)
+
+    monkeypatch.setattr(runstore, "write_atomic", full)
+    code, err = cli(capsys, "train", "--resume", str(out), "--generations", "8", "--quiet")
+    assert code == 1 and err.count("\n") == 1 and "No space left on device" in err and "--resume" in err
+    monkeypatch.setattr(runstore, "write_atomic", real)
+    assert runstore.RunStore(out).load_checkpoint()[0] >= 4
+    morphgen.load_run(out)
+    morphgen.train(resume=out, generations=8, progress=False)
+    assert len(morphgen.load_run(out).generations) == 8
+
+
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (["--config", "{dir}"], "is a directory; --config takes a TOML file"),
+        (["--set", "train_box.leg_width=7"], "train_box.leg_width must be [low, high], got 7"),
+        (["--set", "train_box=3"], "[train_box] must be a table"),
+        (["--task", "walker2d", "--set", 'env.healthy_z_range="x"'], "env.healthy_z_range must be a list of 2"),
+        (["--task", "walker2d", "--set", "env.healthy_z_range=[6.0, 0.8]"], "with low < high"),
+        (["--set", "env.healthy_z_range=[0.8, 6.0]"], "env.healthy_z_range: unknown setting for task 'bipedal'"),
+        (["--set", "optimizer.options.learning_rate=0.1"], "optimizer.options: unknown option 'learning_rate'"),
+        (["--workers", "1000", "--backend", "processes"], "evaluation.workers = 1000 is more than 4 per core"),
+    ],
+)
+def test_bad_settings_get_one_line_and_create_nothing(tmp_path, capsys, args, match):
+    args = [a.replace("{dir}", str(tmp_path)) for a in args]
+    out = tmp_path / "new"
+    code, err = cli(capsys, "train", "--out", str(out), "--generations", "1", *FLAGS, *args)
+    assert code == 2 and err.count("\n") == 1 and match in err, err
+    assert not out.exists()
+
+
+def test_a_failed_start_leaves_no_run_directory(tmp_path, monkeypatch):
+    def boom(self):
+        raise RuntimeError("simulated crash")
+
+    monkeypatch.setattr(Trainer, "step", boom)
+    with pytest.raises(RuntimeError):
+        morphgen.train(small(), out=tmp_path / "never", progress=False)
+    assert not (tmp_path / "never").exists()
+
+
+def test_a_finished_run_reads_back_whole(tmp_path):
+    out = run_dir(tmp_path)
+    frame = pd.read_csv(out / "generations.csv")
+    pd.testing.assert_frame_equal(morphgen.load_run(out).generations, frame)
