@@ -21,7 +21,11 @@ def __getattr__(name: str):
         from morphgen.runstore import load_run
 
         return load_run
+    if name == "load_experiment":
+        from morphgen.experiment import load_experiment
+
+        return load_experiment
     raise AttributeError(f"module 'morphgen' has no attribute {name!r}")
 
 
-__all__ = ["__version__", "load_run", "tasks", "train"]
+__all__ = ["__version__", "load_experiment", "load_run", "tasks", "train"]

@@ -68,6 +68,56 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _experiment_run(args: argparse.Namespace) -> int:
+    from morphgen import experiment
+
+    if bool(args.spec) == bool(args.preset):
+        raise cfgmod.ConfigError("give a SPEC.toml or --preset NAME (one of them)")
+    if args.jobs is not None and args.jobs < 1:
+        raise cfgmod.ConfigError(f"--jobs must be an integer >= 1, got {args.jobs}")
+    spec = experiment.load_spec(args.spec, preset=args.preset)
+    if args.dry_run:
+        runs = spec.runs()
+        for run in runs:
+            print(f"{run.rel}")
+        hours, rates = experiment.estimate(spec)
+        speeds = ", ".join(f"{task} {rate:,.0f} steps/s" for task, rate in rates.items())
+        print(f"{len(runs)} runs; ≈ {hours:,.1f} core-hours at most on this machine ({speeds} per core)")
+        return 0
+    if not args.out:
+        raise cfgmod.ConfigError("--out EXP is required (the experiment directory)")
+    scores = experiment.run_experiment(
+        spec, args.out, jobs=args.jobs, backend=args.backend, ray_address=args.ray_address, progress=not args.quiet
+    )
+    print(f"{len(spec.runs())} runs trained, {len(scores)} episodes scored; files in {args.out}")
+    return 0
+
+
+def _experiment_status(args: argparse.Namespace) -> int:
+    from morphgen import experiment
+
+    print(experiment.status(args.exp).to_string(index=False))
+    return 0
+
+
+def _experiment_presets(args: argparse.Namespace) -> int:
+    from morphgen import experiment
+
+    for name, about in experiment.presets().items():
+        print(f"{name:20} {about}")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from morphgen import experiment
+
+    scores = experiment.evaluate(
+        args.target, backend=args.backend, ray_address=args.ray_address, progress=not args.quiet
+    )
+    print(f"{len(scores)} episodes scored; {args.target}/scores.csv")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -91,6 +141,31 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--force", action="store_true", help="replace an existing run directory")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train)
+
+    ex = sub.add_parser("experiment", help="grids of runs: run, status, presets").add_subparsers(
+        dest="action", required=True
+    )
+    er = ex.add_parser("run", help="train and score every run of a spec (skips what is done)")
+    er.add_argument("spec", nargs="?", help="an experiment spec (TOML)")
+    er.add_argument("--preset", help="a shipped spec (see `morphgen experiment presets`)")
+    er.add_argument("--out", help="the experiment directory")
+    er.add_argument("--jobs", type=int, help="runs at once (default: every core)")
+    er.add_argument("--backend", default="processes", choices=("processes", "ray"))
+    er.add_argument("--ray-address", dest="ray_address", help="auto or HOST:PORT of a running Ray cluster")
+    er.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours")
+    er.add_argument("--quiet", action="store_true")
+    er.set_defaults(func=_experiment_run)
+    es = ex.add_parser("status", help="runs done / running / pending per task and variant")
+    es.add_argument("exp")
+    es.set_defaults(func=_experiment_status)
+    ex.add_parser("presets", help="the shipped specs").set_defaults(func=_experiment_presets)
+
+    ev = sub.add_parser("evaluate", help="score final generalists on the training grid and test set")
+    ev.add_argument("target", help="an experiment or run directory")
+    ev.add_argument("--backend", default="processes", choices=("serial", "processes", "ray"))
+    ev.add_argument("--ray-address", dest="ray_address")
+    ev.add_argument("--quiet", action="store_true")
+    ev.set_defaults(func=_evaluate)
     return parser
 
 

@@ -1,0 +1,1 @@
+"""Experiment specs shipped with morphgen: `morphgen experiment presets` lists them."""

@@ -1,0 +1,202 @@
+"""Experiments: specs checked before work, grids that survive SIGKILL, extension, scores, Ray."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+import morphgen
+from morphgen import experiment
+from morphgen.checks import ConfigError
+from morphgen.cli import main as cli_main
+
+TIMING = ["wall_s"]
+TINY = {
+    "name": "tiny",
+    "tasks": ["bipedal"],
+    "seeds": [0, 1],
+    "run": {"generations": 3, "checkpoint_every": 1, "optimizer": {"popsize": 4}, "evaluation": {"max_steps": 25}},
+    "variants": {"random": {"schedule": "random"}, "bandit-fast": {"schedule": {"name": "bandit", "gamma": 0.2}}},
+    "evaluation": {"episodes": 1},
+}
+
+
+def write_spec(path: Path, data: dict) -> Path:
+    lines = [f'name = "{data["name"]}"', f"tasks = {data['tasks']!r}".replace("'", '"'), f"seeds = {data['seeds']}"]
+    run = data["run"]
+    lines += ["[run]", f"generations = {run['generations']}", f"checkpoint_every = {run['checkpoint_every']}"]
+    lines += ["[run.optimizer]", f"popsize = {run['optimizer']['popsize']}"]
+    lines += ["[run.evaluation]", f"max_steps = {run['evaluation']['max_steps']}"]
+    for label, table in data["variants"].items():
+        schedule = table["schedule"]
+        if isinstance(schedule, str):
+            lines += [f"[variants.{label}]", f'schedule = "{schedule}"']
+        else:
+            lines += [f"[variants.{label}.schedule]"] + [
+                f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v}" for k, v in schedule.items()
+            ]
+    lines += ["[evaluation]", f"episodes = {data['evaluation']['episodes']}"]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def straight(run: experiment.RunSpec, tmp_path: Path) -> pd.DataFrame:
+    out = tmp_path / "straight" / run.rel
+    data = {**run.config, "evaluation": {**run.config.get("evaluation", {}), "backend": "serial"}}
+    morphgen.train(data, out=out, progress=False)
+    return pd.read_csv(out / "generations.csv").drop(columns=TIMING)
+
+
+def table(exp: Path, run: experiment.RunSpec) -> pd.DataFrame:
+    return pd.read_csv(exp / run.rel / "generations.csv").drop(columns=TIMING)
+
+
+@pytest.mark.parametrize(
+    "change,match",
+    [
+        ({"tasks": ["hopper"]}, "tasks: unknown task 'hopper'"),
+        ({"variants": {"x": {"schedule": "sideways"}}}, "variants.x on bipedal: schedule.name: unknown schedule"),
+        ({"variants": {"x": {"schedule": "random", "colour": 1}}}, "variants.x on bipedal: unknown key 'colour'"),
+        ({"run": {"generations": 0}}, "variants.random on bipedal: generations must be an integer >= 1"),
+        ({"seeds": []}, "seeds must be a count >= 1 or a non-empty list"),
+        ({"seeds": 0}, "seeds must be an integer >= 1"),
+        ({"budget": 3}, "unknown key 'budget' in the experiment spec; allowed: name, tasks, seeds"),
+        ({"evaluation": {"episodes": 1, "repeats": 2}}, "unknown key 'repeats' in \\[evaluation\\]"),
+    ],
+)
+def test_spec_errors_fail_before_any_work_naming_the_key(tmp_path, change, match):
+    data = {**TINY, **change}
+    with pytest.raises(ConfigError, match=match):
+        experiment.run_experiment(experiment.spec_from_dict(data), tmp_path / "exp", progress=False)
+    assert not (tmp_path / "exp").exists()
+
+
+def test_cli_spec_error_is_one_line_and_creates_nothing(tmp_path, capsys):
+    spec = write_spec(tmp_path / "s.toml", {**TINY, "tasks": ["hopper"]})
+    assert cli_main(["experiment", "run", str(spec), "--out", str(tmp_path / "exp"), "--quiet"]) == 2
+    assert "tasks: unknown task 'hopper'" in capsys.readouterr().err
+    assert not (tmp_path / "exp").exists()
+
+
+def test_sigkill_mid_grid_then_rerun_equals_straight_runs_and_scores_every_episode_once(tmp_path):
+    spec_path = write_spec(tmp_path / "tiny.toml", TINY)
+    exp = tmp_path / "exp"
+    cmd = [sys.executable, "-m", "morphgen.cli", "experiment", "run", str(spec_path), "--out", str(exp), "--jobs", "2"]
+    proc = subprocess.Popen(
+        [*cmd, "--quiet"], start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(exp.glob("runs/*/*/seed-*/checkpoints/gen-000001.npz")):
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    spec = experiment.load_spec(spec_path)
+    states = [experiment.run_state(exp / r.rel, 3)[0] for r in spec.runs()]
+    assert "done" not in states or "pending" in states or "started" in states, states
+    done_before = {
+        r.rel: (exp / r.rel / "generations.csv").stat().st_mtime_ns
+        for r, s in zip(spec.runs(), states, strict=True)
+        if s == "done"
+    }
+    assert subprocess.run([*cmd, "--quiet"], capture_output=True, timeout=300).returncode == 0
+    for r in spec.runs():
+        pd.testing.assert_frame_equal(table(exp, r), straight(r, tmp_path), check_exact=True)
+    for rel, mtime in done_before.items():
+        assert (exp / rel / "generations.csv").stat().st_mtime_ns == mtime, f"{rel} was run twice"
+    loaded = morphgen.load_experiment(exp)
+    assert set(loaded.runs["state"]) == {"done"}
+    scores = loaded.scores
+    keys = ["task", "variant", "seed", "set", "morph_index", "episode"]
+    assert not scores.duplicated(keys).any()
+    assert len(scores) == 2 * 2 * (36 + 64)
+    assert set(scores["set"]) == {"train", "test"} and set(scores["schedule"]) == {"random", "bandit"}
+    assert {"leg_width", "leg_height", "score", "steps"} <= set(scores.columns)
+    assert loaded.run("bipedal", "random", 1).config["seed"] == 1
+
+
+def test_extending_with_a_seed_trains_and_scores_only_that_seed(tmp_path):
+    exp = tmp_path / "exp"
+    one = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
+    first = experiment.run_experiment(one, exp, jobs=2, progress=False)
+    old = exp / "runs/bipedal/random/seed-0"
+    stamp = {p: p.stat().st_mtime_ns for p in old.rglob("*") if p.is_file()}
+    more = experiment.spec_from_dict({**TINY, "seeds": [0, 5], "variants": {"random": {"schedule": "random"}}})
+    scores = experiment.run_experiment(more, exp, jobs=2, progress=False)
+    assert {p: p.stat().st_mtime_ns for p in old.rglob("*") if p.is_file()} == stamp
+    assert sorted(set(scores["seed"])) == [0, 5]
+    pd.testing.assert_frame_equal(scores[scores["seed"] == 0].reset_index(drop=True), first)
+    changed = experiment.spec_from_dict({**TINY, "seeds": [0], "run": {**TINY["run"], "generations": 4}})
+    with pytest.raises(ConfigError, match="other \\[run\\] or \\[evaluation\\] settings"):
+        experiment.run_experiment(changed, exp, progress=False)
+
+
+def test_scores_are_the_same_on_processes_and_ray_and_use_scoring_seeds(tmp_path):
+    exp = tmp_path / "exp"
+    spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
+    procs = experiment.run_experiment(spec, exp, jobs=2, progress=False)
+    (exp / "scores.csv").unlink()
+    ray_scores = experiment.evaluate(exp, backend="ray", workers=2, progress=False)
+    pd.testing.assert_frame_equal(procs, ray_scores, check_exact=True)
+    run = morphgen.load_run(exp / "runs/bipedal/random/seed-0")
+    train = procs[procs["set"] == "train"].sort_values("morph_index")
+    val = run.generations.iloc[-1][[f"val_{k:02d}" for k in range(36)]].to_numpy(dtype=float)
+    assert len(train) == 36 and not (train["score"].to_numpy() == val).all()
+
+
+def test_a_killed_ray_worker_still_finishes_the_grid_with_the_same_results(tmp_path):
+    import ray
+
+    exp = tmp_path / "exp"
+    data = {**TINY, "seeds": [0], "run": {**TINY["run"], "generations": 6}}
+    spec = experiment.spec_from_dict(data)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        killed = []
+
+        def killer():
+            deadline = time.time() + 120
+            while time.time() < deadline and not killed:
+                for lock in exp.glob("runs/*/*/seed-*/run.lock"):
+                    table = lock.parent / "generations.csv"
+                    if table.exists() and len(table.read_text().splitlines()) > 2:
+                        pid = int(__import__("json").loads(lock.read_text())["pid"])
+                        os.kill(pid, signal.SIGKILL)
+                        killed.append(pid)
+                        return
+                time.sleep(0.05)
+
+        import threading
+
+        thread = threading.Thread(target=killer)
+        thread.start()
+        experiment.run_experiment(spec, exp, backend="ray", progress=False)
+        thread.join()
+    finally:
+        ray.shutdown()
+    assert killed, "no Ray worker was killed"
+    for r in spec.runs():
+        pd.testing.assert_frame_equal(table(exp, r), straight(r, tmp_path), check_exact=True)
+
+
+def test_status_and_presets(tmp_path, capsys):
+    exp = tmp_path / "exp"
+    spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
+    experiment.run_experiment(spec, exp, jobs=1, progress=False)
+    assert cli_main(["experiment", "status", str(exp)]) == 0
+    out = capsys.readouterr().out
+    assert "random" in out and "3/3" in out
+    assert cli_main(["experiment", "presets"]) == 0
+    listed = capsys.readouterr().out
+    for name in ("paper-heterogeneity", "paper-scheduling", "paper-mab", "quick"):
+        assert name in listed
+        preset = experiment.load_spec(preset=name)
+        if name.startswith("paper"):
+            assert len(preset.seeds) == 30 and preset.run["profile"] == "authors"
+    assert cli_main(["experiment", "run", "--preset", "paper-heterogeneity", "--dry-run"]) == 0
+    assert "150 runs; ≈" in capsys.readouterr().out
