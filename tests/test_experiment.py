@@ -200,3 +200,14 @@ def test_status_and_presets(tmp_path, capsys):
             assert len(preset.seeds) == 30 and preset.run["profile"] == "authors"
     assert cli_main(["experiment", "run", "--preset", "paper-heterogeneity", "--dry-run"]) == 0
     assert "150 runs; ≈" in capsys.readouterr().out
+
+
+def test_readme_spec_example_is_a_valid_experiment():
+    import tomllib
+
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    block = next(b.split("```", 1)[0] for b in readme.split("```toml\n")[1:] if "[variants." in b)
+    spec = experiment.spec_from_dict(tomllib.loads(block))
+    assert spec.tasks == ["bipedal", "walker2d", "ant"] and len(spec.seeds) == 30
+    assert spec.variants["bandit-stationary"]["schedule"] == {"name": "bandit", "gamma": 0.0}
+    assert len(spec.runs()) == 3 * 2 * 30

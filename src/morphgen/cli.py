@@ -89,7 +89,10 @@ def _experiment_run(args: argparse.Namespace) -> int:
     scores = experiment.run_experiment(
         spec, args.out, jobs=args.jobs, backend=args.backend, ray_address=args.ray_address, progress=not args.quiet
     )
+    from morphgen.analysis import report
+
     print(f"{len(spec.runs())} runs trained, {len(scores)} episodes scored; files in {args.out}")
+    print(f"report: {report.build(args.out)}")
     return 0
 
 
@@ -115,6 +118,13 @@ def _evaluate(args: argparse.Namespace) -> int:
         args.target, backend=args.backend, ray_address=args.ray_address, progress=not args.quiet
     )
     print(f"{len(scores)} episodes scored; {args.target}/scores.csv")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from morphgen.analysis import report
+
+    print(f"report: {report.build(args.exp, args.out)}")
     return 0
 
 
@@ -166,6 +176,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--ray-address", dest="ray_address")
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=_evaluate)
+
+    rp = sub.add_parser("report", help="statistics, figures and one HTML report of an experiment")
+    rp.add_argument("exp", help="an experiment directory")
+    rp.add_argument("--out", help="where to write the report (default EXP/report)")
+    rp.set_defaults(func=_report)
     return parser
 
 

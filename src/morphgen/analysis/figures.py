@@ -1,0 +1,156 @@
+"""The paper's figures from an experiment, as PNG and PDF sized for one column of a paper.
+
+Each function takes tidy frames (see ``analysis.data``) and writes ``<out>/<name>.png`` and
+``.pdf``, returning the PNG's path.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.patches import Rectangle
+
+from morphgen.tasks import Task
+
+COLUMN = 3.4  # inches: one column of a two-column paper
+plt.rcParams.update({"font.size": 7, "axes.titlesize": 7, "axes.labelsize": 7, "legend.fontsize": 6})
+
+
+def _save(fig: plt.Figure, out: Path, name: str) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / f"{name}.png", dpi=200, bbox_inches="tight")
+    fig.savefig(out / f"{name}.pdf", bbox_inches="tight")
+    plt.close(fig)
+    return out / f"{name}.png"
+
+
+def _label(task: Task, k: int) -> str:
+    p = task.params[k]
+    return f"{p.name} ({p.unit})"
+
+
+def boxplot(
+    runs: pd.DataFrame, pairs: pd.DataFrame, task: str, set_name: str, out: Path, paper: dict[str, float] | None = None
+) -> Path:
+    """One box per variant of one task and set; bars with stars join significantly different pairs
+    (Holm p < 0.05); a red diamond marks the paper's reported median where there is one."""
+    cell = runs[(runs["task"] == task) & (runs["set"] == set_name)]
+    variants = list(dict.fromkeys(cell["variant"]))
+    data = [cell.loc[cell["variant"] == v, "score"].to_numpy() for v in variants]
+    fig, ax = plt.subplots(figsize=(COLUMN, 2.4))
+    ax.boxplot(data, tick_labels=variants, showmeans=True, meanprops={"marker": "^", "markersize": 3})
+    if paper:
+        for i, v in enumerate(variants, start=1):
+            if v in paper:
+                ax.plot(i, paper[v], "D", color="red", markersize=4, label="paper's median" if i == 1 else None)
+        if any(v in paper for v in variants):
+            ax.legend(loc="best", frameon=False)
+    sig = pairs[(pairs["task"] == task) & (pairs["set"] == set_name) & (pairs["stars"] != "")]
+    top = max((float(np.max(d)) for d in data if len(d)), default=0.0)
+    span = (top - min((float(np.min(d)) for d in data if len(d)), default=0.0)) or 1.0
+    for level, row in enumerate(sig.itertuples(index=False), start=1):
+        i, j = variants.index(row.a) + 1, variants.index(row.b) + 1
+        y = top + 0.08 * span * level
+        ax.plot([i, i, j, j], [y - 0.02 * span, y, y, y - 0.02 * span], color="red", linewidth=0.8)
+        ax.text((i + j) / 2, y, row.stars, ha="center", va="bottom", color="red")
+    ax.set_ylabel(f"score on {set_name} (lower is better)")
+    counts = sorted({len(d) for d in data})
+    ax.set_title(f"{task}, {set_name}: {'-'.join(map(str, counts[:: max(1, len(counts) - 1)]))} runs per variant")
+    ax.tick_params(axis="x", labelrotation=20)
+    return _save(fig, out, f"box-{task}-{set_name}")
+
+
+def heatmaps(scores: pd.DataFrame, task: Task, out: Path) -> Path:
+    """Mean score per morphology over runs on the whole outer grid, one panel per variant, one colour
+    scale; the training box outlined in red."""
+    cell = scores[scores["task"] == task.name]
+    variants = list(dict.fromkeys(cell["variant"]))
+    p1, p2 = task.param_names
+    means = {v: cell[cell["variant"] == v].groupby([p1, p2])["score"].mean() for v in variants}
+    lo = min(float(m.min()) for m in means.values())
+    hi = max(float(m.max()) for m in means.values())
+    fig, axes = plt.subplots(1, len(variants), figsize=(COLUMN * min(len(variants), 3) / 1.5, 2.2), squeeze=False)
+    step1, step2 = (p.step for p in task.params)
+    image = None
+    for ax, v in zip(axes[0], variants, strict=True):
+        grid = means[v].unstack(p1)
+        image = ax.pcolormesh(
+            _edges(grid.columns.to_numpy(), step1),
+            _edges(grid.index.to_numpy(), step2),
+            grid.to_numpy(),
+            vmin=lo,
+            vmax=hi,
+            cmap="viridis_r",
+        )
+        (x0, x1), (y0, y1) = (p.train for p in task.params)
+        ax.add_patch(
+            Rectangle((x0 - step1 / 2, y0 - step2 / 2), x1 - x0 + step1, y1 - y0 + step2, fill=False, color="red", lw=1)
+        )
+        ax.set_title(v)
+        ax.set_xlabel(_label(task, 0))
+    axes[0][0].set_ylabel(_label(task, 1))
+    fig.colorbar(image, ax=axes[0].tolist(), label="mean score (lower is better)")
+    return _save(fig, out, f"heat-{task.name}")
+
+
+def _edges(centres: np.ndarray, step: float) -> np.ndarray:
+    return np.append(centres - step / 2, centres[-1] + step / 2)
+
+
+def bandit_arms(arms: pd.DataFrame, task: Task, out: Path) -> Path | None:
+    """How often the bandit chose each of its 36 arms (mean count over runs), per bandit variant."""
+    cell = arms[arms["task"] == task.name]
+    if cell.empty:
+        return None
+    variants = list(dict.fromkeys(cell["variant"]))
+    grid = task.validation_grid()
+    n1 = len(np.unique(grid[:, 0]))
+    fig, axes = plt.subplots(1, len(variants), figsize=(COLUMN * min(len(variants), 2) / 1.3, 2.2), squeeze=False)
+    for ax, v in zip(axes[0], variants, strict=True):
+        counts = cell[cell["variant"] == v].groupby("arm")["count"].mean().reindex(range(len(grid)), fill_value=0)
+        image = ax.imshow(counts.to_numpy().reshape(-1, n1), origin="lower", cmap="magma")
+        ax.set_xticks(range(n1), [f"{x:g}" for x in np.unique(grid[:, 0])], rotation=45)
+        ys = np.unique(grid[:, 1])
+        ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+        ax.set_xlabel(_label(task, 0))
+        ax.set_title(f"{v}: mean choices per arm")
+        fig.colorbar(image, ax=ax)
+    axes[0][0].set_ylabel(_label(task, 1))
+    return _save(fig, out, f"arms-{task.name}")
+
+
+def sampled(generations: pd.DataFrame, task: Task, out: Path) -> Path:
+    """The morphologies each variant trained on (2-D histogram over all its runs' generations)."""
+    cell = generations[generations["task"] == task.name]
+    variants = list(dict.fromkeys(cell["variant"]))
+    c1, c2 = (f"m_{name}" for name in task.param_names)
+    (x0, x1), (y0, y1) = (p.train for p in task.params)
+    fig, axes = plt.subplots(1, len(variants), figsize=(COLUMN * min(len(variants), 3) / 1.5, 2.0), squeeze=False)
+    for ax, v in zip(axes[0], variants, strict=True):
+        rows = cell[cell["variant"] == v]
+        ax.hist2d(rows[c1], rows[c2], bins=12, range=[[x0, x1], [y0, y1]], cmap="Blues")
+        ax.set_title(v)
+        ax.set_xlabel(_label(task, 0))
+    axes[0][0].set_ylabel(_label(task, 1))
+    return _save(fig, out, f"sampled-{task.name}")
+
+
+def curves(generations: pd.DataFrame, task: str, out: Path) -> Path:
+    """Validation f over generations: median over runs and the inter-quartile band, per variant."""
+    cell = generations[generations["task"] == task]
+    fig, ax = plt.subplots(figsize=(COLUMN, 2.2))
+    for v, rows in cell.groupby("variant", sort=False):
+        q = rows.groupby("generation")["f"].quantile([0.25, 0.5, 0.75]).unstack()
+        ax.plot(q.index, q[0.5], label=v, linewidth=1)
+        ax.fill_between(q.index, q[0.25], q[0.75], alpha=0.25)
+    ax.set_xlabel("generation")
+    ax.set_ylabel("validation f (lower is better)")
+    ax.set_title(task)
+    ax.legend(frameon=False)
+    return _save(fig, out, f"curves-{task}")

@@ -1,0 +1,142 @@
+"""Statistics against known values; a report from a tiny real experiment, partial ones, and bad directories."""
+
+import json
+import re
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+from scipy import stats as sps
+
+from morphgen import experiment
+from morphgen.analysis import report
+from morphgen.analysis import stats as st
+from morphgen.checks import RunDirError
+from morphgen.cli import main as cli_main
+
+SPEC = {
+    "name": "tiny-report",
+    "tasks": ["bipedal"],
+    "seeds": [0, 1, 2],
+    "run": {"generations": 3, "checkpoint_every": 1, "optimizer": {"popsize": 4}, "evaluation": {"max_steps": 25}},
+    "variants": {"random": {"schedule": "random"}, "bandit": {"schedule": "bandit"}},
+}
+
+
+def test_mann_whitney_p_is_scipys_and_a12_holm_iqm_match_hand_worked_values():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(0, 1, 12), rng.normal(0.8, 1, 12)
+    runs = pd.DataFrame(
+        {"task": "t", "set": "test", "variant": ["a"] * 12 + ["b"] * 12, "seed": list(range(24)), "score": [*a, *b]}
+    )
+    row = st.pairwise(runs).iloc[0]
+    assert row["p"] == sps.mannwhitneyu(a, b, alternative="two-sided").pvalue
+    assert st.a12([1, 2, 3], [2, 3, 4]) == pytest.approx(7 / 9)  # 6 wins, 2 ties of 9 pairs
+    assert st.a12([2, 3, 4], [1, 2, 3]) == pytest.approx(2 / 9)
+    assert np.allclose(st.holm(np.array([0.01, 0.04, 0.03, 0.005])), [0.03, 0.06, 0.06, 0.02])
+    assert st.iqm(np.arange(1, 9)) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert st.stars(0.004) == "**" and st.stars(0.03) == "*" and st.stars(0.2) == ""
+
+
+def test_bootstrap_interval_is_reproducible_from_its_seed():
+    x = np.random.default_rng(0).normal(size=30)
+    assert st.iqm_ci(x, seed=5) == st.iqm_ci(x, seed=5)
+    assert st.iqm_ci(x, seed=5) != st.iqm_ci(x, seed=6)
+    lo, hi = st.iqm_ci(x, seed=5)
+    assert lo < st.iqm(x) < hi
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    exp = tmp_path_factory.mktemp("report") / "exp"
+    experiment.run_experiment(experiment.spec_from_dict(SPEC), exp, jobs=2, progress=False)
+    return exp
+
+
+def _check_pngs(folder):
+    pngs = sorted(folder.glob("*.png"))
+    for png in pngs:
+        with Image.open(png) as image:
+            image.verify()
+        with Image.open(png) as image:
+            pixels = np.asarray(image.convert("L"), dtype=float)
+        assert pixels.std() > 5 and len(np.unique(pixels)) > 20, f"{png.name} looks blank"
+        assert png.with_suffix(".pdf").stat().st_size > 1000
+    return {p.name for p in pngs}
+
+
+def test_a_report_holds_every_table_and_figure(tiny, capsys):
+    assert cli_main(["report", str(tiny)]) == 0
+    out = tiny / "report"
+    assert capsys.readouterr().out.strip() == f"report: {out / 'index.html'}"
+    for name in ("per-run.csv", "summary.csv", "pairwise.csv", "summary.md", "index.html"):
+        assert (out / name).stat().st_size > 0, name
+    names = _check_pngs(out)
+    expected = {f"box-bipedal-{s}.png" for s in ("train", "test", "all")}
+    expected |= {"heat-bipedal.png", "arms-bipedal.png", "sampled-bipedal.png", "curves-bipedal.png"}
+    assert expected <= names
+    page = (out / "index.html").read_text()
+    refs = re.findall(r"""(?:src|href)=['"]([^'"]+)['"]""", page)
+    assert refs and all(r.startswith("data:image/png;base64,") for r in refs), "the page must be self-contained"
+    assert page.count("<img") == len(names)
+    summary = pd.read_csv(out / "summary.csv")
+    assert set(summary["set"]) == {"train", "test", "all"} and set(summary["n"]) == {3}
+    pairs = pd.read_csv(out / "pairwise.csv")
+    assert len(pairs) == 3 and {"p", "a12", "p_holm", "stars"} <= set(pairs.columns)
+    answers = re.findall(r"<li>(.*?)</li>", page)
+    assert [a.split(":")[0] for a in answers] == ["bipedal, train", "bipedal, test", "bipedal, all"]
+    assert all("median" in a and "A12 =" in a and "Holm p =" in a for a in answers)
+    md = (out / "summary.md").read_text()
+    assert all(f"]({n})" in md for n in names) and "3 of 3" not in md and "6 of 6 runs scored" in md
+
+
+def test_a_partial_experiment_with_one_variant_still_reports_and_says_so(tiny, tmp_path):
+    exp = tmp_path / "partial"
+    shutil.copytree(tiny, exp)
+    spec = json.loads((exp / "experiment.json").read_text())
+    spec["variants"] = {"random": spec["variants"]["random"]}
+    spec["seeds"] = [0, 1, 2, 3]  # seed 3 never ran
+    (exp / "experiment.json").write_text(json.dumps(spec))
+    scores = pd.read_csv(exp / "scores.csv")
+    scores[scores["variant"] == "random"].to_csv(exp / "scores.csv", index=False)
+    page = report.build(exp).read_text()
+    assert "3 of 4 runs scored (the experiment is not finished)" in page
+    assert "one variant, nothing to compare" in page
+    _check_pngs(exp / "report")
+
+
+def test_the_paper_table_appears_for_a_paper_preset(tiny, tmp_path):
+    exp = tmp_path / "paper"
+    shutil.copytree(tiny, exp)
+    spec = json.loads((exp / "experiment.json").read_text())
+    spec["name"] = "paper-mab"
+    (exp / "experiment.json").write_text(json.dumps(spec))
+    report.build(exp)
+    table = pd.read_csv(exp / "report" / "paper-vs-this.csv")
+    assert set(table["schedule"]) == {"random", "bandit"} and set(table["set"]) == {"train", "test"}
+    random_test = table[(table["schedule"] == "random") & (table["set"] == "test")].iloc[0]
+    assert random_test["paper_median"] == 11.92 and random_test["n"] == 3 and random_test["generations"] == 3
+    assert "The paper vs this experiment" in (exp / "report" / "index.html").read_text()
+
+
+def test_a_report_on_an_empty_or_foreign_directory_fails_early(tmp_path, capsys):
+    with pytest.raises(RunDirError, match="not a morphgen experiment directory .no experiment.json"):
+        report.build(tmp_path)
+    (tmp_path / "experiment.json").write_text(json.dumps(SPEC))
+    with pytest.raises(RunDirError, match="has no scored runs yet .no scores.csv"):
+        report.build(tmp_path)
+    assert cli_main(["report", str(tmp_path / "nowhere")]) == 2
+    assert "not a morphgen experiment directory" in capsys.readouterr().err
+    assert not (tmp_path / "report").exists()
+
+
+def test_analysis_never_imports_the_training_loop():
+    import subprocess
+    import sys
+
+    code = "import sys, morphgen.analysis.report; print(sorted(m for m in sys.modules if m.split('.')[0] in "
+    code += "('torch', 'evotorch', 'ray') or m in ('morphgen.evolution', 'morphgen.experiment', 'morphgen.config')))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
