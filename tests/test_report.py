@@ -63,7 +63,8 @@ def _check_pngs(folder):
         with Image.open(png) as image:
             pixels = np.asarray(image.convert("L"), dtype=float)
         assert pixels.std() > 5 and len(np.unique(pixels)) > 20, f"{png.name} looks blank"
-        assert png.with_suffix(".pdf").stat().st_size > 1000
+        if not png.name.startswith("film-"):  # a filmstrip is a still, not a figure
+            assert png.with_suffix(".pdf").stat().st_size > 1000
     return {p.name for p in pngs}
 
 
@@ -76,6 +77,7 @@ def test_a_report_holds_every_table_and_figure(tiny, capsys):
     names = _check_pngs(out)
     expected = {f"box-bipedal-{s}.png" for s in ("train", "test", "all")}
     expected |= {"heat-bipedal.png", "arms-bipedal.png", "sampled-bipedal.png", "curves-bipedal.png"}
+    expected |= {"film-bipedal.png"}  # bipedal renders through pygame, no OpenGL needed
     assert expected <= names
     page = (out / "index.html").read_text()
     refs = re.findall(r"""(?:src|href)=['"]([^'"]+)['"]""", page)

@@ -21,6 +21,10 @@ def __getattr__(name: str):
         from morphgen.runstore import load_run
 
         return load_run
+    if name == "render":
+        from morphgen.render import render
+
+        return render
     if name == "load_experiment":
         from morphgen.experiment import load_experiment
 
@@ -28,4 +32,4 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'morphgen' has no attribute {name!r}")
 
 
-__all__ = ["__version__", "load_experiment", "load_run", "tasks", "train"]
+__all__ = ["__version__", "load_experiment", "load_run", "render", "tasks", "train"]

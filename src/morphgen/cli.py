@@ -128,6 +128,31 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _render(args: argparse.Namespace) -> int:
+    from morphgen import render
+
+    if args.morphology and args.grid:
+        raise cfgmod.ConfigError("give --morphology or --grid, not both")
+    morphologies = args.grid
+    if args.morphology:
+        try:
+            morphologies = [[float(v) for v in m.split(",")] for m in args.morphology]
+        except ValueError:
+            raise cfgmod.ConfigError(f"--morphology takes numbers like 8,34; got {args.morphology!r}") from None
+    clip = render.render(
+        args.run,
+        morphologies,
+        out=args.out,
+        generation=args.generation,
+        steps=args.steps,
+        fps=args.fps,
+        episode=args.episode,
+    )
+    returns = ", ".join(f"{r:.2f}" for r in clip.returns)
+    print(f"{len(clip.frames)} frames, returns {returns}; {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -181,6 +206,17 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("exp", help="an experiment directory")
     rp.add_argument("--out", help="where to write the report (default EXP/report)")
     rp.set_defaults(func=_report)
+
+    rd = sub.add_parser("render", help="a video of a run's generalist on chosen morphologies (GIF or MP4)")
+    rd.add_argument("run", help="a run directory")
+    rd.add_argument("--generation", type=int, help="the member of G added at this generation (default: the last)")
+    rd.add_argument("--morphology", action="append", help="parameter values, e.g. 5,20 (repeat for several)")
+    rd.add_argument("--grid", help="corners, train or test: every morphology of that set")
+    rd.add_argument("--episode", type=int, help="replay this row of the experiment's scores.csv")
+    rd.add_argument("--steps", type=int, help="at most this many steps (default: the run's episode cap)")
+    rd.add_argument("--fps", type=int, default=30)
+    rd.add_argument("--out", required=True, help="FILE.gif or FILE.mp4")
+    rd.set_defaults(func=_render)
     return parser
 
 

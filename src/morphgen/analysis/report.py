@@ -182,6 +182,9 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
         arms = figures.bandit_arms(arm_counts, task, out)
         if arms is not None:
             images.append((f"{task_name}: how often the bandit chose each morphology", arms))
+        film = _filmstrip(exp, summary, scores, task, out)
+        if film is not None:
+            images.append(film)
         if not generations.empty:
             images.append((f"{task_name}: morphologies sampled in training", figures.sampled(generations, task, out)))
             images.append((f"{task_name}: validation f over generations", figures.curves(generations, task_name, out)))
@@ -197,6 +200,27 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     _write_markdown(out, spec, answers, status, sections, images, versions)
     _write_html(out, spec, answers, status, sections, images, versions)
     return out / "index.html"
+
+
+def _filmstrip(exp: Path, summary: pd.DataFrame, scores: pd.DataFrame, task: tasks.Task, out: Path):
+    """The best variant's generalist (its run closest to the variant's median) on one training and one
+    test morphology; None where this machine cannot render."""
+    from morphgen import render
+
+    cell = summary[(summary["task"] == task.name) & (summary["set"] == "all")]
+    best = cell.sort_values("median").iloc[0]
+    per_seed = scores[(scores["task"] == task.name) & (scores["variant"] == best.variant)].groupby("seed")["score"]
+    seed = (per_seed.mean() - best["median"]).abs().idxmin()
+    train, test = task.train_grid(), task.test_set()
+    morphs = [train[len(train) // 2], test[0]]
+    try:
+        path = render.filmstrip(
+            exp / "runs" / task.name / best.variant / f"seed-{seed}", morphs, out / f"film-{task.name}.png"
+        )
+    except render.RenderUnavailable:
+        return None
+    label = ", ".join(f"({', '.join(f'{v:g}' for v in m)})" for m in morphs)
+    return f"{task.name}: {best.variant}, seed {seed}, on a training and a test morphology {label}", path
 
 
 def _versions(exp: Path, spec: dict) -> dict:

@@ -1,0 +1,266 @@
+"""Videos of a stored controller: a generalist walking on any morphologies, headless, as GIF or MP4.
+
+The episode shown is one the run itself scored: the same reset seed, step cap, environment
+settings and network as the validation at that generation (or, inside an experiment, as a row of
+``scores.csv``), so the return on a clip equals minus the score recorded for it.
+
+MuJoCo tasks render offscreen through OSMesa (Debian ``libosmesa6``) or EGL, whichever is found;
+bipedal through gymnasium's own ``rgb_array`` (pygame, no display needed).
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import io
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from morphgen import seeds as seedmod
+from morphgen import tasks
+from morphgen.checks import ConfigError, MorphgenError, RunDirError
+from morphgen.controller import Controller
+from morphgen.runstore import load_run, write_atomic
+
+FORMATS = (".gif", ".mp4")
+TILE = (320, 240)  # width, height of one morphology's picture
+
+
+class RenderUnavailable(MorphgenError):
+    """No offscreen OpenGL for MuJoCo here; the message names the package to install."""
+
+
+def choose_gl() -> str:
+    """Pick MuJoCo's offscreen GL (respecting MUJOCO_GL if set) before mujoco is imported."""
+    chosen = os.environ.get("MUJOCO_GL")
+    if chosen is None:
+        for name, lib in (("osmesa", "OSMesa"), ("egl", "EGL")):
+            if ctypes.util.find_library(lib):
+                chosen = name
+                break
+        else:
+            raise RenderUnavailable(
+                "MuJoCo cannot render without a display here: install OSMesa (Debian/Ubuntu: "
+                "`apt-get install libosmesa6`) or EGL (`apt-get install libegl1`), or set MUJOCO_GL"
+            )
+        os.environ["MUJOCO_GL"] = chosen
+    os.environ.setdefault("PYOPENGL_PLATFORM", chosen if chosen in ("osmesa", "egl") else "")
+    return chosen
+
+
+@dataclass
+class Clip:
+    """What was rendered: the frames and, per morphology, its return and episode length."""
+
+    frames: list[np.ndarray]
+    returns: list[float]
+    lengths: list[int]
+
+
+def _controller(config: dict) -> Controller:
+    task = tasks.get(config["task"])
+    c = config["controller"]
+    return Controller(task.obs_dim, task.act_dim, c["hidden"], c["hidden_activation"], c.get("output_bias_input", 1.0))
+
+
+def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode: int = 0) -> int:
+    """The reset seed the run used for ``morphology``: its validation seed at ``generation`` if it is a
+    validation morphology, else its scoring seed (training grid first, then test set), else 0."""
+    task = tasks.get(config["task"]).with_train_box(config.get("train_box", {}))
+    validation = task.validation_grid()
+    hit = np.flatnonzero(np.all(np.isclose(validation, morphology), axis=1))
+    if len(hit):
+        ev = config["evaluation"]
+        shared = ev.get("episode_seeds") == "shared"
+        seeds = seedmod.validation_seeds(
+            ev.get("validation_seeds", "fixed"), config["seed"], generation, len(validation), shared
+        )
+        return int(seeds[hit[0]])
+    for set_name, grid in (("train", task.train_grid()), ("test", task.test_set())):
+        hit = np.flatnonzero(np.all(np.isclose(grid, morphology), axis=1))
+        if len(hit):
+            return int(seedmod.scoring_seeds(set_name, hit[:1], np.array([episode]))[0])
+    return 0
+
+
+def rollout_frames(
+    config: dict,
+    weights: np.ndarray,
+    morphologies: Sequence[np.ndarray],
+    seeds: Sequence[int],
+    steps: int | None = None,
+    size: tuple[int, int] = TILE,
+) -> Clip:
+    """Run one episode per morphology exactly as the run did, keeping a tiled, labelled frame per step."""
+    from PIL import Image, ImageDraw
+
+    name = config["task"]
+    task = tasks.get(name)
+    if name != "bipedal":
+        choose_gl()
+    cap = min(steps or config["evaluation"]["max_steps"], config["evaluation"]["max_steps"])
+    policy = _controller(config).policy(np.asarray(weights, dtype=np.float64)[None, :])
+    extra = {"width": size[0], "height": size[1]} if name != "bipedal" else {}
+    envs = [
+        task.make_env(morphology=m, render_mode="rgb_array", **extra, **config.get("env", {})) for m in morphologies
+    ]
+    try:
+        obs = [env.reset(seed=int(s))[0] for env, s in zip(envs, seeds, strict=True)]
+        returns = [0.0] * len(envs)
+        lengths = [0] * len(envs)
+        last: list[Image.Image | None] = [None] * len(envs)
+        frames = []
+        for t in range(1, cap + 1):
+            if all(lengths):
+                break
+            for k, env in enumerate(envs):
+                if lengths[k]:
+                    continue
+                policy.obs[0, 0] = obs[k]
+                obs[k], reward, terminated, truncated, _ = env.step(policy.act(1)[0])
+                returns[k] += reward
+                if terminated or truncated or t == cap:
+                    lengths[k] = t
+                picture = Image.fromarray(np.ascontiguousarray(env.render())).convert("RGB").resize(size)
+                label = ", ".join(f"{p} {v:g}" for p, v in zip(task.param_names, morphologies[k], strict=True))
+                draw = ImageDraw.Draw(picture)
+                draw.rectangle((0, 0, size[0], 26), fill=(255, 255, 255))
+                draw.text((4, 2), f"{label}\nreturn {returns[k]:.2f} (step {t})", fill=(0, 0, 0))
+                last[k] = picture
+            strip = Image.new("RGB", (size[0] * len(envs), size[1]), "white")
+            for k, picture in enumerate(last):
+                strip.paste(picture, (k * size[0], 0))
+            frames.append(np.asarray(strip))
+    finally:
+        for env in envs:
+            env.close()
+    return Clip(frames, returns, lengths)
+
+
+def _encode(frames: list[np.ndarray], suffix: str, fps: int) -> bytes:
+    if suffix == ".gif":
+        from PIL import Image
+
+        images = [Image.fromarray(f) for f in frames]
+        buf = io.BytesIO()
+        images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+        return buf.getvalue()
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        raise RenderUnavailable("MP4 needs imageio-ffmpeg: pip install 'morphgen[video]' (or write a .gif)") from None
+    import tempfile
+
+    height, width = frames[0].shape[:2]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "clip.mp4"
+        writer = imageio_ffmpeg.write_frames(str(path), (width, height), fps=fps, macro_block_size=1, quality=7)
+        writer.send(None)
+        for frame in frames:
+            writer.send(np.ascontiguousarray(frame))
+        writer.close()
+        return path.read_bytes()
+
+
+def _morphologies(task: tasks.Task, morphologies: object) -> list[np.ndarray]:
+    if isinstance(morphologies, str):
+        grids = {"corners": _corners(task), "train": task.train_grid(), "test": task.test_set()}
+        if morphologies not in grids:
+            raise ConfigError(f"--grid must be one of {', '.join(grids)}, got {morphologies!r}")
+        return list(grids[morphologies])
+    try:
+        return [task.morphology(m) for m in morphologies]  # type: ignore[union-attr]
+    except ValueError as exc:
+        raise ConfigError(f"morphology: {exc}") from None
+
+
+def _corners(task: tasks.Task) -> np.ndarray:
+    (lo1, hi1), (lo2, hi2) = (p.outer for p in task.params)
+    return np.array([[lo1, lo2], [hi1, lo2], [lo1, hi2], [hi1, hi2]])
+
+
+def render(
+    run: str | Path,
+    morphologies: object = None,
+    *,
+    out: str | Path,
+    generation: int | None = None,
+    steps: int | None = None,
+    fps: int = 30,
+    episode: int | None = None,
+) -> Clip:
+    """Render the run's final generalist (or G's member from ``generation``) on ``morphologies``
+    (a list, or "corners" | "train" | "test"; default: the task's default body) to ``out``.
+
+    ``episode``: replay row ``episode`` of the experiment's ``scores.csv`` (the run must be in one).
+    Nothing is written unless the whole clip is made.
+    """
+    out = Path(out)
+    if out.suffix not in FORMATS:
+        raise ConfigError(f"--out must end in {' or '.join(FORMATS)}, got {out.name!r}")
+    if fps < 1:
+        raise ConfigError(f"--fps must be an integer >= 1, got {fps}")
+    loaded = load_run(run)
+    if not loaded.generalists:
+        raise RunDirError(f"{run} has no generalist yet (no generation has finished)")
+    config = loaded.config
+    task = tasks.get(config["task"])
+    if generation is None:
+        generation, weights = loaded.generalists[-1]
+    else:
+        members = dict(loaded.generalists)
+        if generation not in members:
+            raise ConfigError(f"--generation {generation} added nothing to G; members: {', '.join(map(str, members))}")
+        weights = members[generation]
+    if episode is not None:
+        morphs, seeds = _score_row(Path(run), config, task, episode)
+    else:
+        morphs = _morphologies(task, [None] if morphologies is None else morphologies)
+        seeds = [episode_seed(config, generation, m) for m in morphs]
+    clip = rollout_frames(config, weights, morphs, seeds, steps)
+    write_atomic(out, _encode(clip.frames, out.suffix, fps))
+    return clip
+
+
+def _score_row(run: Path, config: dict, task: tasks.Task, row: int) -> tuple[list[np.ndarray], list[int]]:
+    exp = run.parent.parent.parent.parent
+    scores_path = exp / "scores.csv"
+    if not (exp / "experiment.json").exists() or not scores_path.exists():
+        raise ConfigError(f"--episode replays a row of scores.csv; {run} is not in a scored experiment")
+    import pandas as pd
+
+    scores = pd.read_csv(scores_path)
+    if not 0 <= row < len(scores):
+        raise ConfigError(f"--episode must be a row of {scores_path} (0-{len(scores) - 1}), got {row}")
+    r = scores.iloc[row]
+    spec = json.loads((exp / "experiment.json").read_text())
+    if run != exp / "runs" / r["task"] / r["variant"] / f"seed-{r['seed']}" or spec.get("format") is None:
+        raise ConfigError(f"row {row} of {scores_path} is run {r['task']}/{r['variant']}/seed-{r['seed']}, not {run}")
+    morph = np.array([r[name] for name in task.param_names], dtype=float)
+    seed = seedmod.scoring_seeds(r["set"], np.array([r["morph_index"]]), np.array([r["episode"]]))[0]
+    return [morph], [int(seed)]
+
+
+def filmstrip(
+    run: str | Path, morphologies: Sequence[np.ndarray], out: str | Path, frames: int = 6, steps: int = 120
+) -> Path:
+    """A still: ``frames`` evenly spaced moments of the final generalist's first ``steps`` steps on each
+    morphology, one row each."""
+    from PIL import Image
+
+    loaded = load_run(run)
+    config = loaded.config
+    generation, weights = loaded.generalists[-1]
+    rows = []
+    for m in morphologies:
+        clip = rollout_frames(config, weights, [m], [episode_seed(config, generation, m)], steps, size=(200, 150))
+        picks = np.linspace(0, len(clip.frames) - 1, frames).round().astype(int)
+        rows.append(np.concatenate([clip.frames[i] for i in picks], axis=1))
+    buf = io.BytesIO()
+    Image.fromarray(np.concatenate(rows, axis=0)).save(buf, format="PNG")
+    write_atomic(Path(out), buf.getvalue())
+    return Path(out)
