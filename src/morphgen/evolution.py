@@ -143,7 +143,7 @@ class Trainer:
             self.g_f.append(f)
             self.g_weights.append(best.copy())
             self.store.write_generalists(self.g_generations, self.g_f, self.g_weights)
-        self.schedule.observe(i, morphology, f)
+        self.schedule.observe(i, morphology, f, float(scores.min()))
         self.generation += 1
         wall = time.perf_counter() - start
         row: dict[str, Any] = {"generation": i}

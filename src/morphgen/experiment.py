@@ -31,7 +31,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from morphgen import config as cfgmod
-from morphgen import tasks
+from morphgen import registry, tasks
 from morphgen.checks import ConfigError, RunDirError, int_at_least
 from morphgen.evaluation import backends
 from morphgen.runstore import CONFIG, MANIFEST, TABLE, load_run, read_config, write_atomic
@@ -242,10 +242,14 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6").prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
-def _train_one(exp: str, run: RunSpec, evaluation: dict[str, Any]) -> str:
-    """Train (or resume) one run of the grid to its full length; returns its relative path."""
+def _train_one(exp: str, run: RunSpec, evaluation: dict[str, Any], plugins: dict[str, dict[str, str]]) -> str:
+    """Train (or resume) one run of the grid to its full length; returns its relative path.
+
+    ``plugins``: the schedules, tasks and backends the experiment's process registered, by entry point.
+    """
     from morphgen.evolution import train
 
+    registry.adopt(plugins)
     path = Path(exp) / run.rel
     if (path / MANIFEST).exists():
         train(resume=path, evaluation=evaluation, progress=False)
@@ -304,7 +308,7 @@ def _train_locally(exp: Path, todo: list[RunSpec], jobs: int, tick: Callable[[],
                 cores = max(1, free // len(pending))
                 evaluation = {"backend": "serial"} if cores == 1 else {"backend": "processes", "workers": cores}
                 run = pending.pop(0)
-                running[pool.submit(_train_one, str(exp), run, evaluation)] = run
+                running[pool.submit(_train_one, str(exp), run, evaluation, registry.snapshot())] = run
             finished, _ = wait(list(running), timeout=1.0, return_when=FIRST_COMPLETED)
             for future in finished:
                 running.pop(future)
@@ -321,7 +325,8 @@ def _train_on_ray(exp: Path, todo: list[RunSpec], address: str | None, tick: Cal
         ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
     try:
         remote = ray.remote(num_cpus=1, max_retries=-1, retry_exceptions=False)(_train_one)
-        refs = [remote.remote(str(exp.resolve()), run, {"backend": "serial"}) for run in todo]
+        plugins = registry.snapshot()
+        refs = [remote.remote(str(exp.resolve()), run, {"backend": "serial"}, plugins) for run in todo]
         while refs:
             done, refs = ray.wait(refs, num_returns=len(refs), timeout=1.0)
             ray.get(done)

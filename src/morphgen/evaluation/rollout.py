@@ -28,6 +28,12 @@ class EpisodeBatch:
     seeds: np.ndarray  # (K,) integers
     max_steps: int
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    task_entry: str = ""
+    """The task's entry point (filled in from the registry): how a worker process finds a user's task."""
+
+    def __post_init__(self) -> None:
+        if not self.task_entry:
+            object.__setattr__(self, "task_entry", tasks.REGISTRY.entry(self.task))
 
     def __len__(self) -> int:
         return len(self.seeds)
@@ -42,6 +48,7 @@ class EpisodeBatch:
             self.seeds[start:stop],
             self.max_steps,
             self.env_kwargs,
+            self.task_entry,
         )
 
 
@@ -95,6 +102,7 @@ def run_batch(batch: EpisodeBatch, pool: EnvPool) -> EpisodeResults:
     All episodes start together, so every one still running has taken the same number of steps.
     """
     k = len(batch)
+    tasks.REGISTRY.adopt({batch.task: batch.task_entry})
     envs = pool.take(batch.task, batch.env_kwargs, batch.morphologies)
     policy = batch.controller.policy(batch.weights)
     returns = [0.0] * k

@@ -3,23 +3,39 @@
 A schedule is a small class with ``propose(generation, rng) -> morphology`` and
 ``observe(generation, morphology, f)`` (f: the generation's validation score, lower is better),
 plus ``record()`` (extra per-generation columns), ``state()`` and ``load_state()`` (JSON-able).
-Adding one is one new module using ``@register`` plus one line in ``_MODULES``.
+Adding one is a module with a dataclass and ``register(name, "module:Class")`` (or ``@register``);
+installed packages can add theirs through the ``morphgen.schedules`` entry-point group.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
 
+from morphgen.checks import ConfigError
+from morphgen.registry import Registry
+
 
 class Schedule(Protocol):
+    """What Algorithm 1 asks of a schedule, once per generation g, in this order:
+
+    1. ``propose(g, rng)`` -> the morphology (one value per parameter) the population trains on.
+       ``rng`` is derived from (run seed, g) alone, so draw from it and nowhere else.
+    2. ``observe(g, morphology, f, pop_best)`` with the same g, the generation's validation score
+       f and the population's best score on the morphology (both lower is better): learn from them.
+    3. ``record()`` -> extra columns for the generation's row of ``generations.csv`` (may be {}).
+
+    ``state()`` / ``load_state(state)`` checkpoint it: the state is JSON, and a schedule restored
+    from it continues exactly as the original would. Schedules keep their state in dataclass fields
+    with ``init=False``, so ``state_of`` / ``load_state_into`` capture all of it and cannot drift.
+    """
+
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray: ...
 
-    def observe(self, generation: int, morphology: np.ndarray, f: float) -> None: ...
+    def observe(self, generation: int, morphology: np.ndarray, f: float, pop_best: float | None = None) -> None: ...
 
     def record(self) -> dict[str, float]: ...
 
@@ -28,57 +44,44 @@ class Schedule(Protocol):
     def load_state(self, state: dict[str, Any]) -> None: ...
 
 
-_MODULES = (
-    "morphgen.schedules.discrete_random",
-    "morphgen.schedules.incremental",
-    "morphgen.schedules.uniform",
-    "morphgen.schedules.gaussian",
-    "morphgen.schedules.cauchy",
-    "morphgen.schedules.beta",
-    "morphgen.schedules.bandit",
-)
+_BUILTINS = {
+    "random": "morphgen.schedules.discrete_random:DiscreteRandom",
+    "incremental": "morphgen.schedules.incremental:Incremental",
+    "uniform": "morphgen.schedules.uniform:Uniform",
+    "gaussian": "morphgen.schedules.gaussian:Gaussian",
+    "cauchy": "morphgen.schedules.cauchy:Cauchy",
+    "beta": "morphgen.schedules.beta:Beta",
+    "bandit": "morphgen.schedules.bandit:Bandit",
+    "egreedy": "morphgen.schedules.egreedy:EpsilonGreedy",
+    "alp-gmm": "morphgen.schedules.alp_gmm:AlpGmm",
+}
 _GIVEN = ("low", "high", "grid")
-_REGISTRY: dict[str, type] = {}
-_ALIASES: dict[str, str] = {}
+REGISTRY = Registry("schedule", "morphgen.schedules", _BUILTINS, aliases={"mab": "bandit"})
 
 
-def register(name: str, *aliases: str) -> Callable[[type], type]:
-    """Class decorator: make a schedule dataclass available as ``name`` (and its aliases)."""
-
-    def deco(cls: type) -> type:
-        _REGISTRY[name] = cls
-        for alias in aliases:
-            _ALIASES[alias] = name
-        return cls
-
-    return deco
-
-
-def _load() -> None:
-    if not _REGISTRY:
-        for module in _MODULES:
-            importlib.import_module(module)
+def register(name: str, target: str | type | None = None, *aliases: str) -> Any:
+    """Make a schedule class available as ``name``: ``register("mine", "pkg.mod:Mine")``, or as a
+    class decorator ``@register("mine")``. The class is a dataclass taking ``low``, ``high``,
+    ``grid`` and its own settings (with defaults); see ``Schedule`` for what it must do."""
+    return REGISTRY.register(name, target, *aliases)
 
 
 def names() -> tuple[str, ...]:
     """Schedule names (aliases not included)."""
-    _load()
-    return tuple(_REGISTRY)
+    return REGISTRY.names()
 
 
 def canonical(name: str) -> str:
-    """The registered name for ``name`` or an alias; ValueError listing the choices otherwise."""
-    _load()
-    name = _ALIASES.get(name, name)
-    if name not in _REGISTRY:
-        allowed = ", ".join([*_REGISTRY, *_ALIASES])
-        raise ValueError(f"schedule.name: unknown schedule {name!r}; allowed: {allowed}")
-    return name
+    """The registered name for ``name`` or an alias; ConfigError listing the choices otherwise."""
+    try:
+        return REGISTRY.canonical(name)
+    except ConfigError as exc:
+        raise ConfigError(f"schedule.name: {exc}") from None
 
 
 def settings_of(name: str) -> dict[str, Any]:
     """The settings a schedule takes, with their defaults."""
-    cls = _REGISTRY[canonical(name)]
+    cls = REGISTRY.load(canonical(name))
     return {f.name: f.default for f in dataclasses.fields(cls) if f.init and f.name not in _GIVEN}
 
 
@@ -90,12 +93,40 @@ def make(name: str, low: np.ndarray, high: np.ndarray, grid: np.ndarray, **setti
     allowed = settings_of(name)
     for key in settings:
         if key not in allowed:
-            raise ValueError(
+            raise ConfigError(
                 f"schedule.{key}: unknown setting for schedule {canonical(name)!r}; "
                 f"allowed: {', '.join(allowed) or '(none)'}"
             )
-    cls = _REGISTRY[canonical(name)]
+    cls = REGISTRY.load(canonical(name))
     return cls(low=np.asarray(low, float), high=np.asarray(high, float), grid=np.asarray(grid, float), **settings)
+
+
+def state_of(schedule: Any) -> dict[str, Any]:
+    """A schedule's state: its dataclass fields that are not settings (``init=False``), as JSON values."""
+    return {f.name: _jsonable(getattr(schedule, f.name)) for f in dataclasses.fields(schedule) if not f.init}
+
+
+def load_state_into(schedule: Any, state: dict[str, Any]) -> None:
+    """Restore what ``state_of`` captured, each value cast back to the type the field holds now."""
+    for f in dataclasses.fields(schedule):
+        if f.init or f.name not in state:
+            continue
+        current, value = getattr(schedule, f.name), state[f.name]
+        if isinstance(current, np.ndarray):
+            value = np.array(value, dtype=current.dtype)
+        elif isinstance(current, bool | int | float):
+            value = type(current)(value)
+        setattr(schedule, f.name, value)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    return value
 
 
 def truncated(sample: Callable[[], np.ndarray], low: np.ndarray, high: np.ndarray) -> np.ndarray:

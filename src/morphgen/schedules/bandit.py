@@ -13,19 +13,29 @@ window = 10; the authors' code gives gamma = 0.01 and the Beta(1, 1) prior.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from morphgen.checks import int_at_least, one_of, positive
 from morphgen.schedules import register
+from morphgen.schedules.stateless import FieldState
 
 REWARD_RULES = ("paper", "authors")
 
 
-@register("bandit", "mab")
+def improvement_reward(history: list[float], f: float, window: int, rule: str = "paper") -> int:
+    """1 if f improved on the mean f of the preceding ``window`` generations (the paper: strictly
+    lower, 0 in the first generation; "authors": the mean includes f and ties count as wins)."""
+    if rule == "authors":
+        return int(f <= np.mean([*history, f][-window:]))
+    if not history:
+        return 0
+    return int(f < np.mean(history[-window:]))
+
+
+@register("bandit")
 @dataclass
-class Bandit:
+class Bandit(FieldState):
     low: np.ndarray
     high: np.ndarray
     grid: np.ndarray
@@ -59,7 +69,7 @@ class Bandit:
         self.arm = int(best[0] if len(best) == 1 else rng.choice(best))
         return self.grid[self.arm].copy()
 
-    def observe(self, generation: int, morphology: np.ndarray, f: float) -> None:
+    def observe(self, generation: int, morphology: np.ndarray, f: float, pop_best: float | None = None) -> None:
         self.reward = self._reward(f)
         self.history = [*self.history, float(f)][-self.window :]
         g = self.gamma
@@ -70,33 +80,10 @@ class Bandit:
         self.counts[self.arm] += 1
 
     def _reward(self, f: float) -> int:
-        if self.reward_rule == "authors":
-            window = [*self.history, f][-self.window :]
-            return int(f <= np.mean(window))
-        if not self.history:
-            return 0
-        return int(f < np.mean(self.history[-self.window :]))
+        return improvement_reward(self.history, f, self.window, self.reward_rule)
 
     def record(self) -> dict[str, float]:
         row: dict[str, float] = {"arm": self.arm, "reward": self.reward}
         row.update({f"alpha_{k:02d}": a for k, a in enumerate(self.alpha)})
         row.update({f"beta_{k:02d}": b for k, b in enumerate(self.beta)})
         return row
-
-    def state(self) -> dict[str, Any]:
-        return {
-            "alpha": self.alpha.tolist(),
-            "beta": self.beta.tolist(),
-            "counts": self.counts.tolist(),
-            "history": list(self.history),
-            "arm": self.arm,
-            "reward": self.reward,
-        }
-
-    def load_state(self, state: dict[str, Any]) -> None:
-        self.alpha = np.array(state["alpha"], dtype=np.float64)
-        self.beta = np.array(state["beta"], dtype=np.float64)
-        self.counts = np.array(state["counts"], dtype=np.int64)
-        self.history = [float(v) for v in state["history"]]
-        self.arm = int(state["arm"])
-        self.reward = int(state["reward"])

@@ -6,7 +6,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -24,12 +24,10 @@ class Incremental(Stateless):
     high: np.ndarray
     grid: np.ndarray
     order: str = "param1-fastest"
-    _walk: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         one_of("schedule.order", self.order, ORDERS)
-        keys = self.grid.T if self.order == "param1-fastest" else self.grid.T[::-1]
-        self._walk = np.lexsort(keys)
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
-        return self.grid[self._walk[generation % len(self.grid)]].copy()
+        keys = self.grid.T if self.order == "param1-fastest" else self.grid.T[::-1]
+        return self.grid[np.lexsort(keys)[generation % len(self.grid)]].copy()

@@ -1,41 +1,53 @@
-"""The task registry: ``get(name)`` gives a Task; importing registers the gymnasium ids.
+"""The task registry: ``get(name)`` gives a Task; importing registers the built-ins' gymnasium ids.
 
-Adding a task is one new module defining ``TASK`` and its env class, plus one line in ``_TASKS``.
-Modules load lazily, so registering costs no simulator import.
+A task is a ``Task`` object (``tasks.base``) in an importable module: ``register(name,
+"module:TASK")`` adds one (installed packages: the ``morphgen.tasks`` entry-point group). Modules
+load lazily, so registering costs no simulator import. The entry point travels with every batch
+of episodes, so a user's task runs in worker processes and Ray tasks too.
 """
 
 from __future__ import annotations
 
-import importlib
+from typing import Any
 
 import gymnasium as gym
 
+from morphgen.registry import Registry
 from morphgen.tasks.base import Morphology, Param, Task
 
 MAX_EPISODE_STEPS = 1000
 
-# name: (module, env class, gymnasium id)
-_TASKS = {
-    "bipedal": ("morphgen.tasks.bipedal", "MorphBipedalWalker", "morphgen/BipedalWalker-v0"),
-    "walker2d": ("morphgen.tasks.walker2d", "MorphWalker2d", "morphgen/Walker2d-v0"),
-    "ant": ("morphgen.tasks.ant", "MorphAnt", "morphgen/Ant-v0"),
+_BUILTINS = {
+    "bipedal": "morphgen.tasks.bipedal:TASK",
+    "walker2d": "morphgen.tasks.walker2d:TASK",
+    "ant": "morphgen.tasks.ant:TASK",
 }
+_GYM_IDS = {
+    "morphgen/BipedalWalker-v0": "morphgen.tasks.bipedal:MorphBipedalWalker",
+    "morphgen/Walker2d-v0": "morphgen.tasks.walker2d:MorphWalker2d",
+    "morphgen/Ant-v0": "morphgen.tasks.ant:MorphAnt",
+}
+REGISTRY = Registry("task", "morphgen.tasks", _BUILTINS)
+
+
+def register(name: str, target: str | Task | None = None) -> Any:
+    """Add task ``name``: ``register("hopper", "mypkg.hopper:TASK")`` (a ``Task`` whose ``name`` is
+    ``name``), or the Task object itself from an importable module."""
+    return REGISTRY.register(name, target)
 
 
 def names() -> tuple[str, ...]:
     """Registered task names."""
-    return tuple(_TASKS)
+    return REGISTRY.names()
 
 
 def get(name: str) -> Task:
-    """The task called ``name``; ValueError listing the allowed names otherwise."""
-    if name not in _TASKS:
-        raise ValueError(f"unknown task {name!r}; allowed: {', '.join(_TASKS)}")
-    return importlib.import_module(_TASKS[name][0]).TASK
+    """The task called ``name``; ConfigError (a ValueError) listing the allowed names otherwise."""
+    return REGISTRY.load(name)
 
 
-for _module, _cls, _env_id in _TASKS.values():
+for _env_id, _entry in _GYM_IDS.items():
     if _env_id not in gym.registry:
-        gym.register(id=_env_id, entry_point=f"{_module}:{_cls}", max_episode_steps=MAX_EPISODE_STEPS)
+        gym.register(id=_env_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS)
 
-__all__ = ["MAX_EPISODE_STEPS", "Morphology", "Param", "Task", "get", "names"]
+__all__ = ["MAX_EPISODE_STEPS", "Morphology", "Param", "Task", "get", "names", "register"]

@@ -2,38 +2,56 @@
 persistent workers on every core) or ``ray`` (a local or existing Ray cluster).
 
 Every backend returns the same results for the same batch: an episode is fixed by its row.
-Adding a backend is one new module defining a class ``(workers, address)`` with ``run``/``close``,
-plus one line in ``_BACKENDS``.
+Adding a backend is one module defining a class ``(workers, address)`` with ``run``/``close``
+(the ``Backend`` protocol) and ``register(name, "module:Class")``; installed packages can add
+theirs through the ``morphgen.backends`` entry-point group.
 """
 
 from __future__ import annotations
 
-import importlib
 import os
-from typing import Protocol
+from typing import Any, Protocol
 
 from morphgen.checks import ConfigError, int_at_least
 from morphgen.evaluation.rollout import EpisodeBatch, EpisodeResults
+from morphgen.registry import Registry
 
-# name: (module, class)
-_BACKENDS = {
-    "serial": ("morphgen.evaluation.backends.serial", "SerialBackend"),
-    "processes": ("morphgen.evaluation.backends.processes", "ProcessBackend"),
-    "ray": ("morphgen.evaluation.backends.ray_cluster", "RayBackend"),
-}
+REGISTRY = Registry(
+    "backend",
+    "morphgen.backends",
+    {
+        "serial": "morphgen.evaluation.backends.serial:SerialBackend",
+        "processes": "morphgen.evaluation.backends.processes:ProcessBackend",
+        "ray": "morphgen.evaluation.backends.ray_cluster:RayBackend",
+    },
+)
 
 
 class Backend(Protocol):
+    """Where a batch of episodes runs. Built as ``cls(workers=N, address=A)``; then any number of
+    ``run`` calls and one ``close``.
+
+    What must hold: ``run`` returns exactly what ``serial`` returns for the same batch (an episode
+    is fixed by its row: morphology, weights, reset seed), whatever the split over workers, the
+    reuse of environments or the faults survived on the way.
+    """
+
     workers: int
 
-    def run(self, batch: EpisodeBatch) -> EpisodeResults: ...
+    def run(self, batch: EpisodeBatch) -> EpisodeResults:
+        """Returns and lengths of every episode of ``batch``, in its row order."""
 
     def close(self, abort: bool = False) -> None:
         """Release the workers; ``abort``: the run is stopping, do not wait for work under way."""
 
 
+def register(name: str, target: str | type | None = None) -> Any:
+    """Add backend ``name``: ``register("slurm", "mypkg.slurm:SlurmBackend")`` or ``@register("slurm")``."""
+    return REGISTRY.register(name, target)
+
+
 def names() -> tuple[str, ...]:
-    return tuple(_BACKENDS)
+    return REGISTRY.names()
 
 
 MAX_WORKERS_PER_CORE = 4
@@ -45,8 +63,10 @@ def check(name: str, workers: int | None, ray_address: str | None = None) -> Non
     Workers on this machine are bounded by ``MAX_WORKERS_PER_CORE`` per core: far more only
     thrash (a cluster's size comes from the cluster, not from this setting).
     """
-    if name not in _BACKENDS:
-        raise ConfigError(f"evaluation.backend: unknown backend {name!r}; allowed: {', '.join(_BACKENDS)}")
+    try:
+        REGISTRY.canonical(name)
+    except ConfigError as exc:
+        raise ConfigError(f"evaluation.backend: {exc}") from None
     if workers is not None:
         int_at_least("evaluation.workers", workers, 1)
         cores = default_workers()
@@ -65,9 +85,7 @@ def default_workers() -> int:
 def make(name: str, workers: int | None = None, ray_address: str | None = None) -> Backend:
     """Start backend ``name`` with ``workers`` workers (default: every core)."""
     check(name, workers, ray_address)
-    module, cls = _BACKENDS[name]
-    backend_cls = getattr(importlib.import_module(module), cls)
-    return backend_cls(workers=workers or default_workers(), address=ray_address)
+    return REGISTRY.load(name)(workers=workers or default_workers(), address=ray_address)
 
 
 def guided_chunks(n: int, workers: int) -> list[tuple[int, int]]:

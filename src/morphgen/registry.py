@@ -1,0 +1,121 @@
+"""One registration pattern for schedules, tasks and backends: names bound to ``"module:attr"`` entry points.
+
+Built-ins are always present; ``register(name, "module:attr")`` or ``@register(name)`` adds one, a
+name clash is an error, an unknown name suggests the closest ("did you mean"). Installed packages
+add plugins through Python entry points in the registry's group (e.g. ``morphgen.schedules``), as
+gymnasium does for environments. An entry point is a string, so it is what travels to worker and
+run processes: anything registered from an importable module is found there too.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+from importlib import metadata
+from typing import Any
+
+from morphgen.checks import ConfigError
+
+_ALL: dict[str, Registry] = {}
+
+
+def snapshot() -> dict[str, dict[str, str]]:
+    """Every registry's entries beyond the built-ins, to hand to a run process."""
+    return {kind: reg.user_entries() for kind, reg in _ALL.items()}
+
+
+def adopt(entries: dict[str, dict[str, str]]) -> None:
+    """In a run process: register what ``snapshot`` captured in the parent."""
+    for kind, items in entries.items():
+        _ALL[kind].adopt(items)
+
+
+class Registry:
+    """Names -> entry points for one kind of plugin (``kind``: "schedule", "task", "backend")."""
+
+    def __init__(self, kind: str, group: str, builtins: dict[str, str], aliases: dict[str, str] | None = None):
+        _ALL[kind] = self
+        self.kind, self.group = kind, group
+        self._entries = dict(builtins)
+        self._builtins = frozenset(builtins)
+        self._aliases = dict(aliases or {})
+        self._loaded: dict[str, Any] = {}
+        self._plugins_read = False
+
+    def register(self, name: str, target: str | Any | None = None, *aliases: str) -> Any:
+        """Bind ``name`` (and ``aliases``) to ``target``: a ``"module:attr"`` string or the object itself;
+        without ``target``, a decorator. ConfigError if the name is taken by another entry."""
+        if target is None:
+
+            def deco(obj: Any) -> Any:
+                self.register(name, obj, *aliases)
+                return obj
+
+            return deco
+        entry = target if isinstance(target, str) else f"{target.__module__}:{target.__qualname__}"
+        if ":" not in entry:
+            raise ConfigError(f"{self.kind} {name!r}: an entry point is 'module:attr', got {entry!r}")
+        self._read_plugins()
+        for key in (name, *aliases):
+            taken = self._entries.get(self._aliases.get(key, key))
+            if taken is not None and taken != entry:
+                raise ConfigError(f"{self.kind} {key!r} is already registered (as {taken}); pick another name")
+        self._entries[name] = entry
+        for alias in aliases:
+            self._aliases[alias] = name
+        if not isinstance(target, str):
+            self._loaded[name] = target
+        return target
+
+    def _read_plugins(self) -> None:
+        if self._plugins_read:
+            return
+        self._plugins_read = True
+        for ep in metadata.entry_points(group=self.group):
+            self._entries.setdefault(ep.name, ep.value)
+
+    def names(self) -> tuple[str, ...]:
+        """Registered names (built-ins first, aliases not included)."""
+        self._read_plugins()
+        return tuple(self._entries)
+
+    def canonical(self, name: str) -> str:
+        """The registered name for ``name`` or an alias; ConfigError with the closest names otherwise."""
+        self._read_plugins()
+        name = self._aliases.get(name, name)
+        if name not in self._entries:
+            choices = [*self._entries, *self._aliases]
+            close = difflib.get_close_matches(str(name), choices, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ConfigError(f"unknown {self.kind} {name!r}; allowed: {', '.join(choices)}{hint}")
+        return name
+
+    def entry(self, name: str) -> str:
+        """The entry point of ``name``: what a worker needs to find it."""
+        return self._entries[self.canonical(name)]
+
+    def load(self, name: str) -> Any:
+        """The object ``name`` stands for (imported on first use)."""
+        name = self.canonical(name)
+        if name not in self._loaded:
+            self._loaded[name] = load_entry(self._entries[name])
+        return self._loaded[name]
+
+    def user_entries(self) -> dict[str, str]:
+        """Entries registered in this process beyond the built-ins (to hand to other processes)."""
+        return {k: v for k, v in self._entries.items() if k not in self._builtins}
+
+    def adopt(self, entries: dict[str, str]) -> None:
+        """Register, in this process, entries another process registered (skipping those present)."""
+        for name, entry in entries.items():
+            if self._entries.get(name) != entry:
+                self.register(name, entry)
+
+
+def load_entry(entry: str) -> Any:
+    """Import ``"module:attr"`` (attr may be dotted)."""
+    module, _, attr = entry.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj

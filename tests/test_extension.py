@@ -1,0 +1,267 @@
+"""Extension: user schedules, tasks and backends from outside the package; contracts over every registered name."""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import morphgen
+from morphgen import schedules, tasks
+from morphgen.checks import ConfigError
+from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
+from morphgen.optimizer import ALGORITHMS
+
+USER_MODULE = '''
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from morphgen import schedules, tasks
+from morphgen.evaluation.backends.serial import SerialBackend
+from morphgen.schedules.stateless import FieldState
+
+TASK = dataclasses.replace(tasks.get("bipedal"), name="narrow-bipedal")
+TASK = TASK.with_train_box({"leg_width": (9, 11), "leg_height": (30, 34)})
+
+
+@dataclass
+class Corners(FieldState):
+    """Cycle through the four corners of the training box."""
+    low: np.ndarray
+    high: np.ndarray
+    grid: np.ndarray
+    visits: int = field(init=False, default=0)
+
+    def propose(self, generation, rng):
+        corner = [(0, 0), (1, 0), (0, 1), (1, 1)][generation % 4]
+        return np.where(np.array(corner) == 0, self.low, self.high)
+
+    def observe(self, generation, morphology, f, pop_best=None):
+        self.visits += 1
+
+    def record(self):
+        return {"visits": self.visits}
+
+
+class CountingBackend(SerialBackend):
+    batches = 0
+
+    def run(self, batch):
+        CountingBackend.batches += 1
+        return super().run(batch)
+'''
+
+
+@pytest.fixture
+def user_module(tmp_path, monkeypatch):
+    (tmp_path / "my_morphgen_plugins.py").write_text(USER_MODULE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    yield tmp_path
+    for reg in (schedules.REGISTRY, tasks.REGISTRY, backends.REGISTRY):
+        for name in list(reg.user_entries()):
+            if name not in ("egreedy", "alp-gmm"):
+                reg._entries.pop(name)
+                reg._loaded.pop(name, None)
+
+
+def small(**extra):
+    data = {
+        "seed": 1,
+        "generations": 4,
+        "checkpoint_every": 2,
+        "optimizer": {"popsize": 4},
+        "evaluation": {"backend": "serial", "max_steps": 30},
+    }
+    data.update(extra)
+    return data
+
+
+def test_user_schedule_task_and_backend_work_beside_the_builtins(user_module, tmp_path):
+    schedules.register("corners", "my_morphgen_plugins:Corners")
+    tasks.register("narrow-bipedal", "my_morphgen_plugins:TASK")
+    backends.register("counting", "my_morphgen_plugins:CountingBackend")
+    assert {"random", "bandit", "beta", "corners"} <= set(schedules.names())
+    assert {"bipedal", "walker2d", "ant", "narrow-bipedal"} <= set(tasks.names())
+    assert {"serial", "processes", "ray", "counting"} <= set(backends.names())
+    run = tmp_path / "run"
+    morphgen.train(
+        small(task="narrow-bipedal", schedule={"name": "corners"}, evaluation={"backend": "counting", "max_steps": 30}),
+        out=run,
+        progress=False,
+    )
+    frame = morphgen.load_run(run).generations
+    assert frame["m_leg_width"].tolist() == [9, 11, 9, 11] and frame["visits"].tolist() == [1, 2, 3, 4]
+    assert backends.REGISTRY.load("counting").batches == 8  # population + validation per generation
+    # The user's task on the processes backend: its entry point travels to the workers.
+    morphgen.train(
+        small(task="narrow-bipedal", evaluation={"backend": "processes", "workers": 2, "max_steps": 30}),
+        out=tmp_path / "procs",
+        progress=False,
+    )
+    serial = small(task="narrow-bipedal")
+    morphgen.train(serial, out=tmp_path / "serial", progress=False)
+    a = pd.read_csv(tmp_path / "procs/generations.csv").drop(columns="wall_s")
+    b = pd.read_csv(tmp_path / "serial/generations.csv").drop(columns="wall_s")
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+def test_registering_first_keeps_the_builtins_and_clashes_and_typos_are_clear(user_module):
+    code = textwrap.dedent(
+        """
+        from morphgen import schedules
+        schedules.register("corners", "my_morphgen_plugins:Corners")
+        print(",".join(schedules.names()))
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().split(",")[:7] == ["random", "incremental", "uniform", "gaussian", "cauchy", "beta", "bandit"]
+    assert out.strip().endswith("corners")
+    with pytest.raises(ConfigError, match="schedule 'bandit' is already registered"):
+        schedules.register("bandit", "my_morphgen_plugins:Corners")
+    with pytest.raises(ConfigError, match="did you mean 'bandit'"):
+        schedules.canonical("bandt")
+    with pytest.raises(ConfigError, match="did you mean 'walker2d'"):
+        tasks.get("walker2")
+    with pytest.raises(ConfigError, match="evaluation.backend: .*did you mean 'processes'"):
+        backends.check("process", None)
+
+
+def test_installed_plugins_are_found_through_entry_points(user_module):
+    dist = user_module / "my_morphgen_plugins-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: my-morphgen-plugins\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[morphgen.schedules]\ncorners = my_morphgen_plugins:Corners\n")
+    code = (
+        "from morphgen import schedules; import numpy as np; "
+        "print(schedules.make('corners', np.zeros(2), np.ones(2), np.zeros((36, 2))).propose(1, None))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[1. 0.]"
+
+
+def _drive(schedule, generations, rng_seed=0, start=0):
+    rows = []
+    for g in range(start, start + generations):
+        m = schedule.propose(g, np.random.default_rng([rng_seed, g]))
+        f = float(np.sin(g) * 10 + m.sum())
+        schedule.observe(g, m, f, f - 1.0)
+        rows.append((m.tolist(), json.dumps(schedule.record(), sort_keys=True, default=float)))
+    return rows
+
+
+@pytest.mark.parametrize("name", schedules.names())
+def test_every_schedule_state_round_trips_through_json_and_continues_identically(name):
+    task = tasks.get("bipedal")
+    settings = {"fit_rate": 10} if name == "alp-gmm" else {}
+    make = lambda: schedules.make(name, task.train_low, task.train_high, task.validation_grid(), **settings)  # noqa: E731
+    straight = make()
+    _drive(straight, 25)
+    state = json.loads(json.dumps(straight.state()))
+    restored = make()
+    restored.load_state(state)
+    assert _drive(restored, 25, start=25) == _drive(straight, 25, start=25)
+
+
+@pytest.mark.parametrize("name", list(ALGORITHMS))
+def test_every_optimizer_resumes_equal_to_a_straight_run(tmp_path, name):
+    data = small(task="bipedal", optimizer={"name": name, "popsize": 6})
+    morphgen.train(data, out=tmp_path / "straight", progress=False)
+    morphgen.train({**data, "generations": 2}, out=tmp_path / "resumed", progress=False)
+    morphgen.train(resume=tmp_path / "resumed", generations=4, progress=False)
+    a = pd.read_csv(tmp_path / "straight/generations.csv").drop(columns="wall_s")
+    b = pd.read_csv(tmp_path / "resumed/generations.csv").drop(columns="wall_s")
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+@pytest.mark.parametrize("name", backends.names())
+def test_every_backend_returns_what_serial_returns(name):
+    task = tasks.get("walker2d")
+    ctl = morphgen.config.controller_of(morphgen.config.from_dict({"task": "walker2d"}))
+    rng = np.random.default_rng(4)
+    grid = task.validation_grid()
+    batch = EpisodeBatch(
+        "walker2d",
+        ctl,
+        grid[rng.integers(36, size=7)],
+        rng.normal(0, 0.8, (7, ctl.n_weights)),
+        rng.integers(0, 2**31, size=7),
+        60,
+    )
+    expected = run_batch(batch, EnvPool())
+    backend = backends.make(name, 2)
+    try:
+        got = backend.run(batch)
+    finally:
+        backend.close()
+    assert np.array_equal(got.returns, expected.returns) and np.array_equal(got.lengths, expected.lengths)
+
+
+def test_egreedy_explores_an_epsilon_share_and_learns_the_paying_arm():
+    task = tasks.get("bipedal")
+    s = schedules.make("egreedy", task.train_low, task.train_high, task.validation_grid(), epsilon=0.2)
+    picks, explored = [], 0
+    for g in range(3000):
+        s.propose(g, np.random.default_rng([9, g]))
+        explored += s.explored
+        f = -float(g) if s.arm == 7 else 1e6  # only arm 7 ever improves f
+        s.observe(g, task.validation_grid()[s.arm], f)
+        picks.append(s.arm)
+    assert explored / 3000 == pytest.approx(0.2, abs=0.03)
+    assert np.mean(np.array(picks[-1000:]) == 7) == pytest.approx(0.8 + 0.2 / 36, abs=0.04)
+
+
+def test_alp_gmm_concentrates_where_scores_change():
+    task = tasks.get("bipedal")
+    low, high = task.train_low, task.train_high
+    s = schedules.make("alp-gmm", low, high, task.validation_grid(), fit_rate=40)
+    noise = np.random.default_rng(1)
+    corner = []
+    for g in range(400):
+        m = s.propose(g, np.random.default_rng([3, g]))
+        in_corner = bool(np.all(m > (low + high) / 2))
+        score = float(noise.normal(0, 50)) if in_corner else 0.0  # learning progress only in one quadrant
+        s.observe(g, m, 0.0, score)
+        corner.append(in_corner)
+    assert s.record()["components"] >= 2
+    assert np.mean(corner[:40]) < 0.45  # uniform while bootstrapping
+    assert np.mean(corner[-120:]) > 0.5, "ALP-GMM must sample mostly where the scores change"
+
+
+def test_evolution_learns(tmp_path):
+    """The one test that fails if evolution stops evolving: a short run clearly beats its first generation."""
+    data = {
+        "task": "bipedal",
+        "seed": 0,
+        "generations": 25,
+        "optimizer": {"popsize": 10},
+        "evaluation": {"backend": "processes", "workers": 2, "max_steps": 120},
+    }
+    morphgen.train(data, out=tmp_path / "learn", progress=False)
+    frame = morphgen.load_run(tmp_path / "learn").generations
+    first, best = frame["f"].iloc[0], frame["best_f"].iloc[-1]
+    assert best < first - 25 and best < 20, f"validation f went from {first:.1f} to {best:.1f} only"
+
+
+def test_the_extending_walk_through_schedule_works_as_written(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    doc = (Path(__file__).parent.parent / "docs" / "extending.md").read_text()
+    module = doc.split("```python\n", 1)[1].split("```", 1)[0]
+    (tmp_path / "my_schedules.py").write_text(module)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        __import__("my_schedules")
+        out = tmp_path / "run"
+        morphgen.train(small(task="bipedal", schedule={"name": "widening", "warmup": 2}), out=out, progress=False)
+        frame = morphgen.load_run(out).generations
+        assert frame["widest"].tolist() == [0.5, 1.0, 1.0, 1.0]
+        assert frame["m_leg_width"].between(7, 17).all()
+    finally:
+        schedules.REGISTRY._entries.pop("widening", None)
+        schedules.REGISTRY._loaded.pop("widening", None)
