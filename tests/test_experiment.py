@@ -1,5 +1,6 @@
 """Experiments: specs checked before work, grids that survive SIGKILL, extension, scores, Ray."""
 
+import json
 import os
 import signal
 import subprocess
@@ -211,3 +212,16 @@ def test_readme_spec_example_is_a_valid_experiment():
     assert spec.tasks == ["bipedal", "walker2d", "ant"] and len(spec.seeds) == 30
     assert spec.variants["bandit-stationary"]["schedule"] == {"name": "bandit", "gamma": 0.0}
     assert len(spec.runs()) == 3 * 2 * 30
+
+
+def test_evaluate_on_a_partly_finished_experiment_scores_what_is_done(tmp_path, capsys):
+    exp = tmp_path / "exp"
+    spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
+    experiment.run_experiment(spec, exp, jobs=1, progress=False)
+    stored = json.loads((exp / "experiment.json").read_text())
+    stored["seeds"] = [0, 1]  # seed 1 never ran
+    (exp / "experiment.json").write_text(json.dumps(stored))
+    (exp / "scores.csv").unlink()
+    assert cli_main(["evaluate", str(exp), "--quiet"]) == 0
+    assert "100 episodes scored" in capsys.readouterr().out
+    assert list(morphgen.load_experiment(exp).runs["state"]) == ["done", "pending"]

@@ -272,27 +272,29 @@ def run_experiment(
     exp = Path(out)
     _open(exp, spec)
     runs = spec.runs()
-    todo = [r for r in runs if run_state(exp / r.rel, _generations(r))[0] != "done"]
-    total = sum(_generations(r) for r in runs)
-    bar = tqdm(total=total, disable=not progress, unit="gen", dynamic_ncols=True, desc=f"{spec.name}: runs")
+    lengths = {r.rel: _generations(r) for r in runs}
+    todo = [r for r in runs if run_state(exp / r.rel, lengths[r.rel])[0] != "done"]
+    bar = tqdm(
+        total=sum(lengths.values()), disable=not progress, unit="gen", dynamic_ncols=True, desc=f"{spec.name}: runs"
+    )
     with bar:
         if backend == "ray":
-            _train_on_ray(exp, todo, ray_address, lambda: _refresh(bar, exp, runs))
+            _train_on_ray(exp, todo, ray_address, lambda: _refresh(bar, exp, lengths))
         else:
-            _train_locally(exp, todo, jobs or backends.default_workers(), lambda: _refresh(bar, exp, runs))
-        _refresh(bar, exp, runs)
+            _train_locally(exp, todo, jobs or backends.default_workers(), lambda: _refresh(bar, exp, lengths))
+        _refresh(bar, exp, lengths)
     return evaluate(exp, backend=backend, ray_address=ray_address, workers=jobs, progress=progress)
 
 
-def _refresh(bar: tqdm, exp: Path, runs: list[RunSpec]) -> None:
-    done = 0
-    finished = 0
-    for r in runs:
-        state, generations = run_state(exp / r.rel, _generations(r))
+def _refresh(bar: tqdm, exp: Path, lengths: dict[str, int]) -> None:
+    """Show the grid's generations done and runs finished (read from the run directories)."""
+    done = finished = 0
+    for rel, length in lengths.items():
+        state, generations = run_state(exp / rel, length)
         done += generations
         finished += state == "done"
     bar.n = min(done, bar.total)
-    bar.set_postfix_str(f"{finished}/{len(runs)} runs done")
+    bar.set_postfix_str(f"{finished}/{len(lengths)} runs done")
     bar.refresh()
 
 
@@ -369,7 +371,9 @@ def evaluate(
     todo = [
         r
         for r in runs
-        if (r[0], r[1], r[2]) not in scored and run_state(r[3], read_config(r[3])["generations"])[0] == "done"
+        if (r[0], r[1], r[2]) not in scored
+        and (r[3] / CONFIG).exists()
+        and run_state(r[3], read_config(r[3])["generations"])[0] == "done"
     ]
     if not todo:
         return scores
