@@ -5,14 +5,16 @@ Per task, at the default morphology (the population phase of (d) at the training
   (b) batched_steps_per_s       morphgen's batched rollout on one worker (a population per core, lock-step);
                                 batched_over_raw = b / a
   (c) parallel_over_batched     the processes backend on every core running the same batches, relative to (b)
-  (d) generation_speedup_vs_naive  seconds per full generation (population + 36 validations) of a naive
-      reference written here in the style of the paper's authors' code (a fresh env per evaluation, an
-      unbatched network call per step, a serial population, validation spread over every core) divided by
-      morphgen's (processes backend). The optimiser's update is left out of both: it is the same code.
+  (d) generation_speedup_vs_naive  env-steps per second over a full generation (population + 36
+      validations) of morphgen (processes backend) over a naive reference written here in the style of the
+      paper's authors' code (a fresh env per evaluation, an unbatched network call per step, a serial
+      population, validation spread over every core). The two networks lay their weights out differently,
+      so the same weights make different episodes: seconds per generation (also printed) compare unequal
+      work, steps per second do not. The optimiser's update is left out of both: it is the same code.
   (e) worker_rss_mb / worker_start_s  resident memory of a processes-backend worker after a population of
       the task (the largest over the workers), and the time from starting the workers to all of them answering.
 Every figure is the median of several repetitions, measured in this one run; (d) is the median of the
-per-repetition ratios, both loops doing the same episodes in each repetition.
+per-repetition ratios, both loops given the same weights and seeds in each repetition.
 
     python benchmarks/throughput.py [--quick] [--json] [--tasks bipedal,walker2d]
 """
@@ -157,11 +159,11 @@ def bench_task(name: str, reps: int, cap: int, raw_steps: int, batches: int, bac
         w = population(controller, k, 100 + r)
         seeds, val_seeds = np.arange(k) + 7 * r, np.arange(36) + 9 * r
         args = (task, controller, centre, w, seeds, val_seeds, cap)
-        t_ours, _ = timed(lambda args=args: morphgen_generation(*args, backend))
-        t_naive, _ = timed(lambda args=args: naive_generation(*args, pool))
+        t_ours, n_ours = timed(lambda args=args: morphgen_generation(*args, backend))
+        t_naive, n_naive = timed(lambda args=args: naive_generation(*args, pool))
         if r:
-            ours.append(t_ours)
-            naive.append(t_naive)
+            ours.append((t_ours, n_ours))
+            naive.append((t_naive, n_naive))
 
     med = statistics.median
     return {
@@ -170,9 +172,11 @@ def bench_task(name: str, reps: int, cap: int, raw_steps: int, batches: int, bac
         "batched_over_raw": med(batched) / med(raw),
         "parallel_steps_per_s": med(parallel),
         "parallel_over_batched": med(parallel) / med(batched),
-        "generation_s_morphgen": med(ours),
-        "generation_s_naive": med(naive),
-        "generation_speedup_vs_naive": med([n / o for n, o in zip(naive, ours, strict=True)]),
+        "generation_s_morphgen": med([t for t, _ in ours]),
+        "generation_s_naive": med([t for t, _ in naive]),
+        "generation_speedup_vs_naive": med(
+            [(no / to) / (nn / tn) for (tn, nn), (to, no) in zip(naive, ours, strict=True)]
+        ),
     }
 
 
