@@ -41,6 +41,13 @@ def positive(name: str, value: Any) -> float:
     return float(value)
 
 
+def unit_interval(name: str, value: Any) -> float:
+    """``value`` as a float if it is a number in [0, 1]; ConfigError naming ``name`` otherwise."""
+    if not isinstance(value, int | float) or isinstance(value, bool) or not 0 <= value <= 1:
+        raise ConfigError(f"{name} must be in [0, 1], got {value!r}")
+    return float(value)
+
+
 def one_of(name: str, value: Any, allowed: Collection[str]) -> Any:
     """``value`` if it is in ``allowed``; ConfigError listing them otherwise."""
     if value not in allowed:

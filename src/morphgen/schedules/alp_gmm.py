@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphgen.checks import int_at_least
+from morphgen.checks import int_at_least, unit_interval
 from morphgen.schedules import register
 from morphgen.schedules.stateless import FieldState
 
@@ -47,9 +47,7 @@ class AlpGmm(FieldState):
         int_at_least("schedule.fit_rate", self.fit_rate, 2)
         int_at_least("schedule.max_components", self.max_components, 2)
         int_at_least("schedule.em_inits", self.em_inits, 1)
-        ratio = self.random_task_ratio
-        if not isinstance(ratio, int | float) or isinstance(ratio, bool) or not 0 <= ratio <= 1:
-            raise ValueError(f"schedule.random_task_ratio must be in [0, 1], got {ratio!r}")
+        self.random_task_ratio = unit_interval("schedule.random_task_ratio", self.random_task_ratio)
 
     def _unit(self, morphology: np.ndarray) -> np.ndarray:
         return (np.asarray(morphology, dtype=float) - self.low) / (self.high - self.low)

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphgen.checks import int_at_least, one_of, positive
+from morphgen.checks import int_at_least, one_of, positive, unit_interval
 from morphgen.schedules import register
 from morphgen.schedules.stateless import FieldState
 
@@ -54,8 +54,7 @@ class Bandit(FieldState):
     def __post_init__(self) -> None:
         self.prior_alpha = positive("schedule.prior_alpha", self.prior_alpha)
         self.prior_beta = positive("schedule.prior_beta", self.prior_beta)
-        if not isinstance(self.gamma, int | float) or not 0 <= self.gamma <= 1:
-            raise ValueError(f"schedule.gamma must be in [0, 1], got {self.gamma!r}")
+        self.gamma = unit_interval("schedule.gamma", self.gamma)
         int_at_least("schedule.window", self.window, 1)
         one_of("schedule.reward_rule", self.reward_rule, REWARD_RULES)
         n = len(self.grid)

@@ -12,16 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphgen.checks import int_at_least, one_of
+from morphgen.checks import int_at_least, one_of, unit_interval
 from morphgen.schedules import register
 from morphgen.schedules.bandit import REWARD_RULES, improvement_reward
 from morphgen.schedules.stateless import FieldState
-
-
-def _unit(name: str, value: float) -> float:
-    if not isinstance(value, int | float) or isinstance(value, bool) or not 0 <= value <= 1:
-        raise ValueError(f"schedule.{name} must be in [0, 1], got {value!r}")
-    return float(value)
 
 
 @register("egreedy")
@@ -41,8 +35,8 @@ class EpsilonGreedy(FieldState):
     reward: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
-        self.epsilon = _unit("epsilon", self.epsilon)
-        self.alpha = _unit("alpha", self.alpha)
+        self.epsilon = unit_interval("schedule.epsilon", self.epsilon)
+        self.alpha = unit_interval("schedule.alpha", self.alpha)
         int_at_least("schedule.window", self.window, 1)
         one_of("schedule.reward_rule", self.reward_rule, REWARD_RULES)
         self.q = np.zeros(len(self.grid))
