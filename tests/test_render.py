@@ -105,3 +105,12 @@ def test_bad_requests_are_clear_and_write_nothing(tmp_path):
     with pytest.raises(RunDirError, match="has no generalist yet"):
         render.render(empty, out=tmp_path / "x.gif")
     assert not list(tmp_path.glob("x.*")) and not list(tmp_path.glob(".x.*"))
+
+
+def test_render_takes_raw_weights_with_a_task(tmp_path):
+    run = short_run(tmp_path, "bipedal", max_steps=20)
+    weights = morphgen.load_run(run).final
+    clip = render.render(weights, [[8, 34]], task="bipedal", out=tmp_path / "w.gif", steps=15)
+    assert len(clip.frames) == clip.lengths[0] <= 15 and (tmp_path / "w.gif").exists()
+    with pytest.raises(ConfigError, match="needs task="):
+        render.render(weights, out=tmp_path / "v.gif")

@@ -184,42 +184,54 @@ def _corners(task: tasks.Task) -> np.ndarray:
 
 
 def render(
-    run: str | Path,
+    run_or_weights: str | Path | np.ndarray,
     morphologies: object = None,
     *,
     out: str | Path,
+    task: str | None = None,
     generation: int | None = None,
     steps: int | None = None,
     fps: int = 30,
     episode: int | None = None,
 ) -> Clip:
-    """Render the run's final generalist (or G's member from ``generation``) on ``morphologies``
-    (a list, or "corners" | "train" | "test"; default: the task's default body) to ``out``.
+    """Render a controller on ``morphologies`` (a list, or "corners" | "train" | "test"; default: the
+    task's default body) to ``out`` (.gif or .mp4).
 
-    ``episode``: replay row ``episode`` of the experiment's ``scores.csv`` (the run must be in one).
-    Nothing is written unless the whole clip is made.
+    ``run_or_weights``: a run directory (its final generalist, or G's member from ``generation``;
+    ``episode`` replays row ``episode`` of the experiment's ``scores.csv``), or a weight vector with
+    ``task`` (the default settings of that task). Nothing is written unless the whole clip is made.
     """
     out = Path(out)
     if out.suffix not in FORMATS:
         raise ConfigError(f"--out must end in {' or '.join(FORMATS)}, got {out.name!r}")
     if fps < 1:
         raise ConfigError(f"--fps must be an integer >= 1, got {fps}")
-    loaded = load_run(run)
-    if not loaded.generalists:
-        raise RunDirError(f"{run} has no generalist yet (no generation has finished)")
-    config = loaded.config
-    task = tasks.get(config["task"])
-    if generation is None:
-        generation, weights = loaded.generalists[-1]
+    if isinstance(run_or_weights, np.ndarray):
+        if task is None:
+            raise ConfigError("render(weights, ...) needs task=; a run directory knows its own")
+        from morphgen import config as cfgmod
+
+        config = cfgmod.resolve(cfgmod.from_dict({"task": task})).to_dict()
+        generation, weights = 0, run_or_weights
     else:
-        members = dict(loaded.generalists)
-        if generation not in members:
-            raise ConfigError(f"--generation {generation} added nothing to G; members: {', '.join(map(str, members))}")
-        weights = members[generation]
+        loaded = load_run(run_or_weights)
+        if not loaded.generalists:
+            raise RunDirError(f"{run_or_weights} has no generalist yet (no generation has finished)")
+        config = loaded.config
+        if generation is None:
+            generation, weights = loaded.generalists[-1]
+        else:
+            members = dict(loaded.generalists)
+            if generation not in members:
+                raise ConfigError(
+                    f"--generation {generation} added nothing to G; members: {', '.join(map(str, members))}"
+                )
+            weights = members[generation]
+    task_obj = tasks.get(config["task"])
     if episode is not None:
-        morphs, seeds = _score_row(Path(run), config, task, episode)
+        morphs, seeds = _score_row(Path(run_or_weights), config, task_obj, episode)
     else:
-        morphs = _morphologies(task, [None] if morphologies is None else morphologies)
+        morphs = _morphologies(task_obj, [None] if morphologies is None else morphologies)
         seeds = [episode_seed(config, generation, m) for m in morphs]
     clip = rollout_frames(config, weights, morphs, seeds, steps)
     write_atomic(out, _encode(clip.frames, out.suffix, fps))
