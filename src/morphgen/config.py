@@ -160,8 +160,7 @@ def apply_profile(data: dict[str, Any]) -> dict[str, Any]:
 def controller_of(cfg: RunConfig) -> Controller:
     """The network a run's config describes."""
     task = tasks.get(cfg.task)
-    c = cfg.controller
-    return Controller(task.obs_dim, task.act_dim, c.hidden, c.hidden_activation, c.output_bias_input)
+    return Controller(task.obs_dim, task.act_dim, **dataclasses.asdict(cfg.controller))
 
 
 def _section(name: str, value: dict[str, Any]) -> Any:

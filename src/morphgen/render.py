@@ -61,12 +61,6 @@ class Clip:
     lengths: list[int]
 
 
-def _controller(config: dict) -> Controller:
-    task = tasks.get(config["task"])
-    c = config["controller"]
-    return Controller(task.obs_dim, task.act_dim, c["hidden"], c["hidden_activation"], c.get("output_bias_input", 1.0))
-
-
 def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode: int = 0) -> int:
     """The reset seed the run used for ``morphology``: its validation seed at ``generation`` if it is a
     validation morphology, else its scoring seed (training grid first, then test set), else 0."""
@@ -103,7 +97,8 @@ def rollout_frames(
     if name != "bipedal":
         choose_gl()
     cap = min(steps or config["evaluation"]["max_steps"], config["evaluation"]["max_steps"])
-    policy = _controller(config).policy(np.asarray(weights, dtype=np.float64)[None, :])
+    controller = Controller(task.obs_dim, task.act_dim, **config["controller"])  # the config's [controller] section
+    policy = controller.policy(np.asarray(weights, dtype=np.float64)[None, :])
     extra = {"width": size[0], "height": size[1]} if name != "bipedal" else {}
     envs = [
         task.make_env(morphology=m, render_mode="rgb_array", **extra, **config.get("env", {})) for m in morphologies

@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 
@@ -42,29 +43,26 @@ def _load(exp: Path) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
         )
     scores = pd.read_csv(exp / SCORES)
     tables, arms = [], []
-    for task in spec["tasks"]:
-        for variant in spec["variants"]:
-            for seed in spec["seeds"]:
-                path = exp / "runs" / task / variant / f"seed-{seed}"
-                if not (path / "generations.csv").exists():
-                    continue
-                frame = load_run(path).generations
-                keep = ["generation", "f", *[c for c in frame.columns if c.startswith("m_") or c == "arm"]]
-                frame = frame[keep].assign(task=task, variant=variant, seed=seed)
-                tables.append(frame)
-                if "arm" in frame:
-                    counts = frame["arm"].value_counts()
-                    arms.append(
-                        pd.DataFrame(
-                            {
-                                "task": task,
-                                "variant": variant,
-                                "seed": seed,
-                                "arm": counts.index.astype(int),
-                                "count": counts.to_numpy(),
-                            }
-                        )
-                    )
+    for task, variant, seed, path in _run_dirs(exp, spec):
+        if not (path / "generations.csv").exists():
+            continue
+        frame = load_run(path).generations
+        keep = ["generation", "f", *[c for c in frame.columns if c.startswith("m_") or c == "arm"]]
+        frame = frame[keep].assign(task=task, variant=variant, seed=seed)
+        tables.append(frame)
+        if "arm" in frame:
+            counts = frame["arm"].value_counts()
+            arms.append(
+                pd.DataFrame(
+                    {
+                        "task": task,
+                        "variant": variant,
+                        "seed": seed,
+                        "arm": counts.index.astype(int),
+                        "count": counts.to_numpy(),
+                    }
+                )
+            )
     generations = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()
     arm_counts = (
         pd.concat(arms, ignore_index=True) if arms else pd.DataFrame(columns=["task", "variant", "arm", "count"])
@@ -72,14 +70,25 @@ def _load(exp: Path) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     return spec, scores, generations, arm_counts
 
 
+def _run_dirs(exp: Path, spec: dict, task: str | None = None) -> Iterator[tuple[str, str, int, Path]]:
+    """(task, variant, seed, run directory) of every run the spec names (of ``task`` only, if given)."""
+    for name in [task] if task else spec["tasks"]:
+        for variant in spec["variants"]:
+            for seed in spec["seeds"]:
+                yield name, variant, seed, exp / "runs" / name / variant / f"seed-{seed}"
+
+
+def _first_config(exp: Path, spec: dict, task: str | None = None) -> dict:
+    """The config.json of the first run that has one ({} if none has started)."""
+    for *_, path in _run_dirs(exp, spec, task):
+        if (path / "config.json").exists():
+            return json.loads((path / "config.json").read_text())
+    return {}
+
+
 def _task(exp: Path, spec: dict, name: str) -> tasks.Task:
     """The task with the training box its runs used."""
-    for variant in spec["variants"]:
-        for seed in spec["seeds"]:
-            config = exp / "runs" / name / variant / f"seed-{seed}" / "config.json"
-            if config.exists():
-                return tasks.get(name).with_train_box(json.loads(config.read_text()).get("train_box", {}))
-    return tasks.get(name)
+    return tasks.get(name).with_train_box(_first_config(exp, spec, name).get("train_box", {}))
 
 
 def _answers(summary: pd.DataFrame, pairs: pd.DataFrame) -> list[str]:
@@ -191,7 +200,7 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
 
     expected = len(spec["tasks"]) * len(spec["variants"]) * len(spec["seeds"])
     scored = scores.groupby(["task", "variant", "seed"]).ngroups
-    versions = _versions(exp, spec)
+    versions = _first_config(exp, spec).get("versions", {})
     answers = _answers(summary, pairs)
     status = f"{scored} of {expected} runs scored" + ("" if scored == expected else " (the experiment is not finished)")
     sections = [("Summary per task, variant and set", summary), ("Pairwise tests (within a task and set)", pairs)]
@@ -221,16 +230,6 @@ def _filmstrip(exp: Path, summary: pd.DataFrame, scores: pd.DataFrame, task: tas
         return None
     label = ", ".join(f"({', '.join(f'{v:g}' for v in m)})" for m in morphs)
     return f"{task.name}: {best.variant}, seed {seed}, on a training and a test morphology {label}", path
-
-
-def _versions(exp: Path, spec: dict) -> dict:
-    for task in spec["tasks"]:
-        for variant in spec["variants"]:
-            for seed in spec["seeds"]:
-                config = exp / "runs" / task / variant / f"seed-{seed}" / "config.json"
-                if config.exists():
-                    return json.loads(config.read_text()).get("versions", {})
-    return {}
 
 
 def _write_markdown(out, spec, answers, status, sections, images, versions) -> None:
