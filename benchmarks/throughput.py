@@ -1,7 +1,8 @@
 """Throughput of morphgen's evaluation engine against plain gymnasium and a naive reference loop.
 
 Per task, at the default morphology (the population phase of (d) at the training box's centre):
-  (a) raw_steps_per_s           a bare gymnasium loop with random actions, one core
+  (a) raw_steps_per_s           a bare loop over the task's gymnasium environment (BipedalWalker-v3,
+                                Walker2d-v5, Ant-v5) with random actions, one core
   (b) batched_steps_per_s       morphgen's batched rollout on one worker (a population per core, lock-step);
                                 batched_over_raw = b / a
   (c) parallel_over_batched     the processes backend on every core running the same batches, relative to (b)
@@ -39,9 +40,12 @@ from morphgen.evaluation.backends import default_workers
 from morphgen.evaluation.backends.processes import ProcessBackend
 from morphgen.optimizer import default_popsize
 
+GYMNASIUM_IDS = {"bipedal": "BipedalWalker-v3", "walker2d": "Walker2d-v5", "ant": "Ant-v5"}
+"""Each task's own gymnasium environment, the bare baseline of (a)."""
+
 
 def raw_steps_per_s(task: tasks.Task, steps: int, cap: int, seed: int) -> float:
-    env = gym.make(task.env_id, max_episode_steps=cap)
+    env = gym.make(GYMNASIUM_IDS.get(task.name, task.env_id), max_episode_steps=cap)
     env.action_space.seed(seed)
     env.reset(seed=seed)
     start = time.perf_counter()

@@ -15,6 +15,7 @@ import numpy as np
 
 from morphgen import tasks
 from morphgen.controller import Controller
+from morphgen.tasks.lockstep import EnvLoop
 
 
 @dataclass(frozen=True)
@@ -100,37 +101,31 @@ def run_batch(batch: EpisodeBatch, pool: EnvPool) -> EpisodeResults:
     """Run every episode of ``batch`` to termination or ``max_steps``; finished ones leave the batch.
 
     All episodes start together, so every one still running has taken the same number of steps.
+    The task's ``lockstep`` (``EnvLoop`` if it has none) steps the running ones together.
     """
     k = len(batch)
     tasks.REGISTRY.adopt({batch.task: batch.task_entry})
+    task = tasks.get(batch.task)
     envs = pool.take(batch.task, batch.env_kwargs, batch.morphologies)
+    stepper = (task.lockstep or EnvLoop)(envs)
     policy = batch.controller.policy(batch.weights)
-    returns = [0.0] * k
-    lengths = [0] * k
-    slot_episode = list(range(k))  # which episode each slot of the running prefix holds
     obs_rows = policy.obs[:, 0]
-    for slot, env in enumerate(envs):
-        obs_rows[slot] = env.reset(seed=int(batch.seeds[slot]))[0]
+    stepper.reset(batch.seeds, obs_rows)
+    returns = np.zeros(k)
+    lengths = np.zeros(k, dtype=np.int64)
+    slot_episode = np.arange(k)  # which episode each slot of the running prefix holds
     active, t = k, 0
-    finished: list[int] = []
     while active:
-        actions = policy.act(active)
+        rewards, done = stepper.step(policy.act(active), obs_rows)
+        returns[slot_episode[:active]] += rewards
         t += 1
-        last_step = t >= batch.max_steps
-        for slot in range(active):
-            obs, reward, terminated, truncated, _ = envs[slot].step(actions[slot])
-            episode = slot_episode[slot]
-            returns[episode] += reward
-            if terminated or truncated or last_step:
-                lengths[episode] = t
-                finished.append(slot)
-            else:
-                obs_rows[slot] = obs
-        for slot in reversed(finished):
+        if t >= batch.max_steps:
+            done[:] = True
+        for slot in np.flatnonzero(done)[::-1].tolist():
+            lengths[slot_episode[slot]] = t
             active -= 1
             if slot != active:
-                envs[slot], envs[active] = envs[active], envs[slot]
-                slot_episode[slot], slot_episode[active] = slot_episode[active], slot_episode[slot]
+                stepper.swap(slot, active)
+                slot_episode[[slot, active]] = slot_episode[[active, slot]]
                 policy.swap(slot, active)
-        finished.clear()
-    return EpisodeResults(np.array(returns, dtype=np.float64), np.array(lengths, dtype=np.int64))
+    return EpisodeResults(returns, lengths)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from morphgen.checks import ConfigError
+from morphgen.tasks.lockstep import Lockstep
 
 Morphology = Mapping[str, float] | Sequence[float] | np.ndarray | None
 
@@ -59,6 +60,8 @@ class Task:
     """Environment settings each profile other than "gymnasium" sets, e.g. {"authors": {"foot_friction": 0.9}}."""
     own_settings: tuple[str, ...] = ()
     """Environment settings the env class reads from its keyword arguments (checked by the env itself)."""
+    lockstep: Callable[[list[Any]], Lockstep] | None = field(default=None, repr=False, compare=False)
+    """Steps a batch of this task's environments together (``tasks.lockstep``); None: one by one."""
 
     @property
     def param_names(self) -> tuple[str, ...]:

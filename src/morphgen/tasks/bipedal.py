@@ -18,7 +18,9 @@ from gymnasium.envs.box2d import bipedal_walker as gbw
 from gymnasium.utils import EzPickle
 
 from morphgen.checks import one_of
+from morphgen.tasks import edge_raycast
 from morphgen.tasks.base import Morphology, Param, Task
+from morphgen.tasks.lockstep import EnvLoop
 
 HIP_OFFSETS = ("gymnasium", "authors")
 
@@ -160,6 +162,76 @@ class MorphBipedalWalker(gbw.BipedalWalker):
             self.render()
         return self.step(np.array([0, 0, 0, 0]))[0], {}
 
+    def _generate_terrain(self, hardcore: bool) -> None:
+        """gymnasium's terrain, built faster when it is all grass (not hardcore).
+
+        Same random draws in the same order, same vertices, same bodies created in the same order;
+        the uniform draws of a stretch of grass are taken in one call, and the bodies are created
+        from one reused definition instead of through pybox2d's keyword arguments.
+        """
+        if hardcore:
+            super()._generate_terrain(hardcore)
+            return
+        rng, length = self.np_random, gbw.TERRAIN_LENGTH
+        xs = [i * gbw.TERRAIN_STEP for i in range(length)]
+        ys: list[float] = []
+        velocity, y, counter, oneshot = 0.0, gbw.TERRAIN_HEIGHT, gbw.TERRAIN_STARTPAD, False
+        kicks: list[float] = []
+        for i in range(length):
+            if not oneshot:
+                velocity = 0.8 * velocity + 0.01 * _sign(gbw.TERRAIN_HEIGHT - y)
+                if i > gbw.TERRAIN_STARTPAD:
+                    if not kicks:  # the rest of this stretch: `counter` points, or up to the end
+                        kicks = (rng.uniform(-1, 1, size=min(counter, length - i)) / gbw.SCALE).tolist()[::-1]
+                    velocity += kicks.pop()
+                y += velocity
+            oneshot = False
+            ys.append(y)
+            counter -= 1
+            if counter == 0:
+                counter = rng.integers(gbw.TERRAIN_GRASS // 2, gbw.TERRAIN_GRASS)
+                oneshot = True
+        self.terrain_x, self.terrain_y = xs, ys
+        self.terrain, self.terrain_poly = [], []
+        body_def = Box2D.b2BodyDef()
+        body_def.type = Box2D.b2_staticBody
+        edge = self.fd_edge.shape
+        for i in range(length - 1):
+            edge.vertex1, edge.vertex2 = (xs[i], ys[i]), (xs[i + 1], ys[i + 1])
+            body = self.world.CreateBody(body_def)
+            body.CreateFixture(self.fd_edge)
+            body.color1 = body.color2 = (76, 255 if i % 2 == 0 else 204, 76)
+            self.terrain.append(body)
+            poly = [(xs[i], ys[i]), (xs[i + 1], ys[i + 1]), (xs[i + 1], 0), (xs[i], 0)]
+            self.terrain_poly.append((poly, (102, 153, 76)))
+        self.terrain.reverse()
+
+    def _generate_clouds(self) -> None:
+        """gymnasium's clouds (drawn only), their 110 uniform draws taken in one call."""
+        n = gbw.TERRAIN_LENGTH // 20
+        highs = np.tile([gbw.TERRAIN_LENGTH] + [5 * gbw.TERRAIN_STEP] * 10, n)
+        draws = iter(self.np_random.uniform(0, highs).tolist())
+        y = gbw.VIEWPORT_H / gbw.SCALE * 3 / 4
+        self.cloud_poly = []
+        for _ in range(n):
+            x = next(draws) * gbw.TERRAIN_STEP
+            poly = []
+            for a in range(5):
+                px = x + 15 * gbw.TERRAIN_STEP * math.sin(3.14 * 2 * a / 5) + next(draws)
+                poly.append((px, y + 5 * gbw.TERRAIN_STEP * math.cos(3.14 * 2 * a / 5) + next(draws)))
+            self.cloud_poly.append((poly, min(p[0] for p in poly), max(p[0] for p in poly)))
+
+    def box2d_lidar(self) -> list[float]:
+        """The ten lidar fractions from the hull's position, cast by Box2D as gymnasium casts them."""
+        pos = self.hull.position
+        x, y = pos[0], pos[1]
+        for lidar, (dx, dy) in zip(self.lidar, _LIDAR_OFFSETS, strict=True):
+            lidar.fraction = 1.0
+            lidar.p1 = pos
+            lidar.p2 = (x + dx, y - dy)
+            self.world.RayCast(lidar, lidar.p1, lidar.p2)
+        return [lidar.fraction for lidar in self.lidar]
+
     def step(self, action: np.ndarray):
         if not (isinstance(action, np.ndarray) and action.dtype == np.float64) or self.render_mode == "human":
             return super().step(action)
@@ -172,12 +244,8 @@ class MorphBipedalWalker(gbw.BipedalWalker):
 
         pos = self.hull.position
         vel = self.hull.linearVelocity
-        x, y = pos[0], pos[1]
-        for lidar, (dx, dy) in zip(self.lidar, _LIDAR_OFFSETS, strict=True):
-            lidar.fraction = 1.0
-            lidar.p1 = pos
-            lidar.p2 = (x + dx, y - dy)
-            self.world.RayCast(lidar, lidar.p1, lidar.p2)
+        x = pos[0]
+        fractions = self.box2d_lidar()
         joints, legs = self.joints, self.legs
         state = [
             self.hull.angle,
@@ -195,7 +263,7 @@ class MorphBipedalWalker(gbw.BipedalWalker):
             joints[3].speed / gbw.SPEED_KNEE,
             1.0 if legs[3].ground_contact else 0.0,
         ]
-        state += [lidar.fraction for lidar in self.lidar]
+        state += fractions
         self.scroll = x - gbw.VIEWPORT_W / gbw.SCALE / 5
 
         shaping = 130 * x / gbw.SCALE
@@ -216,6 +284,148 @@ class MorphBipedalWalker(gbw.BipedalWalker):
         return np.array(state, dtype=np.float32), reward, terminated, False, {}
 
 
+_DX = np.array([dx for dx, _ in _LIDAR_OFFSETS])
+_DY = np.array([dy for _, dy in _LIDAR_OFFSETS])
+# The terrain edges ray i is tested against: every edge its x-range [x, x + dx_i] touches (the hull
+# is at x, in edge floor(x / step)), and one more on each side. Pairs are listed ray by ray.
+_REACH = [math.floor(dx / gbw.TERRAIN_STEP) + 1 for dx in _DX.tolist()]
+_WINDOW = np.arange(-1, max(_REACH) + 1)[:, None]  # the window's edges, relative to the hull's own edge
+_PAIR_RAY = np.repeat(np.arange(10), [reach + 2 for reach in _REACH])
+_PAIR_EDGE = np.concatenate([np.arange(reach + 2) for reach in _REACH])  # index into the window
+_RAY_STARTS = np.concatenate([[0], np.cumsum([reach + 2 for reach in _REACH])[:-1]])
+_SPEED_ROW = np.array(_SPEEDS, dtype=np.float64)
+
+
+class BipedalLockstep:
+    """Steps many MorphBipedalWalkers together, returning exactly what their own ``step`` returns.
+
+    Each walker keeps its world and ``world.Step``; the lidar of all of them is one vectorised,
+    Box2D-exact pass over each one's terrain (``edge_raycast``), and the observation and reward
+    arithmetic is done for the batch in numpy, in the single step's order of operations. Rays the
+    pass cannot settle (a hit at t = 0, a hull beyond 1e6 or not finite) are cast by Box2D. Hardcore
+    terrain and human rendering go through ``EnvLoop``. The lidar callbacks' fields (drawn when
+    rendering) are not updated: rendering steps one env at a time.
+    """
+
+    def __init__(self, envs: list[MorphBipedalWalker]):
+        self._loop = EnvLoop(envs)
+        self.envs = self._loop.envs
+        self._exact_only = any(env.hardcore or env.render_mode == "human" for env in envs)
+        self._row = np.arange(len(envs))
+        self._edges: edge_raycast.Edges | None = None
+
+    def reset(self, seeds, obs: np.ndarray) -> None:
+        self._loop.reset(seeds, obs)
+        if self._exact_only:
+            return
+        self._row = np.arange(len(self.envs))
+        xs = np.array([env.terrain_x for env in self.envs])
+        ys = np.array([env.terrain_y for env in self.envs])
+        self._edges = edge_raycast.polyline_edges(xs, ys)
+
+    def swap(self, a: int, b: int) -> None:
+        self._loop.swap(a, b)
+        self._row[[a, b]] = self._row[[b, a]]
+
+    def step(self, actions: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self._exact_only:
+            return self._loop.step(actions, obs)
+        n = len(actions)
+        envs = self.envs[:n]
+        speeds = (_SPEED_ROW * np.sign(actions)).tolist()
+        clipped = np.minimum(np.maximum(np.abs(actions), 0.0), 1.0)
+        torques = (gbw.MOTORS_TORQUE * clipped).tolist()
+        raw = []
+        for env, speed, torque in zip(envs, speeds, torques, strict=True):
+            j0, j1, j2, j3 = env.joints
+            j0.motorSpeed, j0.maxMotorTorque = speed[0], torque[0]
+            j1.motorSpeed, j1.maxMotorTorque = speed[1], torque[1]
+            j2.motorSpeed, j2.maxMotorTorque = speed[2], torque[2]
+            j3.motorSpeed, j3.maxMotorTorque = speed[3], torque[3]
+            env.world.Step(1.0 / gbw.FPS, 6 * 30, 2 * 30)
+            hull = env.hull
+            pos, vel = hull.position, hull.linearVelocity
+            raw.append(
+                (
+                    pos.x,
+                    pos.y,
+                    hull.angle,
+                    hull.angularVelocity,
+                    vel.x,
+                    vel.y,
+                    j0.angle,
+                    j0.speed,
+                    j1.angle,
+                    j1.speed,
+                    env.legs[1].ground_contact,
+                    j2.angle,
+                    j2.speed,
+                    j3.angle,
+                    j3.speed,
+                    env.legs[3].ground_contact,
+                    env.game_over,
+                    env.prev_shaping,
+                )
+            )
+        r = np.array(raw, dtype=np.float64)
+        x, angle = r[:, 0], r[:, 2]
+        state = obs[:n]
+        state[:, 0] = angle
+        state[:, 1] = 2.0 * r[:, 3] / gbw.FPS
+        state[:, 2] = 0.3 * r[:, 4] * (gbw.VIEWPORT_W / gbw.SCALE) / gbw.FPS
+        state[:, 3] = 0.3 * r[:, 5] * (gbw.VIEWPORT_H / gbw.SCALE) / gbw.FPS
+        for col, raw_col in ((4, 6), (9, 11)):
+            state[:, col] = r[:, raw_col]
+            state[:, col + 1] = r[:, raw_col + 1] / gbw.SPEED_HIP
+            state[:, col + 2] = r[:, raw_col + 2] + 1.0
+            state[:, col + 3] = r[:, raw_col + 3] / gbw.SPEED_KNEE
+            state[:, col + 4] = r[:, raw_col + 4]
+        state[:, :14] = state[:, :14].astype(np.float32)
+        state[:, 14:] = self._lidar(x, r[:, 1])
+
+        shaping = 130 * x / gbw.SCALE
+        shaping -= 5.0 * np.abs(angle)
+        reward = shaping - r[:, 17]
+        costs = (0.00035 * gbw.MOTORS_TORQUE) * clipped
+        for i in range(4):
+            reward -= costs[:, i]
+        fallen = (r[:, 16] != 0) | (x < 0)
+        reward[fallen] = -100
+        done = fallen | (x > (gbw.TERRAIN_LENGTH - gbw.TERRAIN_GRASS) * gbw.TERRAIN_STEP)
+        scroll = x - gbw.VIEWPORT_W / gbw.SCALE / 5
+        for env, value, sc in zip(envs, shaping.tolist(), scroll.tolist(), strict=True):
+            env.prev_shaping, env.scroll = value, sc
+        return reward, done
+
+    def _lidar(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(n, 10) lidar fractions of walkers 0..n-1 whose hulls are at (x, y)."""
+        n = len(x)
+        # Beyond 1e6 a ray's float32 ends may coincide (Box2D then raises, as it does for NaN).
+        near = (np.abs(x) < 1e6) & (np.abs(y) < 1e6)
+        if not near.all():
+            x, y = np.where(near, x, 0.0), np.where(near, y, 0.0)
+        # Row 0: the rays' start (the hull); rows 1..10: their ends, rounded to float32 as pybox2d does.
+        px, py = np.empty((11, n)), np.empty((11, n))
+        px[0], py[0] = x, y
+        np.add(x, _DX[:, None], out=px[1:])
+        np.subtract(y, _DY[:, None], out=py[1:])
+        px, py = edge_raycast.to_static_frame(px.astype(np.float32), py.astype(np.float32))
+        # The hull's window of terrain edges, each with its numerator for this hull, then per pair.
+        n_edges = self._edges.data.shape[-1]
+        edge = np.floor(x / gbw.TERRAIN_STEP).astype(np.int64) + _WINDOW
+        edge = np.minimum(np.maximum(edge, 0), n_edges - 1) + self._row[:n] * n_edges
+        window = np.empty((8, len(_WINDOW), n), dtype=np.float32)
+        np.take(self._edges.data.reshape(7, -1), edge, axis=1, out=window[:7])
+        window[7] = edge_raycast.numerators(px[0], py[0], edge_raycast.Edges(window[:7]))
+        pairs = np.take(window, _PAIR_EDGE, axis=1)
+        hits = edge_raycast.hit_fractions(
+            px[0], py[0], px[1:][_PAIR_RAY], py[1:][_PAIR_RAY], edge_raycast.Edges(pairs[:7]), pairs[7]
+        )
+        fraction = np.minimum(np.minimum.reduceat(hits, _RAY_STARTS, axis=0).T, edge_raycast.F32(1.0))
+        for i in np.flatnonzero((fraction == 0).any(axis=1) | ~near).tolist():
+            fraction[i] = self.envs[i].box2d_lidar()
+        return fraction
+
 TASK = Task(
     name="bipedal",
     env_id="morphgen/BipedalWalker-v0",
@@ -229,4 +439,5 @@ TASK = Task(
     stdev_init=0.1,
     generations=3000,
     profiles={"authors": {"hip_offset": "authors"}},
+    lockstep=BipedalLockstep,
 )
