@@ -1,8 +1,9 @@
 """Throughput of morphgen's evaluation engine against plain gymnasium and a naive reference loop.
 
 Per task, at the default morphology (the population phase of (d) at the training box's centre):
-  (a) raw_steps_per_s           a bare loop over the task's gymnasium environment (BipedalWalker-v3,
-                                Walker2d-v5, Ant-v5) with random actions, one core
+  (a) raw_steps_per_s           a bare loop over the task's own gymnasium environment (BipedalWalker-v3,
+                                Walker2d-v5, Ant-v5, as at morphgen's default morphology) with random
+                                actions, one core
   (b) batched_steps_per_s       morphgen's batched rollout on one worker (a population per core, lock-step);
                                 batched_over_raw = b / a
   (c) parallel_over_batched     the processes backend on every core running the same batches, relative to (b)
@@ -40,12 +41,18 @@ from morphgen.evaluation.backends import default_workers
 from morphgen.evaluation.backends.processes import ProcessBackend
 from morphgen.optimizer import default_popsize
 
-GYMNASIUM_IDS = {"bipedal": "BipedalWalker-v3", "walker2d": "Walker2d-v5", "ant": "Ant-v5"}
-"""Each task's own gymnasium environment, the bare baseline of (a)."""
+GYMNASIUM = {
+    "bipedal": ("BipedalWalker-v3", {}),
+    "walker2d": ("Walker2d-v5", {"healthy_reward": 0.0, "healthy_z_range": (0.8, 6.0)}),
+    "ant": ("Ant-v5", {"healthy_reward": 0.0, "healthy_z_range": (0.2, 5.0), "include_cfrc_ext_in_observation": False}),
+}
+"""Each task's gymnasium environment with the settings that make it equal morphgen's at the default
+morphology (tests/test_tasks.py): the bare baseline of (a)."""
 
 
 def raw_steps_per_s(task: tasks.Task, steps: int, cap: int, seed: int) -> float:
-    env = gym.make(GYMNASIUM_IDS.get(task.name, task.env_id), max_episode_steps=cap)
+    env_id, kwargs = GYMNASIUM.get(task.name, (task.env_id, {}))
+    env = gym.make(env_id, max_episode_steps=cap, **kwargs)
     env.action_space.seed(seed)
     env.reset(seed=seed)
     start = time.perf_counter()

@@ -13,7 +13,7 @@ import morphgen
 from morphgen import tasks
 from morphgen.controller import Controller
 from morphgen.evaluation import EnvPool, EpisodeBatch, run_batch
-from morphgen.tasks import bipedal, edge_raycast
+from morphgen.tasks import bipedal_lockstep, edge_raycast
 from morphgen.tasks.lockstep import EnvLoop
 
 TASK = tasks.get("bipedal")
@@ -49,7 +49,7 @@ def lockstep_against(reference, morphs, cap=1000):
     """Step ``reference`` and a BipedalLockstep side by side from the same seeds, driven by the same
     policy; assert equal bits at every step. Returns the step at which each episode ended."""
     k = len(morphs)
-    batched = bipedal.BipedalLockstep([TASK.make_env(m) for m in morphs])
+    batched = bipedal_lockstep.BipedalLockstep([TASK.make_env(m) for m in morphs])
     policy = mixed_policy(k)
     obs_ref = np.zeros((k, TASK.obs_dim))
     reference.reset(range(k), obs_ref)
@@ -135,7 +135,7 @@ def test_training_run_is_unchanged_by_the_lockstep(tmp_path, one_by_one):
 def test_hardcore_walkers_take_the_single_env_path():
     morphs = outer_corners()
     reference = EnvLoop([TASK.make_env(m, hardcore=True) for m in morphs])
-    batched = bipedal.BipedalLockstep([TASK.make_env(m, hardcore=True) for m in morphs])
+    batched = bipedal_lockstep.BipedalLockstep([TASK.make_env(m, hardcore=True) for m in morphs])
     obs_a, obs_b = np.zeros((4, 24)), np.zeros((4, 24))
     reference.reset(range(4), obs_a)
     batched.reset(range(4), obs_b)
@@ -184,12 +184,12 @@ def box2d_fractions(world, rays) -> np.ndarray:
     return np.array(out, dtype=np.float32)
 
 
-def our_fractions(rays, edges: edge_raycast.Edges) -> np.ndarray:
+def our_fractions(rays, edges: np.ndarray) -> np.ndarray:
     """Every ray against every edge (no window)."""
     r = np.asarray(rays, dtype=np.float64).astype(np.float32).T[:, :, None]
-    (x1, y1), (x2, y2) = (edge_raycast.to_static_frame(r[i], r[i + 1]) for i in (0, 2))
-    e = edge_raycast.Edges(edges.data[:, None, :])
-    hits = edge_raycast.hit_fractions(x1, y1, x2, y2, e, edge_raycast.numerators(x1, y1, e))
+    p1, p2 = edge_raycast.to_static_frame(r[0:2]), edge_raycast.to_static_frame(r[2:4])
+    e = edges.T[:, None, :]
+    hits = edge_raycast.hit_fractions(p1, p2, e, edge_raycast.numerators(p1, e))
     return np.minimum(hits.min(axis=-1), np.float32(1.0))
 
 
@@ -266,7 +266,7 @@ def test_lidar_equals_box2d_on_awkward_polylines(xs, ys):
 def test_walker_lidar_equals_box2d_wherever_the_hull_is():
     """The windowed lidar of the lock step (hull anywhere on, before or past the terrain) is Box2D's."""
     envs = [TASK.make_env() for _ in range(3)]
-    stepper = bipedal.BipedalLockstep(envs)
+    stepper = bipedal_lockstep.BipedalLockstep(envs)
     stepper.reset(range(3), np.zeros((3, 24)))
     rng = np.random.default_rng(9)
     step = gbw.TERRAIN_STEP
@@ -282,21 +282,19 @@ def test_walker_lidar_equals_box2d_wherever_the_hull_is():
         batch = positions[start : start + 3]
         for env, (x, y) in zip(envs, batch, strict=False):
             env.hull.position = (x, y)
-        hull = np.array([tuple(env.hull.position) for env in envs[: len(batch)]])
-        ours = stepper._lidar(hull[:, 0], hull[:, 1])
+        ours = stepper._lidar(np.array([tuple(env.hull.position) for env in envs[: len(batch)]]))
         theirs = np.array([env.box2d_lidar() for env in envs[: len(batch)]], dtype=np.float32)
         assert bits(ours) == bits(theirs), f"hull at {batch}"
 
 
 def test_rays_the_pass_cannot_settle_are_cast_by_box2d():
     env = TASK.make_env()
-    stepper = bipedal.BipedalLockstep([env])
+    stepper = bipedal_lockstep.BipedalLockstep([env])
     stepper.reset([0], np.zeros((1, 24)))
 
     def lidar_at(x, y):
         env.hull.position = (float(x), float(y))
-        hull = np.array([tuple(env.hull.position)])
-        return stepper._lidar(hull[:, 0], hull[:, 1])[0]
+        return stepper._lidar(np.array([tuple(env.hull.position)]))[0]
 
     j = 30  # every ray starts on a vertex: hits at t = 0
     ours = lidar_at(np.float32(env.terrain_x[j]), np.float32(env.terrain_y[j]))

@@ -15,7 +15,7 @@ import numpy as np
 
 from morphgen import tasks
 from morphgen.controller import Controller
-from morphgen.tasks.lockstep import EnvLoop
+from morphgen.tasks.lockstep import lockstep_for
 
 
 @dataclass(frozen=True)
@@ -107,25 +107,29 @@ def run_batch(batch: EpisodeBatch, pool: EnvPool) -> EpisodeResults:
     tasks.REGISTRY.adopt({batch.task: batch.task_entry})
     task = tasks.get(batch.task)
     envs = pool.take(batch.task, batch.env_kwargs, batch.morphologies)
-    stepper = (task.lockstep or EnvLoop)(envs)
+    stepper = lockstep_for(task.lockstep, envs)
     policy = batch.controller.policy(batch.weights)
     obs_rows = policy.obs[:, 0]
     stepper.reset(batch.seeds, obs_rows)
-    returns = np.zeros(k)
-    lengths = np.zeros(k, dtype=np.int64)
-    slot_episode = np.arange(k)  # which episode each slot of the running prefix holds
+    returns, lengths = np.zeros(k), np.zeros(k, dtype=np.int64)
+    running = np.zeros(k)  # the return so far of the episode in each slot
+    slot_episode = list(range(k))  # which episode each slot of the running prefix holds
     active, t = k, 0
     while active:
         rewards, done = stepper.step(policy.act(active), obs_rows)
-        returns[slot_episode[:active]] += rewards
+        running[:active] += rewards
         t += 1
         if t >= batch.max_steps:
             done[:] = True
+        if not done.any():
+            continue
         for slot in np.flatnonzero(done)[::-1].tolist():
-            lengths[slot_episode[slot]] = t
+            episode = slot_episode[slot]
+            returns[episode], lengths[episode] = running[slot], t
             active -= 1
             if slot != active:
                 stepper.swap(slot, active)
-                slot_episode[[slot, active]] = slot_episode[[active, slot]]
                 policy.swap(slot, active)
+                slot_episode[slot] = slot_episode[active]
+                running[slot] = running[active]
     return EpisodeResults(returns, lengths)

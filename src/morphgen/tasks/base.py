@@ -60,8 +60,9 @@ class Task:
     """Environment settings each profile other than "gymnasium" sets, e.g. {"authors": {"foot_friction": 0.9}}."""
     own_settings: tuple[str, ...] = ()
     """Environment settings the env class reads from its keyword arguments (checked by the env itself)."""
-    lockstep: Callable[[list[Any]], Lockstep] | None = field(default=None, repr=False, compare=False)
-    """Steps a batch of this task's environments together (``tasks.lockstep``); None: one by one."""
+    lockstep: str | Callable[[list[Any]], Lockstep] | None = field(default=None, repr=False, compare=False)
+    """Builds what steps a batch of this task's environments together (``tasks.lockstep``), or its
+    ``"module:attr"``; None: they are stepped one by one."""
 
     @property
     def param_names(self) -> tuple[str, ...]:

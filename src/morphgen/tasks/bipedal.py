@@ -18,9 +18,7 @@ from gymnasium.envs.box2d import bipedal_walker as gbw
 from gymnasium.utils import EzPickle
 
 from morphgen.checks import one_of
-from morphgen.tasks import edge_raycast
 from morphgen.tasks.base import Morphology, Param, Task
-from morphgen.tasks.lockstep import EnvLoop
 
 HIP_OFFSETS = ("gymnasium", "authors")
 
@@ -160,7 +158,8 @@ class MorphBipedalWalker(gbw.BipedalWalker):
         self.lidar = [_LidarCallback() for _ in range(10)]
         if self.render_mode == "human":
             self.render()
-        return self.step(np.array([0, 0, 0, 0]))[0], {}
+        # gymnasium steps np.array([0, 0, 0, 0]) here; zeros in float64 take the fast step, to the same state.
+        return self.step(np.zeros(4))[0], {}
 
     def _generate_terrain(self, hardcore: bool) -> None:
         """gymnasium's terrain, built faster when it is all grass (not hardcore).
@@ -284,148 +283,6 @@ class MorphBipedalWalker(gbw.BipedalWalker):
         return np.array(state, dtype=np.float32), reward, terminated, False, {}
 
 
-_DX = np.array([dx for dx, _ in _LIDAR_OFFSETS])
-_DY = np.array([dy for _, dy in _LIDAR_OFFSETS])
-# The terrain edges ray i is tested against: every edge its x-range [x, x + dx_i] touches (the hull
-# is at x, in edge floor(x / step)), and one more on each side. Pairs are listed ray by ray.
-_REACH = [math.floor(dx / gbw.TERRAIN_STEP) + 1 for dx in _DX.tolist()]
-_WINDOW = np.arange(-1, max(_REACH) + 1)[:, None]  # the window's edges, relative to the hull's own edge
-_PAIR_RAY = np.repeat(np.arange(10), [reach + 2 for reach in _REACH])
-_PAIR_EDGE = np.concatenate([np.arange(reach + 2) for reach in _REACH])  # index into the window
-_RAY_STARTS = np.concatenate([[0], np.cumsum([reach + 2 for reach in _REACH])[:-1]])
-_SPEED_ROW = np.array(_SPEEDS, dtype=np.float64)
-
-
-class BipedalLockstep:
-    """Steps many MorphBipedalWalkers together, returning exactly what their own ``step`` returns.
-
-    Each walker keeps its world and ``world.Step``; the lidar of all of them is one vectorised,
-    Box2D-exact pass over each one's terrain (``edge_raycast``), and the observation and reward
-    arithmetic is done for the batch in numpy, in the single step's order of operations. Rays the
-    pass cannot settle (a hit at t = 0, a hull beyond 1e6 or not finite) are cast by Box2D. Hardcore
-    terrain and human rendering go through ``EnvLoop``. The lidar callbacks' fields (drawn when
-    rendering) are not updated: rendering steps one env at a time.
-    """
-
-    def __init__(self, envs: list[MorphBipedalWalker]):
-        self._loop = EnvLoop(envs)
-        self.envs = self._loop.envs
-        self._exact_only = any(env.hardcore or env.render_mode == "human" for env in envs)
-        self._row = np.arange(len(envs))
-        self._edges: edge_raycast.Edges | None = None
-
-    def reset(self, seeds, obs: np.ndarray) -> None:
-        self._loop.reset(seeds, obs)
-        if self._exact_only:
-            return
-        self._row = np.arange(len(self.envs))
-        xs = np.array([env.terrain_x for env in self.envs])
-        ys = np.array([env.terrain_y for env in self.envs])
-        self._edges = edge_raycast.polyline_edges(xs, ys)
-
-    def swap(self, a: int, b: int) -> None:
-        self._loop.swap(a, b)
-        self._row[[a, b]] = self._row[[b, a]]
-
-    def step(self, actions: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self._exact_only:
-            return self._loop.step(actions, obs)
-        n = len(actions)
-        envs = self.envs[:n]
-        speeds = (_SPEED_ROW * np.sign(actions)).tolist()
-        clipped = np.minimum(np.maximum(np.abs(actions), 0.0), 1.0)
-        torques = (gbw.MOTORS_TORQUE * clipped).tolist()
-        raw = []
-        for env, speed, torque in zip(envs, speeds, torques, strict=True):
-            j0, j1, j2, j3 = env.joints
-            j0.motorSpeed, j0.maxMotorTorque = speed[0], torque[0]
-            j1.motorSpeed, j1.maxMotorTorque = speed[1], torque[1]
-            j2.motorSpeed, j2.maxMotorTorque = speed[2], torque[2]
-            j3.motorSpeed, j3.maxMotorTorque = speed[3], torque[3]
-            env.world.Step(1.0 / gbw.FPS, 6 * 30, 2 * 30)
-            hull = env.hull
-            pos, vel = hull.position, hull.linearVelocity
-            raw.append(
-                (
-                    pos.x,
-                    pos.y,
-                    hull.angle,
-                    hull.angularVelocity,
-                    vel.x,
-                    vel.y,
-                    j0.angle,
-                    j0.speed,
-                    j1.angle,
-                    j1.speed,
-                    env.legs[1].ground_contact,
-                    j2.angle,
-                    j2.speed,
-                    j3.angle,
-                    j3.speed,
-                    env.legs[3].ground_contact,
-                    env.game_over,
-                    env.prev_shaping,
-                )
-            )
-        r = np.array(raw, dtype=np.float64)
-        x, angle = r[:, 0], r[:, 2]
-        state = obs[:n]
-        state[:, 0] = angle
-        state[:, 1] = 2.0 * r[:, 3] / gbw.FPS
-        state[:, 2] = 0.3 * r[:, 4] * (gbw.VIEWPORT_W / gbw.SCALE) / gbw.FPS
-        state[:, 3] = 0.3 * r[:, 5] * (gbw.VIEWPORT_H / gbw.SCALE) / gbw.FPS
-        for col, raw_col in ((4, 6), (9, 11)):
-            state[:, col] = r[:, raw_col]
-            state[:, col + 1] = r[:, raw_col + 1] / gbw.SPEED_HIP
-            state[:, col + 2] = r[:, raw_col + 2] + 1.0
-            state[:, col + 3] = r[:, raw_col + 3] / gbw.SPEED_KNEE
-            state[:, col + 4] = r[:, raw_col + 4]
-        state[:, :14] = state[:, :14].astype(np.float32)
-        state[:, 14:] = self._lidar(x, r[:, 1])
-
-        shaping = 130 * x / gbw.SCALE
-        shaping -= 5.0 * np.abs(angle)
-        reward = shaping - r[:, 17]
-        costs = (0.00035 * gbw.MOTORS_TORQUE) * clipped
-        for i in range(4):
-            reward -= costs[:, i]
-        fallen = (r[:, 16] != 0) | (x < 0)
-        reward[fallen] = -100
-        done = fallen | (x > (gbw.TERRAIN_LENGTH - gbw.TERRAIN_GRASS) * gbw.TERRAIN_STEP)
-        scroll = x - gbw.VIEWPORT_W / gbw.SCALE / 5
-        for env, value, sc in zip(envs, shaping.tolist(), scroll.tolist(), strict=True):
-            env.prev_shaping, env.scroll = value, sc
-        return reward, done
-
-    def _lidar(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """(n, 10) lidar fractions of walkers 0..n-1 whose hulls are at (x, y)."""
-        n = len(x)
-        # Beyond 1e6 a ray's float32 ends may coincide (Box2D then raises, as it does for NaN).
-        near = (np.abs(x) < 1e6) & (np.abs(y) < 1e6)
-        if not near.all():
-            x, y = np.where(near, x, 0.0), np.where(near, y, 0.0)
-        # Row 0: the rays' start (the hull); rows 1..10: their ends, rounded to float32 as pybox2d does.
-        px, py = np.empty((11, n)), np.empty((11, n))
-        px[0], py[0] = x, y
-        np.add(x, _DX[:, None], out=px[1:])
-        np.subtract(y, _DY[:, None], out=py[1:])
-        px, py = edge_raycast.to_static_frame(px.astype(np.float32), py.astype(np.float32))
-        # The hull's window of terrain edges, each with its numerator for this hull, then per pair.
-        n_edges = self._edges.data.shape[-1]
-        edge = np.floor(x / gbw.TERRAIN_STEP).astype(np.int64) + _WINDOW
-        edge = np.minimum(np.maximum(edge, 0), n_edges - 1) + self._row[:n] * n_edges
-        window = np.empty((8, len(_WINDOW), n), dtype=np.float32)
-        np.take(self._edges.data.reshape(7, -1), edge, axis=1, out=window[:7])
-        window[7] = edge_raycast.numerators(px[0], py[0], edge_raycast.Edges(window[:7]))
-        pairs = np.take(window, _PAIR_EDGE, axis=1)
-        hits = edge_raycast.hit_fractions(
-            px[0], py[0], px[1:][_PAIR_RAY], py[1:][_PAIR_RAY], edge_raycast.Edges(pairs[:7]), pairs[7]
-        )
-        fraction = np.minimum(np.minimum.reduceat(hits, _RAY_STARTS, axis=0).T, edge_raycast.F32(1.0))
-        for i in np.flatnonzero((fraction == 0).any(axis=1) | ~near).tolist():
-            fraction[i] = self.envs[i].box2d_lidar()
-        return fraction
-
 TASK = Task(
     name="bipedal",
     env_id="morphgen/BipedalWalker-v0",
@@ -439,5 +296,5 @@ TASK = Task(
     stdev_init=0.1,
     generations=3000,
     profiles={"authors": {"hip_offset": "authors"}},
-    lockstep=BipedalLockstep,
+    lockstep="morphgen.tasks.bipedal_lockstep:BipedalLockstep",
 )

@@ -1,17 +1,20 @@
 """How the rollout engine steps the environments of one batch together.
 
-A task may give its ``Task`` a ``lockstep`` factory: given the batch's environments, it returns an
-object with the three methods of ``EnvLoop`` that steps all still-running episodes at once (shared
-arithmetic, vectorised sensors). It must return exactly what ``env.reset`` and ``env.step`` return,
-one environment at a time; ``EnvLoop`` is that reference and what every other task uses.
+A task may give its ``Task`` a ``lockstep`` factory (the callable, or its ``"module:attr"`` entry
+point, loaded when first used): given the batch's environments, it returns an object with the
+three methods of ``EnvLoop`` that steps all still-running episodes at once (shared arithmetic,
+vectorised sensors). It must return exactly what ``env.reset`` and ``env.step`` return, one
+environment at a time; ``EnvLoop`` is that reference and what every other task uses.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
+
+from morphgen.registry import load_entry
 
 
 class Lockstep(Protocol):
@@ -28,6 +31,15 @@ class Lockstep(Protocol):
 
     def swap(self, a: int, b: int) -> None:
         """Exchange slots a and b."""
+
+
+def lockstep_for(factory: str | Callable[[list[Any]], Lockstep] | None, envs: Sequence[Any]) -> Lockstep:
+    """The Lockstep ``factory`` (a task's ``lockstep``) builds for ``envs``; ``EnvLoop`` without one."""
+    if factory is None:
+        return EnvLoop(envs)
+    if isinstance(factory, str):
+        factory = load_entry(factory)
+    return factory(list(envs))
 
 
 class EnvLoop:
