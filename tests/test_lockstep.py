@@ -14,7 +14,7 @@ from morphgen import tasks
 from morphgen.controller import Controller
 from morphgen.evaluation import EnvPool, EpisodeBatch, run_batch
 from morphgen.tasks import bipedal_lockstep, edge_raycast
-from morphgen.tasks.lockstep import EnvLoop
+from morphgen.tasks.lockstep import EnvLoop, lockstep_for
 
 TASK = tasks.get("bipedal")
 ONE_BY_ONE = dataclasses.replace(TASK, name="bipedal-one-by-one", lockstep=None)
@@ -101,6 +101,32 @@ def test_lockstep_equals_gymnasium_bipedal_walker_v3_at_the_default_morphology()
     morphs = [tuple(TASK.defaults)] * 9
     ends = lockstep_against(_GymnasiumV3(len(morphs)), morphs)
     assert len(set(ends)) >= 3
+
+
+@pytest.mark.parametrize("name", [name for name in tasks.names() if tasks.get(name).lockstep])
+def test_every_tasks_lockstep_returns_what_its_envs_return(name):
+    """The contract for any task's lockstep, bipedal's or a plugin's: EnvLoop's bytes, step for step."""
+    task = tasks.get(name)
+    morphs = [task.defaults, task.train_low, task.train_high]
+    reference = EnvLoop([task.make_env(m) for m in morphs])
+    ours = lockstep_for(task.lockstep, [task.make_env(m) for m in morphs])
+    obs_ref, obs_ours = np.zeros((3, task.obs_dim)), np.zeros((3, task.obs_dim))
+    reference.reset([5, 6, 7], obs_ref)
+    ours.reset([5, 6, 7], obs_ours)
+    rng, active = np.random.default_rng(1), 3
+    for _ in range(60):
+        actions = rng.uniform(-1, 1, (active, task.act_dim))
+        r_ref, d_ref = reference.step(actions, obs_ref)
+        r_ours, d_ours = ours.step(actions, obs_ours)
+        assert bits(obs_ref[:active]) == bits(obs_ours[:active])
+        assert bits(r_ref) == bits(r_ours) and bits(d_ref) == bits(d_ours)
+        for slot in np.flatnonzero(d_ours)[::-1].tolist():
+            active -= 1
+            reference.swap(slot, active)
+            ours.swap(slot, active)
+            obs_ref[[slot, active]], obs_ours[[slot, active]] = obs_ref[[active, slot]], obs_ours[[active, slot]]
+        if not active:
+            break
 
 
 def test_run_batch_with_the_lockstep_equals_one_env_at_a_time(one_by_one):

@@ -1,9 +1,9 @@
-"""processes: persistent worker processes, one per core, fed slices of a batch on demand.
+"""processes: persistent worker processes, one per core, each given one slice of a batch.
 
-Each worker keeps its environments between batches. A slice goes to whichever worker is free,
-and slices shrink toward the end of a batch, so no core idles while another finishes a long
-episode. A worker that dies (killed, out of memory) is replaced and its slice re-run; since an
-episode is fixed by its row, the results are the same as without the fault. Workers that keep
+Each worker keeps its environments between batches and steps its slice in lock-step (slices are
+as large as they can be: see ``even_chunks``). A worker that dies (killed, out of memory) is
+replaced and its slice re-run; since an episode is fixed by its row, the results are the same as
+without the fault. Workers that keep
 dying before they answer are an error, not a fault to retry.
 
 Workers are spawned without the parent's ``__main__``: they need only the rollout code, so a
@@ -26,7 +26,7 @@ from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 
 from morphgen.checks import MorphgenError
-from morphgen.evaluation.backends import guided_chunks
+from morphgen.evaluation.backends import even_chunks
 from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
 _CTX = mp.get_context("spawn")
@@ -119,7 +119,7 @@ class ProcessBackend:
         self.restarts += 1
 
     def run(self, batch: EpisodeBatch) -> EpisodeResults:
-        slices = guided_chunks(len(batch), self.workers)
+        slices = even_chunks(len(batch), self.workers)
         todo = deque(range(len(slices)))
         results: dict[int, EpisodeResults] = {}
         busy: dict[int, int] = {}  # worker index -> slice index
