@@ -1,6 +1,7 @@
 """Bipedal's lock-step path: bit for bit what one env (and gymnasium) returns; its lidar is Box2D's."""
 
 import dataclasses
+import itertools
 
 import Box2D
 import gymnasium as gym
@@ -12,7 +13,7 @@ from gymnasium.envs.box2d import bipedal_walker as gbw
 import morphgen
 from morphgen import tasks
 from morphgen.controller import Controller
-from morphgen.evaluation import EnvPool, EpisodeBatch, run_batch
+from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.tasks import bipedal_lockstep, edge_raycast
 from morphgen.tasks.lockstep import EnvLoop, lockstep_for
 
@@ -330,3 +331,19 @@ def test_rays_the_pass_cannot_settle_are_cast_by_box2d():
             lidar_at(x, y)
         with pytest.raises(AssertionError):
             env.box2d_lidar()
+
+
+def test_lock_stepped_batches_go_one_slice_per_worker():
+    """Large lock-step batches are cheapest; batches stepped one env at a time keep shrinking slices."""
+
+    def batch(name):
+        task = tasks.get(name)
+        controller = Controller(task.obs_dim, task.act_dim)
+        return EpisodeBatch(
+            name, controller, np.tile(task.defaults, (23, 1)), np.zeros((23, controller.n_weights)), np.arange(23), 5
+        )
+
+    assert backends.split_batch(batch("bipedal"), 2) == [(0, 11), (11, 23)]
+    assert backends.split_batch(batch("bipedal").rows(0, 1), 4) == [(0, 1)]
+    cuts = backends.split_batch(batch("walker2d"), 2)
+    assert cuts[0] == (0, 6) and cuts[-1] == (22, 23) and all(a[1] == b[0] for a, b in itertools.pairwise(cuts))

@@ -13,6 +13,7 @@ import itertools
 import os
 from typing import Any, Protocol
 
+from morphgen import tasks
 from morphgen.checks import ConfigError, int_at_least
 from morphgen.evaluation.rollout import EpisodeBatch, EpisodeResults
 from morphgen.registry import Registry
@@ -89,13 +90,22 @@ def make(name: str, workers: int | None = None, ray_address: str | None = None) 
     return REGISTRY.load(name)(workers=workers or default_workers(), address=ray_address)
 
 
-def even_chunks(n: int, workers: int) -> list[tuple[int, int]]:
-    """Split range(n) into one slice per worker, sizes differing by at most one.
+def split_batch(batch: EpisodeBatch, workers: int) -> list[tuple[int, int]]:
+    """How a backend splits ``batch`` over ``workers``: as ``(start, stop)`` row ranges.
 
-    Lock-step batches are cheapest large (a task's lockstep pays fixed costs per step, shared by
-    the batch): measured on bipedal, one slice per worker beats shrinking slices that let workers
-    finish together by a third in steps per second, and on walker2d it is no slower.
+    A task with a lockstep pays fixed costs per step, shared by its batch, so large batches are
+    cheapest: one slice per worker (measured on bipedal: a third more steps per second than
+    shrinking slices). Stepped one env at a time, the cost is per episode, and shrinking slices
+    let every worker finish together.
     """
-    parts = min(n, workers)
-    bounds = [n * i // parts for i in range(parts + 1)] if parts else [0]
-    return list(itertools.pairwise(bounds))
+    n = len(batch)
+    if tasks.get(batch.task).lockstep is not None:
+        parts = min(n, workers)
+        bounds = [n * i // parts for i in range(parts + 1)] if parts else [0]
+        return list(itertools.pairwise(bounds))
+    out, start = [], 0
+    while start < n:  # each slice takes 1/(2 x workers) of what is left
+        size = max(1, -(-(n - start) // (2 * workers)))
+        out.append((start, start + size))
+        start += size
+    return out

@@ -1,10 +1,10 @@
-"""processes: persistent worker processes, one per core, each given one slice of a batch.
+"""processes: persistent worker processes, one per core, fed slices of a batch on demand.
 
-Each worker keeps its environments between batches and steps its slice in lock-step (slices are
-as large as they can be: see ``even_chunks``). A worker that dies (killed, out of memory) is
-replaced and its slice re-run; since an episode is fixed by its row, the results are the same as
-without the fault. Workers that keep
-dying before they answer are an error, not a fault to retry.
+Each worker keeps its environments between batches and steps its slice in lock-step; a slice
+goes to whichever worker is free (``backends.split_batch`` says how a batch is cut). A worker that
+dies (killed, out of memory) is replaced and its slice re-run; since an episode is fixed by its
+row, the results are the same as without the fault. Workers that keep dying before they answer
+are an error, not a fault to retry.
 
 Workers are spawned without the parent's ``__main__``: they need only the rollout code, so a
 script that calls ``morphgen.train`` at top level is not re-run in each of them, and a worker
@@ -26,7 +26,7 @@ from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 
 from morphgen.checks import MorphgenError
-from morphgen.evaluation.backends import even_chunks
+from morphgen.evaluation.backends import split_batch
 from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
 _CTX = mp.get_context("spawn")
@@ -119,7 +119,7 @@ class ProcessBackend:
         self.restarts += 1
 
     def run(self, batch: EpisodeBatch) -> EpisodeResults:
-        slices = even_chunks(len(batch), self.workers)
+        slices = split_batch(batch, self.workers)
         todo = deque(range(len(slices)))
         results: dict[int, EpisodeResults] = {}
         busy: dict[int, int] = {}  # worker index -> slice index

@@ -10,7 +10,7 @@ from __future__ import annotations
 import socket
 
 from morphgen.checks import ConfigError
-from morphgen.evaluation.backends import even_chunks
+from morphgen.evaluation.backends import split_batch
 from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
 MAX_RETRIES = 5
@@ -61,7 +61,7 @@ class RayBackend:
         self._remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_run_slice)
 
     def run(self, batch: EpisodeBatch) -> EpisodeResults:
-        slices = even_chunks(len(batch), self.workers)
+        slices = split_batch(batch, self.workers)
         refs = [self._remote.remote(batch.rows(start, stop)) for start, stop in slices]
         return EpisodeResults.concat(self._ray.get(refs))
 
