@@ -4,7 +4,8 @@ gymnasium builds the legs from module constants; here each instance owns its leg
 walkers of many morphologies can live in one process. Hull, motors, terrain, lidar and reward
 are gymnasium's own; so is the hip offset (LEG_DOWN = -8/30) unless ``hip_offset = "authors"``,
 the authors' -(width/30)/30 (bipedal_walker_modified.py divides by SCALE twice), which moves the
-hip anchors and the legs' start positions with the leg width.
+hip anchors and the legs' start positions with the leg width. Batches of walkers are stepped
+together by ``bipedal_lockstep`` (same results).
 """
 
 from __future__ import annotations
@@ -52,7 +53,8 @@ class MorphBipedalWalker(gbw.BipedalWalker):
 
     ``step`` takes a float64 action through a path that does gymnasium's arithmetic on Python
     floats instead of numpy scalars (same results, a fraction of the overhead); any other action
-    goes through gymnasium's own ``step``.
+    goes through gymnasium's own ``step``. ``reset`` builds grass terrain and clouds with the same
+    random draws as gymnasium in fewer calls.
     """
 
     def __init__(
