@@ -130,15 +130,16 @@ def test_every_tasks_lockstep_returns_what_its_envs_return(name):
             break
 
 
-def test_run_batch_with_the_lockstep_equals_one_env_at_a_time(one_by_one):
+@pytest.mark.parametrize("env_kwargs", [{}, {"hip_offset": "authors"}])
+def test_run_batch_with_the_lockstep_equals_one_env_at_a_time(one_by_one, env_kwargs):
     controller = Controller(TASK.obs_dim, TASK.act_dim)
     morphs = np.array(outer_corners() * 2 + [tuple(m) for m in TASK.validation_grid()[::5]])
     k = len(morphs)
     scales = np.resize([0.05, 0.2, 1.0], k)[:, None]
     weights = np.random.default_rng(3).normal(size=(k, controller.n_weights)) * scales
     seeds = np.arange(k) + 40
-    ours = run_batch(EpisodeBatch("bipedal", controller, morphs, weights, seeds, 400), EnvPool())
-    ref = run_batch(EpisodeBatch(one_by_one, controller, morphs, weights, seeds, 400), EnvPool())
+    ours = run_batch(EpisodeBatch("bipedal", controller, morphs, weights, seeds, 400, env_kwargs), EnvPool())
+    ref = run_batch(EpisodeBatch(one_by_one, controller, morphs, weights, seeds, 400, env_kwargs), EnvPool())
     assert bits(ours.returns) == bits(ref.returns) and bits(ours.lengths) == bits(ref.lengths)
     assert len(set(ours.lengths.tolist())) > 3
 
@@ -157,6 +158,26 @@ def test_training_run_is_unchanged_by_the_lockstep(tmp_path, one_by_one):
     pd.testing.assert_frame_equal(a, b, check_exact=True)
     centres = [np.load(tmp_path / name / "generalists.npz")["weights"] for name in ("lockstep", "one")]
     assert bits(centres[0]) == bits(centres[1])
+
+
+def test_walkers_past_the_terrains_end_or_behind_its_start_end_as_one_env_does():
+    envs_ref, envs_ours = ([TASK.make_env() for _ in range(3)] for _ in range(2))
+    reference, batched = EnvLoop(envs_ref), bipedal_lockstep.BipedalLockstep(envs_ours)
+    obs_ref, obs_ours = np.zeros((3, 24)), np.zeros((3, 24))
+    reference.reset(range(3), obs_ref)
+    batched.reset(range(3), obs_ours)
+    end = (gbw.TERRAIN_LENGTH - gbw.TERRAIN_GRASS) * gbw.TERRAIN_STEP
+    for envs in (envs_ref, envs_ours):
+        for env, x in zip(envs, (end + 0.1, -0.2), strict=False):  # move the whole walker, lifted a little
+            j = min(max(int(x // gbw.TERRAIN_STEP), 0), gbw.TERRAIN_LENGTH - 1)
+            shift = (x - env.hull.position[0], env.terrain_y[j] - gbw.TERRAIN_HEIGHT + 0.3)
+            for body in [env.hull, *env.legs]:
+                body.position = (body.position[0] + shift[0], body.position[1] + shift[1])
+    actions = np.zeros((3, 4))
+    r_ref, d_ref = reference.step(actions, obs_ref)
+    r_ours, d_ours = batched.step(actions, obs_ours)
+    assert bits(obs_ref) == bits(obs_ours) and bits(r_ref) == bits(r_ours) and bits(d_ref) == bits(d_ours)
+    assert d_ours.tolist() == [True, True, False] and r_ours[0] != -100 and r_ours[1] == -100
 
 
 def test_hardcore_walkers_take_the_single_env_path():
