@@ -24,9 +24,10 @@ _DY = np.array([dy for _, dy in _LIDAR_OFFSETS])
 _REACH = [math.floor(dx / gbw.TERRAIN_STEP) + 1 for dx in _DX.tolist()]
 _WINDOW = np.arange(-1, max(_REACH) + 1)[:, None]  # the window's edges, relative to the hull's own edge
 _PAD = 2 + max(_REACH)  # the hull's edge is clipped to [-1, n_edges]; its window then stays in the padding
-_PAIR_RAY = np.repeat(np.arange(10), [reach + 2 for reach in _REACH])
-_PAIR_EDGE = np.concatenate([np.arange(reach + 2) for reach in _REACH])  # index into the window
-_RAY_STARTS = np.concatenate([[0], np.cumsum([reach + 2 for reach in _REACH])[:-1]])
+_PAIRS = [reach + 2 for reach in _REACH]  # (ray, edge) pairs of each ray
+_PAIR_RAY = np.repeat(np.arange(10), _PAIRS)
+_PAIR_EDGE = np.concatenate([np.arange(count) for count in _PAIRS])  # index into the window
+_RAY_STARTS = np.concatenate([[0], np.cumsum(_PAIRS)[:-1]])
 _SPEED_ROW = np.array(_SPEEDS, dtype=np.float64)
 # The state's first 14 entries from the raw readings (hull angle, angular velocity, vx, vy, then per
 # leg hip angle, hip speed, knee angle, knee speed, contact) as ((v * a) * b) / c - d: the single

@@ -32,13 +32,8 @@ def polyline_edges(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
     Returns (..., n_points - 1, 7) float32; pybox2d rounds each coordinate to the nearest float32.
     """
-    x, y = np.asarray(x), np.asarray(y)
-    return segment_edges(x[..., :-1], y[..., :-1], x[..., 1:], y[..., 1:])
-
-
-def segment_edges(x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray) -> np.ndarray:
-    """Edges from (x1, y1) to (x2, y2), element by element: (..., 7) float32."""
-    v1x, v1y, v2x, v2y = (np.asarray(a, dtype=np.float64).astype(F32) for a in (x1, y1, x2, y2))
+    x, y = (np.asarray(a, dtype=np.float64).astype(F32) for a in (x, y))
+    v1x, v1y, v2x, v2y = x[..., :-1], y[..., :-1], x[..., 1:], y[..., 1:]
     rx, ry = v2x - v1x, v2y - v1y
     nx, ny = ry, -rx
     length = np.sqrt(nx * nx + ny * ny)
@@ -90,6 +85,6 @@ def hit_fractions(p1: np.ndarray, p2: np.ndarray, edges: np.ndarray, numerator: 
         s /= edges[6]
     # Box2D rejects a zero denominator, t < 0, t > maxFraction, rr = 0, s < 0 and s > 1. Here: a zero
     # denominator makes t infinite or NaN, and s then infinite or NaN; an edge with rr = 0 has a
-    # zero normal (segment_edges), so a zero denominator; for finite points, s is never NaN when t
+    # zero normal (polyline_edges), so a zero denominator; for finite points, s is never NaN when t
     # is finite.
     return np.where((t >= _ZERO) & (s >= _ZERO) & (s <= _ONE), t, _TWO)
