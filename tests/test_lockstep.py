@@ -39,40 +39,53 @@ def one_by_one():
     return "bipedal-one-by-one"
 
 
-def mixed_policy(k: int, seed: int = 0):
-    """k networks from still (long episodes) to wild (early falls)."""
-    controller = Controller(TASK.obs_dim, TASK.act_dim)
-    scales = np.resize([0.05, 0.2, 1.0], k)[:, None]
-    return controller.policy(np.random.default_rng(seed).normal(size=(k, controller.n_weights)) * scales)
+def mixed_weights(k: int, seed: int) -> np.ndarray:
+    """k bipedal networks from still (long episodes) to wild (early falls)."""
+    n_weights = Controller(TASK.obs_dim, TASK.act_dim).n_weights
+    return np.random.default_rng(seed).normal(size=(k, n_weights)) * np.resize([0.05, 0.2, 1.0], k)[:, None]
 
 
-def lockstep_against(reference, morphs, cap=1000):
-    """Step ``reference`` and a BipedalLockstep side by side from the same seeds, driven by the same
-    policy; assert equal bits at every step. Returns the step at which each episode ended."""
-    k = len(morphs)
-    batched = bipedal_lockstep.BipedalLockstep([TASK.make_env(m) for m in morphs])
-    policy = mixed_policy(k)
-    obs_ref = np.zeros((k, TASK.obs_dim))
-    reference.reset(range(k), obs_ref)
-    batched.reset(range(k), policy.obs[:, 0])
-    assert bits(obs_ref) == bits(policy.obs[:, 0])
-    ends, active = [], k
+def side_by_side(reference, ours, seeds, obs_dim, actions_for, cap=1000) -> dict[int, int]:
+    """Reset and step two Locksteps together from the same seeds and actions, asserting equal bytes
+    at every step; finished episodes leave both. ``actions_for(episodes, obs)`` gives the running
+    episodes' actions. Returns the step at which each episode ended."""
+    k = len(seeds)
+    obs_ref, obs_ours = np.zeros((k, obs_dim)), np.zeros((k, obs_dim))
+    reference.reset(seeds, obs_ref)
+    ours.reset(seeds, obs_ours)
+    assert bits(obs_ref) == bits(obs_ours)
+    episodes, ends = list(range(k)), {}
     for t in range(1, cap + 1):
-        actions = policy.act(active)
+        actions = actions_for(episodes, obs_ours[: len(episodes)])
         r_ref, d_ref = reference.step(actions.copy(), obs_ref)
-        r_ours, d_ours = batched.step(actions, policy.obs[:, 0])
-        assert bits(obs_ref[:active]) == bits(policy.obs[:active, 0]), f"observation differs at step {t}"
+        r_ours, d_ours = ours.step(actions, obs_ours)
+        assert bits(obs_ref[: len(episodes)]) == bits(obs_ours[: len(episodes)]), f"observation differs at step {t}"
         assert bits(r_ref) == bits(r_ours) and bits(d_ref) == bits(d_ours), f"reward or ending differs at step {t}"
         for slot in np.flatnonzero(d_ours | (t == cap))[::-1].tolist():
-            active -= 1
-            ends.append(t)
-            for stepper in (reference, batched):
-                stepper.swap(slot, active)
-            policy.swap(slot, active)
-            obs_ref[[slot, active]] = obs_ref[[active, slot]]
-        if not active:
+            last = len(episodes) - 1
+            ends[episodes[slot]] = t
+            reference.swap(slot, last)
+            ours.swap(slot, last)
+            obs_ref[[slot, last]], obs_ours[[slot, last]] = obs_ref[[last, slot]], obs_ours[[last, slot]]
+            episodes[slot] = episodes[last]
+            episodes.pop()
+        if not episodes:
             break
     return ends
+
+
+def lockstep_against(reference, morphs) -> list[int]:
+    """``reference`` and a BipedalLockstep side by side, driven by mixed networks: each episode's last step."""
+    controller = Controller(TASK.obs_dim, TASK.act_dim)
+    weights = mixed_weights(len(morphs), 0)
+
+    def act(episodes, obs):
+        policy = controller.policy(weights[episodes])
+        policy.obs[:, 0] = obs
+        return policy.act(len(episodes)).copy()
+
+    batched = bipedal_lockstep.BipedalLockstep([TASK.make_env(m) for m in morphs])
+    return list(side_by_side(reference, batched, range(len(morphs)), TASK.obs_dim, act).values())
 
 
 def test_lockstep_equals_single_envs_over_full_episodes_at_the_outer_corners():
@@ -111,33 +124,20 @@ def test_every_tasks_lockstep_returns_what_its_envs_return(name):
     morphs = [task.defaults, task.train_low, task.train_high]
     reference = EnvLoop([task.make_env(m) for m in morphs])
     ours = lockstep_for(task.lockstep, [task.make_env(m) for m in morphs])
-    obs_ref, obs_ours = np.zeros((3, task.obs_dim)), np.zeros((3, task.obs_dim))
-    reference.reset([5, 6, 7], obs_ref)
-    ours.reset([5, 6, 7], obs_ours)
-    rng, active = np.random.default_rng(1), 3
-    for _ in range(60):
-        actions = rng.uniform(-1, 1, (active, task.act_dim))
-        r_ref, d_ref = reference.step(actions, obs_ref)
-        r_ours, d_ours = ours.step(actions, obs_ours)
-        assert bits(obs_ref[:active]) == bits(obs_ours[:active])
-        assert bits(r_ref) == bits(r_ours) and bits(d_ref) == bits(d_ours)
-        for slot in np.flatnonzero(d_ours)[::-1].tolist():
-            active -= 1
-            reference.swap(slot, active)
-            ours.swap(slot, active)
-            obs_ref[[slot, active]], obs_ours[[slot, active]] = obs_ref[[active, slot]], obs_ours[[active, slot]]
-        if not active:
-            break
+    rng = np.random.default_rng(1)
+
+    def act(episodes, _obs):
+        return rng.uniform(-1, 1, (len(episodes), task.act_dim))
+
+    side_by_side(reference, ours, [5, 6, 7], task.obs_dim, act, cap=60)
 
 
 @pytest.mark.parametrize("env_kwargs", [{}, {"hip_offset": "authors"}])
 def test_run_batch_with_the_lockstep_equals_one_env_at_a_time(one_by_one, env_kwargs):
     controller = Controller(TASK.obs_dim, TASK.act_dim)
     morphs = np.array(outer_corners() * 2 + [tuple(m) for m in TASK.validation_grid()[::5]])
-    k = len(morphs)
-    scales = np.resize([0.05, 0.2, 1.0], k)[:, None]
-    weights = np.random.default_rng(3).normal(size=(k, controller.n_weights)) * scales
-    seeds = np.arange(k) + 40
+    weights = mixed_weights(len(morphs), 3)
+    seeds = np.arange(len(morphs)) + 40
     ours = run_batch(EpisodeBatch("bipedal", controller, morphs, weights, seeds, 400, env_kwargs), EnvPool())
     ref = run_batch(EpisodeBatch(one_by_one, controller, morphs, weights, seeds, 400, env_kwargs), EnvPool())
     assert bits(ours.returns) == bits(ref.returns) and bits(ours.lengths) == bits(ref.lengths)
@@ -184,14 +184,7 @@ def test_hardcore_walkers_take_the_single_env_path():
     morphs = outer_corners()
     reference = EnvLoop([TASK.make_env(m, hardcore=True) for m in morphs])
     batched = bipedal_lockstep.BipedalLockstep([TASK.make_env(m, hardcore=True) for m in morphs])
-    obs_a, obs_b = np.zeros((4, 24)), np.zeros((4, 24))
-    reference.reset(range(4), obs_a)
-    batched.reset(range(4), obs_b)
-    actions = np.full((4, 4), 0.3)
-    for _ in range(30):
-        ra, da = reference.step(actions, obs_a)
-        rb, db = batched.step(actions, obs_b)
-        assert bits(obs_a) == bits(obs_b) and bits(ra) == bits(rb) and bits(da) == bits(db)
+    side_by_side(reference, batched, range(4), TASK.obs_dim, lambda episodes, _: np.full((len(episodes), 4), 0.3), 30)
 
 
 def test_fast_terrain_is_gymnasiums():
