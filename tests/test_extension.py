@@ -8,6 +8,7 @@ import textwrap
 import numpy as np
 import pandas as pd
 import pytest
+from configs import tiny_run
 
 import morphgen
 from morphgen import schedules, tasks
@@ -71,15 +72,7 @@ def user_module(tmp_path, monkeypatch):
 
 
 def small(**extra):
-    data = {
-        "seed": 1,
-        "generations": 4,
-        "checkpoint_every": 2,
-        "optimizer": {"popsize": 4},
-        "evaluation": {"backend": "serial", "max_steps": 30},
-    }
-    data.update(extra)
-    return data
+    return tiny_run(**{"seed": 1, **extra})
 
 
 def test_user_schedule_task_and_backend_work_beside_the_builtins(user_module, tmp_path):

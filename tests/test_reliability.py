@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pandas as pd
 import pytest
+from configs import tiny_run
 
 import morphgen
 from morphgen import runstore
@@ -31,22 +32,9 @@ def cli(capsys, *args):
     return code, capsys.readouterr().err
 
 
-def small(**extra):
-    data = {
-        "task": "bipedal",
-        "seed": 3,
-        "generations": 4,
-        "checkpoint_every": 2,
-        "optimizer": {"popsize": 4},
-        "evaluation": {"backend": "serial", "max_steps": 30},
-    }
-    data.update(extra)
-    return data
-
-
 def run_dir(tmp_path, name="run", generations=4):
     out = tmp_path / name
-    morphgen.train(small(generations=generations), out=out, progress=False)
+    morphgen.train(tiny_run(generations=generations), out=out, progress=False)
     return out
 
 
@@ -112,7 +100,7 @@ def test_a_forced_start_that_fails_puts_the_old_run_back(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Trainer, "step", boom)
     with pytest.raises(RuntimeError, match="simulated crash"):
-        morphgen.train(small(seed=8), out=out, force=True, progress=False)
+        morphgen.train(tiny_run(seed=8), out=out, force=True, progress=False)
     assert snapshot(out) == before
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
 
@@ -380,7 +368,7 @@ def test_a_failed_start_leaves_no_run_directory(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Trainer, "step", boom)
     with pytest.raises(RuntimeError):
-        morphgen.train(small(), out=tmp_path / "never", progress=False)
+        morphgen.train(tiny_run(), out=tmp_path / "never", progress=False)
     assert not (tmp_path / "never").exists()
 
 
