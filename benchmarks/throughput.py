@@ -15,6 +15,10 @@ Per task, at the default morphology (the population phase of (d) at the training
       work, steps per second do not. The optimiser's update is left out of both: it is the same code.
   (e) worker_rss_mb / worker_start_s  resident memory of a processes-backend worker after a population of
       the task (the largest over the workers), and the time from starting the workers to all of them answering.
+  (f) optimizer_s / optimizer_share  one xNES update at the task's size (full covariance, as a run makes it:
+      torch's and MKL's kernels pinned, one thread) and its share of a generation, optimizer_s /
+      (optimizer_s + ours s of (d)); optimizer_pinned_over_free = that update's time over the same update
+      with the kernels torch and MKL pick for this CPU (each timed in a fresh process).
 Every figure is the median of several repetitions, measured in this one run; (d) is the median of the
 per-repetition ratios, both loops given the same weights and seeds in each repetition.
 
@@ -26,7 +30,10 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import os
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -34,7 +41,7 @@ import gymnasium as gym
 import numpy as np
 
 import morphgen  # noqa: F401  (registers the environments)
-from morphgen import tasks
+from morphgen import kernels, tasks
 from morphgen.controller import Controller
 from morphgen.evaluation import EnvPool, EpisodeBatch, run_batch
 from morphgen.evaluation.backends import default_workers
@@ -216,6 +223,36 @@ def worker_footprint(name: str, cap: int, cores: int) -> dict[str, float]:
     return {"worker_rss_mb": rss, "worker_start_s": started}
 
 
+XNES_STEP = """
+import statistics, sys, time
+import torch
+from evotorch import Problem
+from evotorch.algorithms import XNES
+torch.set_num_threads(1)
+n, popsize, reps = map(int, sys.argv[1:])
+problem = Problem("min", lambda x: (x**2).sum(-1), solution_length=n, initial_bounds=(-0.1, 0.1), vectorized=True)
+searcher = XNES(problem, popsize=popsize, stdev_init=0.1)
+searcher.step()
+times = []
+for _ in range(reps):
+    start = time.perf_counter()
+    searcher.step()
+    times.append(time.perf_counter() - start)
+print(statistics.median(times))
+"""
+
+
+def optimizer_step_s(name: str, reps: int, pinned: bool) -> float:
+    """(f): the median time of one xNES update at the task's size, in a fresh process."""
+    task = tasks.get(name)
+    n = Controller(task.obs_dim, task.act_dim).n_weights
+    env = {k: v for k, v in os.environ.items() if k not in kernels.PINNED}
+    if pinned:
+        env.update(kernels.PINNED)
+    args = [sys.executable, "-c", XNES_STEP, str(n), str(default_popsize(n)), str(reps)]
+    return float(subprocess.run(args, env=env, capture_output=True, text=True, check=True).stdout)
+
+
 def warm_up(names: list[str], backend, pool) -> None:
     """Let every worker finish starting (imports, first environments) before anything is timed."""
     for name in names:
@@ -244,14 +281,22 @@ def main() -> None:
             results[name] = bench_task(name, reps, cap, raw_steps, batches, backend, pool)
     backend.close()
     for name in args.tasks.split(","):
-        results[name].update(worker_footprint(name, cap, cores))
+        r = results[name]
+        r.update(worker_footprint(name, cap, cores))
+        pinned, free = optimizer_step_s(name, 2 * reps, True), optimizer_step_s(name, 2 * reps, False)
+        r.update(
+            optimizer_s=pinned,
+            optimizer_share=pinned / (pinned + r["generation_s_morphgen"]),
+            optimizer_pinned_over_free=pinned / free,
+        )
     if args.json:
         print(json.dumps(results, indent=2))
         return
     print(f"cores: {cores}   episode cap: {cap} steps   median of {reps} repetitions")
     header = (
         f"{'task':9} {'(a) raw/s':>10} {'(b) batched/s':>14} {'b/a':>6} {'(c) procs/s':>12} {'c/b':>6} "
-        f"{'(d) naive s':>12} {'ours s':>8} {'speedup':>8} {'(e) MB':>7} {'start s':>8}"
+        f"{'(d) naive s':>12} {'ours s':>8} {'speedup':>8} {'(e) MB':>7} {'start s':>8} "
+        f"{'(f) opt s':>9} {'share':>6} {'pinned/free':>11}"
     )
     print(header)
     for name in args.tasks.split(","):
@@ -260,7 +305,8 @@ def main() -> None:
             f"{name:9} {r['raw_steps_per_s']:>10,.0f} {r['batched_steps_per_s']:>14,.0f} "
             f"{r['batched_over_raw']:>6.2f} {r['parallel_steps_per_s']:>12,.0f} {r['parallel_over_batched']:>6.2f} "
             f"{r['generation_s_naive']:>12.2f} {r['generation_s_morphgen']:>8.2f} "
-            f"{r['generation_speedup_vs_naive']:>7.2f}x {r['worker_rss_mb']:>7.0f} {r['worker_start_s']:>8.2f}"
+            f"{r['generation_speedup_vs_naive']:>7.2f}x {r['worker_rss_mb']:>7.0f} {r['worker_start_s']:>8.2f} "
+            f"{r['optimizer_s']:>9.3f} {r['optimizer_share']:>6.1%} {r['optimizer_pinned_over_free']:>11.2f}"
         )
 
 

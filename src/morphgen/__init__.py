@@ -2,12 +2,17 @@
 
 ``import morphgen`` registers the gymnasium ids ``morphgen/BipedalWalker-v0``,
 ``morphgen/Walker2d-v0`` and ``morphgen/Ant-v0``. Training and run loading load lazily so that
-importing the package stays cheap.
+importing the package stays cheap. It also pins the math kernels torch and MKL will choose
+(``morphgen.kernels``), so a run's numbers do not depend on the CPU.
 """
 
 from __future__ import annotations
 
-from morphgen import tasks
+from morphgen import kernels
+
+kernels.pin()
+
+from morphgen import tasks  # noqa: E402  (after the pin, as every module below may load torch)
 
 __version__ = "0.1.0"
 

@@ -4,6 +4,9 @@ Flat layout of one candidate's weights: W1 (obs x hidden, row-major), b1 (hidden
 W2 (hidden x act, row-major), b2 (act). The output layer always uses tanh (actions in [-1, 1]).
 The paper puts tanh on the hidden layer too; the authors' network (nn.py) has none there and
 feeds the output layer's bias a constant tanh(1) instead of 1 (``output_bias_input``).
+
+The forward pass is ``fixedmath``'s: every product, sum and tanh rounds the same on any CPU, so an
+episode does not depend on which BLAS or SIMD kernels the machine would pick.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from morphgen import fixedmath
 from morphgen.checks import ConfigError, int_at_least, one_of
 
 ACTIVATIONS = ("tanh", "identity")
@@ -45,7 +49,7 @@ class Controller:
 
 
 class BatchPolicy:
-    """K networks acting on K observations with one batched call and no per-call allocation.
+    """K networks acting on K observations with one batched call.
 
     Rows can be swapped, so a rollout can keep its still-running episodes in a prefix.
     """
@@ -57,30 +61,27 @@ class BatchPolicy:
         k, i, h, o = len(weights), controller.obs_dim, controller.hidden, controller.act_dim
         cuts = np.cumsum([i * h, h, h * o])
         w1, b1, w2, b2 = np.split(weights, cuts, axis=1)
-        self.w1 = np.ascontiguousarray(w1.reshape(k, i, h))
-        self.b1 = np.ascontiguousarray(b1.reshape(k, 1, h))
-        self.w2 = np.ascontiguousarray(w2.reshape(k, h, o))
-        self.b2 = np.ascontiguousarray(b2.reshape(k, 1, o))
-        if controller.output_bias_input != 1.0:
-            self.b2 *= controller.output_bias_input
+        # Input-major (inputs, K, units): each input's slice of the products is one contiguous block.
+        self.w1 = np.ascontiguousarray(w1.reshape(k, i, h).transpose(1, 0, 2))
+        self.b1 = np.ascontiguousarray(b1)
+        self.w2 = np.ascontiguousarray(w2.reshape(k, h, o).transpose(1, 0, 2))
+        self.b2 = b2 * controller.output_bias_input
         self.obs = np.zeros((k, 1, i))
-        self._hidden = np.zeros((k, 1, h))
-        self._out = np.zeros((k, 1, o))
         self._tanh_hidden = controller.hidden_activation == "tanh"
 
     def act(self, n: int) -> np.ndarray:
         """Actions (n, act_dim) for the observations in ``self.obs[:n]``."""
-        hid, out = self._hidden[:n], self._out[:n]
-        np.matmul(self.obs[:n], self.w1[:n], out=hid)
-        np.add(hid, self.b1[:n], out=hid)
+        hid = fixedmath.sum_leading(self.obs[:n, 0].T[:, :, None] * self.w1[:, :n])
+        hid += self.b1[:n]
         if self._tanh_hidden:
-            np.tanh(hid, out=hid)
-        np.matmul(hid, self.w2[:n], out=out)
-        np.add(out, self.b2[:n], out=out)
-        np.tanh(out, out=out)
-        return out[:, 0, :]
+            hid = fixedmath.tanh(hid)
+        out = fixedmath.sum_leading(hid.T[:, :, None] * self.w2[:, :n])
+        out += self.b2[:n]
+        return fixedmath.tanh(out)
 
     def swap(self, a: int, b: int) -> None:
         """Exchange rows a and b (weights and pending observation)."""
-        for arr in (self.w1, self.b1, self.w2, self.b2, self.obs):
+        for arr in (self.b1, self.b2, self.obs):
             arr[[a, b]] = arr[[b, a]]
+        for arr in (self.w1, self.w2):
+            arr[:, [a, b]] = arr[:, [b, a]]

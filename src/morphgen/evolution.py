@@ -20,16 +20,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from morphgen import config as cfgmod
-from morphgen import schedules, tasks
+from morphgen import kernels, schedules, tasks
 from morphgen import seeds as seedmod
 from morphgen.checks import ConfigError, RunDirError, Stopped
 from morphgen.evaluation import EpisodeBatch, backends
 from morphgen.optimizer import Optimizer
-from morphgen.runstore import RunLock, RunStore, read_config
+from morphgen.runstore import RunLock, RunStore, read_config, settings_of
 
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
 # Settings a resumed run may change: where episodes run never changes what they return.
@@ -232,7 +231,8 @@ def train(
             data = read_config(path)
         except RunDirError as exc:
             raise RunDirError(f"cannot resume: {exc}") from None
-        data = {k: v for k, v in data.items() if k != "versions"}
+        made_with = data.get("kernels")
+        data = settings_of(data)
         data["evaluation"] = {**data.get("evaluation", {}), **evaluation}
         if "backend" in evaluation and evaluation["backend"] != "ray" and "ray_address" not in evaluation:
             data["evaluation"]["ray_address"] = None
@@ -248,10 +248,13 @@ def train(
     store = RunStore(path)
     if resume is None:
         store.refuse_existing(force)
-    torch.set_num_threads(1)
+    kernels.pinned_torch()
+    here = kernels.record()
+    if resume is not None:
+        kernels.check_same(path, made_with, here)
     ev = cfg.evaluation
     backend = backends.make(ev.backend, ev.workers, ev.ray_address)
-    stored = {**cfg.to_dict(), "versions": _versions()}
+    stored = {**cfg.to_dict(), "versions": _versions(), "kernels": here}
     lock = RunLock(path)
     trainer: Trainer | None = None
     aborted = False

@@ -1,7 +1,8 @@
 """EvoTorch's evolution strategies behind one small face: ``step(evaluate)`` and array state.
 
 xNES is the paper's optimiser; SNES, CMA-ES and PGPE can be chosen by name. The state is
-captured as plain arrays (no pickle) so a checkpoint restores the search exactly.
+captured as plain arrays (no pickle) so a checkpoint restores the search exactly, and torch runs
+the kernels ``kernels`` pins, so the search is the same on every CPU.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from evotorch import Problem, SolutionBatch
 from evotorch.algorithms import CMAES, PGPE, SNES, XNES
 from evotorch.distributions import Distribution
 
+from morphgen import kernels
 from morphgen.checks import ConfigError
 
 logging.getLogger("evotorch").setLevel(logging.WARNING)
@@ -70,6 +72,7 @@ class Optimizer:
         options: dict[str, Any] | None = None,
     ):
         check_name(name)
+        kernels.pinned_torch()
         cls, defaults = ALGORITHMS[name]
         self._evaluate: Evaluate | None = None
         self.problem = Problem(

@@ -3,7 +3,7 @@
 Files (every one written to a temporary name, then renamed, except the table, which only
 ever grows by whole lines and is rewritten atomically when a resume cuts it back):
 
-- ``config.json``      the fully resolved config, seed and package versions
+- ``config.json``      the fully resolved config, seed, package versions and math-kernel record
 - ``generations.csv``  a row per generation (pandas: ``pd.read_csv(run / "generations.csv")``)
 - ``generalists.npz``  the generalist set G: ``generation``, ``f``, ``weights`` (one row per member)
 - ``checkpoint.json``  points at the newest ``checkpoints/gen-XXXXXX.npz`` with its SHA-256
@@ -320,6 +320,15 @@ class Run:
         if not self.generalists:
             raise RunDirError(f"{self.path} has no generalist yet")
         return self.generalists[-1][1]
+
+
+RECORDS = ("versions", "kernels")
+"""Keys of ``config.json`` that record where a run was computed, beside its settings."""
+
+
+def settings_of(config: dict[str, Any]) -> dict[str, Any]:
+    """A stored ``config.json`` without its records: the run's settings alone."""
+    return {k: v for k, v in config.items() if k not in RECORDS}
 
 
 def read_config(path: str | Path) -> dict[str, Any]:

@@ -15,7 +15,7 @@ import pandas as pd
 from morphgen import config as cfgmod
 from morphgen import seeds, tasks
 from morphgen.evaluation import EpisodeBatch, backends
-from morphgen.runstore import load_run
+from morphgen.runstore import load_run, settings_of
 
 SETS = seeds.SETS
 
@@ -24,7 +24,7 @@ def score_run(run_dir: str | Path, backend: backends.Backend, episodes: int = 1)
     """One row per (set, morphology, episode) for the run's final generalist: ``set, morph_index,
     <parameter columns>, episode, score, steps`` (score = minus the episode return)."""
     run = load_run(run_dir)
-    cfg = cfgmod.from_dict({k: v for k, v in run.config.items() if k != "versions"})
+    cfg = cfgmod.from_dict(settings_of(run.config))
     task = tasks.get(cfg.task).with_train_box(cfg.train_box)
     controller = cfgmod.controller_of(cfg)
     frames = []

@@ -2,13 +2,17 @@
 
 Ray reuses its worker processes, so each keeps its environments between batches. A task whose
 worker or node dies is retried by Ray itself (``max_retries``); an episode is fixed by its row,
-so a retried slice returns what the lost one would have.
+so a retried slice returns what the lost one would have. A node whose C library rounds sin, exp,
+pow, ... otherwise than the driver's (``kernels.libm_fingerprint``) refuses its slices, so a mixed
+cluster stops the run instead of mixing episodes of two kinds into it.
 """
 
 from __future__ import annotations
 
+import platform
 import socket
 
+from morphgen import kernels
 from morphgen.checks import ConfigError
 from morphgen.evaluation.backends import split_batch
 from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
@@ -19,8 +23,15 @@ CONNECT_TIMEOUT_S = 3.0
 _POOL: EnvPool | None = None
 
 
-def _run_slice(batch: EpisodeBatch) -> EpisodeResults:
+def _run_slice(batch: EpisodeBatch, libm_fingerprint: str) -> EpisodeResults:
     global _POOL
+    here = kernels.libm_fingerprint()
+    if here != libm_fingerprint:
+        raise kernels.ReproducibilityError(
+            f"Ray node {platform.node()}: its C library rounds sin, exp, pow, ... otherwise than the driver's "
+            f"(libm_fingerprint {here}, the driver's {libm_fingerprint}), so its episodes would differ; "
+            "run on nodes of one kind"
+        )
     if _POOL is None:
         _POOL = EnvPool()
     return run_batch(batch, _POOL)
@@ -62,8 +73,12 @@ class RayBackend:
 
     def run(self, batch: EpisodeBatch) -> EpisodeResults:
         slices = split_batch(batch, self.workers)
-        refs = [self._remote.remote(batch.rows(start, stop)) for start, stop in slices]
-        return EpisodeResults.concat(self._ray.get(refs))
+        libm = kernels.libm_fingerprint()
+        refs = [self._remote.remote(batch.rows(start, stop), libm) for start, stop in slices]
+        try:
+            return EpisodeResults.concat(self._ray.get(refs))
+        except kernels.ReproducibilityError as exc:  # Ray's wrapper carries the node's traceback: keep one line
+            raise kernels.ReproducibilityError(str(getattr(exc, "cause", exc))) from None
 
     def close(self, abort: bool = False) -> None:
         if self._owns_ray:

@@ -1,0 +1,219 @@
+"""Same numbers on any machine: runs under other CPU kernels, workers under other kernels, resume checks."""
+
+import json
+import os
+import subprocess
+import sys
+from decimal import Decimal, localcontext
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import morphgen
+from morphgen import fixedmath, kernels
+from morphgen.kernels import ReproducibilityError
+
+# Each the way a machine with other CPU features would choose its kernels (numpy's SIMD level,
+# OpenBLAS's core, torch's ATen capability, MKL's instruction set).
+KERNEL_CHOICES = {
+    "default": {},
+    "openblas-haswell": {"OPENBLAS_CORETYPE": "Haswell"},
+    "openblas-prescott": {"OPENBLAS_CORETYPE": "Prescott"},
+    "aten-avx2": {"ATEN_CPU_CAPABILITY": "avx2"},
+    "mkl-avx2": {"MKL_ENABLE_INSTRUCTIONS": "AVX2"},
+    "mkl-sse4_2": {"MKL_ENABLE_INSTRUCTIONS": "SSE4_2"},
+    "aten-avx2-mkl-avx2": {"ATEN_CPU_CAPABILITY": "avx2", "MKL_ENABLE_INSTRUCTIONS": "AVX2"},
+    "numpy-avx2": {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"},
+    "numpy-baseline": {"NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"},
+}
+KERNEL_VARIABLES = {key for env in KERNEL_CHOICES.values() for key in env} | {"GLIBC_TUNABLES"}
+
+TRAIN_ALL_TASKS = """
+import sys, morphgen
+for task in ("bipedal", "walker2d", "ant"):
+    morphgen.train(
+        task=task, seed=5, generations=3, checkpoint_every=2, out=f"{sys.argv[1]}/{task}", progress=False,
+        schedule={"name": "beta"}, optimizer={"popsize": 5},
+        evaluation={"backend": "serial", "max_steps": 120},
+    )
+"""
+
+
+def _environment(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in KERNEL_VARIABLES and k not in kernels.PINNED}
+    return {**env, **extra}
+
+
+def _same_run(a: Path, b: Path) -> None:
+    pd.testing.assert_frame_equal(
+        pd.read_csv(a / "generations.csv").drop(columns=["wall_s"]),
+        pd.read_csv(b / "generations.csv").drop(columns=["wall_s"]),
+        check_exact=True,
+    )
+    with np.load(a / "generalists.npz") as x, np.load(b / "generalists.npz") as y:
+        assert sorted(x.files) == sorted(y.files)
+        for name in x.files:
+            assert x[name].tobytes() == y[name].tobytes(), name
+
+
+@pytest.fixture(scope="module")
+def runs_under_each_kernel_choice(tmp_path_factory):
+    root = tmp_path_factory.mktemp("kernels")
+    procs = {
+        name: subprocess.Popen(
+            [sys.executable, "-c", TRAIN_ALL_TASKS, str(root / name)],
+            env=_environment(**extra),
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for name, extra in KERNEL_CHOICES.items()
+    }
+    for name, proc in procs.items():
+        _, err = proc.communicate(timeout=600)
+        assert proc.returncode == 0, f"{name}: {err}"
+    return root
+
+
+@pytest.mark.parametrize("task", ["bipedal", "walker2d", "ant"])
+@pytest.mark.parametrize("choice", [c for c in KERNEL_CHOICES if c != "default"])
+def test_a_run_is_byte_identical_whichever_kernels_the_cpu_would_pick(runs_under_each_kernel_choice, choice, task):
+    root = runs_under_each_kernel_choice
+    _same_run(root / "default" / task, root / choice / task)
+
+
+def _small(backend: str) -> dict:
+    return {
+        "task": "walker2d",
+        "seed": 4,
+        "generations": 2,
+        "schedule": {"name": "beta"},
+        "optimizer": {"popsize": 6},
+        "evaluation": {"backend": backend, "workers": 2, "max_steps": 150},
+    }
+
+
+def test_workers_started_under_other_kernels_give_the_serial_table(tmp_path, monkeypatch):
+    morphgen.train(_small("serial"), out=tmp_path / "serial", progress=False)
+    # Workers inherit the environment as they start; this process's numpy and BLAS are already chosen.
+    monkeypatch.setenv("OPENBLAS_CORETYPE", "Prescott")
+    monkeypatch.setenv("NPY_DISABLE_CPU_FEATURES", KERNEL_CHOICES["numpy-baseline"]["NPY_DISABLE_CPU_FEATURES"])
+    for backend in ("processes", "ray"):
+        morphgen.train(_small(backend), out=tmp_path / backend, progress=False)
+        _same_run(tmp_path / "serial", tmp_path / backend)
+
+
+NO_FMA = "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX512F"
+"""glibc's non-FMA sin, exp, pow, ..., as on a CPU without FMA."""
+
+
+def test_a_ray_node_whose_c_library_rounds_otherwise_refuses_its_episodes(tmp_path, monkeypatch):
+    monkeypatch.setenv("GLIBC_TUNABLES", NO_FMA)  # the local Ray's worker processes start with it
+    with pytest.raises(ReproducibilityError, match=r"^Ray node .* rounds sin, exp, pow, .* otherwise than the driver"):
+        morphgen.train(_small("ray"), out=tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+
+
+def _cli(*args: object, **env: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "morphgen.cli", *map(str, args)],
+        env=_environment(**env),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_a_resume_where_the_c_library_rounds_otherwise_is_refused_in_one_line(tmp_path):
+    run = tmp_path / "run"
+    args = ("--task", "walker2d", "--popsize", "4", "--max-steps", "30", "--backend", "serial", "--quiet")
+    assert _cli("train", *args, "--generations", "2", "--out", run).returncode == 0
+    refused = _cli("train", "--resume", run, "--generations", "3", GLIBC_TUNABLES=NO_FMA)
+    assert refused.returncode == 2
+    assert refused.stderr.count("\n") == 1 and "libm_fingerprint" in refused.stderr, refused.stderr
+    assert "would continue a different run" in refused.stderr
+    assert len(morphgen.load_run(run).generations) == 2
+    assert _cli("train", "--resume", run, "--generations", "3").returncode == 0
+    assert len(morphgen.load_run(run).generations) == 3
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda cfg: cfg.pop("kernels"), "did not pin its math kernels"),
+        (lambda cfg: cfg["kernels"].update(torch_cpu_capability="AVX512"), "torch_cpu_capability = 'AVX512'"),
+        (lambda cfg: cfg["kernels"].update(mkl_cbwr=None), "mkl_cbwr = None"),
+    ],
+)
+def test_a_run_recorded_with_other_kernels_is_not_continued(tmp_path, edit, match):
+    run = tmp_path / "run"
+    morphgen.train(_small("serial"), out=run, progress=False)
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["kernels"] == kernels.record()
+    edit(cfg)
+    (run / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(ReproducibilityError, match=match):
+        morphgen.train(resume=run, generations=3, progress=False)
+    assert len(morphgen.load_run(run).generations) == 2
+
+
+def _train_code(out: Path) -> str:
+    return (
+        f"morphgen.train(task='bipedal', generations=1, optimizer={{'popsize': 4}}, out=r'{out}', "
+        "evaluation={'backend': 'serial', 'max_steps': 20}, progress=False)"
+    )
+
+
+def test_torch_used_before_morphgen_is_refused_and_torch_merely_imported_is_pinned(tmp_path):
+    used = f"import torch; torch.ones(3).sum(); import morphgen; {_train_code(tmp_path / 'used')}"
+    proc = subprocess.run([sys.executable, "-c", used], env=_environment(), capture_output=True, text=True)
+    assert proc.returncode != 0 and "import morphgen before using torch" in proc.stderr
+    assert not (tmp_path / "used").exists()
+    imported = f"import torch; import morphgen; {_train_code(tmp_path / 'imported')}; "
+    imported += "print(torch.backends.cpu.get_cpu_capability())"
+    proc = subprocess.run([sys.executable, "-c", imported], env=_environment(), capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == "DEFAULT", proc.stderr
+
+
+def _true_tanh(x: float) -> float:
+    with localcontext() as ctx:
+        ctx.prec = 60
+        e = (2 * Decimal(x)).exp()
+        return float((e - 1) / (e + 1))
+
+
+def test_fixed_tanh_is_within_two_units_in_the_last_place_of_the_true_value():
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.normal(0, 3, 3000), rng.normal(0, 1e-3, 500), np.linspace(-21, 21, 2001)])
+    got = fixedmath.tanh(x)
+    true = np.array([_true_tanh(v) for v in x])
+    ulps = np.abs(got - true) / np.spacing(np.abs(true))
+    assert ulps.max() <= 2
+    special = fixedmath.tanh(np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, 25.0]))
+    assert special[:4].tolist() == [0.0, 0.0, 1.0, -1.0] and np.signbit(special[1]) and not np.signbit(special[0])
+    assert np.isnan(special[4]) and special[5] == 5e-324 and special[6] == 1.0
+
+
+def test_fixed_order_sum_halves_in_the_documented_order():
+    t = [1e16, 1.0, 1.0, -1e16, 1.0]  # the order decides what survives rounding
+    # five terms: [0] += [3], [1] += [4]; three: [0] += [2]; two: [0] += [1]
+    expected = ((t[0] + t[3]) + t[2]) + (t[1] + t[4])
+    assert fixedmath.sum_leading(np.array(t)[:, None])[0] == expected == 3.0
+    assert sum(t) == 1.0
+
+
+def test_a_policy_row_acts_the_same_in_any_batch():
+    ctl = morphgen.tasks.get("ant")
+    from morphgen.controller import Controller
+
+    net = Controller(ctl.obs_dim, ctl.act_dim, hidden=20)
+    rng = np.random.default_rng(3)
+    w, obs = rng.normal(0, 0.5, (40, net.n_weights)), rng.normal(0, 2, (40, ctl.obs_dim))
+    batch = net.policy(w)
+    batch.obs[:, 0] = obs
+    together = batch.act(40).copy()
+    for k in (0, 17, 39):
+        alone = net.policy(w[k : k + 1])
+        alone.obs[:, 0] = obs[k]
+        assert alone.act(1)[0].tobytes() == together[k].tobytes()
