@@ -250,7 +250,8 @@ def optimizer_step_s(name: str, reps: int, pinned: bool) -> float:
     if pinned:
         env.update(kernels.PINNED)
     args = [sys.executable, "-c", XNES_STEP, str(n), str(default_popsize(n)), str(reps)]
-    return float(subprocess.run(args, env=env, capture_output=True, text=True, check=True).stdout)
+    out = subprocess.run(args, env=env, capture_output=True, text=True, check=True).stdout
+    return float(out.split()[-1])  # EvoTorch logs to stdout before it
 
 
 def warm_up(names: list[str], backend, pool) -> None:

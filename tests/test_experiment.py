@@ -225,3 +225,26 @@ def test_evaluate_on_a_partly_finished_experiment_scores_what_is_done(tmp_path, 
     assert cli_main(["evaluate", str(exp), "--quiet"]) == 0
     assert "100 episodes scored" in capsys.readouterr().out
     assert list(morphgen.load_experiment(exp).runs["state"]) == ["done", "pending"]
+
+
+def test_paper_mab_dry_run_shows_the_authors_network_episodes_and_scoring(capsys):
+    assert cli_main(["experiment", "run", "--preset", "paper-mab", "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "walker2d/random: network 17-10-6 (246 weights, hidden identity), population 20, 5000 generations" in out
+    assert "bipedal/bandit: network 24-20-4 (584 weights" in out and "reward_rule = 'authors'" in out
+    assert "episodes of at most 1001 steps" in out
+    preset = experiment.load_spec(preset="paper-mab")
+    assert preset.evaluation == {"episodes": 1, "scoring": ["fresh", "validation"], "split": "authors"}
+
+
+@pytest.mark.parametrize(
+    ("evaluation", "match"),
+    [
+        ({"scoring": ["fresh", "paper"]}, "evaluation.scoring must be one of fresh, validation, got 'paper'"),
+        ({"scoring": []}, "evaluation.scoring must be a list of distinct fresh and validation"),
+        ({"split": "round"}, "evaluation.split must be one of box, authors, got 'round'"),
+    ],
+)
+def test_scoring_settings_are_checked_naming_the_key(evaluation, match):
+    with pytest.raises(ConfigError, match=match):
+        experiment.spec_from_dict({**TINY, "evaluation": evaluation})

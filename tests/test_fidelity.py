@@ -284,3 +284,31 @@ def test_gym_make_takes_the_profile():
     assert env.unwrapped.model.geom("foot_geom").friction[0] == 0.9
     with pytest.raises(ValueError, match="profile must be one of"):
         gym.make("morphgen/Walker2d-v0", profile="nope")
+
+
+# "NN-struc" in the authors' biped.json, walker.json and ant.json (inputs, hidden, outputs, bias flag).
+AUTHORS_NETWORKS = {"bipedal": (24, 20, 4), "walker2d": (17, 10, 6), "ant": (27, 20, 8)}
+
+
+@pytest.mark.parametrize("task", sorted(AUTHORS_NETWORKS))
+def test_authors_profile_reproduces_each_tasks_network_episode_length_and_bandit_rule(task):
+    authors = cfgmod.resolve(cfgmod.from_dict({"task": task, "profile": "authors", "schedule": {"name": "bandit"}}))
+    net = cfgmod.controller_of(authors)
+    assert (net.obs_dim, net.hidden, net.act_dim) == AUTHORS_NETWORKS[task]
+    assert authors.optimizer.popsize == {"bipedal": 23, "walker2d": 20, "ant": 23}[task]
+    assert authors.evaluation.max_steps == 1001, "the authors' loop breaks once s > nStep"
+    assert authors.schedule.settings["reward_rule"] == "authors"
+    paper = cfgmod.resolve(cfgmod.from_dict({"task": task, "schedule": {"name": "bandit"}}))
+    assert cfgmod.controller_of(paper).hidden == 20 and paper.evaluation.max_steps == 1000
+    assert paper.schedule.settings["reward_rule"] == "paper"
+    kept = cfgmod.from_dict(
+        {
+            "task": task,
+            "profile": "authors",
+            "schedule": {"name": "bandit", "reward_rule": "paper"},
+            "controller": {"hidden": 20},
+            "evaluation": {"max_steps": 1000},
+        }
+    )
+    assert kept.schedule.settings["reward_rule"] == "paper"
+    assert kept.controller.hidden == 20 and kept.evaluation.max_steps == 1000

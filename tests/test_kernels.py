@@ -195,12 +195,13 @@ def test_fixed_tanh_is_within_two_units_in_the_last_place_of_the_true_value():
     assert np.isnan(special[4]) and special[5] == 5e-324 and special[6] == 1.0
 
 
-def test_fixed_order_sum_halves_in_the_documented_order():
+def test_fixed_order_sums_add_first_to_last_and_single_values_by_halving():
     t = [1e16, 1.0, 1.0, -1e16, 1.0]  # the order decides what survives rounding
-    # five terms: [0] += [3], [1] += [4]; three: [0] += [2]; two: [0] += [1]
-    expected = ((t[0] + t[3]) + t[2]) + (t[1] + t[4])
-    assert fixedmath.sum_leading(np.array(t)[:, None])[0] == expected == 3.0
-    assert sum(t) == 1.0
+    slices = np.array([[v, 2 * v] for v in t])[:, None, :]  # slices of two: added first to last
+    assert fixedmath.sum_leading(slices)[0].tolist() == [sum(t), sum(2 * v for v in t)] == [1.0, 2.0]
+    # single values: [0] += [3], [1] += [4]; then [0] += [2]; then [0] += [1]
+    halved = ((t[0] + t[3]) + t[2]) + (t[1] + t[4])
+    assert fixedmath.sum_leading(np.array(t)[:, None])[0] == halved == 3.0
 
 
 def test_a_policy_row_acts_the_same_in_any_batch():

@@ -22,6 +22,7 @@ SPEC = {
     "seeds": [0, 1, 2],
     "run": {"generations": 3, "checkpoint_every": 1, "optimizer": {"popsize": 4}, "evaluation": {"max_steps": 25}},
     "variants": {"random": {"schedule": "random"}, "bandit": {"schedule": "bandit"}},
+    "evaluation": {"scoring": ["fresh", "validation"]},
 }
 
 
@@ -33,6 +34,7 @@ def test_mann_whitney_p_is_scipys_and_a12_holm_iqm_match_hand_worked_values():
     )
     row = st.pairwise(runs).iloc[0]
     assert row["p"] == sps.mannwhitneyu(a, b, alternative="two-sided").pvalue
+    assert row["stars_paper"] == st.stars(row["p"]) and row["min_p"] == pytest.approx(2 / 2704156)
     assert st.a12([1, 2, 3], [2, 3, 4]) == pytest.approx(7 / 9)  # 6 wins, 2 ties of 9 pairs
     assert st.a12([2, 3, 4], [1, 2, 3]) == pytest.approx(2 / 9)
     assert np.allclose(st.holm(np.array([0.01, 0.04, 0.03, 0.005])), [0.03, 0.06, 0.06, 0.02])
@@ -85,11 +87,18 @@ def test_a_report_holds_every_table_and_figure(tiny, capsys):
     assert page.count("<img") == len(names)
     summary = pd.read_csv(out / "summary.csv")
     assert set(summary["set"]) == {"train", "test", "all"} and set(summary["n"]) == {3}
+    assert set(summary["scoring"]) == {"fresh", "validation"}
+    assert summary["iqm_lo"].isna().all(), "no interval from 3 runs"
     pairs = pd.read_csv(out / "pairwise.csv")
-    assert len(pairs) == 3 and {"p", "a12", "p_holm", "stars"} <= set(pairs.columns)
+    assert len(pairs) == 6 and {"p", "stars_paper", "a12", "p_holm", "stars", "min_p"} <= set(pairs.columns)
     answers = re.findall(r"<li>(.*?)</li>", page)
-    assert [a.split(":")[0] for a in answers] == ["bipedal, train", "bipedal, test", "bipedal, all"]
-    assert all("median" in a and "A12 =" in a and "Holm p =" in a for a in answers)
+    assert [a.split(":")[0] for a in answers[:3]] == ["bipedal, train", "bipedal, test", "bipedal, all"]
+    assert all("median" in a and "A12 =" in a and "Holm p =" in a for a in answers[:3])
+    assert "the smallest two-sided Mann-Whitney p the design can reach is 0.1: no difference here can be" in page
+    assert "50,000 resamples" in page and "only 3 runs" in page
+    tex = (out / "summary.tex").read_text()
+    assert tex.startswith("\\begin{tabular}") and "\\toprule" in tex and "\\bottomrule" in tex
+    assert tex.count("\\\\\n") == len(summary) + 1
     md = (out / "summary.md").read_text()
     assert all(f"]({n})" in md for n in names) and "3 of 3" not in md and "6 of 6 runs scored" in md
 
@@ -120,7 +129,53 @@ def test_the_paper_table_appears_for_a_paper_preset(tiny, tmp_path):
     assert set(table["schedule"]) == {"random", "bandit"} and set(table["set"]) == {"train", "test"}
     random_test = table[(table["schedule"] == "random") & (table["set"] == "test")].iloc[0]
     assert random_test["paper_median"] == 11.92 and random_test["n"] == 3 and random_test["generations"] == 3
-    assert "The paper vs this experiment" in (exp / "report" / "index.html").read_text()
+    runs = st.per_run(pd.read_csv(exp / "scores.csv"))
+    for scoring, column in (("validation", "median_as_paper"), ("fresh", "median_fresh")):
+        cell = runs[(runs["scoring"] == scoring) & (runs["variant"] == "random") & (runs["set"] == "test")]
+        assert random_test[column] == pytest.approx(cell["score"].median())
+    assert random_test["selection_gap"] == pytest.approx(random_test["median_as_paper"] - random_test["median_fresh"])
+    medians = st.per_run(pd.read_csv(exp / "scores.csv"), "median")
+    cell = medians[(medians["scoring"] == "validation") & (medians["variant"] == "random") & (medians["set"] == "test")]
+    assert random_test["median_as_paper_of_run_medians"] == pytest.approx(cell["score"].median())
+    assert pd.isna(random_test["interval_lo"]) and pd.isna(random_test["paper_inside"]), "3 runs: no interval"
+    bandit_test = table[(table["schedule"] == "bandit") & (table["set"] == "test")].iloc[0]
+    assert bandit_test["paper_note"] == "not significant vs random"
+    claims = pd.read_csv(exp / "report" / "paper-claims.csv")
+    assert set(claims["pair"]) == {"bandit vs random"} and set(claims["paper"]) <= {"significant", "not significant"}
+    assert set(claims["verdict"]) <= {"agree", "disagree"} and len(claims) == 2  # bipedal train and test
+    page = (exp / "report" / "index.html").read_text()
+    assert "The paper vs this experiment" in page and "the paper&#x27;s criterion" in page
+    assert "uncorrected, * p &lt; 0.05, ** p &lt; 0.01 (the paper" in page
+    assert (exp / "report" / "paper-vs-this.tex").read_text().startswith("\\begin{tabular}")
+
+
+def test_median_interval_holds_an_independent_replications_median_at_its_level():
+    rng = np.random.default_rng(11)
+    hits, iqm_hits, trials = 0, 0, 400
+    for _ in range(trials):
+        ours, theirs = rng.lognormal(0, 1, 30), rng.lognormal(0, 1, 30)  # skewed, as scores over runs are
+        lo, hi = st.median_interval(ours, 30, seed=int(rng.integers(1 << 31)), resamples=2000)
+        hits += lo <= np.median(theirs) <= hi
+        ilo, ihi = st.iqm_ci(ours, seed=1, resamples=2000)
+        iqm_hits += ilo <= np.median(theirs) <= ihi
+    assert 0.92 <= hits / trials <= 0.98, hits / trials
+    assert iqm_hits / trials < 0.9, "the IQM interval answers another question"
+    assert np.isnan(st.median_interval(np.arange(4.0))[0]) and np.isnan(st.iqm_ci(np.arange(4.0))[0])
+
+
+def test_arm_frequencies_count_the_runs_that_never_chose_an_arm():
+    arms = pd.DataFrame({"task": "t", "variant": "bandit", "seed": [0, 1], "arm": [0, 1], "count": [10, 2]})
+    freq = st.arm_frequencies(arms, 3).set_index("arm")["mean"]
+    assert freq.tolist() == [5.0, 1.0, 0.0]
+
+
+def test_smallest_reachable_p_and_per_run_median_aggregate():
+    assert st.min_p(3, 3) == pytest.approx(0.1) and st.min_p(2, 2) == pytest.approx(1 / 3) and st.min_p(1, 1) == 1.0
+    scores = pd.DataFrame(
+        {"task": "t", "variant": "v", "seed": 0, "set": "train", "morph_index": [0, 1, 2], "score": [1.0, 2.0, 9.0]}
+    )
+    assert st.per_run(scores, "mean").iloc[0]["score"] == 4.0
+    assert st.per_run(scores, "median").iloc[0]["score"] == 2.0
 
 
 def test_a_report_on_an_empty_or_foreign_directory_fails_early(tmp_path, capsys):

@@ -165,3 +165,29 @@ def test_bandit_state_round_trips():
 def test_bad_settings_name_the_field(name, settings, match):
     with pytest.raises(ValueError, match=match):
         schedules.make(name, LOW, HIGH, GRID, **settings)
+
+
+def _egreedy_coverage(**settings):
+    """Arms used and the largest share of one arm, per seed, over 300 generations of i.i.d. scores."""
+    used, top = [], []
+    for seed in range(20):
+        sched = schedules.make("egreedy", LOW, HIGH, GRID, **settings)
+        rng, scores = np.random.default_rng(seed), np.random.default_rng(1000 + seed)
+        arms = []
+        for g in range(300):
+            morphology = sched.propose(g, rng)
+            arms.append(sched.arm)
+            sched.observe(g, morphology, float(scores.normal()))
+        counts = np.bincount(arms, minlength=len(GRID))
+        used.append((counts > 0).sum())
+        top.append(counts.max() / 300)
+    return np.mean(used), np.mean(top)
+
+
+def test_egreedy_starts_at_the_authors_action_value_and_keeps_every_arm_in_play():
+    used, top = _egreedy_coverage()
+    assert used > 35 and top < 0.2, (used, top)
+    stuck_used, stuck_top = _egreedy_coverage(q_init=0.0)
+    assert stuck_used < 25 and stuck_top > 0.8, (stuck_used, stuck_top)
+    sched = schedules.make("egreedy", LOW, HIGH, GRID)
+    assert sched.reward_rule == "authors" and np.all(sched.q == 0.5)

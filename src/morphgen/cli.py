@@ -80,6 +80,8 @@ def _experiment_run(args: argparse.Namespace) -> int:
         runs = spec.runs()
         for run in runs:
             print(f"{run.rel}")
+        for line in experiment.describe(spec):
+            print(line)
         hours, rates = experiment.estimate(spec)
         speeds = ", ".join(f"{task} {rate:,.0f} steps/s" for task, rate in rates.items())
         print(f"{len(runs)} runs; ≈ {hours:,.1f} core-hours at most on this machine ({speeds} per core)")

@@ -25,15 +25,17 @@ from morphgen.optimizer import check_name, check_options, default_popsize
 from morphgen.seeds import VALIDATION_SEEDS
 
 EPISODE_SEEDS = ("independent", "shared")
-# What each profile sets beside the tasks' own environment settings (Task.profiles), with the
-# authors' file each comes from. A schedule entry applies only when that schedule is chosen.
+# What each profile sets beside the tasks' own settings (Task.profiles, Task.profile_settings), with
+# the authors' file each comes from. A schedule entry applies only when that schedule is chosen.
 PROFILE_SETTINGS: dict[str, dict[str, Any]] = {
     "gymnasium": {},
     "authors": {
         "controller.hidden_activation": "identity",  # nn.py: no activation on the hidden layer
         "controller.output_bias_input": math.tanh(1.0),  # nn.py: the bias unit is tanh(ones)
         "evaluation.validation_seeds": "zero",  # evo.py: every validation episode resets with seed 0
+        "evaluation.max_steps": 1001,  # evo.py, utils.py: the loop stops once s > nStep, after 1001 steps
         "schedule.incremental.order": "param2-fastest",  # utils.py: the grid's inner loop is parameter 2
+        "schedule.bandit.reward_rule": "authors",  # evo.py: the mean includes the current f, ties win
     },
 }
 
@@ -139,7 +141,12 @@ def apply_profile(data: dict[str, Any]) -> dict[str, Any]:
         name = schedules.canonical(schedule.get("name", "random")) if isinstance(schedule, dict) else None
     except ValueError:
         name = None  # validate() names the unknown schedule
-    for dotted, value in PROFILE_SETTINGS[profile].items():
+    try:
+        task = tasks.get(out.get("task", "bipedal"))
+    except ValueError:
+        task = None  # validate() names the unknown task
+    own = dict(task.profile_settings.get(profile, {})) if task else {}
+    for dotted, value in {**PROFILE_SETTINGS[profile], **own}.items():
         section, *rest = dotted.split(".")
         if section == "schedule":
             if rest[0] != name:
@@ -148,12 +155,8 @@ def apply_profile(data: dict[str, Any]) -> dict[str, Any]:
         node = out.setdefault(section, {})
         if isinstance(node, dict):
             node.setdefault(rest[0], value)
-    try:
-        task_env = tasks.get(out.get("task", "bipedal")).profile_env(profile)
-    except ValueError:
-        return out  # validate() names the unknown task
-    if isinstance(out.get("env", {}), dict):
-        out["env"] = {**task_env, **out.get("env", {})}
+    if task is not None and isinstance(out.get("env", {}), dict):
+        out["env"] = {**task.profile_env(profile), **out.get("env", {})}
     return out
 
 

@@ -32,15 +32,17 @@ from tqdm import tqdm
 
 from morphgen import config as cfgmod
 from morphgen import registry, tasks
-from morphgen.checks import ConfigError, RunDirError, int_at_least
+from morphgen.checks import ConfigError, RunDirError, int_at_least, one_of
 from morphgen.evaluation import backends
-from morphgen.runstore import CONFIG, MANIFEST, TABLE, load_run, read_config, write_atomic
+from morphgen.runstore import CONFIG, MANIFEST, SCORE_KEYS, TABLE, load_run, read_config, read_scores, write_atomic
+from morphgen.scoring import SCORINGS, score_run
+from morphgen.tasks.base import SPLITS
 
 SPEC = "experiment.json"
 SCORES = "scores.csv"
 SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "evaluation")
-EVALUATION_KEYS = ("episodes",)
-SCORE_COLUMNS = ("task", "variant", "schedule", "seed", "set", "morph_index")
+EVALUATION_KEYS = ("episodes", "scoring", "split")
+SCORE_COLUMNS = ("task", "variant", "schedule", "seed", "scoring", "set", "morph_index")
 _FORMAT = 1
 
 
@@ -142,7 +144,17 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
     for key in evaluation:
         if key not in EVALUATION_KEYS:
             raise ConfigError(f"unknown key {key!r} in [evaluation]; allowed: {', '.join(EVALUATION_KEYS)}")
-    evaluation = {"episodes": int_at_least("evaluation.episodes", evaluation.get("episodes", 1), 1)}
+    scorings = evaluation.get("scoring", ["fresh"])
+    scorings = [scorings] if isinstance(scorings, str) else scorings
+    if not isinstance(scorings, list) or not scorings or len(set(map(str, scorings))) != len(scorings):
+        raise ConfigError(f"evaluation.scoring must be a list of distinct {' and '.join(SCORINGS)}, got {scorings!r}")
+    for mode in scorings:
+        one_of("evaluation.scoring", mode, SCORINGS)
+    evaluation = {
+        "episodes": int_at_least("evaluation.episodes", evaluation.get("episodes", 1), 1),
+        "scoring": scorings,
+        "split": one_of("evaluation.split", evaluation.get("split", "box"), SPLITS),
+    }
     spec = Spec(name, list(task_names), [int(s) for s in seeds], run, variants, evaluation)
     for task in spec.tasks:
         for label in spec.variants:
@@ -352,26 +364,26 @@ def evaluate(
     Writes ``scores.csv`` beside ``experiment.json`` (or in the run directory), adding only the
     runs not scored yet.
     """
-    from morphgen.scoring import score_run
-
     target = Path(target)
     if (target / SPEC).exists():
         spec = spec_from_dict(json.loads((target / SPEC).read_text()))
         episodes = episodes or spec.evaluation["episodes"]
+        modes, split = spec.evaluation["scoring"], spec.evaluation["split"]
         runs = [(r.task, r.variant, r.seed, target / r.rel) for r in spec.runs()]
     elif (target / CONFIG).exists():
         config = read_config(target)
         runs = [(config["task"], config["schedule"]["name"], config["seed"], target)]
-        episodes = episodes or 1
+        episodes, modes, split = episodes or 1, ["fresh"], "box"
     else:
         raise RunDirError(f"{target} is neither an experiment ({SPEC}) nor a run directory ({CONFIG})")
     scores_path = target / SCORES
-    scores = pd.read_csv(scores_path) if scores_path.exists() else pd.DataFrame()
-    scored = set() if scores.empty else set(zip(scores["task"], scores["variant"], scores["seed"], strict=True))
+    scores = read_scores(scores_path)
+    scored = set() if scores.empty else set(zip(*(scores[c] for c in SCORE_KEYS), strict=True))
     todo = [
-        r
+        (*r, mode)
         for r in runs
-        if (r[0], r[1], r[2]) not in scored
+        for mode in modes
+        if (r[0], r[1], r[2], mode) not in scored
         and (r[3] / CONFIG).exists()
         and run_state(r[3], read_config(r[3])["generations"])[0] == "done"
     ]
@@ -379,13 +391,14 @@ def evaluate(
         return scores
     engine = backends.make(backend, workers, ray_address)
     try:
-        for task, variant, seed, path in tqdm(todo, disable=not progress, desc="scoring", unit="run"):
-            frame = score_run(path, engine, episodes)
+        for task, variant, seed, path, mode in tqdm(todo, disable=not progress, desc="scoring", unit="run"):
+            frame = score_run(path, engine, episodes, mode, split)
             config = load_run(path).config
             head = pd.DataFrame(
                 {"task": task, "variant": variant, "schedule": config["schedule"]["name"]}, index=frame.index
             )
             head["seed"] = seed
+            head["scoring"] = mode
             frame = pd.concat([head, frame], axis=1)
             scores = frame if scores.empty else pd.concat([scores, frame], ignore_index=True)
             buf = io.StringIO()
@@ -431,7 +444,9 @@ def load_experiment(path: str | Path) -> Experiment:
                 "generations": generations,
             }
         )
-    scores = pd.read_csv(path / SCORES) if (path / SCORES).exists() else pd.DataFrame(columns=list(SCORE_COLUMNS))
+    scores = read_scores(path / SCORES)
+    if scores.empty:
+        scores = pd.DataFrame(columns=list(SCORE_COLUMNS))
     return Experiment(path, spec, pd.DataFrame(rows), scores)
 
 
@@ -462,6 +477,24 @@ def status(path: str | Path) -> pd.DataFrame:
             }
         )
     return pd.DataFrame(rows)
+
+
+def describe(spec: Spec) -> list[str]:
+    """One line per (task, variant): the network, population, length and schedule its runs resolve to."""
+    lines = {}
+    for r in spec.runs():
+        if (r.task, r.variant) in lines:
+            continue
+        cfg = cfgmod.resolve(cfgmod.from_dict(r.config))
+        net = cfgmod.controller_of(cfg)
+        settings = ", ".join(f"{k} = {v!r}" for k, v in cfg.schedule.settings.items())
+        lines[r.task, r.variant] = (
+            f"{r.task}/{r.variant}: network {net.obs_dim}-{net.hidden}-{net.act_dim} ({net.n_weights} weights, "
+            f"hidden {net.hidden_activation}), population {cfg.optimizer.popsize}, {cfg.generations} generations, "
+            f"episodes of at most {cfg.evaluation.max_steps} steps, profile {cfg.profile}, "
+            f"schedule {cfg.schedule.name}" + (f" ({settings})" if settings else "")
+        )
+    return list(lines.values())
 
 
 def estimate(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, float]]:

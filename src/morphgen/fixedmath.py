@@ -2,9 +2,9 @@
 
 numpy's ``matmul`` goes to a BLAS whose kernels sum in a CPU-dependent order, and numpy's
 ``tanh`` has SIMD variants per CPU feature level that differ in the last bit (so does the C
-library's, between CPUs with and without FMA). The controller uses these instead: sums in an
-order this code fixes, and a tanh from a table and exactly rounded ``+ - * /``, within 2 units
-in the last place of the C library's.
+library's, between CPUs with and without FMA). The controller uses these instead: sums in a fixed
+order of plain additions, and a tanh from a table and exactly rounded ``+ - * /``, within 2 units
+in the last place of the true value.
 """
 
 from __future__ import annotations
@@ -67,10 +67,16 @@ def tanh(x: np.ndarray) -> np.ndarray:
 
 
 def sum_leading(terms: np.ndarray) -> np.ndarray:
-    """Sum ``terms`` over its first axis, halving in a fixed order; ``terms`` is used as scratch.
+    """Sum ``terms`` over its first axis in a fixed order, as a new array.
 
-    Returns a view of ``terms[0]``.
+    numpy adds whole slices elementwise, first to last (plain IEEE additions, the same on every
+    CPU) while each slice holds more than one element; a run of single values it would sum
+    pairwise instead, so those are halved here in an order of this code's own, and a row's sum
+    never depends on how many rows stand beside it.
     """
+    if terms[0].size > 1 and terms.shape[-1] > 1:
+        return np.add.reduce(terms, axis=0)
+    terms = terms.copy()
     m = len(terms)
     while m > 1:
         half = m // 2

@@ -24,7 +24,7 @@ from morphgen import seeds as seedmod
 from morphgen import tasks
 from morphgen.checks import ConfigError, MorphgenError, RunDirError
 from morphgen.controller import Controller
-from morphgen.runstore import load_run, write_atomic
+from morphgen.runstore import load_run, read_scores, write_atomic
 
 FORMATS = (".gif", ".mp4")
 TILE = (320, 240)  # width, height of one morphology's picture
@@ -240,7 +240,7 @@ def _score_row(run: Path, config: dict, task: tasks.Task, row: int) -> tuple[lis
         raise ConfigError(f"--episode replays a row of scores.csv; {run} is not in a scored experiment")
     import pandas as pd
 
-    scores = pd.read_csv(scores_path)
+    scores = read_scores(scores_path)
     if not 0 <= row < len(scores):
         raise ConfigError(f"--episode must be a row of {scores_path} (0-{len(scores) - 1}), got {row}")
     r = scores.iloc[row]
@@ -248,6 +248,8 @@ def _score_row(run: Path, config: dict, task: tasks.Task, row: int) -> tuple[lis
     if run != exp / "runs" / r["task"] / r["variant"] / f"seed-{r['seed']}" or spec.get("format") is None:
         raise ConfigError(f"row {row} of {scores_path} is run {r['task']}/{r['variant']}/seed-{r['seed']}, not {run}")
     morph = np.array([r[name] for name in task.param_names], dtype=float)
+    if "reset_seed" in r and not pd.isna(r["reset_seed"]):
+        return [morph], [int(r["reset_seed"])]
     seed = seedmod.scoring_seeds(r["set"], np.array([r["morph_index"]]), np.array([r["episode"]]))[0]
     return [morph], [int(seed)]
 

@@ -322,6 +322,22 @@ class Run:
         return self.generalists[-1][1]
 
 
+SCORE_KEYS = ("task", "variant", "seed", "scoring")
+"""What one run's block of an experiment's ``scores.csv`` rows is keyed by."""
+
+
+def read_scores(path: str | Path) -> pd.DataFrame:
+    """An experiment's ``scores.csv`` (empty if there is none); rows written before scoring modes
+    existed are ``scoring = "fresh"``, and before reset seeds were kept their ``reset_seed`` is empty."""
+    path = Path(path)
+    if not path.exists():
+        return pd.DataFrame()
+    scores = pd.read_csv(path)
+    if not scores.empty and "scoring" not in scores:
+        scores.insert(scores.columns.get_loc("seed") + 1, "scoring", "fresh")
+    return scores
+
+
 RECORDS = ("versions", "kernels")
 """Keys of ``config.json`` that record where a run was computed, beside its settings."""
 

@@ -1,8 +1,17 @@
-"""Scores of finished generalists on a task's training grid and test set: the paper's evaluation.
+"""Scores of finished generalists on a task's training and test sets: the paper's evaluation.
 
-Every run faces the same episodes: reset seeds are fixed per (set, morphology, episode) and lie
-apart from every validation seed (``seeds.scoring_seeds``), so the training-grid score is an
-honest re-evaluation, not the number that selected the generalist.
+Two ways to pick the episodes (``SCORINGS``):
+
+- ``"fresh"`` (the default, the honest number): reset seeds fixed per (set, morphology, episode),
+  the same for every run and apart from every validation seed (``seeds.scoring_seeds``), so a
+  training-set score is a re-evaluation, not the number that selected the generalist.
+- ``"validation"`` (the paper's): one episode per morphology from the reset seed the run's own
+  validation used, so on a validation morphology it is the very episode that selected the final
+  generalist (its ``val_*`` score at the generation it joined G). With ``validation_seeds = "zero"``
+  (the authors' profile) every morphology resets with seed 0, as the authors' test.py does; otherwise
+  a morphology validation never played gets its fresh seed.
+
+``split`` names which outer-grid morphologies count as train and test (``tasks.SPLITS``).
 """
 
 from __future__ import annotations
@@ -14,29 +23,39 @@ import pandas as pd
 
 from morphgen import config as cfgmod
 from morphgen import seeds, tasks
+from morphgen.checks import one_of
 from morphgen.evaluation import EpisodeBatch, backends
 from morphgen.runstore import load_run, settings_of
 
 SETS = seeds.SETS
+SCORINGS = ("fresh", "validation")
 
 
-def score_run(run_dir: str | Path, backend: backends.Backend, episodes: int = 1) -> pd.DataFrame:
+def score_run(
+    run_dir: str | Path, backend: backends.Backend, episodes: int = 1, scoring: str = "fresh", split: str = "box"
+) -> pd.DataFrame:
     """One row per (set, morphology, episode) for the run's final generalist: ``set, morph_index,
-    <parameter columns>, episode, score, steps`` (score = minus the episode return)."""
+    <parameter columns>, episode, reset_seed, score, steps`` (score = minus the episode return)."""
+    one_of("scoring", scoring, SCORINGS)
     run = load_run(run_dir)
     cfg = cfgmod.from_dict(settings_of(run.config))
     task = tasks.get(cfg.task).with_train_box(cfg.train_box)
     controller = cfgmod.controller_of(cfg)
+    if scoring == "validation":
+        episodes = 1
     frames = []
-    for set_name, grid in (("train", task.train_grid()), ("test", task.test_set())):
+    for set_name, grid in task.split(split).items():
         index = np.repeat(np.arange(len(grid)), episodes)
         episode = np.tile(np.arange(episodes), len(grid))
+        reset = seeds.scoring_seeds(set_name, index, episode)
+        if scoring == "validation":
+            reset = _validation_seeds(cfg, task, run.generalists[-1][0], grid, reset)
         batch = EpisodeBatch(
             cfg.task,
             controller,
             grid[index],
             np.tile(run.final, (len(index), 1)),
-            seeds.scoring_seeds(set_name, index, episode),
+            reset,
             cfg.evaluation.max_steps,
             cfg.env,
         )
@@ -45,7 +64,28 @@ def score_run(run_dir: str | Path, backend: backends.Backend, episodes: int = 1)
         for k, name in enumerate(task.param_names):
             frame[name] = grid[index, k]
         frame["episode"] = episode
+        frame["reset_seed"] = reset
         frame["score"] = -res.returns
         frame["steps"] = res.lengths
         frames.append(frame)
     return pd.concat(frames, ignore_index=True)
+
+
+def _validation_seeds(
+    cfg: cfgmod.RunConfig, task: tasks.Task, generation: int, grid: np.ndarray, fresh: np.ndarray
+) -> np.ndarray:
+    """Each morphology's reset seed in the validation of ``generation`` (seed 0 for all under "zero";
+    ``fresh`` where validation never played the morphology)."""
+    ev = cfg.evaluation
+    if ev.validation_seeds == "zero":
+        return np.zeros(len(grid), dtype=np.int64)
+    validation = task.validation_grid()
+    played = seeds.validation_seeds(
+        ev.validation_seeds, cfg.seed, generation, len(validation), ev.episode_seeds == "shared"
+    )
+    out = fresh.copy()
+    for i, morphology in enumerate(grid):
+        hit = np.flatnonzero(np.all(np.isclose(validation, morphology), axis=1))
+        if len(hit):
+            out[i] = played[hit[0]]
+    return out

@@ -36,10 +36,17 @@ def _label(task: Task, k: int) -> str:
 
 
 def boxplot(
-    runs: pd.DataFrame, pairs: pd.DataFrame, task: str, set_name: str, out: Path, paper: dict[str, float] | None = None
+    runs: pd.DataFrame,
+    pairs: pd.DataFrame,
+    task: str,
+    set_name: str,
+    out: Path,
+    paper: dict[str, float] | None = None,
+    stars: str = "stars",
 ) -> Path:
     """One box per variant of one task and set; bars with stars join significantly different pairs
-    (Holm p < 0.05); a red diamond marks the paper's reported median where there is one."""
+    (``stars``: the column of ``pairs`` to mark, Holm's or the paper's); a red diamond marks the
+    paper's reported median where there is one."""
     cell = runs[(runs["task"] == task) & (runs["set"] == set_name)]
     variants = list(dict.fromkeys(cell["variant"]))
     data = [cell.loc[cell["variant"] == v, "score"].to_numpy() for v in variants]
@@ -51,14 +58,14 @@ def boxplot(
                 ax.plot(i, paper[v], "D", color="red", markersize=4, label="paper's median" if i == 1 else None)
         if any(v in paper for v in variants):
             ax.legend(loc="best", frameon=False)
-    sig = pairs[(pairs["task"] == task) & (pairs["set"] == set_name) & (pairs["stars"] != "")]
+    sig = pairs[(pairs["task"] == task) & (pairs["set"] == set_name) & (pairs[stars] != "")]
     top = max((float(np.max(d)) for d in data if len(d)), default=0.0)
     span = (top - min((float(np.min(d)) for d in data if len(d)), default=0.0)) or 1.0
     for level, row in enumerate(sig.itertuples(index=False), start=1):
         i, j = variants.index(row.a) + 1, variants.index(row.b) + 1
         y = top + 0.08 * span * level
         ax.plot([i, i, j, j], [y - 0.02 * span, y, y, y - 0.02 * span], color="red", linewidth=0.8)
-        ax.text((i + j) / 2, y, row.stars, ha="center", va="bottom", color="red")
+        ax.text((i + j) / 2, y, getattr(row, stars), ha="center", va="bottom", color="red")
     ax.set_ylabel(f"score on {set_name} (lower is better)")
     counts = sorted({len(d) for d in data})
     ax.set_title(f"{task}, {set_name}: {'-'.join(map(str, counts[:: max(1, len(counts) - 1)]))} runs per variant")
@@ -103,9 +110,10 @@ def _edges(centres: np.ndarray, step: float) -> np.ndarray:
     return np.append(centres - step / 2, centres[-1] + step / 2)
 
 
-def bandit_arms(arms: pd.DataFrame, task: Task, out: Path) -> Path | None:
-    """How often the bandit chose each of its 36 arms (mean count over runs), per bandit variant."""
-    cell = arms[arms["task"] == task.name]
+def bandit_arms(frequencies: pd.DataFrame, task: Task, out: Path) -> Path | None:
+    """How often the bandit chose each of its 36 arms (``stats.arm_frequencies``: the mean count over
+    runs, zeros counted), per bandit variant."""
+    cell = frequencies[frequencies["task"] == task.name]
     if cell.empty:
         return None
     variants = list(dict.fromkeys(cell["variant"]))
@@ -113,7 +121,7 @@ def bandit_arms(arms: pd.DataFrame, task: Task, out: Path) -> Path | None:
     n1 = len(np.unique(grid[:, 0]))
     fig, axes = plt.subplots(1, len(variants), figsize=(COLUMN * min(len(variants), 2) / 1.3, 2.2), squeeze=False)
     for ax, v in zip(axes[0], variants, strict=True):
-        counts = cell[cell["variant"] == v].groupby("arm")["count"].mean().reindex(range(len(grid)), fill_value=0)
+        counts = cell[cell["variant"] == v].set_index("arm")["mean"].reindex(range(len(grid)), fill_value=0)
         image = ax.imshow(counts.to_numpy().reshape(-1, n1), origin="lower", cmap="magma")
         ax.set_xticks(range(n1), [f"{x:g}" for x in np.unique(grid[:, 0])], rotation=45)
         ys = np.unique(grid[:, 1])

@@ -20,16 +20,27 @@ from morphgen import tasks
 from morphgen.analysis import figures
 from morphgen.analysis import stats as st
 from morphgen.checks import RunDirError
-from morphgen.runstore import load_run
+from morphgen.runstore import load_run, read_scores
 
 SPEC, SCORES = "experiment.json", "scores.csv"
+PAPER_RUNS = 30
+"""Runs per cell behind each median the paper reports."""
+
+
+def _paper_file(name: str, file: str) -> pd.DataFrame:
+    table = pd.read_csv(resources.files("morphgen.presets").joinpath(file).open())
+    study = name.removeprefix("paper-")
+    return table[table["study"] == study].reset_index(drop=True) if name.startswith("paper-") else table.iloc[:0]
 
 
 def paper_medians(name: str) -> pd.DataFrame:
     """The medians the paper reports for the study a preset reproduces (empty for other experiments)."""
-    table = pd.read_csv(resources.files("morphgen.presets").joinpath("paper-results.csv").open())
-    study = name.removeprefix("paper-")
-    return table[table["study"] == study].reset_index(drop=True) if name.startswith("paper-") else table.iloc[:0]
+    return _paper_file(name, "paper-results.csv")
+
+
+def paper_claims(name: str) -> pd.DataFrame:
+    """The paper's own significance claims, pair by pair, for the study a preset reproduces."""
+    return _paper_file(name, "paper-claims.csv")
 
 
 def _load(exp: Path) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
@@ -37,11 +48,11 @@ def _load(exp: Path) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     if not (exp / SPEC).is_file():
         raise RunDirError(f"{exp} is not a morphgen experiment directory (no {SPEC}); run `morphgen experiment run`")
     spec = json.loads((exp / SPEC).read_text())
-    if not (exp / SCORES).is_file() or pd.read_csv(exp / SCORES).empty:
+    scores = read_scores(exp / SCORES)
+    if scores.empty:
         raise RunDirError(
             f"{exp} has no scored runs yet (no {SCORES}); finish some runs, then `morphgen evaluate {exp}`"
         )
-    scores = pd.read_csv(exp / SCORES)
     tables, arms = [], []
     for task, variant, seed, path in _run_dirs(exp, spec):
         if not (path / "generations.csv").exists():
@@ -91,8 +102,9 @@ def _task(exp: Path, spec: dict, name: str) -> tasks.Task:
     return tasks.get(name).with_train_box(_first_config(exp, spec, name).get("train_box", {}))
 
 
-def _answers(summary: pd.DataFrame, pairs: pd.DataFrame) -> list[str]:
+def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list[str]:
     """One sentence per task and set: the best median against the runner-up, with effect size and test."""
+    p_col, star_col, p_name = ("p", "stars_paper", "p") if criterion == "paper" else ("p_holm", "stars", "Holm p")
     lines = []
     for (task, set_name), cell in summary.groupby(["task", "set"], sort=False, observed=True):
         ranked = cell.sort_values("median")
@@ -115,39 +127,119 @@ def _answers(summary: pd.DataFrame, pairs: pd.DataFrame) -> list[str]:
         effect = pair["a12"] if pair["a"] == best.variant else 1 - pair["a12"]
         lines.append(
             f"{task}, {set_name}: {best.variant} median {best['median']:.2f} vs {second.variant} "
-            f"{second['median']:.2f}, A12 = {effect:.2f}, Holm p = {pair['p_holm']:.3g} {pair['stars']}".rstrip()
+            f"{second['median']:.2f}, A12 = {effect:.2f}, {p_name} = {pair[p_col]:.3g} {pair[star_col]}".rstrip()
             + f" (runs: {best.n} and {second.n})"
         )
     return lines
 
 
-def _paper_table(spec: dict, summary: pd.DataFrame, generations: pd.DataFrame) -> pd.DataFrame:
-    paper = paper_medians(spec.get("name", ""))
+def _cell(runs: pd.DataFrame, scoring: str, task: str, variant: str, set_name: str) -> pd.Series:
+    mask = (runs["scoring"] == scoring) & (runs["task"] == task) & (runs["variant"] == variant)
+    return runs.loc[mask & (runs["set"] == set_name), "score"]
+
+
+def _paper_table(
+    spec: dict, means: pd.DataFrame, medians: pd.DataFrame, generations: pd.DataFrame, seed: int
+) -> pd.DataFrame:
+    """Per cell the paper reports: its median beside ours scored as the paper did (the validation
+    episodes; each run's mean, and its median, over morphologies), ours on fresh episodes, the gap
+    between the two (selection bias), and where an independent 30-run median of ours would fall."""
     rows = []
-    for row in paper.itertuples(index=False):
-        ours = summary[
-            (summary["task"] == row.task) & (summary["variant"] == row.schedule) & (summary["set"] == row.set)
-        ]
-        if ours.empty:
+    for row in paper_medians(spec.get("name", "")).itertuples(index=False):
+        as_paper = _cell(means, "validation", row.task, row.schedule, row.set)
+        fresh = _cell(means, "fresh", row.task, row.schedule, row.set)
+        basis = as_paper if len(as_paper) else fresh
+        if basis.empty:
             continue
-        o = ours.iloc[0]
+        lo, hi = st.median_interval(basis.to_numpy(), PAPER_RUNS, seed)
         done = generations[(generations["task"] == row.task) & (generations["variant"] == row.schedule)]
         gens = int(done.groupby("seed")["generation"].max().median()) + 1 if not done.empty else 0
+        of_medians = _cell(medians, "validation", row.task, row.schedule, row.set)
+        median_as_paper = float(as_paper.median()) if len(as_paper) else float("nan")
+        median_fresh = float(fresh.median()) if len(fresh) else float("nan")
         rows.append(
             {
                 "task": row.task,
                 "schedule": row.schedule,
                 "set": row.set,
                 "paper_median": row.median_score,
-                "median": o["median"],
-                "iqm_lo": o["iqm_lo"],
-                "iqm_hi": o["iqm_hi"],
-                "n": o["n"],
+                "median_as_paper": median_as_paper,
+                "median_as_paper_of_run_medians": float(of_medians.median()) if len(of_medians) else float("nan"),
+                "median_fresh": median_fresh,
+                "selection_gap": median_as_paper - median_fresh,
+                "interval_lo": lo,
+                "interval_hi": hi,
+                "paper_inside": None if pd.isna(lo) else bool(lo <= row.median_score <= hi),
+                "n": len(basis),
                 "generations": gens,
-                "paper_inside_ci": bool(o["iqm_lo"] <= row.median_score <= o["iqm_hi"]),
+                "paper_note": "" if pd.isna(row.paper_note) else row.paper_note,
             }
         )
     return pd.DataFrame(rows)
+
+
+def _claims_table(spec: dict, pairs: pd.DataFrame) -> pd.DataFrame:
+    """The paper's significance claims beside this experiment's verdict by the paper's criterion."""
+    rows = []
+    for claim in paper_claims(spec.get("name", "")).itertuples(index=False):
+        cell = pairs[(pairs["task"] == claim.task) & (pairs["set"] == claim.set)]
+        hit = cell[
+            ((cell["a"] == claim.a) & (cell["b"] == claim.b)) | ((cell["a"] == claim.b) & (cell["b"] == claim.a))
+        ]
+        if hit.empty:
+            continue
+        ours = bool(hit.iloc[0]["p"] < 0.05)
+        rows.append(
+            {
+                "task": claim.task,
+                "set": claim.set,
+                "pair": f"{claim.a} vs {claim.b}",
+                "paper": "significant" if claim.significant else "not significant",
+                "paper_p": claim.p_reported,
+                "p": hit.iloc[0]["p"],
+                "p_holm": hit.iloc[0]["p_holm"],
+                "ours": "significant" if ours else "not significant",
+                "verdict": "agree" if ours == bool(claim.significant) else "disagree",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, primary: str, criterion: str) -> list[str]:
+    """What a reader needs to read the numbers right: scoring, aggregate, criterion, small samples."""
+    scoring = (
+        "the paper's: the validation episodes themselves, so on the training set they are the episodes that "
+        "selected each generalist"
+        if primary == "validation"
+        else "fresh episodes, never the ones that selected a generalist"
+    )
+    notes = [
+        f"Scores on this page are {scoring}; the tables hold every scoring mode scored. A run's score on a set "
+        "is its mean over the set's morphologies, as the paper's text says (the authors' code takes the median "
+        "from 2024-01-22 on; the paper-vs-this table shows both).",
+        "Stars: two-sided Mann-Whitney U, uncorrected, * p < 0.05, ** p < 0.01 (the paper's criterion); "
+        "Holm-corrected p beside it."
+        if criterion == "paper"
+        else "Stars: Holm-corrected two-sided Mann-Whitney U over the pairs of a task and set, * p < 0.05, "
+        "** p < 0.01.",
+        f"Intervals: percentile bootstrap, {st.RESAMPLES:,} resamples; none below {st.MIN_RUNS_FOR_INTERVAL} runs.",
+    ]
+    fewest = int(runs.groupby(["task", "variant"], observed=True)["seed"].nunique().min()) if len(runs) else 0
+    if 0 < fewest < st.MIN_RUNS_FOR_INTERVAL:
+        notes.append(
+            f"Some cells have only {fewest} runs: nothing is trimmed there, so the IQM is the plain mean, "
+            "and they get no interval."
+        )
+    if not pairs.empty:
+        floor = float(pairs["min_p"].min())
+        if floor >= 0.05:
+            notes.append(
+                f"With this many runs the smallest two-sided Mann-Whitney p the design can reach is {floor:.3g}: "
+                "no difference here can be significant at 0.05."
+            )
+        else:
+            notes.append(f"The smallest two-sided Mann-Whitney p this design can reach is {floor:.3g}.")
+    return notes
 
 
 def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path:
@@ -156,42 +248,52 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     spec, scores, generations, arm_counts = _load(exp)
     out = Path(out) if out is not None else exp / "report"
     out.mkdir(parents=True, exist_ok=True)
-    runs = st.per_run(scores)
-    summary = st.summary(runs, seed)
-    pairs = st.pairwise(runs)
-    paper = _paper_table(spec, summary, generations)
-    tables = {"per-run": runs, "summary": summary, "pairwise": pairs}
+    means, medians = st.per_run(scores, "mean"), st.per_run(scores, "median")
+    summary = st.summary(means, seed)
+    pairs = st.pairwise(means)
+    is_paper = spec.get("name", "").startswith("paper-")
+    scored = set(means["scoring"])
+    primary = "validation" if is_paper and "validation" in scored else "fresh" if "fresh" in scored else min(scored)
+    criterion = "paper" if is_paper else "holm"
+    paper = _paper_table(spec, means, medians, generations, seed)
+    claims = _claims_table(spec, pairs[pairs["scoring"] == primary])
+    tables = {"per-run": means, "summary": summary, "pairwise": pairs}
     if not paper.empty:
         tables["paper-vs-this"] = paper
+    if not claims.empty:
+        tables["paper-claims"] = claims
     for name, frame in tables.items():
         frame.to_csv(out / f"{name}.csv", index=False)
+        if name != "per-run":
+            (out / f"{name}.tex").write_text(st.latex(frame))
 
+    runs = means[means["scoring"] == primary]
+    shown_pairs = pairs[pairs["scoring"] == primary]
+    shown_summary = summary[summary["scoring"] == primary]
+    shown_scores = scores[scores["scoring"] == primary]
     paper_by_cell = paper_medians(spec.get("name", ""))
+    star_column = "stars_paper" if criterion == "paper" else "stars"
     images: list[tuple[str, Path]] = []
     for task_name in dict.fromkeys(scores["task"]):
         task = _task(exp, spec, task_name)
         for set_name in st.SETS:
             marks = paper_by_cell[(paper_by_cell["task"] == task_name) & (paper_by_cell["set"] == set_name)]
-            images.append(
-                (
-                    f"{task_name}, {set_name}: scores per run",
-                    figures.boxplot(
-                        runs,
-                        pairs,
-                        task_name,
-                        set_name,
-                        out,
-                        dict(zip(marks["schedule"], marks["median_score"], strict=True)),
-                    ),
-                )
+            box = figures.boxplot(
+                runs,
+                shown_pairs,
+                task_name,
+                set_name,
+                out,
+                dict(zip(marks["schedule"], marks["median_score"], strict=True)),
+                star_column,
             )
-        images.append(
-            (f"{task_name}: mean score per morphology (training box in red)", figures.heatmaps(scores, task, out))
-        )
-        arms = figures.bandit_arms(arm_counts, task, out)
+            images.append((f"{task_name}, {set_name}: scores per run", box))
+        heat = figures.heatmaps(shown_scores, task, out)
+        images.append((f"{task_name}: mean score per morphology (training box in red)", heat))
+        arms = figures.bandit_arms(st.arm_frequencies(arm_counts, len(task.validation_grid())), task, out)
         if arms is not None:
             images.append((f"{task_name}: how often the bandit chose each morphology", arms))
-        film = _filmstrip(exp, summary, scores, task, out)
+        film = _filmstrip(exp, shown_summary, shown_scores, task, out)
         if film is not None:
             images.append(film)
         if not generations.empty:
@@ -199,13 +301,16 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
             images.append((f"{task_name}: validation f over generations", figures.curves(generations, task_name, out)))
 
     expected = len(spec["tasks"]) * len(spec["variants"]) * len(spec["seeds"])
-    scored = scores.groupby(["task", "variant", "seed"]).ngroups
+    n_scored = scores.groupby(["task", "variant", "seed"]).ngroups
     versions = _first_config(exp, spec).get("versions", {})
-    answers = _answers(summary, pairs)
-    status = f"{scored} of {expected} runs scored" + ("" if scored == expected else " (the experiment is not finished)")
+    answers = _answers(shown_summary, shown_pairs, criterion) + _notes(runs, shown_pairs, primary, criterion)
+    unfinished = "" if n_scored == expected else " (the experiment is not finished)"
+    status = f"{n_scored} of {expected} runs scored{unfinished}"
     sections = [("Summary per task, variant and set", summary), ("Pairwise tests (within a task and set)", pairs)]
     if not paper.empty:
         sections.append(("The paper vs this experiment", paper))
+    if not claims.empty:
+        sections.append(("The paper's significance claims vs this experiment (the paper's criterion)", claims))
     _write_markdown(out, spec, answers, status, sections, images, versions)
     _write_html(out, spec, answers, status, sections, images, versions)
     return out / "index.html"

@@ -1,29 +1,48 @@
 """Statistics of an experiment's scores: the paper's medians and Mann-Whitney U tests, plus what it lacked.
 
 Scores are minus episode returns: lower is better. scipy does the tests; this module adds the
-Vargha-Delaney effect size, Holm's correction and the IQM with a stratified-bootstrap interval.
+Vargha-Delaney effect size, Holm's correction, the IQM with a stratified-bootstrap interval and an
+interval for the median an independent replication would find.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
 SETS = ("train", "test", "all")
-"""robustness (training grid), generalization (test set), and both together."""
+"""robustness (training set), generalization (test set), and both together."""
+AGGREGATES = ("mean", "median")
+"""A run's score over a set's morphologies: the mean (the paper's text) or the median (the authors'
+boxplots and tests from 2024-01-22 on)."""
+RESAMPLES = 50_000
+"""Bootstrap resamples, rliable's number."""
+MIN_RUNS_FOR_INTERVAL = 5
+"""Below this many runs a cell gets no interval: nothing is trimmed and a percentile interval is the data's range."""
 
 
-def per_run(scores: pd.DataFrame) -> pd.DataFrame:
-    """One value per (task, variant, seed, set): the run's mean score over that set's morphologies."""
-    by_morph = scores.groupby(["task", "variant", "seed", "set", "morph_index"], sort=False)["score"].mean()
-    runs = by_morph.groupby(["task", "variant", "seed", "set"], sort=False).mean().reset_index()
-    both = by_morph.groupby(["task", "variant", "seed"], sort=False).mean().reset_index().assign(set="all")
+def _with_scoring(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with a ``scoring`` column (tables made before scoring modes existed: "fresh")."""
+    return frame if "scoring" in frame else frame.assign(scoring="fresh")
+
+
+def per_run(scores: pd.DataFrame, aggregate: str = "mean") -> pd.DataFrame:
+    """One value per (task, variant, seed, set) and scoring mode: the run's mean (or median) score over
+    that set's morphologies (each morphology's score is the mean over its episodes)."""
+    if aggregate not in AGGREGATES:
+        raise ValueError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
+    scores = _with_scoring(scores)
+    keys = ["scoring", "task", "variant", "seed"]
+    by_morph = scores.groupby([*keys, "set", "morph_index"], sort=False)["score"].mean()
+    runs = by_morph.groupby([*keys, "set"], sort=False).agg(aggregate).reset_index()
+    both = by_morph.groupby(keys, sort=False).agg(aggregate).reset_index().assign(set="all")
     out = pd.concat([runs, both], ignore_index=True)
     out["set"] = pd.Categorical(out["set"], SETS, ordered=True)
-    return out.sort_values(["task", "variant", "set", "seed"], kind="stable").reset_index(drop=True)
+    return out.sort_values(["scoring", "task", "variant", "set", "seed"], kind="stable").reset_index(drop=True)
 
 
 def iqm(x: np.ndarray) -> float:
@@ -31,11 +50,12 @@ def iqm(x: np.ndarray) -> float:
     return float(sps.trim_mean(np.asarray(x, dtype=float), 0.25))
 
 
-def iqm_ci(x: np.ndarray, seed: int = 0, confidence: float = 0.95, resamples: int = 2000) -> tuple[float, float]:
+def iqm_ci(x: np.ndarray, seed: int = 0, confidence: float = 0.95, resamples: int = RESAMPLES) -> tuple[float, float]:
     """Percentile-bootstrap interval of the IQM over runs (rliable's stratified bootstrap: one stratum
-    per task, so within a (task, variant, set) cell a plain resampling of runs), reproducible from ``seed``."""
+    per task, so within a (task, variant, set) cell a plain resampling of runs), reproducible from ``seed``;
+    none (NaN) below ``MIN_RUNS_FOR_INTERVAL`` runs."""
     x = np.asarray(x, dtype=float)
-    if len(x) < 2:
+    if len(x) < MIN_RUNS_FOR_INTERVAL:
         return float("nan"), float("nan")
     res = sps.bootstrap(
         (x,),
@@ -48,14 +68,62 @@ def iqm_ci(x: np.ndarray, seed: int = 0, confidence: float = 0.95, resamples: in
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
-def summary(runs: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
-    """Per (task, variant, set): n, median, quartiles, mean, IQM and its 95% bootstrap interval."""
+def median_interval(
+    x: np.ndarray, replication: int | None = None, seed: int = 0, confidence: float = 0.95, resamples: int = RESAMPLES
+) -> tuple[float, float]:
+    """Where the median of an independent replication of ``replication`` runs (default: as many as
+    ``x``) would fall, at ``confidence``: median(x) plus the bootstrap quantiles of the difference
+    between two independent resampled medians, one of ``replication`` runs and one of ``len(x)``.
+
+    An interval for the true median covers another sample's median less often than its level says
+    (both vary: at 30 vs 30 runs a 95% interval holds it about 83% of the time); this one holds it at
+    its level. None (NaN) below ``MIN_RUNS_FOR_INTERVAL`` runs.
+    """
+    x = np.asarray(x, dtype=float)
+    if len(x) < MIN_RUNS_FOR_INTERVAL:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    m = replication or len(x)
+    other = np.median(rng.choice(x, size=(resamples, m)), axis=1)
+    ours = np.median(rng.choice(x, size=(resamples, len(x))), axis=1)
+    tail = (1 - confidence) / 2
+    lo, hi = np.quantile(other - ours, [tail, 1 - tail])
+    centre = float(np.median(x))
+    return centre + float(lo), centre + float(hi)
+
+
+def min_p(n_a: int, n_b: int) -> float:
+    """The smallest two-sided Mann-Whitney U p that ``n_a`` against ``n_b`` runs can give (exact test,
+    complete separation): 2 / C(n_a + n_b, n_a); 3 vs 3 runs: 0.1."""
+    return min(1.0, 2 / math.comb(n_a + n_b, n_a)) if n_a and n_b else float("nan")
+
+
+def arm_frequencies(arms: pd.DataFrame, n_arms: int) -> pd.DataFrame:
+    """Mean choices per arm over a variant's runs, a run that never chose an arm counting 0 for it.
+
+    ``arms``: one row per (task, variant, seed, arm) with its ``count``; returns (task, variant, arm, mean).
+    """
     rows = []
-    for (task, variant, set_name), group in runs.groupby(["task", "variant", "set"], sort=False, observed=True):
+    for (task, variant), cell in arms.groupby(["task", "variant"], sort=False):
+        table = cell.pivot_table(index="seed", columns="arm", values="count", aggfunc="sum", fill_value=0)
+        table = table.reindex(columns=range(n_arms), fill_value=0)
+        rows.append(
+            pd.DataFrame({"task": task, "variant": variant, "arm": range(n_arms), "mean": table.mean().to_numpy()})
+        )
+    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=["task", "variant", "arm", "mean"])
+
+
+def summary(runs: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
+    """Per scoring mode, task, variant and set: n, median, quartiles, mean, IQM and its 95% bootstrap
+    interval (none below ``MIN_RUNS_FOR_INTERVAL`` runs)."""
+    rows = []
+    cells = _with_scoring(runs).groupby(["scoring", "task", "variant", "set"], sort=False, observed=True)
+    for (scoring, task, variant, set_name), group in cells:
         x = group["score"].to_numpy(dtype=float)
         lo, hi = iqm_ci(x, seed)
         rows.append(
             {
+                "scoring": scoring,
                 "task": task,
                 "variant": variant,
                 "set": set_name,
@@ -97,10 +165,13 @@ def stars(p: float) -> str:
 
 
 def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
-    """Every pair of variants within a task and set: two-sided Mann-Whitney U p (as the paper), A12 of
-    the first over the second, and Holm-corrected p over the pairs of that task and set."""
+    """Every pair of variants within a scoring mode, task and set: two-sided Mann-Whitney U p and its
+    stars (the paper's criterion: uncorrected, * p < 0.05, ** p < 0.01), A12 of the first over the
+    second, Holm-corrected p over the pairs of that task and set with its stars, and the smallest p
+    the design can reach."""
     rows = []
-    for (task, set_name), group in runs.groupby(["task", "set"], sort=False, observed=True):
+    cells = _with_scoring(runs).groupby(["scoring", "task", "set"], sort=False, observed=True)
+    for (scoring, task, set_name), group in cells:
         values = {v: g["score"].to_numpy(dtype=float) for v, g in group.groupby("variant", sort=False)}
         family = []
         for a, b in itertools.combinations(values, 2):
@@ -108,6 +179,7 @@ def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
             p = float(sps.mannwhitneyu(x, y, alternative="two-sided").pvalue) if len(x) and len(y) else float("nan")
             family.append(
                 {
+                    "scoring": scoring,
                     "task": task,
                     "set": set_name,
                     "a": a,
@@ -117,7 +189,9 @@ def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
                     "median_a": float(np.median(x)),
                     "median_b": float(np.median(y)),
                     "p": p,
+                    "stars_paper": stars(p),
                     "a12": a12(x, y),
+                    "min_p": min_p(len(x), len(y)),
                 }
             )
         if family:
@@ -126,8 +200,48 @@ def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
                 row["p_holm"] = float(p_holm)
                 row["stars"] = stars(p_holm)
             rows.extend(family)
-    columns = ["task", "set", "a", "b", "n_a", "n_b", "median_a", "median_b", "p", "a12", "p_holm", "stars"]
+    columns = [
+        "scoring", "task", "set", "a", "b", "n_a", "n_b", "median_a", "median_b",
+        "p", "stars_paper", "a12", "p_holm", "stars", "min_p",
+    ]  # fmt: skip
     return pd.DataFrame(rows, columns=columns)
+
+
+_LATEX_SPECIALS = str.maketrans(
+    {
+        "\\": r"\textbackslash{}",
+        "&": r"\&",
+        "%": r"\%",
+        "$": r"\$",
+        "#": r"\#",
+        "_": r"\_",
+        "{": r"\{",
+        "}": r"\}",
+        "~": r"\textasciitilde{}",
+        "^": r"\textasciicircum{}",
+    }
+)
+
+
+def latex(frame: pd.DataFrame, floatfmt: str = ".3g") -> str:
+    """A booktabs LaTeX table of ``frame`` (needs ``\\usepackage{booktabs}``), to paste into a paper."""
+
+    def cell(value: object) -> str:
+        if isinstance(value, float):
+            return "" if np.isnan(value) else format(value, floatfmt)
+        return str(value).translate(_LATEX_SPECIALS)
+
+    numeric = [pd.api.types.is_numeric_dtype(frame[c]) and not pd.api.types.is_bool_dtype(frame[c]) for c in frame]
+    lines = [
+        r"\begin{tabular}{" + "".join("r" if n else "l" for n in numeric) + "}",
+        r"\toprule",
+        " & ".join(cell(c) for c in frame.columns) + r" \\",
+        r"\midrule",
+        *(" & ".join(cell(v) for v in row) + r" \\" for row in frame.itertuples(index=False)),
+        r"\bottomrule",
+        r"\end{tabular}",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def markdown(frame: pd.DataFrame, floatfmt: str = ".3g") -> str:

@@ -1,9 +1,14 @@
 """egreedy: the authors' code's "RL" schedule, epsilon-greedy over the validation grid's arms.
 
 Written as a plugin would be, against the public schedule API only. Each arm (grid morphology) has
-an action value Q; a generation trains on the best arm (ties at random) or, with probability
-``epsilon``, on a uniformly random one; afterwards the chosen arm's Q moves toward the bandit's
-improvement reward by ``alpha``: Q <- Q + alpha (r - Q). The paper's future work: a learned schedule.
+an action value Q, starting at ``q_init``; a generation trains on the best arm (ties at random) or,
+with probability ``epsilon``, on a uniformly random one; afterwards the chosen arm's Q moves toward
+the bandit's improvement reward by ``alpha``: Q <- Q + alpha (r - Q).
+
+Every default is the authors' (evo.py, ``training_schedule == "RL"``): Q starts at 0.5 (``V = 0.5``),
+epsilon 0.1, alpha 0.1, the last 10 f, and their reward rule (the mean includes the current f, ties
+win). Q starting at 0.5 keeps every arm in play: an arm that fails drops below the untried ones; at
+0 the first arm that pays once would stay greedy for good. The paper does not report it.
 """
 
 from __future__ import annotations
@@ -27,7 +32,8 @@ class EpsilonGreedy(FieldState):
     epsilon: float = 0.1
     alpha: float = 0.1
     window: int = 10
-    reward_rule: str = "paper"
+    reward_rule: str = "authors"
+    q_init: float = 0.5
     q: np.ndarray = field(init=False)
     history: list[float] = field(init=False, default_factory=list)
     arm: int = field(init=False, default=-1)
@@ -39,7 +45,8 @@ class EpsilonGreedy(FieldState):
         self.alpha = unit_interval("schedule.alpha", self.alpha)
         int_at_least("schedule.window", self.window, 1)
         one_of("schedule.reward_rule", self.reward_rule, REWARD_RULES)
-        self.q = np.zeros(len(self.grid))
+        self.q_init = unit_interval("schedule.q_init", self.q_init)
+        self.q = np.full(len(self.grid), self.q_init)
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
         self.explored = bool(rng.random() < self.epsilon)

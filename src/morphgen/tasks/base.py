@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -15,12 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from morphgen.checks import ConfigError
+from morphgen.checks import ConfigError, one_of
 from morphgen.tasks.lockstep import Lockstep
 
 Morphology = Mapping[str, float] | Sequence[float] | np.ndarray | None
 
 PROFILES = ("gymnasium", "authors")
+SPLITS = ("box", "authors")
+"""How the outer grid divides into the scored training and test sets (``Task.split``)."""
 """gymnasium: gymnasium's bodies and episodes; authors: what the paper's numbers were produced with."""
 
 _DECIMALS = 10
@@ -58,6 +61,8 @@ class Task:
     validation_points: int = 6
     profiles: Mapping[str, Mapping[str, object]] = field(default_factory=dict, compare=False)
     """Environment settings each profile other than "gymnasium" sets, e.g. {"authors": {"foot_friction": 0.9}}."""
+    profile_settings: Mapping[str, Mapping[str, object]] = field(default_factory=dict, compare=False)
+    """Run settings (dotted) each profile sets for this task alone, e.g. {"authors": {"controller.hidden": 10}}."""
     own_settings: tuple[str, ...] = ()
     """Environment settings the env class reads from its keyword arguments (checked by the env itself)."""
     lockstep: str | Callable[[list[Any]], Lockstep] | None = field(default=None, repr=False, compare=False)
@@ -155,6 +160,40 @@ class Task:
         eps = 1e-9
         inside = np.all((grid >= self.train_low - eps) & (grid <= self.train_high + eps), axis=1)
         return grid[~inside]
+
+    def split(self, name: str = "box") -> dict[str, np.ndarray]:
+        """The morphologies scored as ``train`` and as ``test`` under the named split (``SPLITS``).
+
+        "box": the training grid, and the outer grid minus every point inside the training box.
+        "authors": the outer grid, a morphology counting as train when, rounded to one decimal, every
+        parameter equals that of a training-grid morphology: the authors' generate_boxplots.py
+        (2024-05-08), the only version of it whose split of walker2d is not empty (before, exact float
+        equality put 1 morphology in train). On bipedal's integer grid and the ant's 0.1 steps it is the
+        box split; on walker2d it moves 20 outer morphologies into train: 56 train, 88 test.
+        """
+        one_of("split", name, SPLITS)
+        if name == "box":
+            return {"train": self.train_grid(), "test": self.test_set()}
+        outer = self.outer_grid()
+        inside = self._authors_inside(outer)
+        return {"train": outer[inside], "test": outer[~inside]}
+
+    def _authors_inside(self, outer: np.ndarray) -> np.ndarray:
+        """The authors' train membership of each ``outer`` point, decided on their own grids.
+
+        Their grids are ``np.arange(low, high + 0.001, step)`` per parameter (utils.py), whose float
+        error and numpy's rounding (scale, round half to even, unscale) decide how a value rounds, so
+        the rule runs on those values and each of our outer points takes the verdict of its own.
+        """
+
+        def grid(bounds: str) -> np.ndarray:
+            axes = [np.arange(getattr(p, bounds)[0], getattr(p, bounds)[1] + 0.001, p.step) for p in self.params]
+            return np.array(list(itertools.product(*axes)))
+
+        train = {tuple(np.round(point, 1)) for point in grid("train")}  # numpy's round, as on their arrays
+        theirs = grid("outer")
+        verdict = np.array([tuple(np.round(point, 1)) in train for point in theirs], dtype=bool)
+        return np.array([verdict[np.all(np.isclose(theirs, point), axis=1)].any() for point in outer], dtype=bool)
 
     def validation_grid(self) -> np.ndarray:
         """``validation_points`` evenly spaced values per parameter across the training box."""

@@ -73,6 +73,7 @@ TASK = Task(
     env_factory=MorphWalker2d,
     stdev_init=0.1,
     profiles={"authors": {"foot_friction": 0.9}},  # Walkers.zip: friction="0.9 0.1 0.1" on every geom
+    profile_settings={"authors": {"controller.hidden": 10}},  # walker.json: "NN-struc": [17, 10, 6, 1]
 )
 
 ENV_KWARGS: dict[str, object] = {"healthy_reward": 0.0, "healthy_z_range": (0.8, 6.0)}

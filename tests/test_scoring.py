@@ -1,0 +1,63 @@
+"""Scoring a finished generalist: fresh episodes, the paper's own (the validation episodes), and the splits."""
+
+import numpy as np
+import pytest
+
+import morphgen
+from morphgen import tasks
+from morphgen.evaluation.backends.serial import SerialBackend
+from morphgen.scoring import score_run
+
+
+@pytest.mark.parametrize(
+    ("task", "box", "authors"),
+    [("bipedal", (36, 64), (36, 64)), ("walker2d", (36, 108), (56, 88)), ("ant", (121, 203), (121, 203))],
+)
+def test_the_authors_split_reproduces_their_train_and_test_counts(task, box, authors):
+    t = tasks.get(task)
+    for name, counts in (("box", box), ("authors", authors)):
+        split = t.split(name)
+        assert (len(split["train"]), len(split["test"])) == counts
+        assert len(np.unique(np.concatenate([split["train"], split["test"]]), axis=0)) == sum(counts)
+
+
+def test_the_authors_split_moves_twenty_walker2d_outer_morphologies_into_train():
+    t = tasks.get("walker2d")
+    box = {tuple(m) for m in t.split("box")["train"]}
+    moved = np.array([m for m in t.split("authors")["train"] if tuple(m) not in box])
+    assert len(moved) == 20
+    thigh, shin = moved[:, 0], moved[:, 1]
+    assert set(thigh[shin != 0.35]) == {0.275, 0.45} and set(shin[~np.isin(thigh, [0.275, 0.45])]) == {0.35}
+    with pytest.raises(ValueError, match="split must be one of box, authors, got 'round'"):
+        t.split("round")
+
+
+@pytest.mark.parametrize("validation_seeds", ["fixed", "zero"])
+def test_validation_scoring_replays_the_episodes_that_selected_the_final_generalist(tmp_path, validation_seeds):
+    run = tmp_path / "run"
+    morphgen.train(
+        task="bipedal",
+        seed=2,
+        generations=4,
+        optimizer={"popsize": 4},
+        evaluation={"backend": "serial", "max_steps": 40, "validation_seeds": validation_seeds},
+        out=run,
+        progress=False,
+    )
+    loaded = morphgen.load_run(run)
+    joined = loaded.generalists[-1][0]
+    row = loaded.generations.iloc[joined]
+    validation = [row[f"val_{k:02d}"] for k in range(36)]
+    grid = tasks.get("bipedal").validation_grid()
+    backend = SerialBackend()
+    paper = score_run(run, backend, episodes=3, scoring="validation")
+    train = paper[paper["set"] == "train"]
+    assert len(train) == 36 and set(train["episode"]) == {0}, "one episode: the validation one"
+    for k, morphology in enumerate(grid):
+        hit = train[(train["leg_width"] == morphology[0]) & (train["leg_height"] == morphology[1])]
+        assert hit["score"].item() == validation[k]
+    fresh = score_run(run, backend, episodes=1)
+    assert not np.array_equal(fresh[fresh["set"] == "train"]["score"], train["score"])
+    assert (fresh["reset_seed"] >= 2**32).all()
+    if validation_seeds == "zero":
+        assert (paper["reset_seed"] == 0).all(), "the authors' test.py resets every episode with seed 0"
