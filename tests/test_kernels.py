@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from configs import tiny_run
 
 import morphgen
 from morphgen import fixedmath, kernels
@@ -84,14 +85,8 @@ def test_a_run_is_byte_identical_whichever_kernels_the_cpu_would_pick(runs_under
 
 
 def _small(backend: str) -> dict:
-    return {
-        "task": "walker2d",
-        "seed": 4,
-        "generations": 2,
-        "schedule": {"name": "beta"},
-        "optimizer": {"popsize": 6},
-        "evaluation": {"backend": backend, "workers": 2, "max_steps": 150},
-    }
+    evaluation = {"backend": backend, "workers": 2, "max_steps": 150}
+    return tiny_run(task="walker2d", seed=4, generations=2, schedule={"name": "beta"}, evaluation=evaluation)
 
 
 def test_workers_started_under_other_kernels_give_the_serial_table(tmp_path, monkeypatch):

@@ -79,7 +79,7 @@ def test_a_report_holds_every_table_and_figure(tiny, capsys):
     names = _check_pngs(out)
     expected = {f"box-bipedal-{s}.png" for s in ("train", "test", "all")}
     expected |= {"heat-bipedal.png", "arms-bipedal.png", "sampled-bipedal.png", "curves-bipedal.png"}
-    expected |= {"film-bipedal.png"}  # bipedal renders through pygame, no OpenGL needed
+    expected |= {"film-bipedal.png", "variance-bipedal.png"}  # bipedal renders through pygame, no OpenGL needed
     assert expected <= names
     page = (out / "index.html").read_text()
     refs = re.findall(r"""(?:src|href)=['"]([^'"]+)['"]""", page)
@@ -96,6 +96,16 @@ def test_a_report_holds_every_table_and_figure(tiny, capsys):
     assert all("median" in a and "A12 =" in a and "Holm p =" in a for a in answers[:3])
     assert "the smallest two-sided Mann-Whitney p the design can reach is 0.1: no difference here can be" in page
     assert "50,000 resamples" in page and "only 3 runs" in page
+    variance = pd.read_csv(out / "variance.csv")
+    assert set(variance["part"]) == {"leg_width", "leg_height", "interaction"}
+    assert np.allclose(variance.groupby("variant")["share"].sum(), 1.0) and variance["share"].between(0, 1).all()
+    scores = pd.read_csv(tiny / "scores.csv")
+    fresh = scores[(scores["scoring"] == "fresh") & (scores["variant"] == "random")]
+    heat = fresh.pivot_table(index="leg_width", columns="leg_height", values="score", aggfunc="mean").to_numpy()
+    centred = heat - heat.mean()
+    width_share = 10 * (centred.mean(axis=1) ** 2).sum() / (centred**2).sum()  # 10 x 10 outer grid
+    random = variance[variance["variant"] == "random"].set_index("part")["share"]
+    assert random["leg_width"] == pytest.approx(width_share)
     tex = (out / "summary.tex").read_text()
     assert tex.startswith("\\begin{tabular}") and "\\toprule" in tex and "\\bottomrule" in tex
     assert tex.count("\\\\\n") == len(summary) + 1

@@ -9,6 +9,7 @@ import tomllib
 from typing import Any
 
 from morphgen import config as cfgmod
+from morphgen import schedules
 from morphgen.checks import MorphgenError, Stopped
 
 # flag: dotted config key
@@ -161,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="evolve one generalist controller (Algorithm 1)")
     tr.add_argument("--task", help="bipedal, walker2d or ant")
     tr.add_argument("--profile", help="gymnasium (default) or authors: whose bodies, network and validation")
-    tr.add_argument("--schedule", help="random, incremental, uniform, gaussian, cauchy, beta, bandit (mab)")
+    tr.add_argument("--schedule", help=", ".join(schedules.names()))
     tr.add_argument("--seed", type=int)
     tr.add_argument("--generations", type=int, help="default: the paper's for the task")
     tr.add_argument("--popsize", type=int, help="default: 4 + floor(3 ln n)")

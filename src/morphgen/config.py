@@ -273,6 +273,8 @@ def resolve(cfg: RunConfig) -> RunConfig:
     out.schedule.settings = {**schedules.settings_of(cfg.schedule.name), **cfg.schedule.settings}
     if out.generations is None:
         out.generations = task.generations
+    if out.schedule.settings.get("horizon", 0) is None:
+        out.schedule.settings["horizon"] = out.generations
     n = controller_of(cfg).n_weights
     out.optimizer = dataclasses.replace(
         cfg.optimizer,

@@ -142,6 +142,9 @@ class Trainer:
             self.g_f.append(f)
             self.g_weights.append(best.copy())
             self.store.write_generalists(self.g_generations, self.g_f, self.g_weights)
+        observe_validation = getattr(self.schedule, "observe_validation", None)
+        if observe_validation is not None:
+            observe_validation(i, val_scores)
         self.schedule.observe(i, morphology, f, float(scores.min()))
         self.generation += 1
         wall = time.perf_counter() - start

@@ -106,6 +106,24 @@ def heatmaps(scores: pd.DataFrame, task: Task, out: Path) -> Path:
     return _save(fig, out, f"heat-{task.name}")
 
 
+def variance_shares(variance: pd.DataFrame, task: Task, out: Path) -> Path:
+    """Per variant, stacked: the shares of the heat map's variance that each parameter's main effect
+    and their interaction explain."""
+    cell = variance[variance["task"] == task.name]
+    table = cell.pivot(index="variant", columns="part", values="share")
+    table = table.reindex(index=list(dict.fromkeys(cell["variant"])), columns=[*task.param_names, "interaction"])
+    fig, ax = plt.subplots(figsize=(COLUMN, 0.5 + 0.28 * len(table)))
+    left = np.zeros(len(table))
+    for part, colour in zip(table.columns, ("tab:blue", "tab:orange", "tab:grey"), strict=True):
+        ax.barh(table.index, table[part], left=left, color=colour, label=part)
+        left += table[part].to_numpy()
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("share of the variance of the mean score per morphology")
+    ax.invert_yaxis()
+    ax.legend(frameon=False, ncol=3, loc="lower center", bbox_to_anchor=(0.5, 1.0))
+    return _save(fig, out, f"variance-{task.name}")
+
+
 def _edges(centres: np.ndarray, step: float) -> np.ndarray:
     return np.append(centres - step / 2, centres[-1] + step / 2)
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from morphgen import tasks
+from morphgen import decomposition, tasks
 from morphgen.analysis import figures
 from morphgen.analysis import stats as st
 from morphgen.checks import RunDirError
@@ -133,6 +133,26 @@ def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list
     return lines
 
 
+def _variance_table(scores: pd.DataFrame, exp: Path, spec: dict) -> pd.DataFrame:
+    """Per task and variant: how much of the variance of the mean score per morphology over the outer
+    grid each parameter's main effect and their interaction explain (``decomposition``)."""
+    rows = []
+    for (task_name, variant), cell in scores.groupby(["task", "variant"], sort=False):
+        task = _task(exp, spec, task_name)
+        means = cell.groupby(list(task.param_names))["score"].mean()
+        try:
+            grid = decomposition.as_grid(means.index.to_frame().to_numpy(), means.to_numpy())
+        except ValueError:
+            continue  # a partial grid: nothing to decompose
+        shares = decomposition.variance_shares(grid)
+        names = dict(zip(decomposition.PARTS, (*task.param_names, "interaction"), strict=True))
+        rows.extend(
+            {"task": task_name, "variant": variant, "part": names[part], "share": share}
+            for part, share in shares.items()
+        )
+    return pd.DataFrame(rows, columns=["task", "variant", "part", "share"])
+
+
 def _cell(runs: pd.DataFrame, scoring: str, task: str, variant: str, set_name: str) -> pd.Series:
     mask = (runs["scoring"] == scoring) & (runs["task"] == task) & (runs["variant"] == variant)
     return runs.loc[mask & (runs["set"] == set_name), "score"]
@@ -178,6 +198,14 @@ def _paper_table(
     return pd.DataFrame(rows)
 
 
+def _primary(spec: dict, runs: pd.DataFrame) -> str:
+    """The scoring mode the page and figures show: the paper's own for paper presets, else fresh."""
+    scored = set(runs["scoring"])
+    if spec.get("name", "").startswith("paper-") and "validation" in scored:
+        return "validation"
+    return "fresh" if "fresh" in scored else min(scored)
+
+
 def _claims_table(spec: dict, pairs: pd.DataFrame) -> pd.DataFrame:
     """The paper's significance claims beside this experiment's verdict by the paper's criterion."""
     rows = []
@@ -213,10 +241,14 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, primary: str, criterion: str
         if primary == "validation"
         else "fresh episodes, never the ones that selected a generalist"
     )
+    median_note = (
+        " (the authors' code takes the median from 2024-01-22 on: the paper-vs-this table shows both)"
+        if criterion == "paper"
+        else ""
+    )
     notes = [
         f"Scores on this page are {scoring}; the tables hold every scoring mode scored. A run's score on a set "
-        "is its mean over the set's morphologies, as the paper's text says (the authors' code takes the median "
-        "from 2024-01-22 on; the paper-vs-this table shows both).",
+        f"is its mean over the set's morphologies, as the paper's text says{median_note}.",
         "Stars: two-sided Mann-Whitney U, uncorrected, * p < 0.05, ** p < 0.01 (the paper's criterion); "
         "Holm-corrected p beside it."
         if criterion == "paper"
@@ -252,12 +284,12 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     summary = st.summary(means, seed)
     pairs = st.pairwise(means)
     is_paper = spec.get("name", "").startswith("paper-")
-    scored = set(means["scoring"])
-    primary = "validation" if is_paper and "validation" in scored else "fresh" if "fresh" in scored else min(scored)
+    primary = _primary(spec, means)
     criterion = "paper" if is_paper else "holm"
     paper = _paper_table(spec, means, medians, generations, seed)
+    variance = _variance_table(scores[scores["scoring"] == _primary(spec, means)], exp, spec)
     claims = _claims_table(spec, pairs[pairs["scoring"] == primary])
-    tables = {"per-run": means, "summary": summary, "pairwise": pairs}
+    tables = {"per-run": means, "summary": summary, "pairwise": pairs, "variance": variance}
     if not paper.empty:
         tables["paper-vs-this"] = paper
     if not claims.empty:
@@ -290,6 +322,9 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
             images.append((f"{task_name}, {set_name}: scores per run", box))
         heat = figures.heatmaps(shown_scores, task, out)
         images.append((f"{task_name}: mean score per morphology (training box in red)", heat))
+        if not variance[variance["task"] == task_name].empty:
+            shares = figures.variance_shares(variance, task, out)
+            images.append((f"{task_name}: which parameter matters (share of the heat map's variance)", shares))
         arms = figures.bandit_arms(st.arm_frequencies(arm_counts, len(task.validation_grid())), task, out)
         if arms is not None:
             images.append((f"{task_name}: how often the bandit chose each morphology", arms))
@@ -307,6 +342,8 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     unfinished = "" if n_scored == expected else " (the experiment is not finished)"
     status = f"{n_scored} of {expected} runs scored{unfinished}"
     sections = [("Summary per task, variant and set", summary), ("Pairwise tests (within a task and set)", pairs)]
+    if not variance.empty:
+        sections.append(("Which parameter matters: shares of the variance over the outer grid", variance))
     if not paper.empty:
         sections.append(("The paper vs this experiment", paper))
     if not claims.empty:

@@ -31,6 +31,10 @@ class Schedule(Protocol):
     ``state()`` / ``load_state(state)`` checkpoint it: the state is JSON, and a schedule restored
     from it continues exactly as the original would. Schedules keep their state in dataclass fields
     with ``init=False``, so ``state_of`` / ``load_state_into`` capture all of it and cannot drift.
+
+    Optional: ``observe_validation(g, scores)``, if a schedule has it, gets the generation's scores
+    on every validation morphology (in ``grid``'s order) just before ``observe``; and a setting
+    named ``horizon`` left at None is filled with the run's generations when the run starts.
     """
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray: ...
@@ -54,9 +58,14 @@ _BUILTINS = {
     "bandit": "morphgen.schedules.bandit:Bandit",
     "egreedy": "morphgen.schedules.egreedy:EpsilonGreedy",
     "alp-gmm": "morphgen.schedules.alp_gmm:AlpGmm",
+    "betawalk": "morphgen.schedules.betawalk:BetaWalk",
+    "border-incremental": "morphgen.schedules.border_incremental:BorderIncremental",
+    "feature-curriculum": "morphgen.schedules.feature_curriculum:FeatureCurriculum",
 }
 _GIVEN = ("low", "high", "grid")
-REGISTRY = Registry("schedule", "morphgen.schedules", _BUILTINS, aliases={"mab": "bandit"})
+REGISTRY = Registry(
+    "schedule", "morphgen.schedules", _BUILTINS, aliases={"mab": "bandit", "border_incr": "border-incremental"}
+)
 
 
 def register(name: str, target: str | type | None = None, *aliases: str) -> Any:

@@ -1,4 +1,7 @@
-"""beta: low + (high - low) x Beta(alpha, beta) per parameter; alpha = beta = 0.1 (the paper) favours the edges."""
+"""beta: low + (high - low) x Beta(alpha, beta) per parameter; alpha = beta = 0.1 (the paper) favours the edges.
+
+The authors' code also has "beta02": alpha = beta = 0.2.
+"""
 
 from __future__ import annotations
 

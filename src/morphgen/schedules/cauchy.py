@@ -1,6 +1,7 @@
 """cauchy: like gaussian but Cauchy (heavier tails), scale = scale_fraction x range, truncated.
 
-The paper names the distribution; scale_fraction = 1/4 comes from the authors' code.
+The paper names the distribution; scale_fraction = 1/4 comes from the authors' code ("cauchy1";
+their "cauchy2" is 3/8).
 """
 
 from __future__ import annotations

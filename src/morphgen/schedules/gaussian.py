@@ -1,6 +1,8 @@
 """gaussian: centred in the training box, sigma = sigma_fraction x range per parameter, truncated.
 
-The paper gives the centre and a diagonal covariance; sigma_fraction = 1/4 comes from the authors' code.
+The paper gives the centre and a diagonal covariance; sigma_fraction = 1/4 comes from the authors'
+code ("gaussian1"; their "gaussian2" is 3/8). ``mean = "upper"`` centres it on the box's upper
+corner instead, the authors' "gauss_dec" (utils.py), which the paper does not report.
 """
 
 from __future__ import annotations
@@ -9,9 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen.checks import positive
+from morphgen.checks import one_of, positive
 from morphgen.schedules import register, truncated
 from morphgen.schedules.stateless import Stateless
+
+MEANS = ("centre", "upper")
 
 
 @register("gaussian")
@@ -21,10 +25,13 @@ class Gaussian(Stateless):
     high: np.ndarray
     grid: np.ndarray
     sigma_fraction: float = 0.25
+    mean: str = "centre"
 
     def __post_init__(self) -> None:
         self.sigma_fraction = positive("schedule.sigma_fraction", self.sigma_fraction)
+        one_of("schedule.mean", self.mean, MEANS)
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
-        centre, sigma = (self.low + self.high) / 2, self.sigma_fraction * (self.high - self.low)
+        centre = (self.low + self.high) / 2 if self.mean == "centre" else self.high
+        sigma = self.sigma_fraction * (self.high - self.low)
         return truncated(lambda: rng.normal(centre, sigma), self.low, self.high)
