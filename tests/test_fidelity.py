@@ -312,3 +312,28 @@ def test_authors_profile_reproduces_each_tasks_network_episode_length_and_bandit
     )
     assert kept.schedule.settings["reward_rule"] == "paper"
     assert kept.controller.hidden == 20 and kept.evaluation.max_steps == 1000
+
+
+def test_a_profile_never_overrides_an_explicit_setting_whatever_the_path_and_the_run_resumes(tmp_path):
+    from morphgen import experiment
+    from morphgen.cli import main as cli_main
+
+    explicit = {"name": "incremental", "order": "param1-fastest"}
+    data = {"task": "bipedal", "profile": "authors", "schedule": explicit, "generations": 3}
+    data["optimizer"], data["evaluation"] = {"popsize": 4}, {"backend": "serial", "max_steps": 20}
+    cfg = cfgmod.from_dict(data)
+    assert cfgmod.from_dict(cfg.to_dict()).schedule.settings["order"] == "param1-fastest", "a stored config"
+    args = ["train", "--task", "bipedal", "--profile", "authors", "--schedule", "incremental", "--set"]
+    args += ['schedule.order="param1-fastest"', "--generations", "3", "--max-steps", "20", "--popsize", "4"]
+    assert cli_main([*args, "--backend", "serial", "--quiet", "--out", str(tmp_path / "cli")]) == 0
+    morphgen.train(cfg, out=tmp_path / "api", progress=False)
+    for name in ("cli", "api"):
+        run = morphgen.load_run(tmp_path / name)
+        assert run.config["schedule"]["settings"]["order"] == "param1-fastest"
+        assert run.generations["m_leg_width"].tolist() == [7.0, 9.0, 11.0], "parameter 1 varies fastest"
+        morphgen.train(resume=tmp_path / name, generations=4, progress=False)
+        assert len(morphgen.load_run(tmp_path / name).generations) == 4
+    spec = experiment.spec_from_dict(
+        {"tasks": ["bipedal"], "run": {"profile": "authors"}, "variants": {"inc": {"schedule": explicit}}}
+    )
+    assert cfgmod.from_dict(spec.runs()[0].config).schedule.settings["order"] == "param1-fastest"

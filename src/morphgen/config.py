@@ -153,7 +153,8 @@ def apply_profile(data: dict[str, Any]) -> dict[str, Any]:
                 continue
             rest = rest[1:]
         node = out.setdefault(section, {})
-        if isinstance(node, dict):
+        given = node.get("settings", {}) if section == "schedule" and isinstance(node, dict) else {}
+        if isinstance(node, dict) and isinstance(given, dict) and rest[0] not in given:
             node.setdefault(rest[0], value)
     if task is not None and isinstance(out.get("env", {}), dict):
         out["env"] = {**task.profile_env(profile), **out.get("env", {})}
