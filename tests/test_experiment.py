@@ -68,6 +68,15 @@ def table(exp: Path, run: experiment.RunSpec) -> pd.DataFrame:
         ({"seeds": 0}, "seeds must be an integer >= 1"),
         ({"budget": 3}, "unknown key 'budget' in the experiment spec; allowed: name, tasks, seeds"),
         ({"evaluation": {"episodes": 1, "repeats": 2}}, "unknown key 'repeats' in \\[evaluation\\]"),
+        ({"variants": [1]}, "variants: each item is a schedule name or a table of run settings, got 1"),
+        (
+            {"variants": [["random"]]},
+            "variants: each item is a schedule name or a table of run settings, got \\['random'\\]",
+        ),
+        ({"variants": [{"schedule": 5}]}, "variants: schedule must be a schedule name or a table, got 5"),
+        ({"tasks": ["bipedal", "bipedal"]}, "tasks: each task once, got \\['bipedal', 'bipedal'\\]"),
+        ({"variants": {"x": {"schedule": "random", "seed": 4}}}, "variants.x.seed: set seeds with the experiment's"),
+        ({"variants": {"x": {"schedule": "beta", "task": "ant"}}}, "variants.x.task: set tasks with the experiment's"),
     ],
 )
 def test_spec_errors_fail_before_any_work_naming_the_key(tmp_path, change, match):

@@ -124,6 +124,8 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
     for task in task_names:
         if task not in tasks.names():
             raise ConfigError(f"tasks: unknown task {task!r}; allowed: {', '.join(tasks.names())}")
+    if len(set(task_names)) != len(task_names):
+        raise ConfigError(f"tasks: each task once, got {task_names!r}")
     seeds = data.get("seeds", 1)
     if isinstance(seeds, int) and not isinstance(seeds, bool):
         seeds = list(range(int_at_least("seeds", seeds, 1)))
@@ -173,6 +175,8 @@ def _variants(raw: Any) -> dict[str, dict[str, Any]]:
     if isinstance(raw, list):
         items = {}
         for item in raw:
+            if not isinstance(item, str | dict):
+                raise ConfigError(f"variants: each item is a schedule name or a table of run settings, got {item!r}")
             table = {"schedule": item} if isinstance(item, str) else dict(item)
             label = table.pop("label", None) or _schedule_name(table)
             if label in items:
@@ -187,6 +191,11 @@ def _variants(raw: Any) -> dict[str, dict[str, Any]]:
             raise ConfigError(f"variants: {label!r} is not a usable label (a non-empty name without '/')")
         if not isinstance(table, dict):
             raise ConfigError(f"variants.{label} must be a table of run settings, got {table!r}")
+        for key in ("task", "seed"):
+            if key in table:
+                raise ConfigError(
+                    f"variants.{label}.{key}: set {key}s with the experiment's `{key}s`, not in a variant"
+                )
         table = copy.deepcopy(table)
         if isinstance(table.get("schedule"), str):
             table["schedule"] = {"name": table["schedule"]}
@@ -196,6 +205,8 @@ def _variants(raw: Any) -> dict[str, dict[str, Any]]:
 
 def _schedule_name(table: dict[str, Any]) -> str:
     schedule = table.get("schedule", "random")
+    if not isinstance(schedule, str | dict):
+        raise ConfigError(f"variants: schedule must be a schedule name or a table, got {schedule!r}")
     return schedule if isinstance(schedule, str) else schedule.get("name", "random")
 
 
