@@ -13,7 +13,7 @@ import pytest
 
 import morphgen
 from morphgen import experiment
-from morphgen.checks import ConfigError
+from morphgen.checks import ConfigError, RunDirError
 from morphgen.cli import main as cli_main
 
 TIMING = ["wall_s"]
@@ -257,3 +257,33 @@ def test_paper_mab_dry_run_shows_the_authors_network_episodes_and_scoring(capsys
 def test_scoring_settings_are_checked_naming_the_key(evaluation, match):
     with pytest.raises(ConfigError, match=match):
         experiment.spec_from_dict({**TINY, "evaluation": evaluation})
+
+
+def test_a_run_directory_holding_another_run_than_the_spec_asks_for_is_refused(tmp_path, capsys):
+    exp = tmp_path / "exp"
+    spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
+    experiment.run_experiment(spec, exp, jobs=1, progress=False)
+    run = spec.runs()[0]
+    swapped = {**run.config, "schedule": {"name": "beta"}}
+    morphgen.train(swapped, out=exp / run.rel, force=True, progress=False)
+    (exp / "scores.csv").unlink()
+    with pytest.raises(
+        RunDirError,
+        match="holds another run than the experiment asks for there .bipedal, random, "
+        "seed 0.: its schedule.name is 'beta', the spec's is 'random'",
+    ):
+        experiment.run_experiment(spec, exp, jobs=1, progress=False)
+    assert cli_main(["evaluate", str(exp)]) == 2
+    assert "its schedule.name is 'beta'" in capsys.readouterr().err
+    assert not (exp / "scores.csv").exists(), "nothing scored under the wrong label"
+
+
+def test_more_jobs_than_cores_still_scores_and_an_unanswered_ray_address_fails_before_any_run(tmp_path):
+    spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
+    many = 4 * os.cpu_count() + 1  # more than scoring could run as episode workers on this machine
+    scores = experiment.run_experiment(spec, tmp_path / "many", jobs=many, progress=False)
+    assert not scores.empty and set(scores["seed"]) == {0}
+    start = time.monotonic()
+    with pytest.raises(ConfigError, match="evaluation.ray_address: no Ray cluster answers at 127.0.0.1:1"):
+        experiment.run_experiment(spec, tmp_path / "ray", backend="ray", ray_address="127.0.0.1:1", progress=False)
+    assert time.monotonic() - start < 10 and not (tmp_path / "ray").exists()

@@ -114,3 +114,11 @@ def test_render_takes_raw_weights_with_a_task(tmp_path):
     assert len(clip.frames) == clip.lengths[0] <= 15 and (tmp_path / "w.gif").exists()
     with pytest.raises(ConfigError, match="needs task="):
         render.render(weights, out=tmp_path / "v.gif")
+
+
+def test_morphgen_render_can_be_called_again_and_again(tmp_path):
+    weights = np.zeros(584)  # bipedal's 24-20-4 network
+    for k in range(3):
+        clip = morphgen.render(weights, [[8, 34]], task="bipedal", out=tmp_path / f"w{k}.gif", steps=4)
+        assert len(clip.frames) == 4 and (tmp_path / f"w{k}.gif").exists()
+    assert morphgen.render.filmstrip is render.filmstrip

@@ -27,9 +27,9 @@ def __getattr__(name: str):
 
         return load_run
     if name == "render":
-        from morphgen.render import render
+        import importlib
 
-        return render
+        return importlib.import_module("morphgen.render")  # the module, callable as its render()
     if name == "load_experiment":
         from morphgen.experiment import load_experiment
 

@@ -266,6 +266,29 @@ def validate(cfg: RunConfig) -> None:
         raise ConfigError(f"env: {exc}") from None
 
 
+def differences(a: RunConfig, b: RunConfig, ignore: tuple[str, ...] = ()) -> list[tuple[str, Any, Any]]:
+    """Every dotted setting (``schedule.settings.gamma``, ...) whose value differs between ``a`` and
+    ``b``, with both values; settings named in ``ignore`` (or under them) are left out."""
+    flat_a, flat_b = _flatten(a.to_dict()), _flatten(b.to_dict())
+    keys = sorted(set(flat_a) | set(flat_b))
+    skip = tuple(ignore)
+    return [
+        (key, flat_a.get(key), flat_b.get(key))
+        for key in keys
+        if flat_a.get(key) != flat_b.get(key) and not any(key == i or key.startswith(f"{i}.") for i in skip)
+    ]
+
+
+def _flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, dict) and value:
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
 def resolve(cfg: RunConfig) -> RunConfig:
     """A copy with the per-task and computed defaults filled in and the schedule name canonical."""
     task = tasks.get(cfg.task)

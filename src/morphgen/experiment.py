@@ -34,7 +34,17 @@ from morphgen import config as cfgmod
 from morphgen import registry, tasks
 from morphgen.checks import ConfigError, RunDirError, int_at_least, one_of
 from morphgen.evaluation import backends
-from morphgen.runstore import CONFIG, MANIFEST, SCORE_KEYS, TABLE, load_run, read_config, read_scores, write_atomic
+from morphgen.runstore import (
+    CONFIG,
+    MANIFEST,
+    SCORE_KEYS,
+    TABLE,
+    load_run,
+    read_config,
+    read_scores,
+    settings_of,
+    write_atomic,
+)
 from morphgen.scoring import SCORINGS, score_run
 from morphgen.tasks.base import SPLITS
 
@@ -242,6 +252,27 @@ def _open(exp: Path, spec: Spec) -> None:
     write_atomic(stored_path, (json.dumps(spec.to_dict(), indent=2, sort_keys=True) + "\n").encode())
 
 
+# Settings a run of an experiment may hold otherwise than its spec: its length grows with the spec,
+# and where episodes run is the launcher's choice.
+_RUN_MAY_DIFFER = ("generations", "evaluation.backend", "evaluation.workers", "evaluation.ray_address")
+
+
+def check_run_matches(path: Path, run: RunSpec) -> None:
+    """RunDirError naming the setting if the run directory ``path`` holds another run than ``run``."""
+    if not (path / CONFIG).exists():
+        return
+    try:
+        stored = cfgmod.resolve(cfgmod.from_dict(settings_of(read_config(path))))
+    except ConfigError as exc:
+        raise RunDirError(f"{path / CONFIG} is not a run config this experiment can use ({exc})") from None
+    wanted = cfgmod.resolve(cfgmod.from_dict(run.config))
+    for key, have, want in cfgmod.differences(stored, wanted, _RUN_MAY_DIFFER)[:1]:
+        raise RunDirError(
+            f"{path} holds another run than the experiment asks for there ({run.task}, {run.variant}, seed "
+            f"{run.seed}): its {key} is {have!r}, the spec's is {want!r}; move it away or use another --out"
+        )
+
+
 def run_state(path: Path, generations: int) -> tuple[str, int]:
     """("done" | "started" | "pending", generations done) of one run directory."""
     if not (path / CONFIG).exists():
@@ -293,8 +324,15 @@ def run_experiment(
 ) -> pd.DataFrame:
     """Train every unfinished run of ``spec`` in ``out``, then score every unscored one; returns the scores."""
     exp = Path(out)
+    backends.check(backend, None, ray_address)  # what scoring will need, before the first run
+    if backend == "ray" and ray_address not in (None, "auto"):
+        from morphgen.evaluation.backends.ray_cluster import check_reachable
+
+        check_reachable(ray_address)
     _open(exp, spec)
     runs = spec.runs()
+    for r in runs:
+        check_run_matches(exp / r.rel, r)
     lengths = {r.rel: _generations(r) for r in runs}
     todo = [r for r in runs if run_state(exp / r.rel, lengths[r.rel])[0] != "done"]
     bar = tqdm(
@@ -306,7 +344,7 @@ def run_experiment(
         else:
             _train_locally(exp, todo, jobs or backends.default_workers(), lambda: _refresh(bar, exp, lengths))
         _refresh(bar, exp, lengths)
-    return evaluate(exp, backend=backend, ray_address=ray_address, workers=jobs, progress=progress)
+    return evaluate(exp, backend=backend, ray_address=ray_address, progress=progress)  # scoring: every core
 
 
 def _refresh(bar: tqdm, exp: Path, lengths: dict[str, int]) -> None:
@@ -329,7 +367,7 @@ def _train_locally(exp: Path, todo: list[RunSpec], jobs: int, tick: Callable[[],
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_die_with_parent) as pool:
         while pending or running:
             while pending and len(running) < jobs:
-                free = jobs - len(running)
+                free = min(jobs, backends.default_workers()) - len(running)  # the cores no run holds
                 cores = max(1, free // len(pending))
                 evaluation = {"backend": "serial"} if cores == 1 else {"backend": "processes", "workers": cores}
                 run = pending.pop(0)
@@ -380,6 +418,8 @@ def evaluate(
         spec = spec_from_dict(json.loads((target / SPEC).read_text()))
         episodes = episodes or spec.evaluation["episodes"]
         modes, split = spec.evaluation["scoring"], spec.evaluation["split"]
+        for r in spec.runs():
+            check_run_matches(target / r.rel, r)
         runs = [(r.task, r.variant, r.seed, target / r.rel) for r in spec.runs()]
     elif (target / CONFIG).exists():
         config = read_config(target)

@@ -37,7 +37,8 @@ def _run_slice(batch: EpisodeBatch, libm_fingerprint: str) -> EpisodeResults:
     return run_batch(batch, _POOL)
 
 
-def _check_reachable(address: str) -> None:
+def check_reachable(address: str) -> None:
+    """ConfigError within seconds if nothing answers at ``address`` (HOST:PORT), instead of Ray's long wait."""
     host, sep, port = address.rpartition(":")
     if not sep or not port.isdigit():
         raise ConfigError(f"evaluation.ray_address must be 'auto' or HOST:PORT, got {address!r}")
@@ -62,7 +63,7 @@ class RayBackend:
                 ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
             else:
                 if address != "auto":
-                    _check_reachable(address)
+                    check_reachable(address)
                 try:
                     ray.init(address=address, log_to_driver=False, configure_logging=False)
                 except ConnectionError as exc:
