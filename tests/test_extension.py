@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 import textwrap
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -15,6 +16,7 @@ from morphgen import schedules, tasks
 from morphgen.checks import ConfigError
 from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.optimizer import ALGORITHMS
+from morphgen.schedules.stateless import FieldState
 
 USER_MODULE = '''
 import dataclasses
@@ -258,3 +260,57 @@ def test_the_extending_walk_through_schedule_works_as_written(tmp_path, monkeypa
     finally:
         schedules.REGISTRY._entries.pop("widening", None)
         schedules.REGISTRY._loaded.pop("widening", None)
+
+
+@dataclass
+class _Misbehaving(FieldState):
+    """A plugin schedule that returns ``proposal`` and records ``columns``."""
+
+    low: np.ndarray
+    high: np.ndarray
+    grid: np.ndarray
+    proposal: object = None
+    columns: tuple = ()
+
+    def propose(self, generation, rng):
+        return self.low if self.proposal is None else self.proposal
+
+    def observe(self, generation, morphology, f, pop_best=None):
+        return None
+
+    def record(self):
+        return dict.fromkeys(self.columns, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("settings", "match"),
+    [
+        ({"columns": ("best_f", "mine")}, "record.. returns best_f, morphgen's own columns of generations.csv"),
+        ({"proposal": [25.0, 34.0]}, r"proposed \[25.0, 34.0\] at generation 0, outside the training box"),
+        ({"proposal": [float("nan"), 34.0]}, "a morphology is 2 finite numbers .leg_width, leg_height."),
+        ({"proposal": [8.0, 30.0, 1.0]}, "a morphology is 2 finite numbers"),
+        ({"proposal": "wide"}, "proposed 'wide' at generation 0"),
+    ],
+)
+def test_a_misbehaving_plugin_schedule_stops_the_run_at_once_naming_itself(tmp_path, settings, match):
+    schedules.register("misbehaving", _Misbehaving)
+    try:
+        with pytest.raises(ConfigError, match=match) as caught:
+            morphgen.train(small(schedule={"name": "misbehaving", **settings}), out=tmp_path / "run", progress=False)
+        assert "schedule 'misbehaving'" in str(caught.value)
+        assert not (tmp_path / "run").exists(), "a failed start leaves no directory"
+    finally:
+        schedules.REGISTRY._entries.pop("misbehaving")
+        schedules.REGISTRY._loaded.pop("misbehaving", None)
+
+
+def test_an_installed_entry_point_named_like_a_builtin_is_a_clear_error(user_module):
+    dist = user_module / "my_morphgen_plugins-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: my-morphgen-plugins\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[morphgen.schedules]\nrandom = my_morphgen_plugins:Corners\n")
+    code = "from morphgen import schedules; schedules.names()"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert "entry point 'random' = 'my_morphgen_plugins:Corners' in group morphgen.schedules" in proc.stderr
+    assert "(package my-morphgen-plugins)" in proc.stderr and "pick another name" in proc.stderr

@@ -120,7 +120,9 @@ class Trainer:
         i, cfg = self.generation, self.cfg
         shared = cfg.evaluation.episode_seeds == "shared"
         start = time.perf_counter()
-        morphology = self.schedule.propose(i, np.random.default_rng(seedmod.stream(cfg.seed, seedmod.SCHEDULE, i)))
+        morphology = self._checked(
+            self.schedule.propose(i, np.random.default_rng(seedmod.stream(cfg.seed, seedmod.SCHEDULE, i))), i
+        )
         steps = 0
 
         def evaluate(weights: np.ndarray) -> np.ndarray:
@@ -162,9 +164,38 @@ class Trainer:
             }
         )
         row.update({f"val_{k:02d}": float(s) for k, s in enumerate(val_scores)})
-        row.update(self.schedule.record())
+        extra = self.schedule.record()
+        clash = sorted(set(extra) & set(row))
+        if clash:
+            raise ConfigError(
+                f"schedule {cfg.schedule.name!r}: record() returns {', '.join(clash)}, morphgen's own "
+                "columns of generations.csv; the schedule must name its columns otherwise"
+            )
+        row.update(extra)
         self.store.append_row(row)
         return row
+
+    def _checked(self, proposal: Any, generation: int) -> np.ndarray:
+        """The schedule's proposal as a morphology; ConfigError naming the schedule if it is not one
+        value per parameter, all finite and inside the training box (beyond it lie test morphologies)."""
+        name, task = self.cfg.schedule.name, self.task
+        try:
+            morphology = np.asarray(proposal, dtype=float)
+        except (TypeError, ValueError):
+            morphology = None
+        if morphology is None or morphology.shape != (len(task.params),) or not np.isfinite(morphology).all():
+            raise ConfigError(
+                f"schedule {name!r} proposed {proposal!r} at generation {generation}: "
+                f"a morphology is {len(task.params)} finite numbers ({', '.join(task.param_names)})"
+            )
+        slack = 1e-9 * np.maximum(1.0, np.abs(task.train_high))
+        if np.any(morphology < task.train_low - slack) or np.any(morphology > task.train_high + slack):
+            box = ", ".join(f"{p.name} {list(p.train)}" for p in task.params)
+            raise ConfigError(
+                f"schedule {name!r} proposed {morphology.tolist()} at generation {generation}, outside the "
+                f"training box ({box}): the run would train on test-set morphologies"
+            )
+        return morphology
 
     def checkpoint(self) -> None:
         arrays = {f"opt/{k}": v for k, v in self.optimizer.state().items()}

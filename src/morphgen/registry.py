@@ -72,6 +72,14 @@ class Registry:
             return
         self._plugins_read = True
         for ep in metadata.entry_points(group=self.group):
+            taken = self._entries.get(self._aliases.get(ep.name, ep.name))
+            if taken is not None and taken != ep.value:
+                self._plugins_read = False
+                dist = f" (package {ep.dist.name})" if getattr(ep, "dist", None) else ""
+                raise ConfigError(
+                    f"entry point {ep.name!r} = {ep.value!r} in group {self.group}{dist}: that {self.kind} name "
+                    f"is taken (by {taken}); the plugin must pick another name"
+                )
             self._entries.setdefault(ep.name, ep.value)
 
     def names(self) -> tuple[str, ...]:
