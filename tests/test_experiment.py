@@ -287,3 +287,91 @@ def test_more_jobs_than_cores_still_scores_and_an_unanswered_ray_address_fails_b
     with pytest.raises(ConfigError, match="evaluation.ray_address: no Ray cluster answers at 127.0.0.1:1"):
         experiment.run_experiment(spec, tmp_path / "ray", backend="ray", ray_address="127.0.0.1:1", progress=False)
     assert time.monotonic() - start < 10 and not (tmp_path / "ray").exists()
+
+
+@pytest.fixture(scope="module")
+def scored_once(tmp_path_factory):
+    exp = tmp_path_factory.mktemp("scored") / "exp"
+    spec = experiment.spec_from_dict({**TINY, "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}})
+    experiment.run_experiment(spec, exp, jobs=2, progress=False)
+    return exp
+
+
+def _copy(src, dst):
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_a_cut_or_edited_scores_file_is_rescored_to_the_same_scores(scored_once, tmp_path):
+    original = (scored_once / "scores.csv").read_text()
+    lines = original.splitlines(keepends=True)
+    cut = _copy(scored_once, tmp_path / "cut")
+    (cut / "scores.csv").write_text("".join(lines[: len(lines) // 2 + 7]))  # seed 1's block cut short
+    edited = _copy(scored_once, tmp_path / "edited")
+    frame = pd.read_csv(edited / "scores.csv")
+    frame.loc[5, "leg_width"] = 99.0  # a row that is not its morphology any more
+    frame.to_csv(edited / "scores.csv", index=False)
+    for exp in (cut, edited):
+        experiment.evaluate(exp, backend="serial", progress=False)
+        again = pd.read_csv(exp / "scores.csv").sort_values(["seed", "set", "morph_index"], kind="stable")
+        straight = pd.read_csv(scored_once / "scores.csv").sort_values(["seed", "set", "morph_index"], kind="stable")
+        pd.testing.assert_frame_equal(again.reset_index(drop=True), straight.reset_index(drop=True), check_exact=True)
+
+
+@pytest.mark.parametrize(
+    ("damage", "match"),
+    [
+        (lambda text: text.replace(",", ";"), "scores.csv is damaged: no column"),
+        (lambda text: "", None),
+        (lambda text: text.replace("\n", "\n\x00garbage,", 1)[:200] + "\xff", "scores.csv"),
+        (
+            lambda text: "\n".join([*text.splitlines()[:3], text.splitlines()[3].rsplit(",", 2)[0] + ",nan,25"]),
+            "line 4: score",
+        ),
+        (
+            lambda text: "\n".join([*text.splitlines()[:3], text.splitlines()[3].rsplit(",", 2)[0] + ",fast,25"]),
+            "line 4: score 'fast' is not a finite number",
+        ),
+    ],
+)
+def test_a_damaged_scores_file_is_a_one_line_refusal_naming_it(scored_once, tmp_path, damage, match, capsys):
+    exp = _copy(scored_once, tmp_path / "exp")
+    (exp / "scores.csv").write_bytes(damage((exp / "scores.csv").read_text()).encode("utf-8", "surrogateescape"))
+    if match is None:  # an empty file is no scores: everything is scored again
+        experiment.evaluate(exp, backend="serial", progress=False)
+        assert len(pd.read_csv(exp / "scores.csv")) == len(pd.read_csv(scored_once / "scores.csv"))
+        return
+    for command in (["evaluate", str(exp)], ["report", str(exp)]):
+        assert cli_main(command) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and match.split(":")[0] in err and "Traceback" not in err, err
+
+
+def test_rows_of_runs_the_spec_does_not_name_stay_out_of_the_statistics(scored_once, tmp_path):
+    from morphgen.analysis import report
+
+    exp = _copy(scored_once, tmp_path / "exp")
+    frame = pd.read_csv(exp / "scores.csv")
+    stray = frame[frame["seed"] == 0].assign(seed=7, score=-1e6)  # a copied run's rows
+    pd.concat([frame, stray]).to_csv(exp / "scores.csv", index=False)
+    report.build(exp)
+    summary = pd.read_csv(exp / "report" / "summary.csv")
+    assert set(summary["n"]) == {2} and summary["median"].min() > -1e5
+    assert "2 of 2 runs scored" in (exp / "report" / "index.html").read_text()
+    experiment.evaluate(exp, backend="serial", progress=False)
+    assert (pd.read_csv(exp / "scores.csv")["seed"] == 7).any(), "evaluate keeps what it does not own"
+
+
+def test_two_evaluates_at_once_lose_no_rows(scored_once, tmp_path):
+    exp = _copy(scored_once, tmp_path / "exp")
+    (exp / "scores.csv").unlink()
+    procs = [
+        subprocess.Popen([sys.executable, "-m", "morphgen.cli", "evaluate", str(exp), "--backend", "serial", "--quiet"])
+        for _ in range(2)
+    ]
+    assert [p.wait(timeout=300) for p in procs] == [0, 0]
+    again = pd.read_csv(exp / "scores.csv").sort_values(["seed", "set", "morph_index"], kind="stable")
+    straight = pd.read_csv(scored_once / "scores.csv").sort_values(["seed", "set", "morph_index"], kind="stable")
+    pd.testing.assert_frame_equal(again.reset_index(drop=True), straight.reset_index(drop=True), check_exact=True)

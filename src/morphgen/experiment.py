@@ -31,17 +31,19 @@ import pandas as pd
 from tqdm import tqdm
 
 from morphgen import config as cfgmod
-from morphgen import registry, tasks
+from morphgen import registry, score_table, tasks
 from morphgen.checks import ConfigError, RunDirError, int_at_least, one_of
 from morphgen.evaluation import backends
 from morphgen.runstore import (
     CONFIG,
     MANIFEST,
     SCORE_KEYS,
+    SCORES,
     TABLE,
     load_run,
     read_config,
     read_scores,
+    scores_lock,
     settings_of,
     write_atomic,
 )
@@ -49,7 +51,6 @@ from morphgen.scoring import SCORINGS, score_run
 from morphgen.tasks.base import SPLITS
 
 SPEC = "experiment.json"
-SCORES = "scores.csv"
 SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "evaluation")
 EVALUATION_KEYS = ("episodes", "scoring", "split")
 SCORE_COLUMNS = ("task", "variant", "schedule", "seed", "scoring", "set", "morph_index")
@@ -420,43 +421,52 @@ def evaluate(
         modes, split = spec.evaluation["scoring"], spec.evaluation["split"]
         for r in spec.runs():
             check_run_matches(target / r.rel, r)
-        runs = [(r.task, r.variant, r.seed, target / r.rel) for r in spec.runs()]
+        runs = [(r.task, r.variant, r.seed, target / r.rel, r.config.get("train_box", {})) for r in spec.runs()]
     elif (target / CONFIG).exists():
         config = read_config(target)
-        runs = [(config["task"], config["schedule"]["name"], config["seed"], target)]
+        runs = [(config["task"], config["schedule"]["name"], config["seed"], target, config.get("train_box", {}))]
         episodes, modes, split = episodes or 1, ["fresh"], "box"
     else:
         raise RunDirError(f"{target} is neither an experiment ({SPEC}) nor a run directory ({CONFIG})")
     scores_path = target / SCORES
-    scores = read_scores(scores_path)
-    scored = set() if scores.empty else set(zip(*(scores[c] for c in SCORE_KEYS), strict=True))
-    todo = [
-        (*r, mode)
-        for r in runs
-        for mode in modes
-        if (r[0], r[1], r[2], mode) not in scored
-        and (r[3] / CONFIG).exists()
-        and run_state(r[3], read_config(r[3])["generations"])[0] == "done"
-    ]
-    if not todo:
-        return scores
-    engine = backends.make(backend, workers, ray_address)
-    try:
-        for task, variant, seed, path, mode in tqdm(todo, disable=not progress, desc="scoring", unit="run"):
-            frame = score_run(path, engine, episodes, mode, split)
-            config = load_run(path).config
-            head = pd.DataFrame(
-                {"task": task, "variant": variant, "schedule": config["schedule"]["name"]}, index=frame.index
-            )
-            head["seed"] = seed
-            head["scoring"] = mode
-            frame = pd.concat([head, frame], axis=1)
-            scores = frame if scores.empty else pd.concat([scores, frame], ignore_index=True)
-            buf = io.StringIO()
-            scores.to_csv(buf, index=False)
-            write_atomic(scores_path, buf.getvalue().encode())
-    finally:
-        engine.close()
+    with scores_lock(target):
+        stored = read_scores(scores_path)
+        ours = {(task, variant, seed) for task, variant, seed, *_ in runs}
+        boxes = [(task, variant, seed, box) for task, variant, seed, _, box in runs]
+        if stored.empty:
+            foreign, scores = stored, stored
+        else:
+            mine = pd.Series(list(zip(stored["task"], stored["variant"], stored["seed"], strict=True))).isin(ours)
+            foreign = stored[~mine.to_numpy()]
+            scores = score_table.complete_blocks(stored[mine.to_numpy()], boxes, split, episodes)
+        scored = set() if scores.empty else set(zip(*(scores[c] for c in SCORE_KEYS), strict=True))
+        todo = [
+            (task, variant, seed, path, mode)
+            for task, variant, seed, path, _ in runs
+            for mode in modes
+            if (task, variant, seed, mode) not in scored
+            and (path / CONFIG).exists()
+            and run_state(path, read_config(path)["generations"])[0] == "done"
+        ]
+        if not todo:
+            return scores
+        engine = backends.make(backend, workers, ray_address)
+        try:
+            for task, variant, seed, path, mode in tqdm(todo, disable=not progress, desc="scoring", unit="run"):
+                frame = score_run(path, engine, episodes, mode, split)
+                config = load_run(path).config
+                head = pd.DataFrame(
+                    {"task": task, "variant": variant, "schedule": config["schedule"]["name"]}, index=frame.index
+                )
+                head["seed"] = seed
+                head["scoring"] = mode
+                frame = pd.concat([head, frame], axis=1)
+                scores = frame if scores.empty else pd.concat([scores, frame], ignore_index=True)
+                buf = io.StringIO()
+                pd.concat([foreign, scores], ignore_index=True).to_csv(buf, index=False)
+                write_atomic(scores_path, buf.getvalue().encode())
+        finally:
+            engine.close()
     return scores
 
 

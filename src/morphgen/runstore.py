@@ -30,6 +30,7 @@ import socket
 import tempfile
 import time
 import zipfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -326,16 +327,54 @@ SCORE_KEYS = ("task", "variant", "seed", "scoring")
 """What one run's block of an experiment's ``scores.csv`` rows is keyed by."""
 
 
+SCORES = "scores.csv"
+SCORES_LOCK = ".scores.lock"
+SCORE_COLUMNS = ("task", "variant", "schedule", "seed", "set", "morph_index", "episode", "score", "steps")
+"""The columns every ``scores.csv`` has (beside ``scoring``, ``reset_seed`` and the parameters)."""
+
+
 def read_scores(path: str | Path) -> pd.DataFrame:
-    """An experiment's ``scores.csv`` (empty if there is none); rows written before scoring modes
-    existed are ``scoring = "fresh"``, and before reset seeds were kept their ``reset_seed`` is empty."""
+    """An experiment's ``scores.csv`` (empty if there is none), checked as ``load_run`` checks a table:
+    RunDirError naming the file (and line) if it cannot be read, lacks a column or holds a score or
+    seed that is not a finite number. Rows written before scoring modes existed are ``scoring =
+    "fresh"``; before reset seeds were kept, their ``reset_seed`` is empty."""
     path = Path(path)
     if not path.exists():
         return pd.DataFrame()
-    scores = pd.read_csv(path)
-    if not scores.empty and "scoring" not in scores:
+    try:
+        scores = pd.read_csv(path, encoding="utf-8")
+    except pd.errors.EmptyDataError:
+        return pd.DataFrame()
+    except (UnicodeDecodeError, pd.errors.ParserError, ValueError) as exc:
+        reason = str(exc).splitlines()[0]
+        raise RunDirError(f"{path} is damaged ({reason}); delete it and `morphgen evaluate`") from None
+    missing = [c for c in SCORE_COLUMNS if c not in scores]
+    if missing:
+        raise RunDirError(f"{path} is damaged: no column {', '.join(missing)}; delete it and `morphgen evaluate`")
+    for column in ("score", "seed", "morph_index", "episode", "steps"):
+        values = pd.to_numeric(scores[column], errors="coerce")
+        bad = ~np.isfinite(values.to_numpy(dtype=float))
+        if bad.any():
+            line = int(np.flatnonzero(bad)[0]) + 2
+            raise RunDirError(
+                f"{path} line {line}: {column} {scores[column].iloc[line - 2]!r} is not a finite number; "
+                "delete the file (or that run's rows) and `morphgen evaluate`"
+            )
+        scores[column] = values.astype(float if column == "score" else np.int64)
+    if "scoring" not in scores:
         scores.insert(scores.columns.get_loc("seed") + 1, "scoring", "fresh")
     return scores
+
+
+@contextlib.contextmanager
+def scores_lock(exp: str | Path) -> Iterator[None]:
+    """Hold the experiment's scoring lock: two scorers at once would each write only their own rows."""
+    with open(Path(exp) / SCORES_LOCK, "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 RECORDS = ("versions", "kernels")

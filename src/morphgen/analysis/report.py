@@ -16,13 +16,13 @@ from pathlib import Path
 
 import pandas as pd
 
-from morphgen import decomposition, tasks
+from morphgen import decomposition, score_table, tasks
 from morphgen.analysis import figures
 from morphgen.analysis import stats as st
 from morphgen.checks import RunDirError
-from morphgen.runstore import load_run, read_scores
+from morphgen.runstore import SCORES, load_run, read_scores
 
-SPEC, SCORES = "experiment.json", "scores.csv"
+SPEC = "experiment.json"
 PAPER_RUNS = 30
 """Runs per cell behind each median the paper reports."""
 
@@ -48,7 +48,15 @@ def _load(exp: Path) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     if not (exp / SPEC).is_file():
         raise RunDirError(f"{exp} is not a morphgen experiment directory (no {SPEC}); run `morphgen experiment run`")
     spec = json.loads((exp / SPEC).read_text())
-    scores = read_scores(exp / SCORES)
+    evaluation = spec.get("evaluation", {})
+    box = spec.get("run", {}).get("train_box", {})
+    runs = [
+        (task, variant, seed, {**box, **spec["variants"][variant].get("train_box", {})})
+        for task, variant, seed, _ in _run_dirs(exp, spec)
+    ]
+    scores = score_table.complete_blocks(
+        read_scores(exp / SCORES), runs, evaluation.get("split", "box"), evaluation.get("episodes", 1)
+    )  # only the spec's runs, and only those scored completely
     if scores.empty:
         raise RunDirError(
             f"{exp} has no scored runs yet (no {SCORES}); finish some runs, then `morphgen evaluate {exp}`"

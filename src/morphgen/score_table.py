@@ -1,0 +1,53 @@
+"""An experiment's ``scores.csv`` as a whole: which runs it holds completely, and only the spec's.
+
+A run's block (task, variant, seed, scoring) is complete when it has exactly one row per (set,
+morphology, episode) of the split it was scored on, each with that morphology's parameters; a
+block cut short by a kill, or edited, is not. Torch-free, for the experiment layer and the report.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from morphgen import tasks
+from morphgen.runstore import SCORE_KEYS
+
+
+def expected(task: str, train_box: dict[str, Any], split: str, episodes: int) -> pd.DataFrame:
+    """The (set, morph_index, episode, <parameters>) rows a complete block of ``task`` has."""
+    t = tasks.get(task).with_train_box(train_box)
+    frames = []
+    for set_name, grid in t.split(split).items():
+        index = np.repeat(np.arange(len(grid)), episodes)
+        frame = pd.DataFrame(
+            {"set": set_name, "morph_index": index, "episode": np.tile(np.arange(episodes), len(grid))}
+        )
+        for k, name in enumerate(t.param_names):
+            frame[name] = grid[index, k]
+        frames.append(frame)
+    return pd.concat(frames, ignore_index=True)
+
+
+def complete_blocks(
+    scores: pd.DataFrame, runs: list[tuple[str, str, int, dict]], split: str, episodes: int
+) -> pd.DataFrame:
+    """The rows of ``scores`` that belong to one of ``runs`` ((task, variant, seed, train_box)) and to a
+    complete block of it; every other row (other runs, cut or edited blocks) is left out."""
+    if scores.empty:
+        return scores
+    wanted = {(task, variant, seed): box for task, variant, seed, box in runs}
+    keep = []
+    for key, block in scores.groupby(list(SCORE_KEYS), sort=False):
+        task, variant, seed, scoring = key
+        if (task, variant, seed) not in wanted:
+            continue
+        want = expected(task, wanted[task, variant, seed], split, 1 if scoring == "validation" else episodes)
+        columns = list(want.columns)
+        have = block[columns].sort_values(["set", "morph_index", "episode"], kind="stable").reset_index(drop=True)
+        want = want.sort_values(["set", "morph_index", "episode"], kind="stable").reset_index(drop=True)
+        if len(have) == len(want) and have.astype(str).equals(want.astype(str)):
+            keep.append(block)
+    return pd.concat(keep) if keep else scores.iloc[:0]
