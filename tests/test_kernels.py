@@ -213,3 +213,19 @@ def test_a_policy_row_acts_the_same_in_any_batch():
         alone = net.policy(w[k : k + 1])
         alone.obs[:, 0] = obs[k]
         assert alone.act(1)[0].tobytes() == together[k].tobytes()
+
+
+def test_box2d_episodes_do_not_depend_on_the_c_librarys_fma_variants(tmp_path):
+    # Box2D is scalar SSE float32 without FMA; numpy's uniform draws call no libm: the whole bipedal run matches.
+    code = (
+        "import sys, morphgen; morphgen.train(task='bipedal', seed=2, generations=2, schedule='uniform', "
+        "optimizer={'popsize': 4}, evaluation={'backend': 'serial', 'max_steps': 200}, out=sys.argv[1], progress=False)"
+    )
+    for name, extra in (("default", {}), ("no-fma", {"GLIBC_TUNABLES": NO_FMA})):
+        subprocess.run([sys.executable, "-c", code, str(tmp_path / name)], env=_environment(**extra), check=True)
+    _same_run(tmp_path / "default", tmp_path / "no-fma")
+    fingerprints = {
+        json.loads((tmp_path / n / "config.json").read_text())["kernels"]["libm_fingerprint"]
+        for n in ("default", "no-fma")
+    }
+    assert len(fingerprints) == 2, "the record still tells the two C libraries apart"
