@@ -53,8 +53,8 @@ def libm_fingerprint() -> str:
     return hashlib.sha256(bits.encode()).hexdigest()[:16]
 
 
-def pinned_torch() -> Any:
-    """torch, checked to run the pinned kernels on one thread; ReproducibilityError if it cannot.
+def pinned_torch() -> None:
+    """Check that torch runs the pinned kernels, and give it one thread; ReproducibilityError if it cannot.
 
     torch fixes its kernel choice at its first operation, so if it ran anything before morphgen
     pinned it, the guarantee is lost for this process and the run is refused here, before any work.
@@ -71,7 +71,6 @@ def pinned_torch() -> Any:
             + " in the environment"
         )
     torch.set_num_threads(TORCH_THREADS)
-    return torch
 
 
 def record() -> dict[str, Any]:
