@@ -375,3 +375,60 @@ def test_two_evaluates_at_once_lose_no_rows(scored_once, tmp_path):
     again = pd.read_csv(exp / "scores.csv").sort_values(["seed", "set", "morph_index"], kind="stable")
     straight = pd.read_csv(scored_once / "scores.csv").sort_values(["seed", "set", "morph_index"], kind="stable")
     pd.testing.assert_frame_equal(again.reset_index(drop=True), straight.reset_index(drop=True), check_exact=True)
+
+
+def test_status_calls_a_finished_run_whose_table_was_emptied_damaged_and_a_renamed_spec_is_refused(
+    scored_once, tmp_path
+):
+    exp = _copy(scored_once, tmp_path / "exp")
+    table = exp / "runs/bipedal/random/seed-0/generations.csv"
+    table.write_text(table.read_text().splitlines(keepends=True)[0])
+    status = experiment.status(exp)
+    assert status.iloc[0][["done", "damaged"]].tolist() == [1, 1]
+    renamed = experiment.spec_from_dict(
+        {**TINY, "name": "another", "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}}
+    )
+    with pytest.raises(ConfigError, match="holds the experiment 'tiny', not 'another'; use another --out"):
+        experiment.run_experiment(renamed, exp, progress=False)
+
+
+@pytest.mark.parametrize(
+    ("command", "after"),
+    [
+        ("_evaluate", "run `morphgen evaluate` again: finished scores are kept"),
+        ("_experiment_run", "run the same command again: finished runs are kept"),
+        ("_report", "run `morphgen report` again"),
+        ("_train", "continue with `morphgen train --resume DIR`"),
+    ],
+)
+def test_a_full_disk_hint_says_what_applies_to_the_command(monkeypatch, capsys, command, after):
+    import errno
+
+    from morphgen import cli
+
+    def full(args):
+        raise OSError(errno.ENOSPC, "No space left on device", "scores.csv")
+
+    monkeypatch.setattr(cli, command, full)
+    monkeypatch.setattr(full, "__name__", command)
+    argv = {
+        "_evaluate": ["evaluate", "x"],
+        "_experiment_run": ["experiment", "run", "--preset", "quick"],
+        "_report": ["report", "x"],
+        "_train": ["train", "--out", "x"],
+    }[command]
+    assert cli.main(argv) == 1
+    assert capsys.readouterr().err.strip().endswith(f"free some space, then {after}")
+
+
+def test_without_a_terminal_progress_is_one_line_per_finished_run(tmp_path, capsys):
+    spec = experiment.spec_from_dict(TINY)
+    experiment.run_experiment(spec, tmp_path / "exp", jobs=2, progress=True)
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert "\r" not in err
+    assert sorted(
+        line.split(": ", 1)[1].split(" (")[0] for line in lines if " done (" in line and "runs)" in line
+    ) == sorted(f"{r.rel} done" for r in spec.runs())
+    assert sum(line.startswith("scoring: ") for line in lines) == len(spec.runs())
+    assert len(lines) == 2 * len(spec.runs()), lines

@@ -1,5 +1,7 @@
 """Videos: real frames for every task, the episode the run scored, and clear errors that write nothing."""
 
+import re
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -122,3 +124,20 @@ def test_morphgen_render_can_be_called_again_and_again(tmp_path):
         clip = morphgen.render(weights, [[8, 34]], task="bipedal", out=tmp_path / f"w{k}.gif", steps=4)
         assert len(clip.frames) == 4 and (tmp_path / f"w{k}.gif").exists()
     assert morphgen.render.filmstrip is render.filmstrip
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--steps", "0"], "--steps must be an integer >= 1, got 0"),
+        (["--steps", "-1"], "--steps must be an integer >= 1, got -1"),
+        (["--morphology", "8"], "--morphology takes 2 values .leg_width, leg_height., got \\[8.0\\]"),
+        (["--morphology", "-5,34"], "morphology: .*leg_width"),
+    ],
+)
+def test_render_arguments_are_checked_not_defaulted(tmp_path, capsys, args, match):
+    run = short_run(tmp_path, "bipedal", max_steps=10)
+    assert cli_main(["render", str(run), *args, "--out", str(tmp_path / "x.gif")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and re.search(match, err), err
+    assert not (tmp_path / "x.gif").exists()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import re
 import sys
 import tomllib
 from typing import Any
@@ -223,9 +224,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# What to do after a full disk, per command.
+_AFTER_DISK_FULL = {
+    "_train": "continue with `morphgen train --resume DIR`",
+    "_experiment_run": "run the same command again: finished runs are kept",
+    "_evaluate": "run `morphgen evaluate` again: finished scores are kept",
+    "_report": "run `morphgen report` again",
+    "_render": "render again",
+}
+_VALUES = re.compile(r"-?[0-9.]+(,-?[0-9.]+)*")
+
+
+def _join_values(argv: list[str]) -> list[str]:
+    """``--morphology -5,34`` as ``--morphology=-5,34``, which argparse would take for an option."""
+    out: list[str] = []
+    for token in argv:
+        if out and out[-1] == "--morphology" and token.startswith("-") and _VALUES.fullmatch(token):
+            out[-1] = f"--morphology={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command; morphgen's own errors and OS errors (disk full, permissions) are one line."""
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_join_values(sys.argv[1:] if argv is None else list(argv)))
     try:
         return args.func(args)
     except Stopped as exc:
@@ -236,7 +259,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except OSError as exc:
         where = f" ({exc.filename})" if exc.filename else ""
-        hint = "; free some space, then continue with --resume" if exc.errno == errno.ENOSPC else ""
+        after = _AFTER_DISK_FULL.get(getattr(args.func, "__name__", ""), "run it again")
+        hint = f"; free some space, then {after}" if exc.errno == errno.ENOSPC else ""
         print(f"morphgen: error: {exc.strerror or exc}{where}{hint}", file=sys.stderr)
         return 1
 

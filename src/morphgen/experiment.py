@@ -18,6 +18,7 @@ import json
 import multiprocessing as mp
 import signal
 import statistics
+import sys
 import time
 import tomllib
 from collections.abc import Callable
@@ -239,6 +240,8 @@ def _open(exp: Path, spec: Spec) -> None:
         raise RunDirError(f"--out {exp} is a file, not an experiment directory")
     if stored_path.exists():
         old = spec_from_dict(json.loads(stored_path.read_text()))
+        if old.name != spec.name:
+            raise ConfigError(f"{exp} holds the experiment {old.name!r}, not {spec.name!r}; use another --out")
         if old.run != spec.run or old.evaluation != spec.evaluation:
             raise ConfigError(f"{exp} holds an experiment with other [run] or [evaluation] settings; use another --out")
         for label, table in old.variants.items():
@@ -275,7 +278,7 @@ def check_run_matches(path: Path, run: RunSpec) -> None:
 
 
 def run_state(path: Path, generations: int) -> tuple[str, int]:
-    """("done" | "started" | "pending", generations done) of one run directory."""
+    """("done" | "started" | "damaged" | "pending", generations done) of one run directory."""
     if not (path / CONFIG).exists():
         return "pending", 0
     table = path / TABLE
@@ -284,7 +287,9 @@ def run_state(path: Path, generations: int) -> tuple[str, int]:
         checkpoint = json.loads((path / MANIFEST).read_text())["generation"]
     except (OSError, ValueError, KeyError):
         checkpoint = 0
-    return ("done" if checkpoint >= generations else "started"), done
+    if checkpoint >= generations:  # a finished run whose table lost rows is not done: resuming it says why
+        return ("done" if done >= generations else "damaged"), done
+    return "started", done
 
 
 def _generations(run: RunSpec) -> int:
@@ -336,25 +341,32 @@ def run_experiment(
         check_run_matches(exp / r.rel, r)
     lengths = {r.rel: _generations(r) for r in runs}
     todo = [r for r in runs if run_state(exp / r.rel, lengths[r.rel])[0] != "done"]
+    terminal = progress and sys.stderr.isatty()
     bar = tqdm(
-        total=sum(lengths.values()), disable=not progress, unit="gen", dynamic_ncols=True, desc=f"{spec.name}: runs"
+        total=sum(lengths.values()), disable=not terminal, unit="gen", dynamic_ncols=True, desc=f"{spec.name}: runs"
     )
+    seen = {r.rel for r in runs if r not in todo}
+    tick = lambda: _refresh(bar, exp, lengths, seen if progress and not terminal else None)  # noqa: E731
     with bar:
         if backend == "ray":
-            _train_on_ray(exp, todo, ray_address, lambda: _refresh(bar, exp, lengths))
+            _train_on_ray(exp, todo, ray_address, tick)
         else:
-            _train_locally(exp, todo, jobs or backends.default_workers(), lambda: _refresh(bar, exp, lengths))
-        _refresh(bar, exp, lengths)
+            _train_locally(exp, todo, jobs or backends.default_workers(), tick)
+        tick()
     return evaluate(exp, backend=backend, ray_address=ray_address, progress=progress)  # scoring: every core
 
 
-def _refresh(bar: tqdm, exp: Path, lengths: dict[str, int]) -> None:
-    """Show the grid's generations done and runs finished (read from the run directories)."""
+def _refresh(bar: tqdm, exp: Path, lengths: dict[str, int], announced: set[str] | None = None) -> None:
+    """Show the grid's generations done and runs finished (read from the run directories); where
+    there is no terminal (``announced``: the runs already reported), one line per run that finished."""
     done = finished = 0
     for rel, length in lengths.items():
         state, generations = run_state(exp / rel, length)
         done += generations
         finished += state == "done"
+        if announced is not None and state == "done" and rel not in announced:
+            announced.add(rel)
+            print(f"{exp.name}: {rel} done ({len(announced)}/{len(lengths)} runs)", file=sys.stderr, flush=True)
     bar.n = min(done, bar.total)
     bar.set_postfix_str(f"{finished}/{len(lengths)} runs done")
     bar.refresh()
@@ -452,8 +464,11 @@ def evaluate(
             return scores
         engine = backends.make(backend, workers, ray_address)
         try:
-            for task, variant, seed, path, mode in tqdm(todo, disable=not progress, desc="scoring", unit="run"):
+            terminal = progress and sys.stderr.isatty()
+            for task, variant, seed, path, mode in tqdm(todo, disable=not terminal, desc="scoring", unit="run"):
                 frame = score_run(path, engine, episodes, mode, split)
+                if progress and not terminal:
+                    print(f"scoring: {task}/{variant}/seed-{seed} ({mode}) done", file=sys.stderr, flush=True)
                 config = load_run(path).config
                 head = pd.DataFrame(
                     {"task": task, "variant": variant, "schedule": config["schedule"]["name"]}, index=frame.index
@@ -532,6 +547,7 @@ def status(path: str | Path) -> pd.DataFrame:
                 "done": int((group["state"] == "done").sum()),
                 "started": int((group["state"] == "started").sum()),
                 "pending": int((group["state"] == "pending").sum()),
+                "damaged": int((group["state"] == "damaged").sum()),
                 "generations": f"{int(group['generations_done'].sum())}/{int(group['generations'].sum())}",
                 "median_best_f": statistics.median(best) if best else float("nan"),
                 "eta_h": eta / 3600,

@@ -169,10 +169,17 @@ def _morphologies(task: tasks.Task, morphologies: object) -> list[np.ndarray]:
         if morphologies not in grids:
             raise ConfigError(f"--grid must be one of {', '.join(grids)}, got {morphologies!r}")
         return list(grids[morphologies])
-    try:
-        return [task.morphology(m) for m in morphologies]  # type: ignore[union-attr]
-    except ValueError as exc:
-        raise ConfigError(f"morphology: {exc}") from None
+    out = []
+    for m in morphologies:  # type: ignore[union-attr]
+        if m is not None and not isinstance(m, dict) and len(m) != len(task.params):
+            raise ConfigError(
+                f"--morphology takes {len(task.params)} values ({', '.join(task.param_names)}), got {m!r}"
+            )
+        try:
+            out.append(task.morphology(m))
+        except ValueError as exc:
+            raise ConfigError(f"morphology: {exc}") from None
+    return out
 
 
 def _corners(task: tasks.Task) -> np.ndarray:
@@ -203,6 +210,8 @@ def render(
         raise ConfigError(f"--out must end in {' or '.join(FORMATS)}, got {out.name!r}")
     if fps < 1:
         raise ConfigError(f"--fps must be an integer >= 1, got {fps}")
+    if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
+        raise ConfigError(f"--steps must be an integer >= 1, got {steps!r}")
     if isinstance(run_or_weights, np.ndarray):
         if task is None:
             raise ConfigError("render(weights, ...) needs task=; a run directory knows its own")

@@ -20,7 +20,7 @@ from morphgen import decomposition, score_table, tasks
 from morphgen.analysis import figures
 from morphgen.analysis import stats as st
 from morphgen.checks import RunDirError
-from morphgen.runstore import SCORES, load_run, read_scores
+from morphgen.runstore import SCORES, load_run, read_scores, write_atomic
 
 SPEC = "experiment.json"
 PAPER_RUNS = 30
@@ -303,9 +303,9 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     if not claims.empty:
         tables["paper-claims"] = claims
     for name, frame in tables.items():
-        frame.to_csv(out / f"{name}.csv", index=False)
+        write_atomic(out / f"{name}.csv", frame.to_csv(index=False).encode())
         if name != "per-run":
-            (out / f"{name}.tex").write_text(st.latex(frame))
+            write_atomic(out / f"{name}.tex", st.latex(frame).encode())
 
     runs = means[means["scoring"] == primary]
     shown_pairs = pairs[pairs["scoring"] == primary]
