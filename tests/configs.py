@@ -13,3 +13,15 @@ def tiny_run(**extra) -> dict:
     }
     data.update(extra)
     return data
+
+
+def straight_and_resumed(tmp_path, data: dict, stop: int):
+    """The tables (without wall time) of ``data`` trained straight, and trained to ``stop`` then resumed."""
+    import pandas as pd
+
+    import morphgen
+
+    morphgen.train(data, out=tmp_path / "straight", progress=False)
+    morphgen.train({**data, "generations": stop}, out=tmp_path / "resumed", progress=False)
+    morphgen.train(resume=tmp_path / "resumed", generations=data["generations"], progress=False)
+    return tuple(pd.read_csv(tmp_path / n / "generations.csv").drop(columns="wall_s") for n in ("straight", "resumed"))

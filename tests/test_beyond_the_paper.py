@@ -3,10 +3,9 @@
 import numpy as np
 import pandas as pd
 import pytest
-from configs import tiny_run
+from configs import straight_and_resumed, tiny_run
 from scipy import stats
 
-import morphgen
 from morphgen import config as cfgmod
 from morphgen import decomposition, schedules, tasks
 
@@ -111,19 +110,12 @@ def test_variance_decomposition_recovers_known_main_effects_and_sums_to_the_tota
 
 
 @pytest.mark.parametrize(
-    ("schedule", "column"),
-    [
-        ({"name": "feature-curriculum", "decide_after": 2, "horizon": 6}, "first_param"),
-        ({"name": "betawalk", "samples_per_cycle": 3}, "m_leg_width"),
-    ],
+    "schedule",
+    [{"name": "feature-curriculum", "decide_after": 2, "horizon": 6}, {"name": "betawalk", "samples_per_cycle": 3}],
 )
-def test_a_resumed_run_equals_a_straight_one_across_phases_and_cycles(tmp_path, schedule, column):
+def test_a_resumed_run_equals_a_straight_one_across_phases_and_cycles(tmp_path, schedule):
     data = tiny_run(schedule=schedule, generations=6, checkpoint_every=1)
-    morphgen.train(data, out=tmp_path / "straight", progress=False)
-    morphgen.train({**data, "generations": 3}, out=tmp_path / "resumed", progress=False)
-    morphgen.train(resume=tmp_path / "resumed", generations=6, progress=False)
-    a = pd.read_csv(tmp_path / "straight/generations.csv").drop(columns="wall_s")
-    b = pd.read_csv(tmp_path / "resumed/generations.csv").drop(columns="wall_s")
+    a, b = straight_and_resumed(tmp_path, data, 3)
     pd.testing.assert_frame_equal(a, b, check_exact=True)
     if schedule["name"] == "feature-curriculum":
         assert a["phase"].tolist() == [0, 0, 1, 2, 2, 2]

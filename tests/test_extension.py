@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 import pytest
-from configs import tiny_run
+from configs import straight_and_resumed, tiny_run
 
 import morphgen
 from morphgen import schedules, tasks
@@ -166,11 +166,7 @@ def test_every_schedule_state_round_trips_through_json_and_continues_identically
 @pytest.mark.parametrize("name", list(ALGORITHMS))
 def test_every_optimizer_resumes_equal_to_a_straight_run(tmp_path, name):
     data = small(task="bipedal", optimizer={"name": name, "popsize": 6})
-    morphgen.train(data, out=tmp_path / "straight", progress=False)
-    morphgen.train({**data, "generations": 2}, out=tmp_path / "resumed", progress=False)
-    morphgen.train(resume=tmp_path / "resumed", generations=4, progress=False)
-    a = pd.read_csv(tmp_path / "straight/generations.csv").drop(columns="wall_s")
-    b = pd.read_csv(tmp_path / "resumed/generations.csv").drop(columns="wall_s")
+    a, b = straight_and_resumed(tmp_path, data, 2)
     pd.testing.assert_frame_equal(a, b, check_exact=True)
 
 
