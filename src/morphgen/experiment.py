@@ -445,12 +445,9 @@ def evaluate(
         stored = read_scores(scores_path)
         ours = {(task, variant, seed) for task, variant, seed, *_ in runs}
         boxes = [(task, variant, seed, box) for task, variant, seed, _, box in runs]
-        if stored.empty:
-            foreign, scores = stored, stored
-        else:
-            mine = pd.Series(list(zip(stored["task"], stored["variant"], stored["seed"], strict=True))).isin(ours)
-            foreign = stored[~mine.to_numpy()]
-            scores = score_table.complete_blocks(stored[mine.to_numpy()], boxes, split, episodes)
+        scores = score_table.complete_blocks(stored, boxes, split, episodes)  # cut or edited blocks: rescored
+        keys = zip(stored.get("task", []), stored.get("variant", []), stored.get("seed", []), strict=True)
+        foreign = stored[[key not in ours for key in keys]]  # other runs' rows: kept, not ours to judge
         scored = set() if scores.empty else set(zip(*(scores[c] for c in SCORE_KEYS), strict=True))
         todo = [
             (task, variant, seed, path, mode)

@@ -17,16 +17,16 @@ from morphgen.runstore import SCORE_KEYS
 
 
 def expected(task: str, train_box: dict[str, Any], split: str, episodes: int) -> pd.DataFrame:
-    """The (set, morph_index, episode, <parameters>) rows a complete block of ``task`` has."""
+    """The (set, morph_index, <parameters>, episode) rows a complete block of ``task`` has: what
+    ``scoring.score_run`` scores, and what a block is checked against."""
     t = tasks.get(task).with_train_box(train_box)
     frames = []
     for set_name, grid in t.split(split).items():
         index = np.repeat(np.arange(len(grid)), episodes)
-        frame = pd.DataFrame(
-            {"set": set_name, "morph_index": index, "episode": np.tile(np.arange(episodes), len(grid))}
-        )
+        frame = pd.DataFrame({"set": set_name, "morph_index": index})
         for k, name in enumerate(t.param_names):
             frame[name] = grid[index, k]
+        frame["episode"] = np.tile(np.arange(episodes), len(grid))
         frames.append(frame)
     return pd.concat(frames, ignore_index=True)
 

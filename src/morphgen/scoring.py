@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from morphgen import config as cfgmod
-from morphgen import seeds, tasks
+from morphgen import score_table, seeds, tasks
 from morphgen.checks import one_of
 from morphgen.evaluation import EpisodeBatch, backends
 from morphgen.runstore import load_run, settings_of
@@ -41,50 +41,41 @@ def score_run(
     cfg = cfgmod.from_dict(settings_of(run.config))
     task = tasks.get(cfg.task).with_train_box(cfg.train_box)
     controller = cfgmod.controller_of(cfg)
-    if scoring == "validation":
-        episodes = 1
+    rows = score_table.expected(cfg.task, cfg.train_box, split, 1 if scoring == "validation" else episodes)
     frames = []
-    for set_name, grid in task.split(split).items():
-        index = np.repeat(np.arange(len(grid)), episodes)
-        episode = np.tile(np.arange(episodes), len(grid))
-        reset = seeds.scoring_seeds(set_name, index, episode)
+    for set_name, frame in rows.groupby("set", sort=False):
+        morphologies = frame[list(task.param_names)].to_numpy()
+        reset = seeds.scoring_seeds(set_name, frame["morph_index"].to_numpy(), frame["episode"].to_numpy())
         if scoring == "validation":
-            reset = _validation_seeds(cfg, task, run.generalists[-1][0], grid, reset)
+            reset = _validation_seeds(cfg, task, run.generalists[-1][0], morphologies, reset)
         batch = EpisodeBatch(
             cfg.task,
             controller,
-            grid[index],
-            np.tile(run.final, (len(index), 1)),
+            morphologies,
+            np.tile(run.final, (len(frame), 1)),
             reset,
             cfg.evaluation.max_steps,
             cfg.env,
         )
         res = backend.run(batch)
-        frame = pd.DataFrame({"set": set_name, "morph_index": index})
-        for k, name in enumerate(task.param_names):
-            frame[name] = grid[index, k]
-        frame["episode"] = episode
-        frame["reset_seed"] = reset
-        frame["score"] = -res.returns
-        frame["steps"] = res.lengths
-        frames.append(frame)
+        frames.append(frame.assign(reset_seed=reset, score=-res.returns, steps=res.lengths))
     return pd.concat(frames, ignore_index=True)
 
 
 def _validation_seeds(
-    cfg: cfgmod.RunConfig, task: tasks.Task, generation: int, grid: np.ndarray, fresh: np.ndarray
+    cfg: cfgmod.RunConfig, task: tasks.Task, generation: int, morphologies: np.ndarray, fresh: np.ndarray
 ) -> np.ndarray:
     """Each morphology's reset seed in the validation of ``generation`` (seed 0 for all under "zero";
     ``fresh`` where validation never played the morphology)."""
     ev = cfg.evaluation
     if ev.validation_seeds == "zero":
-        return np.zeros(len(grid), dtype=np.int64)
+        return np.zeros(len(morphologies), dtype=np.int64)
     validation = task.validation_grid()
     played = seeds.validation_seeds(
         ev.validation_seeds, cfg.seed, generation, len(validation), ev.episode_seeds == "shared"
     )
     out = fresh.copy()
-    for i, morphology in enumerate(grid):
+    for i, morphology in enumerate(morphologies):
         hit = np.flatnonzero(np.all(np.isclose(validation, morphology), axis=1))
         if len(hit):
             out[i] = played[hit[0]]

@@ -58,9 +58,8 @@ def _load(exp: Path) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
         read_scores(exp / SCORES), runs, evaluation.get("split", "box"), evaluation.get("episodes", 1)
     )  # only the spec's runs, and only those scored completely
     if scores.empty:
-        raise RunDirError(
-            f"{exp} has no scored runs yet (no {SCORES}); finish some runs, then `morphgen evaluate {exp}`"
-        )
+        held = f"no {SCORES}" if not (exp / SCORES).exists() else f"{SCORES} holds no run of the spec completely"
+        raise RunDirError(f"{exp} has no scored runs yet ({held}); finish some runs, then `morphgen evaluate {exp}`")
     tables, arms = [], []
     for task, variant, seed, path in _run_dirs(exp, spec):
         if not (path / "generations.csv").exists():
