@@ -67,15 +67,17 @@ def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode:
     """The reset seed the run used for ``morphology``: its validation seed at ``generation`` if it is a
     validation morphology, else its scoring seed (training grid first, then test set), else 0."""
     task = tasks.get(config["task"]).with_train_box(config.get("train_box", {}))
-    validation = task.validation_grid()
-    hit = np.flatnonzero(np.all(np.isclose(validation, morphology), axis=1))
-    if len(hit):
-        ev = config["evaluation"]
-        shared = ev.get("episode_seeds") == "shared"
-        seeds = seedmod.validation_seeds(
-            ev.get("validation_seeds", "fixed"), config["seed"], generation, len(validation), shared
-        )
-        return int(seeds[hit[0]])
+    ev = config["evaluation"]
+    played = seedmod.validation_seed_of(
+        ev.get("validation_seeds", "fixed"),
+        config["seed"],
+        generation,
+        task.validation_grid(),
+        ev.get("episode_seeds") == "shared",
+        morphology,
+    )
+    if played is not None:
+        return played
     for set_name, grid in (("train", task.train_grid()), ("test", task.test_set())):
         hit = np.flatnonzero(np.all(np.isclose(grid, morphology), axis=1))
         if len(hit):

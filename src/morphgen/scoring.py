@@ -70,13 +70,10 @@ def _validation_seeds(
     ev = cfg.evaluation
     if ev.validation_seeds == "zero":
         return np.zeros(len(morphologies), dtype=np.int64)
-    validation = task.validation_grid()
-    played = seeds.validation_seeds(
-        ev.validation_seeds, cfg.seed, generation, len(validation), ev.episode_seeds == "shared"
-    )
+    validation, shared = task.validation_grid(), ev.episode_seeds == "shared"
     out = fresh.copy()
     for i, morphology in enumerate(morphologies):
-        hit = np.flatnonzero(np.all(np.isclose(validation, morphology), axis=1))
-        if len(hit):
-            out[i] = played[hit[0]]
+        played = seeds.validation_seed_of(ev.validation_seeds, cfg.seed, generation, validation, shared, morphology)
+        if played is not None:
+            out[i] = played
     return out

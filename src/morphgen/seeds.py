@@ -37,6 +37,15 @@ def validation_seeds(mode: str, seed: int, generation: int, n: int, shared: bool
     return episode_seeds(seed, VALIDATION, generation, n, shared)
 
 
+def validation_seed_of(
+    mode: str, seed: int, generation: int, grid: np.ndarray, shared: bool, morphology: np.ndarray
+) -> int | None:
+    """The reset seed validation at ``generation`` used for ``morphology``; None if ``grid`` (the
+    validation morphologies) does not hold it."""
+    hit = np.flatnonzero(np.all(np.isclose(grid, morphology), axis=1))
+    return int(validation_seeds(mode, seed, generation, len(grid), shared)[hit[0]]) if len(hit) else None
+
+
 def scoring_seeds(set_name: str, morph_index: np.ndarray, episode: np.ndarray) -> np.ndarray:
     """Reset seeds for scoring episodes, fixed per (set, morphology, episode) and the same for every run."""
     code = SETS.index(set_name)
