@@ -38,6 +38,7 @@ from morphgen.evaluation import backends
 from morphgen.runstore import (
     CONFIG,
     MANIFEST,
+    SCORE_COLUMNS,
     SCORE_KEYS,
     SCORES,
     TABLE,
@@ -54,7 +55,6 @@ from morphgen.tasks.base import SPLITS
 SPEC = "experiment.json"
 SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "evaluation")
 EVALUATION_KEYS = ("episodes", "scoring", "split")
-SCORE_COLUMNS = ("task", "variant", "schedule", "seed", "scoring", "set", "morph_index")
 _FORMAT = 1
 
 
@@ -519,7 +519,7 @@ def load_experiment(path: str | Path) -> Experiment:
         )
     scores = read_scores(path / SCORES)
     if scores.empty:
-        scores = pd.DataFrame(columns=list(SCORE_COLUMNS))
+        scores = pd.DataFrame(columns=list(dict.fromkeys([*SCORE_KEYS, *SCORE_COLUMNS])))
     return Experiment(path, spec, pd.DataFrame(rows), scores)
 
 
