@@ -14,9 +14,9 @@ import pandas as pd
 import pytest
 
 import morphgen
-from morphgen import config as cfgmod
 from morphgen import tasks
 from morphgen.controller import Controller
+from morphgen.errors import ConfigError
 from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.evaluation.backends.processes import ProcessBackend
 from morphgen.evaluation.backends.ray_cluster import RayBackend
@@ -172,7 +172,7 @@ def test_unanswered_ray_address_fails_fast_before_any_generation(tmp_path):
     ],
 )
 def test_bad_backend_settings_are_refused_before_work(tmp_path, ev, match):
-    with pytest.raises(cfgmod.ConfigError, match=match):
+    with pytest.raises(ConfigError, match=match):
         morphgen.train({**run_cfg("serial"), "evaluation": ev}, out=tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
 
@@ -231,7 +231,7 @@ def test_a_live_worker_carries_the_simulators_not_torch(tmp_path):
     script.write_text(
         "import json, sys\n"
         "import numpy as np\n"
-        "from morphgen.cli import main  # what the `morphgen` command imports: the training loop, torch\n"
+        "from morphgen.evolution import train  # what `morphgen train` imports: the training loop, torch\n"
         "from morphgen import tasks\n"
         "from morphgen.controller import Controller\n"
         "from morphgen.evaluation import EpisodeBatch\n"

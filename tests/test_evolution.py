@@ -16,6 +16,7 @@ import pytest
 import morphgen
 from morphgen import config as cfgmod
 from morphgen.cli import main as cli_main
+from morphgen.errors import ConfigError
 from morphgen.runstore import RunDirError
 
 TIMING = ["wall_s"]
@@ -196,7 +197,7 @@ def test_existing_run_directory_needs_force(tmp_path, capsys):
 )
 def test_bad_config_fails_before_any_work(tmp_path, change, match):
     data = {**small(), **change}
-    with pytest.raises(cfgmod.ConfigError, match=match):
+    with pytest.raises(ConfigError, match=match):
         morphgen.train(data, out=tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
 
@@ -273,7 +274,7 @@ def test_resume_may_move_to_another_backend_but_not_change_results(tmp_path, cap
     assert code == 0
     pd.testing.assert_frame_equal(table(tmp_path / "straight"), table(tmp_path / "moved"), check_exact=True)
     assert morphgen.load_run(tmp_path / "moved").config["evaluation"]["backend"] == "processes"
-    with pytest.raises(cfgmod.ConfigError, match="evaluation.max_steps cannot change on resume"):
+    with pytest.raises(ConfigError, match="evaluation.max_steps cannot change on resume"):
         morphgen.train(resume=tmp_path / "moved", evaluation={"max_steps": 10}, progress=False)
     assert cli_main(["train", "--resume", str(tmp_path / "moved"), "--seed", "3"]) == 2
     assert "drop --seed" in capsys.readouterr().err

@@ -1,6 +1,6 @@
 """Experiments: specs checked before work, grids that survive SIGKILL, extension, scores, Ray."""
 
-import json
+import io
 import os
 import signal
 import subprocess
@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 
 import morphgen
-from morphgen import experiment
-from morphgen.checks import ConfigError, RunDirError
+from morphgen import experiment, runstore
 from morphgen.cli import main as cli_main
+from morphgen.errors import ConfigError, RunDirError
 
 TIMING = ["wall_s"]
 TINY = {
@@ -93,21 +93,36 @@ def test_cli_spec_error_is_one_line_and_creates_nothing(tmp_path, capsys):
     assert not (tmp_path / "exp").exists()
 
 
-def test_sigkill_mid_grid_then_rerun_equals_straight_runs_and_scores_every_episode_once(tmp_path):
-    spec_path = write_spec(tmp_path / "tiny.toml", TINY)
-    exp = tmp_path / "exp"
-    cmd = [sys.executable, "-m", "morphgen.cli", "experiment", "run", str(spec_path), "--out", str(exp), "--jobs", "2"]
+def _stop_at(cmd: list[str], exp: Path, checkpoint: int, sig: int) -> tuple[int, str]:
+    """Start the experiment, send ``sig`` once a run has checkpoint ``checkpoint``; its exit status and stderr."""
     proc = subprocess.Popen(
-        [*cmd, "--quiet"], start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        [*cmd, "--quiet"], start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
     )
     deadline = time.time() + 120
-    while time.time() < deadline and not list(exp.glob("runs/*/*/seed-*/checkpoints/gen-000001.npz")):
+    while time.time() < deadline and not list(exp.glob(f"runs/*/*/seed-*/checkpoints/gen-{checkpoint:06d}.npz")):
         assert proc.poll() is None, proc.stderr.read()
         time.sleep(0.1)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
+    if sig == signal.SIGTERM:
+        proc.send_signal(sig)  # a scheduler's SIGTERM reaches the experiment's process alone
+    else:
+        os.killpg(proc.pid, sig)  # a terminal's Ctrl-C, or kill -9, reaches the whole process group
+    err = proc.communicate(timeout=60)[1]
+    return proc.returncode, err
+
+
+def test_ctrl_c_sigterm_and_sigkill_mid_grid_then_rerun_equal_straight_runs_scoring_every_episode_once(tmp_path):
+    spec_path = write_spec(tmp_path / "tiny.toml", {**TINY, "run": {**TINY["run"], "generations": 6}})
+    exp = tmp_path / "exp"
+    cmd = [sys.executable, "-m", "morphgen.cli", "experiment", "run", str(spec_path), "--out", str(exp), "--jobs", "2"]
+    for sig, code, checkpoint in ((signal.SIGINT, 130, 1), (signal.SIGTERM, 143, 3)):
+        returncode, err = _stop_at(cmd, exp, checkpoint, sig)
+        assert returncode == code, err
+        lines = [line for line in err.splitlines() if line.strip()]
+        assert len(lines) == 1 and lines[0].startswith("morphgen: stopped with ") and "same command again" in lines[0]
+        assert not list(exp.glob("runs/*/*/seed-*/run.lock"))
+    _stop_at(cmd, exp, 5, signal.SIGKILL)
     spec = experiment.load_spec(spec_path)
-    states = [experiment.run_state(exp / r.rel, 3)[0] for r in spec.runs()]
+    states = [experiment.run_state(exp / r.rel, 6)[0] for r in spec.runs()]
     assert "done" not in states or "pending" in states or "started" in states, states
     done_before = {
         r.rel: (exp / r.rel / "generations.csv").stat().st_mtime_ns
@@ -227,9 +242,9 @@ def test_evaluate_on_a_partly_finished_experiment_scores_what_is_done(tmp_path, 
     exp = tmp_path / "exp"
     spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
     experiment.run_experiment(spec, exp, jobs=1, progress=False)
-    stored = json.loads((exp / "experiment.json").read_text())
+    stored = runstore.read_spec(exp)
     stored["seeds"] = [0, 1]  # seed 1 never ran
-    (exp / "experiment.json").write_text(json.dumps(stored))
+    runstore.write_spec(exp, stored)
     (exp / "scores.csv").unlink()
     assert cli_main(["evaluate", str(exp), "--quiet"]) == 0
     assert "100 episodes scored" in capsys.readouterr().out
@@ -297,6 +312,11 @@ def scored_once(tmp_path_factory):
     return exp
 
 
+def without_checks(text: str) -> str:
+    """A scores.csv as written before its rows had checks."""
+    return "".join(line.rsplit(",", 1)[0] + "\n" for line in text.splitlines())
+
+
 def _copy(src, dst):
     import shutil
 
@@ -310,10 +330,17 @@ def test_a_cut_or_edited_scores_file_is_rescored_to_the_same_scores(scored_once,
     cut = _copy(scored_once, tmp_path / "cut")
     (cut / "scores.csv").write_text("".join(lines[: len(lines) // 2 + 7]))  # seed 1's block cut short
     edited = _copy(scored_once, tmp_path / "edited")
-    frame = pd.read_csv(edited / "scores.csv")
+    frame = pd.read_csv(io.StringIO(without_checks(original)))
     frame.loc[5, "leg_width"] = 99.0  # a row that is not its morphology any more
     frame.to_csv(edited / "scores.csv", index=False)
-    for exp in (cut, edited):
+    digit = _copy(scored_once, tmp_path / "digit")
+    lines = original.splitlines(keepends=True)
+    last = lines[9].rindex(",", 0, lines[9].rindex(",")) - 1  # the score's last digit (then steps, check)
+    lines[9] = lines[9][:last] + str((int(lines[9][last]) + 1) % 10) + lines[9][last + 1 :]
+    (digit / "scores.csv").write_text("".join(lines))  # one digit of one score: its row check fails
+    garbled = _copy(scored_once, tmp_path / "garbled")
+    (garbled / "scores.csv").write_bytes(original.encode()[:-40] + b"\x00\xff,junk\n")
+    for exp in (cut, edited, digit, garbled):
         experiment.evaluate(exp, backend="serial", progress=False)
         again = pd.read_csv(exp / "scores.csv").sort_values(["seed", "set", "morph_index"], kind="stable")
         straight = pd.read_csv(scored_once / "scores.csv").sort_values(["seed", "set", "morph_index"], kind="stable")
@@ -323,7 +350,7 @@ def test_a_cut_or_edited_scores_file_is_rescored_to_the_same_scores(scored_once,
 @pytest.mark.parametrize(
     ("damage", "match"),
     [
-        (lambda text: text.replace(",", ";"), "scores.csv is damaged: no column"),
+        (lambda text: text.replace(",", ";"), "scores.csv, line 1"),
         (lambda text: "", None),
         (lambda text: text.replace("\n", "\n\x00garbage,", 1)[:200] + "\xff", "scores.csv"),
         (
@@ -338,7 +365,8 @@ def test_a_cut_or_edited_scores_file_is_rescored_to_the_same_scores(scored_once,
 )
 def test_a_damaged_scores_file_is_a_one_line_refusal_naming_it(scored_once, tmp_path, damage, match, capsys):
     exp = _copy(scored_once, tmp_path / "exp")
-    (exp / "scores.csv").write_bytes(damage((exp / "scores.csv").read_text()).encode("utf-8", "surrogateescape"))
+    old = without_checks((exp / "scores.csv").read_text())
+    (exp / "scores.csv").write_bytes(damage(old).encode("utf-8", "surrogateescape"))
     if match is None:  # an empty file is no scores: everything is scored again
         experiment.evaluate(exp, backend="serial", progress=False)
         assert len(pd.read_csv(exp / "scores.csv")) == len(pd.read_csv(scored_once / "scores.csv"))
@@ -347,6 +375,15 @@ def test_a_damaged_scores_file_is_a_one_line_refusal_naming_it(scored_once, tmp_
         assert cli_main(command) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and match.split(":")[0] in err and "Traceback" not in err, err
+
+
+def test_a_checked_scores_file_whose_header_was_altered_is_refused_naming_its_line(scored_once, tmp_path, capsys):
+    exp = _copy(scored_once, tmp_path / "exp")
+    text = (exp / "scores.csv").read_text()
+    (exp / "scores.csv").write_text(text.replace("leg_width", "leg_wodth", 1))  # rows intact, header not
+    assert cli_main(["evaluate", str(exp)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "scores.csv, line 1: the header is damaged; delete the file" in err
 
 
 def test_rows_of_runs_the_spec_does_not_name_stay_out_of_the_statistics(scored_once, tmp_path):
@@ -432,3 +469,92 @@ def test_without_a_terminal_progress_is_one_line_per_finished_run(tmp_path, caps
     ) == sorted(f"{r.rel} done" for r in spec.runs())
     assert sum(line.startswith("scoring: ") for line in lines) == len(spec.runs())
     assert len(lines) == 2 * len(spec.runs()), lines
+
+
+@pytest.mark.parametrize(
+    ("text", "reason"),
+    [
+        ("garbage{", "Expecting value"),
+        ("", "Expecting value"),
+        ("[1, 2]", "not a JSON table"),
+        ('{"tasks": 3}', "tasks"),
+    ],
+)
+def test_a_damaged_experiment_json_is_one_line_in_every_command_and_a_rerun_restores_it(
+    scored_once, tmp_path, capsys, text, reason
+):
+    exp = _copy(scored_once, tmp_path / "exp")
+    (exp / "experiment.json").write_text(text)
+    spec = write_spec(tmp_path / "s.toml", {**TINY, "variants": {"random": {"schedule": "random"}}})
+    for command in (
+        ["experiment", "status", str(exp)],
+        ["evaluate", str(exp)],
+        ["report", str(exp)],
+        ["experiment", "run", str(spec), "--out", str(exp), "--quiet"],
+    ):
+        assert cli_main(command) == 2, command
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"{exp}/experiment.json is damaged" in err and reason in err, err
+    with pytest.raises(RunDirError, match="experiment.json is damaged"):
+        morphgen.load_experiment(exp)
+    (exp / "experiment.json").unlink()  # as the message says: delete it and run the spec again
+    assert cli_main(["experiment", "run", str(spec), "--out", str(exp), "--quiet"]) == 0
+    assert (exp / "scores.csv").read_bytes() == (scored_once / "scores.csv").read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"variants": {"a\x00b": {"schedule": "random"}}}, "variants: 'a\\\\x00b' is not a usable label"),
+        ({"seeds": 100_000_000}, "seeds must be at most 100,000, got 100,000,000"),
+        ({"seeds": [[1]]}, "seeds must be an integer >= 0, got \\[1\\]"),
+        ({"seeds": list(range(60_000)), "tasks": ["bipedal", "ant"]}, "the grid has 240,000 runs"),
+        (
+            {"run": {**TINY["run"], "evaluation": {"max_steps": 25, "backend": "ray"}}},
+            "run.evaluation.backend: where an experiment's episodes run is chosen when it is run",
+        ),
+        (
+            {"variants": {"r": {"schedule": "random", "evaluation": {"workers": 3}}}},
+            "variants.r.evaluation.workers: where an experiment's episodes run",
+        ),
+    ],
+)
+def test_more_bad_specs_are_refused_at_once_and_create_nothing(tmp_path, change, match):
+    start = time.monotonic()
+    with pytest.raises(ConfigError, match=match):
+        experiment.run_experiment(experiment.spec_from_dict({**TINY, **change}), tmp_path / "exp", progress=False)
+    assert time.monotonic() - start < 10 and not (tmp_path / "exp").exists()
+
+
+def test_a_dry_run_with_out_checks_the_stored_spec_and_lists_the_grown_grid(scored_once, tmp_path, capsys):
+    exp = _copy(scored_once, tmp_path / "exp")
+    other = write_spec(tmp_path / "other.toml", {**TINY, "run": {**TINY["run"], "generations": 5}})
+    assert cli_main(["experiment", "run", str(other), "--out", str(exp), "--dry-run"]) == 2
+    assert "other [run] or [evaluation] settings" in capsys.readouterr().err
+    more = write_spec(tmp_path / "more.toml", {**TINY, "seeds": [2], "variants": {"random": {"schedule": "random"}}})
+    before = (exp / "experiment.json").read_bytes()
+    assert cli_main(["experiment", "run", str(more), "--out", str(exp), "--dry-run"]) == 0
+    listed = [line for line in capsys.readouterr().out.splitlines() if line.startswith("runs/")]
+    assert listed == [f"runs/bipedal/random/seed-{s}" for s in (0, 1, 2)]
+    assert (exp / "experiment.json").read_bytes() == before
+
+
+def test_status_and_report_say_which_runs_they_could_not_use(scored_once, tmp_path):
+    from morphgen.analysis import report
+
+    exp = _copy(scored_once, tmp_path / "exp")
+    (exp / "runs/bipedal/random/seed-0/generations.csv").write_text("")  # finished, table emptied
+    with open(exp / "runs/bipedal/random/seed-1/generations.csv", "ab") as fh:
+        fh.write(b"\xff\xfe,1\n")  # a byte that is not UTF-8
+    status = experiment.status(exp)
+    assert status.iloc[0]["damaged"] == 2 and status.iloc[0]["done"] == 0
+    page = report.build(exp).read_text()
+    assert "What this report could not use" in page
+    assert "runs/bipedal/random/seed-0 is scored, but its generations.csv is empty" in page
+    assert "seed-1/generations.csv, line 5: not UTF-8 text" in page
+    assert "2 of 2 runs scored" in page
+    import shutil
+
+    shutil.rmtree(exp / "runs/bipedal/random/seed-0")
+    page = report.build(exp).read_text()
+    assert "runs/bipedal/random/seed-0 is scored, but its run directory is gone" in page

@@ -13,7 +13,7 @@ from configs import straight_and_resumed, tiny_run
 
 import morphgen
 from morphgen import schedules, tasks
-from morphgen.checks import ConfigError
+from morphgen.errors import ConfigError
 from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.optimizer import ALGORITHMS
 from morphgen.schedules.stateless import FieldState
@@ -310,3 +310,33 @@ def test_an_installed_entry_point_named_like_a_builtin_is_a_clear_error(user_mod
     assert proc.returncode != 0
     assert "entry point 'random' = 'my_morphgen_plugins:Corners' in group morphgen.schedules" in proc.stderr
     assert "(package my-morphgen-plugins)" in proc.stderr and "pick another name" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("entry", "reason"),
+    [
+        ("no_such_plugin_module:TASK", "ModuleNotFoundError: No module named 'no_such_plugin_module'"),
+        ("my_morphgen_plugins:NOT_THERE", "AttributeError"),
+        ("my_broken_plugin:TASK", "RuntimeError: the plugin's own start-up failed"),
+    ],
+)
+def test_a_plugin_that_cannot_be_loaded_is_one_line_naming_its_entry_point(user_module, capsys, entry, reason):
+    from morphgen.cli import main as cli_main
+
+    (user_module / "my_broken_plugin.py").write_text('raise RuntimeError("the plugin\'s own start-up failed")\n')
+    tasks.register("broken", entry)
+    code = cli_main(["train", "--task", "broken", "--out", str(user_module / "run"), "--generations", "1"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"task 'broken': its entry point '{entry}' cannot be loaded ({reason}" in err
+    assert not (user_module / "run").exists()
+
+
+def test_a_task_whose_obs_dim_is_not_its_environments_is_refused_naming_it(user_module):
+    (user_module / "my_wrong_task.py").write_text(
+        "import dataclasses\nfrom morphgen import tasks\n"
+        "TASK = dataclasses.replace(tasks.get('bipedal'), name='wrong-bipedal', obs_dim=25)\n"
+    )
+    tasks.register("wrong-bipedal", "my_wrong_task:TASK")
+    with pytest.raises(ConfigError, match=r"task 'wrong-bipedal' \(.*\) declares obs_dim 25 and act_dim 4, but its "):
+        morphgen.train(small(task="wrong-bipedal"), out=user_module / "run", progress=False)

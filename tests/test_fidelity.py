@@ -13,6 +13,7 @@ import morphgen
 from morphgen import config as cfgmod
 from morphgen import schedules, seeds, tasks
 from morphgen.controller import Controller
+from morphgen.errors import ConfigError
 from morphgen.evaluation import backends
 from morphgen.evolution import Trainer
 from morphgen.runstore import RunStore
@@ -275,7 +276,7 @@ def test_an_authors_run_resumes_in_its_profile(tmp_path):
     ],
 )
 def test_unknown_profile_or_profile_setting_is_a_clear_error(data, match):
-    with pytest.raises(cfgmod.ConfigError, match=match):
+    with pytest.raises(ConfigError, match=match):
         cfgmod.from_dict(data)
 
 

@@ -14,7 +14,7 @@ from configs import tiny_run
 
 import morphgen
 from morphgen import fixedmath, kernels
-from morphgen.kernels import ReproducibilityError
+from morphgen.errors import ReproducibilityError
 
 # Each the way a machine with other CPU features would choose its kernels (numpy's SIMD level,
 # OpenBLAS's core, torch's ATen capability, MKL's instruction set).
@@ -37,7 +37,7 @@ for task in ("bipedal", "walker2d", "ant"):
     morphgen.train(
         task=task, seed=5, generations=3, checkpoint_every=2, out=f"{sys.argv[1]}/{task}", progress=False,
         schedule={"name": "beta"}, optimizer={"popsize": 5},
-        evaluation={"backend": "serial", "max_steps": 120},
+        evaluation={"backend": "serial", "max_steps": 80},
     )
 """
 

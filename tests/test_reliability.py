@@ -17,11 +17,11 @@ from configs import tiny_run
 
 import morphgen
 from morphgen import runstore
-from morphgen.checks import RunDirError
 from morphgen.cli import main as cli_main
 from morphgen.controller import Controller
+from morphgen.errors import RunDirError, WorkerError
 from morphgen.evaluation import EpisodeBatch
-from morphgen.evaluation.backends.processes import ProcessBackend, WorkerError
+from morphgen.evaluation.backends.processes import ProcessBackend
 from morphgen.evolution import Trainer
 
 FLAGS = ["--max-steps", "30", "--popsize", "4", "--backend", "serial", "--quiet", "--checkpoint-every", "2"]
@@ -352,10 +352,15 @@ def test_disk_full_is_one_line_and_loses_nothing(tmp_path, capsys, monkeypatch):
         (["--set", "env.healthy_z_range=[0.8, 6.0]"], "env.healthy_z_range: unknown setting for task 'bipedal'"),
         (["--set", "optimizer.options.learning_rate=0.1"], "optimizer.options: unknown option 'learning_rate'"),
         (["--workers", "1000", "--backend", "processes"], "evaluation.workers = 1000 is more than 4 per core"),
+        (["--set", 'task=["bipedal"]'], "a task is named by a string, got ['bipedal']"),
+        (["--set", "optimizer.stdev_init=1e308"], "optimizer.stdev_init must be in (0, 1000], got 1e+308"),
+        (["--set", "optimizer.center_init=1e300"], "optimizer.center_init must be in (0, 1000]"),
+        (["--config", "{dir}/latin1.toml"], "latin1.toml is not UTF-8 text (byte 11), so it is not TOML"),
     ],
 )
 def test_bad_settings_get_one_line_and_create_nothing(tmp_path, capsys, args, match):
     args = [a.replace("{dir}", str(tmp_path)) for a in args]
+    (tmp_path / "latin1.toml").write_bytes('task = "bip\xe9dal"\n'.encode("latin-1"))
     out = tmp_path / "new"
     code, err = cli(capsys, "train", "--out", str(out), "--generations", "1", *FLAGS, *args)
     assert code == 2 and err.count("\n") == 1 and match in err, err

@@ -8,13 +8,13 @@ from PIL import Image
 
 import morphgen
 from morphgen import render, tasks
-from morphgen.checks import ConfigError, RunDirError
 from morphgen.cli import main as cli_main
+from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
 
 try:
     render.choose_gl()
     GL = True
-except render.RenderUnavailable:
+except RenderUnavailable:
     GL = False
 
 
@@ -141,3 +141,80 @@ def test_render_arguments_are_checked_not_defaulted(tmp_path, capsys, args, matc
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and re.search(match, err), err
     assert not (tmp_path / "x.gif").exists()
+
+
+@pytest.mark.skipif(not GL, reason="no offscreen OpenGL (apt-get install libosmesa6)")
+def test_an_unusable_mujoco_gl_is_one_line_and_the_report_notes_the_missing_filmstrip(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from morphgen import experiment
+
+    spec = experiment.spec_from_dict(
+        {
+            "name": "gl",
+            "tasks": ["walker2d"],
+            "seeds": [0],
+            "run": {"generations": 1, "optimizer": {"popsize": 4}, "evaluation": {"max_steps": 5}},
+            "variants": ["random"],
+        }
+    )
+    exp = tmp_path / "exp"
+    experiment.run_experiment(spec, exp, progress=False)
+    run = exp / "runs/walker2d/random/seed-0"
+
+    def cli(gl, *args):
+        env = {**os.environ, "MUJOCO_GL": gl}
+        return subprocess.run([sys.executable, "-m", "morphgen.cli", *args], capture_output=True, text=True, env=env)
+
+    bogus = cli("bogus", "render", str(run), "--out", str(tmp_path / "c.gif"))
+    assert bogus.returncode == 2 and bogus.stderr.count("\n") == 1, bogus.stderr
+    assert "task 'walker2d': its entry point 'morphgen.tasks.walker2d:TASK' cannot be loaded" in bogus.stderr
+    report = cli("glfw", "report", str(exp))  # no display here: GLFW cannot start
+    assert report.returncode == 0, report.stderr
+    page = (exp / "report/index.html").read_text()
+    assert "No filmstrip of walker2d (random, seed 0): cannot render here with MUJOCO_GL=glfw" in page
+    assert "Figures" in page and not (exp / "report/film-walker2d.png").exists()
+
+
+def _body_mask(env) -> np.ndarray:
+    """Which pixels of the env's picture are the body: the picture against one with the body hidden
+    (shadows and reflections off, so only the body itself differs)."""
+    import mujoco
+
+    env.render()
+    scene = env.unwrapped.mujoco_renderer.viewer.scn
+    scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+    scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+    model = env.unwrapped.model
+    with_body = env.render().astype(int)
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    alpha = model.geom_rgba[:, 3].copy()
+    model.geom_rgba[np.arange(model.ngeom) != floor, 3] = 0.0
+    without = env.render().astype(int)
+    model.geom_rgba[:, 3] = alpha
+    return np.abs(with_body - without).sum(axis=2) > 30
+
+
+@pytest.mark.skipif(not GL, reason="no offscreen OpenGL (apt-get install libosmesa6)")
+@pytest.mark.parametrize("task", ["walker2d", "ant"])
+def test_every_corner_body_is_whole_in_its_tile_and_the_walker_is_filmed_from_the_side(task):
+    width, height = render.TILE
+    label = 26  # rows the frame's label covers
+    t = tasks.get(task)
+    for morphology in render._morphologies(t, "corners"):
+        env = render.filming_env(t, morphology, render.TILE, {})
+        env.reset(seed=0)
+        if task == "walker2d":  # mid-stride: one thigh forward, the other back
+            qpos = env.unwrapped.data.qpos.copy()
+            qpos[3], qpos[6] = 0.6, -0.6
+            env.unwrapped.set_state(qpos, np.zeros_like(env.unwrapped.data.qvel))
+        rows, cols = np.nonzero(_body_mask(env))
+        env.close()
+        assert len(rows), f"{task} {morphology}: no body in the picture"
+        top, bottom, left, right = rows.min(), rows.max(), cols.min(), cols.max()
+        where = f"{task} {morphology}: body in rows {top}-{bottom}, columns {left}-{right} of {width}x{height}"
+        assert top > label and bottom < height - 2 and left > 2 and right < width - 2, where
+        assert right - left > width / 8, f"{where}: seen edge-on, the gait cannot be seen"
+        assert bottom - top > height / 4, f"{where}: too small to see"

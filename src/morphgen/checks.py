@@ -6,25 +6,7 @@ import math
 from collections.abc import Collection
 from typing import Any
 
-
-class MorphgenError(Exception):
-    """Base of every error morphgen raises on purpose: the CLI prints its message as one line."""
-
-
-class ConfigError(MorphgenError, ValueError):
-    """A setting that is unknown or out of range; the message names it."""
-
-
-class RunDirError(MorphgenError, RuntimeError):
-    """A run directory that cannot be used as asked (exists, missing, locked, or damaged)."""
-
-
-class Stopped(MorphgenError):
-    """A run stopped by SIGINT or SIGTERM between checkpoints; ``signal`` is the signal's number."""
-
-    def __init__(self, message: str, signal: int):
-        super().__init__(message)
-        self.signal = signal
+from morphgen.errors import ConfigError
 
 
 def int_at_least(name: str, value: Any, low: int) -> int:

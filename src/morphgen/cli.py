@@ -11,7 +11,7 @@ from typing import Any
 
 from morphgen import config as cfgmod
 from morphgen import schedules
-from morphgen.checks import MorphgenError, Stopped
+from morphgen.errors import ConfigError, MorphgenError, Stopped
 
 # flag: dotted config key
 _FLAGS = {
@@ -44,7 +44,7 @@ def _train(args: argparse.Namespace) -> int:
         allowed = ("generations", *RESUMABLE_EVALUATION)
         given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k not in allowed and getattr(args, k) is not None]
         if given or args.config or args.set or args.out:
-            raise cfgmod.ConfigError(
+            raise ConfigError(
                 "--resume takes only --generations, --backend, --workers and --ray-address; "
                 f"drop {' '.join(given) or '--config/--set/--out'}"
             )
@@ -54,7 +54,7 @@ def _train(args: argparse.Namespace) -> int:
         )
     else:
         if not args.out:
-            raise cfgmod.ConfigError("--out DIR is required (or --resume DIR)")
+            raise ConfigError("--out DIR is required (or --resume DIR)")
         data = cfgmod.load_toml(args.config) if args.config else {}
         for flag, key in _FLAGS.items():
             value = getattr(args, flag)
@@ -63,7 +63,7 @@ def _train(args: argparse.Namespace) -> int:
         for item in args.set:
             key, sep, text = item.partition("=")
             if not sep:
-                raise cfgmod.ConfigError(f"--set expects KEY=VALUE, got {item!r}")
+                raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
             cfgmod.set_dotted(data, key.strip(), _parse_value(text.strip()))
         summary = train(cfgmod.from_dict(data), out=args.out, force=args.force, progress=not args.quiet)
     print(summary.line())
@@ -74,10 +74,12 @@ def _experiment_run(args: argparse.Namespace) -> int:
     from morphgen import experiment
 
     if bool(args.spec) == bool(args.preset):
-        raise cfgmod.ConfigError("give a SPEC.toml or --preset NAME (one of them)")
+        raise ConfigError("give a SPEC.toml or --preset NAME (one of them)")
     if args.jobs is not None and args.jobs < 1:
-        raise cfgmod.ConfigError(f"--jobs must be an integer >= 1, got {args.jobs}")
+        raise ConfigError(f"--jobs must be an integer >= 1, got {args.jobs}")
     spec = experiment.load_spec(args.spec, preset=args.preset)
+    if args.out:
+        spec = experiment.plan(spec, args.out)  # what is stored there, grown by this spec
     if args.dry_run:
         runs = spec.runs()
         for run in runs:
@@ -89,7 +91,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
         print(f"{len(runs)} runs; ≈ {hours:,.1f} core-hours at most on this machine ({speeds} per core)")
         return 0
     if not args.out:
-        raise cfgmod.ConfigError("--out EXP is required (the experiment directory)")
+        raise ConfigError("--out EXP is required (the experiment directory)")
     scores = experiment.run_experiment(
         spec, args.out, jobs=args.jobs, backend=args.backend, ray_address=args.ray_address, progress=not args.quiet
     )
@@ -136,13 +138,13 @@ def _render(args: argparse.Namespace) -> int:
     from morphgen import render
 
     if args.morphology and args.grid:
-        raise cfgmod.ConfigError("give --morphology or --grid, not both")
+        raise ConfigError("give --morphology or --grid, not both")
     morphologies = args.grid
     if args.morphology:
         try:
             morphologies = [[float(v) for v in m.split(",")] for m in args.morphology]
         except ValueError:
-            raise cfgmod.ConfigError(f"--morphology takes numbers like 8,34; got {args.morphology!r}") from None
+            raise ConfigError(f"--morphology takes numbers like 8,34; got {args.morphology!r}") from None
     clip = render.render(
         args.run,
         morphologies,

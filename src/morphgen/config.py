@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from morphgen import schedules, tasks
-from morphgen.checks import ConfigError, int_at_least, one_of, positive
+from morphgen.checks import int_at_least, one_of, positive
 from morphgen.controller import Controller
+from morphgen.errors import ConfigError, PluginError
 from morphgen.evaluation import backends
 from morphgen.optimizer import check_name, check_options, default_popsize
 from morphgen.seeds import VALIDATION_SEEDS
@@ -193,6 +194,8 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"config file {path} does not exist") from None
     except IsADirectoryError:
         raise ConfigError(f"config file {path} is a directory; --config takes a TOML file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"config file {path} is not UTF-8 text (byte {exc.start}), so it is not TOML") from None
     except OSError as exc:
         raise ConfigError(f"config file {path} cannot be read ({exc.strerror})") from None
     except tomllib.TOMLDecodeError as exc:
@@ -215,10 +218,16 @@ def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
     node[last] = value
 
 
+MAX_INIT = 1e3
+"""The widest initial search distribution: weights that large already saturate every tanh unit."""
+
+
 def validate(cfg: RunConfig) -> None:
     """Raise ConfigError naming the first bad field; check everything that can be checked cheaply."""
     try:
         task = tasks.get(cfg.task)
+    except PluginError:
+        raise
     except ValueError as exc:
         raise ConfigError(f"task: {exc}") from None
     int_at_least("seed", cfg.seed, 0)
@@ -236,6 +245,8 @@ def validate(cfg: RunConfig) -> None:
             cfg.schedule.name, task.train_low, task.train_high, task.validation_grid(), **cfg.schedule.settings
         )
         backends.check(cfg.evaluation.backend, cfg.evaluation.workers, cfg.evaluation.ray_address)
+    except PluginError:
+        raise
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     opt = cfg.optimizer
@@ -245,9 +256,13 @@ def validate(cfg: RunConfig) -> None:
     check_options(opt.name, opt.options)
     if opt.popsize is not None:
         int_at_least("optimizer.popsize", opt.popsize, 2)
-    if opt.stdev_init is not None:
-        positive("optimizer.stdev_init", opt.stdev_init)
-    positive("optimizer.center_init", opt.center_init)
+    for key in ("stdev_init", "center_init"):
+        value = getattr(opt, key)
+        if value is not None and positive(f"optimizer.{key}", value) > MAX_INIT:
+            raise ConfigError(
+                f"optimizer.{key} must be in (0, {MAX_INIT:g}], got {value!r} (wider starts only saturate "
+                "every unit, and far wider ones overflow the network to NaN)"
+            )
     controller_of(cfg)
     ev = cfg.evaluation
     int_at_least("evaluation.max_steps", ev.max_steps, 1)
@@ -259,11 +274,18 @@ def validate(cfg: RunConfig) -> None:
         raise ConfigError(f"[env] must be a table of environment keyword arguments, got {cfg.env!r}")
     try:
         task.check_env_settings(cfg.env)
-        task.make_env(**cfg.env).close()
+        env = task.make_env(**cfg.env)
+        spaces = (env.observation_space.shape, env.action_space.shape)
+        env.close()
     except ConfigError:
         raise
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"env: {exc}") from None
+    if spaces != ((task.obs_dim,), (task.act_dim,)):
+        raise ConfigError(
+            f"task {cfg.task!r} ({tasks.REGISTRY.entry(cfg.task)}) declares obs_dim {task.obs_dim} and act_dim "
+            f"{task.act_dim}, but its environment's spaces have shapes {spaces[0]} and {spaces[1]}"
+        )
 
 
 def differences(a: RunConfig, b: RunConfig, ignore: tuple[str, ...] = ()) -> list[tuple[str, Any, Any]]:

@@ -11,10 +11,7 @@ import dataclasses
 import hashlib
 import json
 import platform
-import signal
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -25,10 +22,11 @@ from tqdm import tqdm
 from morphgen import config as cfgmod
 from morphgen import kernels, schedules, tasks
 from morphgen import seeds as seedmod
-from morphgen.checks import ConfigError, RunDirError, Stopped
+from morphgen.errors import ConfigError, RunDirError, Stopped
 from morphgen.evaluation import EpisodeBatch, backends
-from morphgen.optimizer import Optimizer
 from morphgen.runstore import RunLock, RunStore, read_config, settings_of
+from morphgen.searcher import Optimizer
+from morphgen.stopping import stop_on_signals
 
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
 # Settings a resumed run may change: where episodes run never changes what they return.
@@ -257,7 +255,7 @@ def train(
             raise ConfigError("resume takes only the run directory, generations and evaluation settings")
         for key in evaluation:
             if key not in RESUMABLE_EVALUATION:
-                raise cfgmod.ConfigError(
+                raise ConfigError(
                     f"evaluation.{key} cannot change on resume; allowed: {', '.join(RESUMABLE_EVALUATION)}"
                 )
         path = Path(resume)
@@ -293,7 +291,7 @@ def train(
     trainer: Trainer | None = None
     aborted = False
     try:
-        with _stop_on_signals():
+        with stop_on_signals():
             trainer = Trainer(cfg, store, backend)
             if resume is None:
                 store.create(stored, force=force)
@@ -321,25 +319,6 @@ def _stopped_message(trainer: Trainer | None, store: RunStore) -> str:
     found = store.load_checkpoint()
     generation = 0 if found is None else found[0]
     return f"stopped at generation {generation}; continue with `morphgen train --resume {store.path}`"
-
-
-@contextmanager
-def _stop_on_signals() -> Iterator[None]:
-    """Turn SIGINT and SIGTERM into ``Stopped`` in the main thread (elsewhere: leave them alone)."""
-
-    def stop(signum: int, _frame: object) -> None:
-        raise Stopped("stopped", signum)
-
-    try:
-        previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> cfgmod.RunConfig:

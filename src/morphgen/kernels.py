@@ -19,16 +19,12 @@ import platform
 import sys
 from typing import Any
 
-from morphgen.checks import RunDirError
+from morphgen.errors import ReproducibilityError
 
 PINNED = {"ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE"}
 """Environment settings read once by torch (its CPU capability) and MKL (its code path) as they start."""
 
 TORCH_THREADS = 1
-
-
-class ReproducibilityError(RunDirError):
-    """This machine or process cannot compute the same numbers as the run it would continue."""
 
 
 # Inputs on which glibc's FMA and non-FMA variants of each function were seen to round differently.

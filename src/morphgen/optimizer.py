@@ -1,37 +1,24 @@
-"""EvoTorch's evolution strategies behind one small face: ``step(evaluate)`` and array state.
+"""The optimiser's settings: which of EvoTorch's evolution strategies, its options, its population.
 
-xNES is the paper's optimiser; SNES, CMA-ES and PGPE can be chosen by name. The state is
-captured as plain arrays (no pickle) so a checkpoint restores the search exactly, and torch runs
-the kernels ``kernels`` pins, so the search is the same on every CPU.
+xNES is the paper's optimiser; SNES, CMA-ES and PGPE can be chosen by name. This module loads no
+torch, so configs can be read and checked without it; ``searcher`` runs the chosen strategy.
 """
 
 from __future__ import annotations
 
+import importlib
 import inspect
-import logging
 import math
-from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-import torch
-from evotorch import Problem, SolutionBatch
-from evotorch.algorithms import CMAES, PGPE, SNES, XNES
-from evotorch.distributions import Distribution
+from morphgen.errors import ConfigError
 
-from morphgen import kernels
-from morphgen.checks import ConfigError
-
-logging.getLogger("evotorch").setLevel(logging.WARNING)
-
-Evaluate = Callable[[np.ndarray], np.ndarray]
-
-# name: (searcher class, default keyword arguments)
-ALGORITHMS: dict[str, tuple[type, dict[str, Any]]] = {
-    "xnes": (XNES, {}),
-    "snes": (SNES, {}),
-    "cmaes": (CMAES, {}),
-    "pgpe": (PGPE, {"center_learning_rate": 0.075, "stdev_learning_rate": 0.1, "optimizer": "clipup"}),
+# name: (class in evotorch.algorithms, default keyword arguments)
+ALGORITHMS: dict[str, tuple[str, dict[str, Any]]] = {
+    "xnes": ("XNES", {}),
+    "snes": ("SNES", {}),
+    "cmaes": ("CMAES", {}),
+    "pgpe": ("PGPE", {"center_learning_rate": 0.075, "stdev_learning_rate": 0.1, "optimizer": "clipup"}),
 }
 
 
@@ -41,10 +28,22 @@ def check_name(name: str) -> None:
         raise ConfigError(f"optimizer.name: unknown optimizer {name!r}; allowed: {', '.join(ALGORITHMS)}")
 
 
+def searcher_class(name: str) -> type:
+    """The EvoTorch searcher class of optimiser ``name`` (this imports torch)."""
+    check_name(name)
+    return getattr(importlib.import_module("evotorch.algorithms"), ALGORITHMS[name][0])
+
+
 def check_options(name: str, options: dict[str, Any]) -> None:
     """ConfigError naming an ``optimizer.options`` key that the EvoTorch searcher ``name`` does not take."""
-    cls, _ = ALGORITHMS[name]
-    taken = set(inspect.signature(cls.__init__).parameters) - {"self", "problem", "popsize", "stdev_init"}
+    if not options:
+        return
+    taken = set(inspect.signature(searcher_class(name).__init__).parameters) - {
+        "self",
+        "problem",
+        "popsize",
+        "stdev_init",
+    }
     for key in options:
         if key not in taken:
             raise ConfigError(
@@ -55,120 +54,3 @@ def check_options(name: str, options: dict[str, Any]) -> None:
 def default_popsize(n: int) -> int:
     """4 + floor(3 ln n): the default population size of xNES (23 for 584 weights)."""
     return 4 + math.floor(3 * math.log(n))
-
-
-class Optimizer:
-    """An EvoTorch searcher minimising scores that the caller computes, one generation per step."""
-
-    def __init__(
-        self,
-        name: str,
-        n_weights: int,
-        *,
-        popsize: int,
-        stdev_init: float,
-        center_init: float,
-        seed: int,
-        options: dict[str, Any] | None = None,
-    ):
-        check_name(name)
-        kernels.pinned_torch()
-        cls, defaults = ALGORITHMS[name]
-        self._evaluate: Evaluate | None = None
-        self.problem = Problem(
-            "min",
-            self._objective,
-            solution_length=n_weights,
-            initial_bounds=(-center_init, center_init),
-            vectorized=True,
-            seed=seed,
-        )
-        self.searcher = cls(self.problem, popsize=popsize, stdev_init=stdev_init, **{**defaults, **(options or {})})
-
-    def _objective(self, values: torch.Tensor) -> torch.Tensor:
-        assert self._evaluate is not None
-        scores = self._evaluate(values.detach().cpu().numpy().astype(np.float64))
-        return torch.as_tensor(np.asarray(scores), dtype=values.dtype)
-
-    def step(self, evaluate: Evaluate) -> tuple[np.ndarray, np.ndarray]:
-        """Sample a population, score it with ``evaluate`` (weights (P, n) -> scores (P,)), update.
-
-        Returns the population's weights and scores.
-        """
-        self._evaluate = evaluate
-        try:
-            self.searcher.step()
-        finally:
-            self._evaluate = None
-        pop = self.searcher.population
-        return pop.values.detach().numpy().astype(np.float64), pop.evals[:, 0].detach().numpy().astype(np.float64)
-
-    def state(self) -> dict[str, np.ndarray]:
-        """Every tensor, number and distribution of the searcher plus the sampling RNG, as arrays."""
-        out = _capture(vars(self.searcher), "")
-        out["generator"] = self.problem.generator.get_state().numpy()
-        return out
-
-    def load_state(self, state: dict[str, np.ndarray]) -> None:
-        """Restore what ``state()`` captured."""
-        _restore(self.searcher, self.problem, state)
-        self.problem.generator.set_state(torch.from_numpy(np.array(state["generator"], dtype=np.uint8)))
-
-
-def _capture(attrs: dict[str, Any], prefix: str) -> dict[str, np.ndarray]:
-    out: dict[str, np.ndarray] = {}
-    for key, value in attrs.items():
-        name = prefix + key
-        if isinstance(value, bool):
-            out[f"b:{name}"] = np.array(value)
-        elif isinstance(value, int | float | np.floating | np.integer):
-            out[f"{'i' if isinstance(value, int | np.integer) else 'f'}:{name}"] = np.array(value)
-        elif isinstance(value, torch.Tensor):
-            out[f"t:{name}"] = value.detach().cpu().numpy()
-        elif isinstance(value, SolutionBatch):
-            out[f"sv:{name}"] = value.values.detach().cpu().numpy()
-            out[f"se:{name}"] = value.evals.detach().cpu().numpy()
-        elif isinstance(value, Distribution):
-            for param, tensor in value.parameters.items():
-                if isinstance(tensor, torch.Tensor):
-                    out[f"d:{name}:{param}"] = tensor.detach().cpu().numpy()
-        elif type(value).__module__.startswith("evotorch.optimizers"):
-            out.update(_capture(vars(value), f"{name}."))
-    return out
-
-
-def _restore(searcher: Any, problem: Problem, state: dict[str, np.ndarray]) -> None:
-    dists: dict[str, dict[str, torch.Tensor]] = {}
-    for key, value in state.items():
-        if key == "generator":
-            continue
-        kind, name = key.split(":", 1)
-        if kind == "d":
-            attr, param = name.split(":")
-            dists.setdefault(attr, {})[param] = torch.from_numpy(np.array(value))
-            continue
-        owner, attr = _owner(searcher, name)
-        if kind == "b":
-            setattr(owner, attr, bool(value))
-        elif kind == "i":
-            setattr(owner, attr, int(value))
-        elif kind == "f":
-            setattr(owner, attr, float(value))
-        elif kind == "t":
-            setattr(owner, attr, torch.from_numpy(np.array(value)))
-        elif kind == "sv":
-            batch = SolutionBatch(problem, popsize=len(value), empty=True)
-            batch.access_values()[:] = torch.from_numpy(np.array(value))
-            batch.set_evals(torch.from_numpy(np.array(state[f"se:{name}"])))
-            setattr(owner, attr, batch)
-    for attr, params in dists.items():
-        current = getattr(searcher, attr)
-        merged = {**current.parameters, **params}
-        setattr(searcher, attr, type(current)(merged, dtype=current.dtype, device=current.device))
-
-
-def _owner(obj: Any, dotted: str) -> tuple[Any, str]:
-    *path, attr = dotted.split(".")
-    for part in path:
-        obj = getattr(obj, part)
-    return obj, attr

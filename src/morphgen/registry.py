@@ -14,7 +14,7 @@ import importlib
 from importlib import metadata
 from typing import Any
 
-from morphgen.checks import ConfigError
+from morphgen.errors import ConfigError, PluginError
 
 _ALL: dict[str, Registry] = {}
 
@@ -90,6 +90,8 @@ class Registry:
     def canonical(self, name: str) -> str:
         """The registered name for ``name`` or an alias; ConfigError with the closest names otherwise."""
         self._read_plugins()
+        if not isinstance(name, str):
+            raise ConfigError(f"a {self.kind} is named by a string, got {name!r}; allowed: {', '.join(self._entries)}")
         name = self._aliases.get(name, name)
         if name not in self._entries:
             choices = [*self._entries, *self._aliases]
@@ -106,7 +108,14 @@ class Registry:
         """The object ``name`` stands for (imported on first use)."""
         name = self.canonical(name)
         if name not in self._loaded:
-            self._loaded[name] = load_entry(self._entries[name])
+            entry = self._entries[name]
+            try:
+                self._loaded[name] = load_entry(entry)
+            except Exception as exc:  # a plugin's module may fail in any way; name it, in one line
+                reason = f"{type(exc).__name__}: {exc}".splitlines()[0]
+                raise PluginError(
+                    f"{self.kind} {name!r}: its entry point {entry!r} cannot be loaded ({reason})"
+                ) from None
         return self._loaded[name]
 
     def user_entries(self) -> dict[str, str]:

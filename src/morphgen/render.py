@@ -12,28 +12,25 @@ from __future__ import annotations
 
 import ctypes.util
 import io
-import json
 import os
 import sys
 import types
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from morphgen import seeds as seedmod
 from morphgen import tasks
-from morphgen.checks import ConfigError, MorphgenError, RunDirError
 from morphgen.controller import Controller
-from morphgen.runstore import load_run, read_scores, write_atomic
+from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
+from morphgen.runstore import SCORES, SPEC, load_run, read_scores, read_spec, run_path, write_atomic
 
 FORMATS = (".gif", ".mp4")
 TILE = (320, 240)  # width, height of one morphology's picture
-
-
-class RenderUnavailable(MorphgenError):
-    """No offscreen OpenGL for MuJoCo here; the message names the package to install."""
 
 
 def choose_gl() -> str:
@@ -98,17 +95,13 @@ def rollout_frames(
 
     name = config["task"]
     task = tasks.get(name)
-    if name != "bipedal":
-        choose_gl()
     cap = min(steps or config["evaluation"]["max_steps"], config["evaluation"]["max_steps"])
     controller = Controller(task.obs_dim, task.act_dim, **config["controller"])  # the config's [controller] section
     policy = controller.policy(np.asarray(weights, dtype=np.float64)[None, :])
-    extra = {"width": size[0], "height": size[1]} if name != "bipedal" else {}
-    envs = [
-        task.make_env(morphology=m, render_mode="rgb_array", **extra, **config.get("env", {})) for m in morphologies
-    ]
+    envs = [filming_env(task, m, size, config.get("env", {})) for m in morphologies]
     try:
         obs = [env.reset(seed=int(s))[0] for env, s in zip(envs, seeds, strict=True)]
+        _check_renders(envs[0])
         returns = [0.0] * len(envs)
         lengths = [0] * len(envs)
         last: list[Image.Image | None] = [None] * len(envs)
@@ -138,6 +131,36 @@ def rollout_frames(
         for env in envs:
             env.close()
     return Clip(frames, returns, lengths)
+
+
+def filming_env(task: tasks.Task, morphology: np.ndarray, size: tuple[int, int], settings: dict) -> Any:
+    """The task's environment at ``morphology`` (with the run's ``settings``), rendering ``size`` pictures
+    through the task's camera, which its model places for that body."""
+    extra: dict[str, Any] = {}
+    if task.name != "bipedal":
+        choose_gl()
+        extra = {"width": size[0], "height": size[1]}
+    if task.camera is not None:
+        extra["camera_name"] = task.camera
+    return task.make_env(morphology=morphology, render_mode="rgb_array", **extra, **settings)
+
+
+def _check_renders(env: Any) -> None:
+    """RenderUnavailable, in one line, if this machine's OpenGL cannot draw ``env``."""
+    with warnings.catch_warnings(record=True) as said:  # GLFW warns before it fails: said in the one line
+        warnings.simplefilter("always")
+        try:
+            env.render()
+            failed = None
+        except Exception as exc:  # MuJoCo's GL backends fail in many ways (FatalError, GLFW, PyOpenGL)
+            failed = exc
+    if failed is not None:
+        reason = "; ".join([*(str(w.message) for w in said[:1]), f"{type(failed).__name__}: {failed}"])
+        reason = reason.splitlines()[0]
+        raise RenderUnavailable(
+            f"cannot render here with MUJOCO_GL={os.environ.get('MUJOCO_GL', '(unset)')} ({reason}); unset "
+            "MUJOCO_GL or set it to osmesa (apt-get install libosmesa6) or egl (apt-get install libegl1)"
+        ) from None
 
 
 def _encode(frames: list[np.ndarray], suffix: str, fps: int) -> bytes:
@@ -248,8 +271,8 @@ def render(
 
 def _score_row(run: Path, config: dict, task: tasks.Task, row: int) -> tuple[list[np.ndarray], list[int]]:
     exp = run.parent.parent.parent.parent
-    scores_path = exp / "scores.csv"
-    if not (exp / "experiment.json").exists() or not scores_path.exists():
+    scores_path = exp / SCORES
+    if not (exp / SPEC).exists() or not scores_path.exists():
         raise ConfigError(f"--episode replays a row of scores.csv; {run} is not in a scored experiment")
     import pandas as pd
 
@@ -257,8 +280,8 @@ def _score_row(run: Path, config: dict, task: tasks.Task, row: int) -> tuple[lis
     if not 0 <= row < len(scores):
         raise ConfigError(f"--episode must be a row of {scores_path} (0-{len(scores) - 1}), got {row}")
     r = scores.iloc[row]
-    spec = json.loads((exp / "experiment.json").read_text())
-    if run != exp / "runs" / r["task"] / r["variant"] / f"seed-{r['seed']}" or spec.get("format") is None:
+    spec = read_spec(exp)
+    if run != exp / run_path(r["task"], r["variant"], r["seed"]) or spec.get("format") is None:
         raise ConfigError(f"row {row} of {scores_path} is run {r['task']}/{r['variant']}/seed-{r['seed']}, not {run}")
     morph = np.array([r[name] for name in task.param_names], dtype=float)
     if "reset_seed" in r and not pd.isna(r["reset_seed"]):

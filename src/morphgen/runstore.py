@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from morphgen.checks import RunDirError
+from morphgen.errors import RunDirError
 
 CONFIG = "config.json"
 TABLE = "generations.csv"
@@ -66,6 +66,11 @@ def write_atomic(path: Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def is_temporary(path: Path) -> bool:
+    """Whether ``path`` is a temporary ``write_atomic`` left behind when its process was killed."""
+    return path.match(_TMP_GLOB)
 
 
 def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
@@ -258,7 +263,12 @@ class RunStore:
 
 def _complete_lines(table: Path) -> list[str]:
     """The table's lines, without a last line cut short by a kill mid-write."""
-    lines = table.read_text(encoding="utf-8").splitlines(keepends=True)
+    data = table.read_bytes()
+    try:
+        lines = data.decode("utf-8").splitlines(keepends=True)
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise RunDirError(f"{table}, line {line}: not UTF-8 text (byte {exc.start}); the row is damaged") from None
     if lines and not lines[-1].endswith("\n"):
         lines.pop()
     return lines
@@ -327,22 +337,62 @@ SCORE_KEYS = ("task", "variant", "seed", "scoring")
 """What one run's block of an experiment's ``scores.csv`` rows is keyed by."""
 
 
+SPEC = "experiment.json"
+RUNS = "runs"
 SCORES = "scores.csv"
 SCORES_LOCK = ".scores.lock"
 SCORE_COLUMNS = ("task", "variant", "schedule", "seed", "set", "morph_index", "episode", "score", "steps")
 """The columns every ``scores.csv`` has (beside ``scoring``, ``reset_seed`` and the parameters)."""
 
 
+ROW_CHECK = "check"
+"""The last column of ``scores.csv``: each row's digest of the rest of its line, so that a damaged row
+is found; the column's name carries the header's own digest (``check-<digest>``)."""
+_OLD_LAST = b"steps"  # how the header of a file from before the checks ends
+
+
+def _digest(line: bytes) -> bytes:
+    return hashlib.sha256(line).hexdigest()[:16].encode()
+
+
+def write_scores(path: str | Path, scores: pd.DataFrame) -> None:
+    """Write an experiment's ``scores.csv`` atomically, each row ending in its own check."""
+    lines = scores.to_csv(index=False).encode().splitlines()
+    header = lines[0] + f",{ROW_CHECK}-".encode() + _digest(lines[0])
+    write_atomic(Path(path), b"\n".join([header, *(line + b"," + _digest(line) for line in lines[1:])]) + b"\n")
+
+
+def _checked_rows(path: Path, data: bytes) -> bytes:
+    """``scores.csv`` without its checks and without the rows whose check does not match (cut, edited
+    or garbled ones): their runs' blocks are then incomplete and get scored again. A file from before
+    the checks passes whole; RunDirError if the header itself was damaged."""
+    lines = data.splitlines()
+    if not lines:
+        return data
+    head, _, last = lines[0].rpartition(b",")
+    if last == _OLD_LAST:
+        return data
+    if last != f"{ROW_CHECK}-".encode() + _digest(head):
+        raise RunDirError(f"{path}, line 1: the header is damaged; delete the file and `morphgen evaluate`")
+    kept = [head]
+    for line in lines[1:]:
+        body, _, check = line.rpartition(b",")
+        if check == _digest(body):
+            kept.append(body)
+    return b"\n".join(kept) + b"\n"
+
+
 def read_scores(path: str | Path) -> pd.DataFrame:
     """An experiment's ``scores.csv`` (empty if there is none), checked as ``load_run`` checks a table:
-    RunDirError naming the file (and line) if it cannot be read, lacks a column or holds a score or
-    seed that is not a finite number. Rows written before scoring modes existed are ``scoring =
-    "fresh"``; before reset seeds were kept, their ``reset_seed`` is empty."""
+    rows whose check fails are left out (scoring them again restores them); RunDirError naming the
+    file (and line) if it cannot be read, lacks a column or holds a score or seed that is not a
+    finite number. Rows written before scoring modes existed are ``scoring = "fresh"``; before reset
+    seeds were kept, their ``reset_seed`` is empty."""
     path = Path(path)
     if not path.exists():
         return pd.DataFrame()
     try:
-        scores = pd.read_csv(path, encoding="utf-8")
+        scores = pd.read_csv(io.BytesIO(_checked_rows(path, path.read_bytes())), encoding="utf-8")
     except pd.errors.EmptyDataError:
         return pd.DataFrame()
     except (UnicodeDecodeError, pd.errors.ParserError, ValueError) as exc:
@@ -375,6 +425,49 @@ def scores_lock(exp: str | Path) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def run_path(task: str, variant: str, seed: int) -> str:
+    """Where the run (task, variant, seed) of an experiment lives, relative to the experiment directory."""
+    return f"{RUNS}/{task}/{variant}/seed-{seed}"
+
+
+def read_spec(exp: str | Path) -> dict[str, Any]:
+    """An experiment directory's ``experiment.json`` as stored; RunDirError naming the file if there
+    is none or it is not a JSON table (the caller checks its keys)."""
+    path = Path(exp) / SPEC
+    if not path.is_file():
+        raise RunDirError(f"{exp} is not a morphgen experiment directory (no {SPEC})")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, OSError) as exc:
+        raise damaged_spec(exp, str(exc)) from None
+    if not isinstance(data, dict):
+        raise damaged_spec(exp, "not a JSON table")
+    stored = data.pop(SPEC_CHECK, None)
+    if stored is not None and stored != _spec_check(data):  # specs stored before checks have none
+        raise damaged_spec(exp, f"its {SPEC_CHECK} does not match its settings: it was edited or garbled")
+    return data
+
+
+def write_spec(exp: str | Path, data: dict[str, Any]) -> None:
+    """Store an experiment's resolved spec in ``experiment.json`` with a checksum of its settings."""
+    write_atomic(Path(exp) / SPEC, _json_bytes({**data, SPEC_CHECK: _spec_check(data)}))
+
+
+SPEC_CHECK = "sha256"
+
+
+def _spec_check(data: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def damaged_spec(exp: str | Path, reason: str) -> RunDirError:
+    """The error for an experiment whose ``experiment.json`` cannot be used, saying how to recover."""
+    return RunDirError(
+        f"{Path(exp) / SPEC} is damaged ({reason}); restore it, or delete it and run "
+        "`morphgen experiment run` again with the spec that made it"
+    )
 
 
 RECORDS = ("versions", "kernels")
@@ -425,6 +518,21 @@ def load_run(path: str | Path) -> Run:
     _check_table(table, lines)
     frame = pd.read_csv(io.StringIO("".join(lines))) if len(lines) > 1 else pd.DataFrame()
     return Run(path, config, frame, read_generalists(path))
+
+
+def progress_of(path: str | Path) -> tuple[int, int] | None:
+    """(rows in the table, generation of the newest checkpoint) of a run directory, read cheaply and
+    without judging either; None if no run was started there."""
+    path = Path(path)
+    if not (path / CONFIG).exists():
+        return None
+    table = path / TABLE
+    rows = max(0, table.read_bytes().count(b"\n") - 1) if table.exists() else 0
+    try:
+        checkpoint = int(json.loads((path / MANIFEST).read_bytes())["generation"])
+    except (OSError, ValueError, KeyError, TypeError):
+        checkpoint = 0
+    return rows, checkpoint
 
 
 def _process_start(pid: int) -> str | None:

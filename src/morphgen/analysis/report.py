@@ -19,10 +19,10 @@ import pandas as pd
 from morphgen import decomposition, score_table, tasks
 from morphgen.analysis import figures
 from morphgen.analysis import stats as st
-from morphgen.checks import RunDirError
-from morphgen.runstore import SCORES, load_run, read_scores, write_atomic
+from morphgen.errors import RenderUnavailable, RunDirError
+from morphgen.experiment.spec import Spec, stored_spec
+from morphgen.runstore import CONFIG, SCORES, TABLE, load_run, read_config, read_scores, run_path, write_atomic
 
-SPEC = "experiment.json"
 PAPER_RUNS = 30
 """Runs per cell behind each median the paper reports."""
 
@@ -43,15 +43,14 @@ def paper_claims(name: str) -> pd.DataFrame:
     return _paper_file(name, "paper-claims.csv")
 
 
-def _load(exp: Path) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """The spec, the scores, every run's generations table and the bandit's arm counts."""
-    if not (exp / SPEC).is_file():
-        raise RunDirError(f"{exp} is not a morphgen experiment directory (no {SPEC}); run `morphgen experiment run`")
-    spec = json.loads((exp / SPEC).read_text())
-    evaluation = spec.get("evaluation", {})
-    box = spec.get("run", {}).get("train_box", {})
+def _load(exp: Path) -> tuple[Spec, pd.DataFrame, pd.DataFrame, pd.DataFrame, list[str]]:
+    """The spec, the scores, every run's generations table, the bandit's arm counts, and a line for
+    each run left out of the tables for a reason the reader should know."""
+    spec = stored_spec(exp)
+    evaluation = spec.evaluation
+    box = spec.run.get("train_box", {})
     runs = [
-        (task, variant, seed, {**box, **spec["variants"][variant].get("train_box", {})})
+        (task, variant, seed, {**box, **spec.variants[variant].get("train_box", {})})
         for task, variant, seed, _ in _run_dirs(exp, spec)
     ]
     scores = score_table.complete_blocks(
@@ -60,11 +59,22 @@ def _load(exp: Path) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     if scores.empty:
         held = f"no {SCORES}" if not (exp / SCORES).exists() else f"{SCORES} holds no run of the spec completely"
         raise RunDirError(f"{exp} has no scored runs yet ({held}); finish some runs, then `morphgen evaluate {exp}`")
-    tables, arms = [], []
+    scored = set(zip(scores["task"], scores["variant"], scores["seed"], strict=True))
+    tables, arms, notes = [], [], []
     for task, variant, seed, path in _run_dirs(exp, spec):
-        if not (path / "generations.csv").exists():
+        if not path.exists():
+            if (task, variant, seed) in scored:
+                notes.append(f"{path.relative_to(exp)} is scored, but its run directory is gone: not in the curves")
             continue
-        frame = load_run(path).generations
+        try:
+            frame = load_run(path).generations
+        except RunDirError as exc:
+            notes.append(f"Left out of the curves: {exc}")
+            continue
+        if frame.empty:
+            if (task, variant, seed) in scored:
+                notes.append(f"{path.relative_to(exp)} is scored, but its {TABLE} is empty: not in the curves")
+            continue
         keep = ["generation", "f", *[c for c in frame.columns if c.startswith("m_") or c == "arm"]]
         frame = frame[keep].assign(task=task, variant=variant, seed=seed)
         tables.append(frame)
@@ -85,26 +95,25 @@ def _load(exp: Path) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     arm_counts = (
         pd.concat(arms, ignore_index=True) if arms else pd.DataFrame(columns=["task", "variant", "arm", "count"])
     )
-    return spec, scores, generations, arm_counts
+    return spec, scores, generations, arm_counts, notes
 
 
-def _run_dirs(exp: Path, spec: dict, task: str | None = None) -> Iterator[tuple[str, str, int, Path]]:
+def _run_dirs(exp: Path, spec: Spec, task: str | None = None) -> Iterator[tuple[str, str, int, Path]]:
     """(task, variant, seed, run directory) of every run the spec names (of ``task`` only, if given)."""
-    for name in [task] if task else spec["tasks"]:
-        for variant in spec["variants"]:
-            for seed in spec["seeds"]:
-                yield name, variant, seed, exp / "runs" / name / variant / f"seed-{seed}"
+    for run in spec.runs():
+        if task in (None, run.task):
+            yield run.task, run.variant, run.seed, exp / run.rel
 
 
-def _first_config(exp: Path, spec: dict, task: str | None = None) -> dict:
+def _first_config(exp: Path, spec: Spec, task: str | None = None) -> dict:
     """The config.json of the first run that has one ({} if none has started)."""
     for *_, path in _run_dirs(exp, spec, task):
-        if (path / "config.json").exists():
-            return json.loads((path / "config.json").read_text())
+        if (path / CONFIG).exists():
+            return read_config(path)
     return {}
 
 
-def _task(exp: Path, spec: dict, name: str) -> tasks.Task:
+def _task(exp: Path, spec: Spec, name: str) -> tasks.Task:
     """The task with the training box its runs used."""
     return tasks.get(name).with_train_box(_first_config(exp, spec, name).get("train_box", {}))
 
@@ -140,7 +149,7 @@ def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list
     return lines
 
 
-def _variance_table(scores: pd.DataFrame, exp: Path, spec: dict) -> pd.DataFrame:
+def _variance_table(scores: pd.DataFrame, exp: Path, spec: Spec) -> pd.DataFrame:
     """Per task and variant: how much of the variance of the mean score per morphology over the outer
     grid each parameter's main effect and their interaction explain (``decomposition``)."""
     rows = []
@@ -166,13 +175,13 @@ def _cell(runs: pd.DataFrame, scoring: str, task: str, variant: str, set_name: s
 
 
 def _paper_table(
-    spec: dict, means: pd.DataFrame, medians: pd.DataFrame, generations: pd.DataFrame, seed: int
+    spec: Spec, means: pd.DataFrame, medians: pd.DataFrame, generations: pd.DataFrame, seed: int
 ) -> pd.DataFrame:
     """Per cell the paper reports: its median beside ours scored as the paper did (the validation
     episodes; each run's mean, and its median, over morphologies), ours on fresh episodes, the gap
     between the two (selection bias), and where an independent 30-run median of ours would fall."""
     rows = []
-    for row in paper_medians(spec.get("name", "")).itertuples(index=False):
+    for row in paper_medians(spec.name).itertuples(index=False):
         as_paper = _cell(means, "validation", row.task, row.schedule, row.set)
         fresh = _cell(means, "fresh", row.task, row.schedule, row.set)
         basis = as_paper if len(as_paper) else fresh
@@ -205,18 +214,18 @@ def _paper_table(
     return pd.DataFrame(rows)
 
 
-def _primary(spec: dict, runs: pd.DataFrame) -> str:
+def _primary(spec: Spec, runs: pd.DataFrame) -> str:
     """The scoring mode the page and figures show: the paper's own for paper presets, else fresh."""
     scored = set(runs["scoring"])
-    if spec.get("name", "").startswith("paper-") and "validation" in scored:
+    if spec.name.startswith("paper-") and "validation" in scored:
         return "validation"
     return "fresh" if "fresh" in scored else min(scored)
 
 
-def _claims_table(spec: dict, pairs: pd.DataFrame) -> pd.DataFrame:
+def _claims_table(spec: Spec, pairs: pd.DataFrame) -> pd.DataFrame:
     """The paper's significance claims beside this experiment's verdict by the paper's criterion."""
     rows = []
-    for claim in paper_claims(spec.get("name", "")).itertuples(index=False):
+    for claim in paper_claims(spec.name).itertuples(index=False):
         cell = pairs[(pairs["task"] == claim.task) & (pairs["set"] == claim.set)]
         hit = cell[
             ((cell["a"] == claim.a) & (cell["b"] == claim.b)) | ((cell["a"] == claim.b) & (cell["b"] == claim.a))
@@ -284,13 +293,13 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, primary: str, criterion: str
 def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path:
     """Write the report of experiment ``exp`` to ``out`` (default ``EXP/report``); returns index.html's path."""
     exp = Path(exp)
-    spec, scores, generations, arm_counts = _load(exp)
+    spec, scores, generations, arm_counts, problems = _load(exp)
     out = Path(out) if out is not None else exp / "report"
     out.mkdir(parents=True, exist_ok=True)
     means, medians = st.per_run(scores, "mean"), st.per_run(scores, "median")
     summary = st.summary(means, seed)
     pairs = st.pairwise(means)
-    is_paper = spec.get("name", "").startswith("paper-")
+    is_paper = spec.name.startswith("paper-")
     primary = _primary(spec, means)
     criterion = "paper" if is_paper else "holm"
     paper = _paper_table(spec, means, medians, generations, seed)
@@ -310,7 +319,7 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     shown_pairs = pairs[pairs["scoring"] == primary]
     shown_summary = summary[summary["scoring"] == primary]
     shown_scores = scores[scores["scoring"] == primary]
-    paper_by_cell = paper_medians(spec.get("name", ""))
+    paper_by_cell = paper_medians(spec.name)
     star_column = "stars_paper" if criterion == "paper" else "stars"
     images: list[tuple[str, Path]] = []
     for task_name in dict.fromkeys(scores["task"]):
@@ -335,14 +344,14 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
         arms = figures.bandit_arms(st.arm_frequencies(arm_counts, len(task.validation_grid())), task, out)
         if arms is not None:
             images.append((f"{task_name}: how often the bandit chose each morphology", arms))
-        film = _filmstrip(exp, shown_summary, shown_scores, task, out)
+        film = _filmstrip(exp, spec, shown_summary, shown_scores, task, out, problems)
         if film is not None:
             images.append(film)
         if not generations.empty:
             images.append((f"{task_name}: morphologies sampled in training", figures.sampled(generations, task, out)))
             images.append((f"{task_name}: validation f over generations", figures.curves(generations, task_name, out)))
 
-    expected = len(spec["tasks"]) * len(spec["variants"]) * len(spec["seeds"])
+    expected = len(spec.runs())
     n_scored = scores.groupby(["task", "variant", "seed"]).ngroups
     versions = _first_config(exp, spec).get("versions", {})
     answers = _answers(shown_summary, shown_pairs, criterion) + _notes(runs, shown_pairs, primary, criterion)
@@ -355,14 +364,16 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
         sections.append(("The paper vs this experiment", paper))
     if not claims.empty:
         sections.append(("The paper's significance claims vs this experiment (the paper's criterion)", claims))
-    _write_markdown(out, spec, answers, status, sections, images, versions)
-    _write_html(out, spec, answers, status, sections, images, versions)
+    _write_markdown(out, spec, answers, status, problems, sections, images, versions)
+    _write_html(out, spec, answers, status, problems, sections, images, versions)
     return out / "index.html"
 
 
-def _filmstrip(exp: Path, summary: pd.DataFrame, scores: pd.DataFrame, task: tasks.Task, out: Path):
+def _filmstrip(
+    exp: Path, spec: Spec, summary: pd.DataFrame, scores: pd.DataFrame, task: tasks.Task, out: Path, notes: list[str]
+):
     """The best variant's generalist (its run closest to the variant's median) on one training and one
-    test morphology; None where this machine cannot render."""
+    test morphology; None, with a line in ``notes`` saying why, where it cannot be made."""
     from morphgen import render
 
     cell = summary[(summary["task"] == task.name) & (summary["set"] == "all")]
@@ -371,18 +382,20 @@ def _filmstrip(exp: Path, summary: pd.DataFrame, scores: pd.DataFrame, task: tas
     seed = (per_seed.mean() - best["median"]).abs().idxmin()
     train, test = task.train_grid(), task.test_set()
     morphs = [train[len(train) // 2], test[0]]
+    run = run_path(task.name, best.variant, seed)
     try:
-        path = render.filmstrip(
-            exp / "runs" / task.name / best.variant / f"seed-{seed}", morphs, out / f"film-{task.name}.png"
-        )
-    except render.RenderUnavailable:
+        path = render.filmstrip(exp / run, morphs, out / f"film-{task.name}.png")
+    except (RenderUnavailable, RunDirError) as exc:
+        notes.append(f"No filmstrip of {task.name} ({best.variant}, seed {seed}): {exc}")
         return None
     label = ", ".join(f"({', '.join(f'{v:g}' for v in m)})" for m in morphs)
     return f"{task.name}: {best.variant}, seed {seed}, on a training and a test morphology {label}", path
 
 
-def _write_markdown(out, spec, answers, status, sections, images, versions) -> None:
-    lines = [f"# {spec.get('name', 'experiment')}: report", "", status, ""]
+def _write_markdown(out, spec, answers, status, problems, sections, images, versions) -> None:
+    lines = [f"# {spec.name}: report", "", status, ""]
+    if problems:
+        lines += ["What this report could not use:", "", *[f"- {p}" for p in problems], ""]
     lines += [f"- {a}" for a in answers] + [""]
     for title, frame in sections:
         lines += [f"## {title}", "", st.markdown(frame), ""]
@@ -391,7 +404,7 @@ def _write_markdown(out, spec, answers, status, sections, images, versions) -> N
         "## Settings",
         "",
         "```json",
-        json.dumps(spec, indent=2),
+        json.dumps(spec.to_dict(), indent=2),
         "```",
         "",
         "Package versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
@@ -400,17 +413,24 @@ def _write_markdown(out, spec, answers, status, sections, images, versions) -> N
     (out / "summary.md").write_text("\n".join(lines))
 
 
-def _write_html(out, spec, answers, status, sections, images, versions) -> None:
+def _write_html(out, spec, answers, status, problems, sections, images, versions) -> None:
     esc = html.escape
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'>",
-        f"<title>{esc(spec.get('name', 'experiment'))}: morphgen report</title>",
+        f"<title>{esc(spec.name)}: morphgen report</title>",
         "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
         "table{border-collapse:collapse;font-size:12px;margin-bottom:1.5em}td,th{border:1px solid #ccc;"
         "padding:2px 6px;text-align:right}th{background:#eee}img{max-width:100%;margin:0.5em 0}</style>",
         "</head><body>",
-        f"<h1>{esc(spec.get('name', 'experiment'))}</h1>",
+        f"<h1>{esc(spec.name)}</h1>",
         f"<p>{esc(status)}. Scores are minus episode returns: lower is better.</p>",
+        *(
+            ["<p>What this report could not use:</p><ul class='problems'>"]
+            + [f"<li>{esc(p)}</li>" for p in problems]
+            + ["</ul>"]
+            if problems
+            else []
+        ),
         "<ul>" + "".join(f"<li>{esc(a)}</li>" for a in answers) + "</ul>",
     ]
     for title, frame in sections:
@@ -423,7 +443,7 @@ def _write_html(out, spec, answers, status, sections, images, versions) -> None:
             f"<figure><img alt='{esc(title)}' src='data:image/png;base64,{data}'>"
             f"<figcaption>{esc(title)}</figcaption></figure>"
         )
-    parts.append("<h2>Settings</h2><pre>" + esc(json.dumps(spec, indent=2)) + "</pre>")
+    parts.append("<h2>Settings</h2><pre>" + esc(json.dumps(spec.to_dict(), indent=2)) + "</pre>")
     parts.append("<p>Package versions: " + esc(", ".join(f"{k} {v}" for k, v in versions.items())) + "</p>")
     parts.append("</body></html>")
     (out / "index.html").write_text("\n".join(parts))

@@ -15,7 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from morphgen.checks import ConfigError
+from morphgen.errors import ConfigError
 from morphgen.registry import Registry
 
 

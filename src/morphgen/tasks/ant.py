@@ -57,6 +57,11 @@ def rest_raise(lower_leg: float) -> float:
     return math.sqrt(2.0) * math.sin(ANKLE_REST) * (lower_leg - LOWER0)
 
 
+def reach(upper_leg: float, lower_leg: float) -> float:
+    """How far the legs reach from the torso's centre: torso, hip, then the diagonal leg (1.38 m by default)."""
+    return 0.25 + 0.28 + math.sqrt(2.0) * (upper_leg + lower_leg)
+
+
 class MorphAnt(MorphologyModelMixin, AntEnv):
     """Ant-v5 at a given (upper_leg, lower_leg) morphology; gymnasium's env at the default.
 
@@ -84,6 +89,7 @@ class MorphAnt(MorphologyModelMixin, AntEnv):
             ankle_body = spec.body(hip_body).first_body()
             ankle_body.pos[0:2] *= upper / UPPER0
             spec.geom(ankle_geom).fromto[3:5] *= lower / LOWER0
+        spec.camera("track").pos *= reach(upper, lower) / reach(UPPER0, LOWER0)  # films it whole
 
     @property
     def is_healthy(self) -> bool:
@@ -109,6 +115,7 @@ TASK = Task(
     act_dim=8,
     own_settings=("start_height", "height_obs"),
     env_factory=MorphAnt,
+    camera="track",
     stdev_init=0.01,
     # Ants.zip: torso at z = 2 in every model file; ant_v4_modified.py: no contact cost without contact
     # forces in the observation, and the world-frame torso height in obs[0].

@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from morphgen.checks import ConfigError, one_of
+from morphgen.checks import one_of
+from morphgen.errors import ConfigError
 from morphgen.tasks.lockstep import Lockstep
 
 Morphology = Mapping[str, float] | Sequence[float] | np.ndarray | None
@@ -65,6 +66,8 @@ class Task:
     """Run settings (dotted) each profile sets for this task alone, e.g. {"authors": {"controller.hidden": 10}}."""
     own_settings: tuple[str, ...] = ()
     """Environment settings the env class reads from its keyword arguments (checked by the env itself)."""
+    camera: str | None = None
+    """The model's camera videos film through, placed by the task for each body (None: the env's own view)."""
     lockstep: str | Callable[[list[Any]], Lockstep] | None = field(default=None, repr=False, compare=False)
     """Builds what steps a batch of this task's environments together (``tasks.lockstep``), or its
     ``"module:attr"``; None: they are stepped one by one."""

@@ -23,6 +23,11 @@ THIGH0, SHIN0 = 0.225, 0.25
 FEET = ("foot_geom", "foot_left_geom")
 
 
+def standing_height(thigh: float, shin: float) -> float:
+    """From the feet to the top of the torso, standing straight (1.45 m at gymnasium's body)."""
+    return 0.5 + 2 * (thigh + shin)
+
+
 class MorphWalker2d(MorphologyModelMixin, Walker2dEnv):
     """Walker2d-v5 at a given (thigh, shin) morphology; gymnasium's env at the default.
 
@@ -45,6 +50,7 @@ class MorphWalker2d(MorphologyModelMixin, Walker2dEnv):
         d_thigh, d_shin = thigh - THIGH0, shin - SHIN0
         lift = 2 * d_thigh + 2 * d_shin
         spec.body("torso").pos[2] += lift
+        spec.camera("track").pos *= standing_height(thigh, shin) / standing_height(THIGH0, SHIN0)  # films it whole
         for root in ("rootx", "rootz"):
             spec.joint(root).pos[2] -= lift
         for side in ("", "_left"):
@@ -71,6 +77,7 @@ TASK = Task(
     act_dim=6,
     own_settings=("foot_friction",),
     env_factory=MorphWalker2d,
+    camera="track",
     stdev_init=0.1,
     profiles={"authors": {"foot_friction": 0.9}},  # Walkers.zip: friction="0.9 0.1 0.1" on every geom
     profile_settings={"authors": {"controller.hidden": 10}},  # walker.json: "NN-struc": [17, 10, 6, 1]

@@ -14,7 +14,8 @@ import os
 from typing import Any, Protocol
 
 from morphgen import tasks
-from morphgen.checks import ConfigError, int_at_least
+from morphgen.checks import int_at_least
+from morphgen.errors import ConfigError
 from morphgen.evaluation.rollout import EpisodeBatch, EpisodeResults
 from morphgen.registry import Registry
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 
-from morphgen.checks import MorphgenError
+from morphgen.errors import WorkerError
 from morphgen.evaluation.backends import split_batch
 from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
@@ -33,10 +33,6 @@ _CTX = mp.get_context("spawn")
 MAX_START_FAILURES = 3
 _MODULES = "modules"
 """Workers that die before answering this many times in a row stop the run."""
-
-
-class WorkerError(MorphgenError):
-    """Episode workers cannot be kept alive."""
 
 
 def _worker_main(conn: Connection) -> None:

@@ -13,7 +13,7 @@ import platform
 import socket
 
 from morphgen import kernels
-from morphgen.checks import ConfigError
+from morphgen.errors import ConfigError, ReproducibilityError
 from morphgen.evaluation.backends import split_batch
 from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
@@ -27,7 +27,7 @@ def _run_slice(batch: EpisodeBatch, libm_fingerprint: str) -> EpisodeResults:
     global _POOL
     here = kernels.libm_fingerprint()
     if here != libm_fingerprint:
-        raise kernels.ReproducibilityError(
+        raise ReproducibilityError(
             f"Ray node {platform.node()}: its C library rounds sin, exp, pow, ... otherwise than the driver's "
             f"(libm_fingerprint {here}, the driver's {libm_fingerprint}), so its episodes would differ; "
             "run on nodes of one kind"
@@ -78,8 +78,8 @@ class RayBackend:
         refs = [self._remote.remote(batch.rows(start, stop), libm) for start, stop in slices]
         try:
             return EpisodeResults.concat(self._ray.get(refs))
-        except kernels.ReproducibilityError as exc:  # Ray's wrapper carries the node's traceback: keep one line
-            raise kernels.ReproducibilityError(str(getattr(exc, "cause", exc))) from None
+        except ReproducibilityError as exc:  # Ray's wrapper carries the node's traceback: keep one line
+            raise ReproducibilityError(str(getattr(exc, "cause", exc))) from None
 
     def close(self, abort: bool = False) -> None:
         if self._owns_ray:

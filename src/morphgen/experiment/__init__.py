@@ -1,0 +1,39 @@
+"""Experiments: grids of runs (tasks x variants x seeds), trained on every core or a Ray cluster, then scored.
+
+An experiment directory holds ``experiment.json`` (the resolved spec), ordinary run directories at
+``runs/<task>/<variant>/seed-<k>/`` and ``scores.csv`` (one row per scored episode). Paths inside
+are relative, so the directory can be copied elsewhere and continued or reported there. Running
+the same spec again skips finished runs, resumes the others from their checkpoints and scores only
+what is not scored yet; a spec may grow (seeds, variants, tasks) but not change.
+"""
+
+import importlib
+from typing import Any
+
+# name: the module of this package that defines it (loaded on first use, so that reading a spec or
+# a scored experiment never loads the launcher)
+_HOMES = {
+    "plan": "launch",
+    "run_experiment": "launch",
+    "Experiment": "readback",
+    "describe": "readback",
+    "estimate": "readback",
+    "load_experiment": "readback",
+    "status": "readback",
+    "check_run_matches": "runs",
+    "run_state": "runs",
+    "evaluate": "score",
+    "RunSpec": "spec",
+    "Spec": "spec",
+    "load_spec": "spec",
+    "presets": "spec",
+    "spec_from_dict": "spec",
+    "stored_spec": "spec",
+}
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _HOMES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)

@@ -1,0 +1,217 @@
+"""Launching a grid: check it all first, then train every unfinished run on local cores or a Ray cluster."""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import ctypes
+import multiprocessing as mp
+import os
+import signal
+import sys
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from tqdm import tqdm
+
+from morphgen import registry
+from morphgen.errors import ConfigError, RunDirError, Stopped
+from morphgen.evaluation import backends
+from morphgen.experiment.runs import check_run_matches, generations_of, run_state
+from morphgen.experiment.score import evaluate
+from morphgen.experiment.spec import RunSpec, Spec, merge, stored_spec
+from morphgen.runstore import (
+    CONFIG,
+    MANIFEST,
+    RUNS,
+    SCORES,
+    SCORES_LOCK,
+    SPEC,
+    is_temporary,
+    write_spec,
+)
+from morphgen.stopping import stop_on_signals
+
+# What an experiment directory holds beside its spec: a directory holding only these lost its spec.
+_EXPERIMENT_ENTRIES = (RUNS, SCORES, SCORES_LOCK, "report")
+
+
+def plan(spec: Spec, out: str | Path) -> Spec:
+    """The spec running ``spec`` in ``out`` would store: ``spec`` itself, or the one stored there grown
+    by it. Checks what the run would check (a spec that only extends the stored one, run directories
+    holding the runs the spec asks for) and writes nothing."""
+    exp = Path(out)
+    if exp.exists() and not exp.is_dir():
+        raise RunDirError(f"--out {exp} is a file, not an experiment directory")
+    spec = copy.deepcopy(spec)
+    if (exp / SPEC).exists():
+        old = stored_spec(exp)
+        if old.name != spec.name:
+            raise ConfigError(f"{exp} holds the experiment {old.name!r}, not {spec.name!r}; use another --out")
+        if old.run != spec.run or old.evaluation != spec.evaluation:
+            raise ConfigError(f"{exp} holds an experiment with other [run] or [evaluation] settings; use another --out")
+        for label, table in old.variants.items():
+            if spec.variants.get(label, table) != table:
+                raise ConfigError(f"{exp}: variant {label!r} has other settings than when the experiment started")
+        spec.tasks = [*old.tasks, *[t for t in spec.tasks if t not in old.tasks]]
+        spec.seeds = [*old.seeds, *[s for s in spec.seeds if s not in old.seeds]]
+        spec.variants = {**old.variants, **{k: v for k, v in spec.variants.items() if k not in old.variants}}
+    elif exp.exists() and any(p.name not in _EXPERIMENT_ENTRIES and not is_temporary(p) for p in exp.iterdir()):
+        raise RunDirError(f"{exp} exists and is not an experiment directory (no {SPEC})")
+    for r in spec.runs():
+        check_run_matches(exp / r.rel, r)
+    return spec
+
+
+def _open(exp: Path, spec: Spec) -> Spec:
+    """``plan``, then store the planned spec in ``exp`` (created if need be)."""
+    spec = plan(spec, exp)
+    exp.mkdir(parents=True, exist_ok=True)
+    write_spec(exp, spec.to_dict())
+    return spec
+
+
+def _run_process() -> None:
+    """In a run process: end when the experiment's process ends, however it ends (Linux), and leave
+    Ctrl-C to the experiment's process (its own process group), which stops each run once."""
+    with contextlib.suppress(OSError):
+        ctypes.CDLL("libc.so.6").prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    os.setpgrp()
+
+
+def _train_one(exp: str, run: RunSpec, evaluation: dict[str, Any], plugins: dict[str, dict[str, str]]) -> str:
+    """Train (or resume) one run of the grid to its full length; returns its relative path.
+
+    ``plugins``: the schedules, tasks and backends the experiment's process registered, by entry point.
+    """
+    from morphgen.evolution import train
+
+    registry.adopt(plugins)
+    path = Path(exp) / run.rel
+    if (path / MANIFEST).exists():
+        train(resume=path, evaluation=evaluation, progress=False)
+    else:
+        data = merge(copy.deepcopy(run.config), {"evaluation": evaluation})
+        train(data, out=path, force=(path / CONFIG).exists(), progress=False)
+    return run.rel
+
+
+def run_experiment(
+    spec: Spec,
+    out: str | Path,
+    *,
+    jobs: int | None = None,
+    backend: str = "processes",
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> pd.DataFrame:
+    """Train every unfinished run of ``spec`` in ``out``, then score every unscored one; returns the scores."""
+    exp = Path(out)
+    backends.check(backend, None, ray_address)  # what scoring will need, before the first run
+    if backend == "ray" and ray_address not in (None, "auto"):
+        from morphgen.evaluation.backends.ray_cluster import check_reachable
+
+        check_reachable(ray_address)
+    spec = _open(exp, spec)
+    runs = spec.runs()
+    lengths = {r.rel: generations_of(r) for r in runs}
+    todo = [r for r in runs if run_state(exp / r.rel, lengths[r.rel])[0] != "done"]
+    terminal = progress and sys.stderr.isatty()
+    bar = tqdm(
+        total=sum(lengths.values()), disable=not terminal, unit="gen", dynamic_ncols=True, desc=f"{spec.name}: runs"
+    )
+    seen = {r.rel for r in runs if r not in todo}
+    tick = lambda: _refresh(bar, exp, lengths, seen if progress and not terminal else None)  # noqa: E731
+    try:
+        with stop_on_signals():
+            with bar:
+                if backend == "ray":
+                    _train_on_ray(exp, todo, ray_address, tick)
+                else:
+                    _train_locally(exp, todo, jobs or backends.default_workers(), tick)
+                tick()
+            return evaluate(exp, backend=backend, ray_address=ray_address, progress=progress)  # every core
+    except Stopped as exc:
+        done = sum(run_state(exp / rel, length)[0] == "done" for rel, length in lengths.items())
+        raise Stopped(
+            f"stopped with {done} of {len(lengths)} runs trained; run the same command again to continue "
+            "(finished runs and scores are kept, the others resume from their checkpoints)",
+            exc.signal,
+        ) from None
+
+
+def _refresh(bar: tqdm, exp: Path, lengths: dict[str, int], announced: set[str] | None = None) -> None:
+    """Show the grid's generations done and runs finished (read from the run directories); where
+    there is no terminal (``announced``: the runs already reported), one line per run that finished."""
+    done = finished = 0
+    for rel, length in lengths.items():
+        state, generations = run_state(exp / rel, length)
+        done += generations
+        finished += state == "done"
+        if announced is not None and state == "done" and rel not in announced:
+            announced.add(rel)
+            print(f"{exp.name}: {rel} done ({len(announced)}/{len(lengths)} runs)", file=sys.stderr, flush=True)
+    bar.n = min(done, bar.total)
+    bar.set_postfix_str(f"{finished}/{len(lengths)} runs done")
+    bar.refresh()
+
+
+def _train_locally(exp: Path, todo: list[RunSpec], jobs: int, tick: Callable[[], None]) -> None:
+    """Up to ``jobs`` runs at once, one core each; the last runs get the idle cores as episode workers."""
+    ctx = mp.get_context("spawn")
+    pending = list(todo)
+    running: dict[Future, RunSpec] = {}
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_run_process) as pool:
+        try:
+            _keep_busy(pool, pending, running, jobs, exp, tick)
+        except BaseException:
+            for child in mp.active_children():  # each run stops at its next safe point, as `train` does
+                child.terminate()
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+
+
+def _keep_busy(
+    pool: ProcessPoolExecutor,
+    pending: list[RunSpec],
+    running: dict[Future, RunSpec],
+    jobs: int,
+    exp: Path,
+    tick: Callable[[], None],
+) -> None:
+    """Submit runs as cores free up until every run has finished; a run's error ends the grid."""
+    while pending or running:
+        while pending and len(running) < jobs:
+            free = min(jobs, backends.default_workers()) - len(running)  # the cores no run holds
+            cores = max(1, free // len(pending))
+            evaluation = {"backend": "serial"} if cores == 1 else {"backend": "processes", "workers": cores}
+            run = pending.pop(0)
+            running[pool.submit(_train_one, str(exp), run, evaluation, registry.snapshot())] = run
+        finished, _ = wait(list(running), timeout=1.0, return_when=FIRST_COMPLETED)
+        for future in finished:
+            running.pop(future)
+            future.result()
+        tick()
+
+
+def _train_on_ray(exp: Path, todo: list[RunSpec], address: str | None, tick: Callable[[], None]) -> None:
+    """Each run as a Ray task of one CPU; a task lost with its worker or node is retried and resumes."""
+    import ray
+
+    owns = not ray.is_initialized()
+    if owns:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=-1, retry_exceptions=False)(_train_one)
+        plugins = registry.snapshot()
+        refs = [remote.remote(str(exp.resolve()), run, {"backend": "serial"}, plugins) for run in todo]
+        while refs:
+            done, refs = ray.wait(refs, num_returns=len(refs), timeout=1.0)
+            ray.get(done)
+            tick()
+    finally:
+        if owns:
+            ray.shutdown()

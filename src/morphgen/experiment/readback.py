@@ -1,0 +1,148 @@
+"""An experiment read back: its runs' states, scores, status with an ETA, and what a spec will cost."""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from morphgen import config as cfgmod
+from morphgen import tasks
+from morphgen.errors import RunDirError
+from morphgen.evaluation import backends
+from morphgen.experiment.runs import generations_of, run_state
+from morphgen.experiment.spec import Spec, stored_spec
+from morphgen.runstore import (
+    SCORE_COLUMNS,
+    SCORE_KEYS,
+    SCORES,
+    load_run,
+    read_scores,
+    run_path,
+)
+
+
+@dataclasses.dataclass
+class Experiment:
+    """An experiment read back from its directory."""
+
+    path: Path
+    spec: Spec
+    runs: pd.DataFrame
+    scores: pd.DataFrame
+
+    def run(self, task: str, variant: str, seed: int):
+        """The run directory of (task, variant, seed), as ``load_run`` reads it."""
+        return load_run(self.path / run_path(task, variant, seed))
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    """Read an experiment directory: ``.spec``, ``.runs`` (one row per run with its state), ``.scores``."""
+    path = Path(path)
+    spec = stored_spec(path)
+    rows = []
+    for r in spec.runs():
+        generations = generations_of(r)
+        state, done = run_state(path / r.rel, generations)
+        rows.append(
+            {
+                "task": r.task,
+                "variant": r.variant,
+                "seed": r.seed,
+                "path": r.rel,
+                "state": state,
+                "generations_done": done,
+                "generations": generations,
+            }
+        )
+    scores = read_scores(path / SCORES)
+    if scores.empty:
+        scores = pd.DataFrame(columns=list(dict.fromkeys([*SCORE_KEYS, *SCORE_COLUMNS])))
+    return Experiment(path, spec, pd.DataFrame(rows), scores)
+
+
+def status(path: str | Path) -> pd.DataFrame:
+    """Per task x variant: runs done / started / pending / damaged, generations done, median best f so
+    far, ETA. A run whose files cannot be read counts as damaged (resuming it says why)."""
+    exp = load_experiment(path)
+    rows = []
+    for (task, variant), group in exp.runs.groupby(["task", "variant"], sort=False):
+        best, walls = [], []
+        group = group.copy()
+        for index, rel in group["path"].items():
+            if group.at[index, "generations_done"] == 0:
+                continue
+            try:
+                frame = load_run(exp.path / rel).generations
+            except RunDirError:
+                group.at[index, "state"] = "damaged"
+                continue
+            if not frame.empty:
+                best.append(float(frame["best_f"].iloc[-1]))
+                walls.append(float(frame["wall_s"].median()))
+        left = int((group["generations"] - group["generations_done"]).clip(lower=0).sum())
+        eta = left * statistics.median(walls) / backends.default_workers() if walls else float("nan")
+        rows.append(
+            {
+                "task": task,
+                "variant": variant,
+                "done": int((group["state"] == "done").sum()),
+                "started": int((group["state"] == "started").sum()),
+                "pending": int((group["state"] == "pending").sum()),
+                "damaged": int((group["state"] == "damaged").sum()),
+                "generations": f"{int(group['generations_done'].sum())}/{int(group['generations'].sum())}",
+                "median_best_f": statistics.median(best) if best else float("nan"),
+                "eta_h": eta / 3600,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def describe(spec: Spec) -> list[str]:
+    """One line per (task, variant): the network, population, length and schedule its runs resolve to."""
+    lines = {}
+    for r in spec.runs():
+        if (r.task, r.variant) in lines:
+            continue
+        cfg = cfgmod.resolve(cfgmod.from_dict(r.config))
+        net = cfgmod.controller_of(cfg)
+        settings = ", ".join(f"{k} = {v!r}" for k, v in cfg.schedule.settings.items())
+        lines[r.task, r.variant] = (
+            f"{r.task}/{r.variant}: network {net.obs_dim}-{net.hidden}-{net.act_dim} ({net.n_weights} weights, "
+            f"hidden {net.hidden_activation}), population {cfg.optimizer.popsize}, {cfg.generations} generations, "
+            f"episodes of at most {cfg.evaluation.max_steps} steps, profile {cfg.profile}, "
+            f"schedule {cfg.schedule.name}" + (f" ({settings})" if settings else "")
+        )
+    return list(lines.values())
+
+
+def estimate(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, float]]:
+    """Core-hours the grid takes at most (every episode to its step cap), from a short calibration
+    of each task's steps per second on this machine; also returns the calibrated rates."""
+    from morphgen.controller import Controller
+    from morphgen.evaluation import EnvPool, EpisodeBatch, run_batch
+
+    rates: dict[str, float] = {}
+    for name in spec.tasks:
+        task = tasks.get(name)
+        controller = Controller(task.obs_dim, task.act_dim)
+        pool, steps, start = EnvPool(), 0, time.perf_counter()
+        rng = np.random.default_rng(0)
+        while time.perf_counter() - start < seconds / len(spec.tasks):
+            w = rng.normal(0, 0.1, size=(8, controller.n_weights))
+            res = run_batch(EpisodeBatch(name, controller, np.tile(task.defaults, (8, 1)), w, np.arange(8), 100), pool)
+            steps += int(res.lengths.sum())
+        rates[name] = steps / (time.perf_counter() - start)
+        pool.close()
+    total = 0.0
+    for r in spec.runs():
+        cfg = cfgmod.resolve(cfgmod.from_dict(r.config))
+        task = tasks.get(cfg.task)
+        per_generation = (cfg.optimizer.popsize + len(task.validation_grid())) * cfg.evaluation.max_steps
+        scoring = (len(task.train_grid()) + len(task.test_set())) * spec.evaluation["episodes"]
+        total += (cfg.generations * per_generation + scoring * cfg.evaluation.max_steps) / rates[cfg.task]
+    return total / 3600, rates

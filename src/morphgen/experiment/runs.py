@@ -1,0 +1,51 @@
+"""One run of the grid on disk: how far it is, and whether it is the run the spec asks for there."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from morphgen import config as cfgmod
+from morphgen.errors import ConfigError, RunDirError
+from morphgen.experiment.spec import LAUNCHER_CHOOSES, RunSpec
+from morphgen.runstore import (
+    CONFIG,
+    progress_of,
+    read_config,
+    settings_of,
+)
+
+# Settings a run of an experiment may hold otherwise than its spec: its length grows with the spec,
+# and where episodes run is the launcher's choice.
+_RUN_MAY_DIFFER = ("generations", *(f"evaluation.{key}" for key in LAUNCHER_CHOOSES))
+
+
+def check_run_matches(path: Path, run: RunSpec) -> None:
+    """RunDirError naming the setting if the run directory ``path`` holds another run than ``run``."""
+    if not (path / CONFIG).exists():
+        return
+    try:
+        stored = cfgmod.resolve(cfgmod.from_dict(settings_of(read_config(path))))
+    except ConfigError as exc:
+        raise RunDirError(f"{path / CONFIG} is not a run config this experiment can use ({exc})") from None
+    wanted = cfgmod.resolve(cfgmod.from_dict(run.config))
+    for key, have, want in cfgmod.differences(stored, wanted, _RUN_MAY_DIFFER)[:1]:
+        raise RunDirError(
+            f"{path} holds another run than the experiment asks for there ({run.task}, {run.variant}, seed "
+            f"{run.seed}): its {key} is {have!r}, the spec's is {want!r}; move it away or use another --out"
+        )
+
+
+def run_state(path: Path, generations: int) -> tuple[str, int]:
+    """("done" | "started" | "damaged" | "pending", generations done) of one run directory."""
+    progress = progress_of(path)
+    if progress is None:
+        return "pending", 0
+    done, checkpoint = progress
+    if checkpoint >= generations:  # a finished run whose table lost rows is not done: resuming it says why
+        return ("done" if done >= generations else "damaged"), done
+    return "started", done
+
+
+def generations_of(run: RunSpec) -> int:
+    """The length ``run`` trains to (the task's default where the spec sets none)."""
+    return cfgmod.resolve(cfgmod.from_dict(run.config)).generations

@@ -1,0 +1,95 @@
+"""Scoring an experiment: fresh (or validation) episodes of each finished run's final generalist, into scores.csv."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pandas as pd
+from tqdm import tqdm
+
+from morphgen import score_table
+from morphgen.errors import RunDirError
+from morphgen.evaluation import backends
+from morphgen.experiment.runs import check_run_matches, run_state
+from morphgen.experiment.spec import stored_spec
+from morphgen.runstore import (
+    CONFIG,
+    SCORE_KEYS,
+    SCORES,
+    SPEC,
+    load_run,
+    read_config,
+    read_scores,
+    scores_lock,
+    write_scores,
+)
+from morphgen.scoring import score_run
+
+
+def evaluate(
+    target: str | Path,
+    *,
+    backend: str = "processes",
+    ray_address: str | None = None,
+    workers: int | None = None,
+    episodes: int | None = None,
+    progress: bool = True,
+) -> pd.DataFrame:
+    """Score every finished, unscored run of an experiment (or one run directory); returns all scores.
+
+    Writes ``scores.csv`` beside ``experiment.json`` (or in the run directory), adding only the
+    runs not scored yet.
+    """
+    target = Path(target)
+    if (target / SPEC).exists():
+        spec = stored_spec(target)
+        episodes = episodes or spec.evaluation["episodes"]
+        modes, split = spec.evaluation["scoring"], spec.evaluation["split"]
+        for r in spec.runs():
+            check_run_matches(target / r.rel, r)
+        runs = [(r.task, r.variant, r.seed, target / r.rel, r.config.get("train_box", {})) for r in spec.runs()]
+    elif (target / CONFIG).exists():
+        config = read_config(target)
+        runs = [(config["task"], config["schedule"]["name"], config["seed"], target, config.get("train_box", {}))]
+        episodes, modes, split = episodes or 1, ["fresh"], "box"
+    else:
+        raise RunDirError(f"{target} is neither an experiment ({SPEC}) nor a run directory ({CONFIG})")
+    scores_path = target / SCORES
+    with scores_lock(target):
+        stored = read_scores(scores_path)
+        ours = {(task, variant, seed) for task, variant, seed, *_ in runs}
+        boxes = [(task, variant, seed, box) for task, variant, seed, _, box in runs]
+        scores = score_table.complete_blocks(stored, boxes, split, episodes)  # cut or edited blocks: rescored
+        keys = zip(stored.get("task", []), stored.get("variant", []), stored.get("seed", []), strict=True)
+        foreign = stored[[key not in ours for key in keys]]  # other runs' rows: kept, not ours to judge
+        scored = set() if scores.empty else set(zip(*(scores[c] for c in SCORE_KEYS), strict=True))
+        todo = [
+            (task, variant, seed, path, mode)
+            for task, variant, seed, path, _ in runs
+            for mode in modes
+            if (task, variant, seed, mode) not in scored
+            and (path / CONFIG).exists()
+            and run_state(path, read_config(path)["generations"])[0] == "done"
+        ]
+        if not todo:
+            return scores
+        engine = backends.make(backend, workers, ray_address)
+        try:
+            terminal = progress and sys.stderr.isatty()
+            for task, variant, seed, path, mode in tqdm(todo, disable=not terminal, desc="scoring", unit="run"):
+                frame = score_run(path, engine, episodes, mode, split)
+                if progress and not terminal:
+                    print(f"scoring: {task}/{variant}/seed-{seed} ({mode}) done", file=sys.stderr, flush=True)
+                config = load_run(path).config
+                head = pd.DataFrame(
+                    {"task": task, "variant": variant, "schedule": config["schedule"]["name"]}, index=frame.index
+                )
+                head["seed"] = seed
+                head["scoring"] = mode
+                frame = pd.concat([head, frame], axis=1)
+                scores = frame if scores.empty else pd.concat([scores, frame], ignore_index=True)
+                write_scores(scores_path, pd.concat([foreign, scores], ignore_index=True))
+        finally:
+            engine.close()
+    return scores

@@ -1,0 +1,242 @@
+"""Experiment specs: what a grid of runs is (tasks x variants x seeds), read and checked before any work."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from morphgen import config as cfgmod
+from morphgen import tasks
+from morphgen.checks import int_at_least, one_of
+from morphgen.errors import ConfigError, PluginError
+from morphgen.runstore import (
+    damaged_spec,
+    read_spec,
+    run_path,
+)
+from morphgen.scoring import SCORINGS
+from morphgen.tasks.base import SPLITS
+
+SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "evaluation")
+
+
+EVALUATION_KEYS = ("episodes", "scoring", "split")
+
+
+_FORMAT = 1
+
+
+LAUNCHER_CHOOSES = ("backend", "workers", "ray_address")
+
+
+MAX_RUNS = 100_000
+"""The largest grid a spec may ask for (the paper's studies are 90-270 runs)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One run of the grid: where it lives and the run config that makes it."""
+
+    task: str
+    variant: str
+    seed: int
+    config: dict[str, Any]
+
+    @property
+    def rel(self) -> str:
+        return run_path(self.task, self.variant, self.seed)
+
+
+@dataclasses.dataclass
+class Spec:
+    """A resolved experiment spec (what ``experiment.json`` stores)."""
+
+    name: str
+    tasks: list[str]
+    seeds: list[int]
+    run: dict[str, Any]
+    variants: dict[str, dict[str, Any]]
+    evaluation: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"format": _FORMAT, **dataclasses.asdict(self)}
+
+    def runs(self) -> list[RunSpec]:
+        """Every run of the grid, task by task, variant by variant, seed by seed."""
+        out = []
+        for task in self.tasks:
+            for label, overrides in self.variants.items():
+                for seed in self.seeds:
+                    data = merge(copy.deepcopy(self.run), overrides)
+                    data.update(task=task, seed=seed)
+                    out.append(RunSpec(task, label, seed, data))
+        return out
+
+
+def presets() -> dict[str, str]:
+    """The shipped experiment specs: name -> first line of their description."""
+    out = {}
+    for item in sorted(resources.files("morphgen.presets").iterdir(), key=lambda p: p.name):
+        if item.name.endswith(".toml"):
+            first = item.read_text().splitlines()[0].lstrip("# ").strip()
+            out[item.name.removesuffix(".toml")] = first
+    return out
+
+
+def load_spec(path: str | Path | None = None, preset: str | None = None) -> Spec:
+    """Read and check a spec from a TOML file or a shipped preset; ConfigError naming the key otherwise."""
+    if preset is not None:
+        if preset not in presets():
+            raise ConfigError(f"unknown preset {preset!r}; allowed: {', '.join(presets())}")
+        data = tomllib.loads(resources.files("morphgen.presets").joinpath(f"{preset}.toml").read_text())
+    else:
+        data = cfgmod.load_toml(path)
+    return spec_from_dict(data)
+
+
+def spec_from_dict(data: dict[str, Any]) -> Spec:
+    """Check every key of an experiment spec and every run it makes, before any work."""
+    data = {k: v for k, v in data.items() if k != "format"}
+    for key in data:
+        if key not in SPEC_KEYS:
+            raise ConfigError(f"unknown key {key!r} in the experiment spec; allowed: {', '.join(SPEC_KEYS)}")
+    name = data.get("name", "experiment")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"name must be a non-empty string, got {name!r}")
+    task_names = data.get("tasks", ["bipedal"])
+    if isinstance(task_names, str):
+        task_names = [task_names]
+    if not isinstance(task_names, list) or not task_names:
+        raise ConfigError(f"tasks must be a non-empty list of {', '.join(tasks.names())}, got {task_names!r}")
+    for task in task_names:
+        if task not in tasks.names():
+            raise ConfigError(f"tasks: unknown task {task!r}; allowed: {', '.join(tasks.names())}")
+    if len(set(task_names)) != len(task_names):
+        raise ConfigError(f"tasks: each task once, got {task_names!r}")
+    seeds = data.get("seeds", 1)
+    if isinstance(seeds, int) and not isinstance(seeds, bool):
+        if int_at_least("seeds", seeds, 1) > MAX_RUNS:
+            raise ConfigError(f"seeds must be at most {MAX_RUNS:,}, got {seeds:,}")
+        seeds = list(range(seeds))
+    if isinstance(seeds, list):
+        for seed in seeds:
+            int_at_least("seeds", seed, 0)
+    if not isinstance(seeds, list) or not seeds or len(set(seeds)) != len(seeds):
+        raise ConfigError(f"seeds must be a count >= 1 or a non-empty list of distinct seeds, got {seeds!r}")
+    run = data.get("run", {})
+    if not isinstance(run, dict):
+        raise ConfigError(f"[run] must be a table of run settings, got {run!r}")
+    for key in ("task", "seed"):
+        if key in run:
+            raise ConfigError(f"run.{key}: set {key}s with the experiment's `{key}s`, not in [run]")
+    variants = _variants(data.get("variants"))
+    for where, table in [("run", run), *((f"variants.{k}", v) for k, v in variants.items())]:
+        evaluation = table.get("evaluation", {})
+        for key in LAUNCHER_CHOOSES:
+            if isinstance(evaluation, dict) and key in evaluation:
+                raise ConfigError(
+                    f"{where}.evaluation.{key}: where an experiment's episodes run is chosen when it is run "
+                    "(`morphgen experiment run --backend/--ray-address`), not in the spec; remove it"
+                )
+    evaluation = data.get("evaluation", {})
+    if not isinstance(evaluation, dict):
+        raise ConfigError(f"[evaluation] must be a table, got {evaluation!r}")
+    for key in evaluation:
+        if key not in EVALUATION_KEYS:
+            raise ConfigError(f"unknown key {key!r} in [evaluation]; allowed: {', '.join(EVALUATION_KEYS)}")
+    scorings = evaluation.get("scoring", ["fresh"])
+    scorings = [scorings] if isinstance(scorings, str) else scorings
+    if not isinstance(scorings, list) or not scorings or len(set(map(str, scorings))) != len(scorings):
+        raise ConfigError(f"evaluation.scoring must be a list of distinct {' and '.join(SCORINGS)}, got {scorings!r}")
+    for mode in scorings:
+        one_of("evaluation.scoring", mode, SCORINGS)
+    evaluation = {
+        "episodes": int_at_least("evaluation.episodes", evaluation.get("episodes", 1), 1),
+        "scoring": scorings,
+        "split": one_of("evaluation.split", evaluation.get("split", "box"), SPLITS),
+    }
+    spec = Spec(name, list(task_names), [int(s) for s in seeds], run, variants, evaluation)
+    size = len(spec.tasks) * len(spec.variants) * len(spec.seeds)
+    if size > MAX_RUNS:
+        raise ConfigError(f"the grid has {size:,} runs (tasks x variants x seeds); at most {MAX_RUNS:,}")
+    for task in spec.tasks:
+        for label in spec.variants:
+            one = next(r for r in spec.runs() if r.task == task and r.variant == label)
+            try:
+                cfgmod.from_dict(one.config)
+            except PluginError:
+                raise
+            except ConfigError as exc:
+                raise ConfigError(f"variants.{label} on {task}: {exc}") from None
+    return spec
+
+
+def _variants(raw: Any) -> dict[str, dict[str, Any]]:
+    """``[variants.<label>]`` tables, or a list of schedule names / tables (label = the schedule's name)."""
+    if raw is None:
+        raise ConfigError("variants: an experiment needs at least one variant, e.g. [variants.random]")
+    if isinstance(raw, list):
+        items = {}
+        for item in raw:
+            if not isinstance(item, str | dict):
+                raise ConfigError(f"variants: each item is a schedule name or a table of run settings, got {item!r}")
+            table = {"schedule": item} if isinstance(item, str) else dict(item)
+            label = table.pop("label", None) or _schedule_name(table)
+            if label in items:
+                raise ConfigError(f"variants: two variants are labelled {label!r}; give each a `label`")
+            items[label] = table
+        raw = items
+    if not isinstance(raw, dict) or not raw:
+        raise ConfigError(f"variants must be a table of labelled run overrides, got {raw!r}")
+    out = {}
+    for label, table in raw.items():
+        if not isinstance(label, str) or not label.isprintable() or "/" in label or label.startswith("."):
+            raise ConfigError(
+                f"variants: {label!r} is not a usable label (a directory name: printable, no '/', not starting "
+                "with '.')"
+            )
+        if not isinstance(table, dict):
+            raise ConfigError(f"variants.{label} must be a table of run settings, got {table!r}")
+        for key in ("task", "seed"):
+            if key in table:
+                raise ConfigError(
+                    f"variants.{label}.{key}: set {key}s with the experiment's `{key}s`, not in a variant"
+                )
+        table = copy.deepcopy(table)
+        if isinstance(table.get("schedule"), str):
+            table["schedule"] = {"name": table["schedule"]}
+        out[label] = table
+    return out
+
+
+def _schedule_name(table: dict[str, Any]) -> str:
+    schedule = table.get("schedule", "random")
+    if not isinstance(schedule, str | dict):
+        raise ConfigError(f"variants: schedule must be a schedule name or a table, got {schedule!r}")
+    return schedule if isinstance(schedule, str) else schedule.get("name", "random")
+
+
+def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    for key, value in over.items():
+        if key == "schedule" and isinstance(value, dict) and value.get("name") != base.get("schedule", {}).get("name"):
+            base[key] = copy.deepcopy(value)  # another schedule: the base's schedule settings do not apply
+        elif isinstance(value, dict) and isinstance(base.get(key), dict):
+            merge(base[key], value)
+        else:
+            base[key] = copy.deepcopy(value)
+    return base
+
+
+def stored_spec(exp: str | Path) -> Spec:
+    """The spec an experiment directory holds; RunDirError naming ``experiment.json`` if it is damaged."""
+    data = read_spec(exp)
+    try:
+        return spec_from_dict(data)
+    except PluginError:
+        raise  # the spec may be sound: what it names cannot be loaded here
+    except ConfigError as exc:
+        raise damaged_spec(exp, str(exc)) from None
