@@ -16,8 +16,7 @@ import pytest
 import morphgen
 from morphgen import config as cfgmod
 from morphgen.cli import main as cli_main
-from morphgen.errors import ConfigError
-from morphgen.runstore import RunDirError
+from morphgen.errors import ConfigError, RunDirError
 
 TIMING = ["wall_s"]
 
@@ -61,7 +60,7 @@ def test_short_run_writes_every_file(tmp_path, task):
     assert (df["env_steps"] > 0).all() and (df["env_steps"] <= (6 + 36) * 40).all()
     assert df["g_grew"].iloc[0]
     assert len(run.generalists) == df["g_grew"].sum() == summary.generalists
-    assert run.generalists[0][0] == 0
+    assert run.generalists[0].generation == 0 and run.generalists[0].f == df.loc[0, "f"]
     assert run.final.shape == (
         morphgen.tasks.get(task).obs_dim * 20
         + 20
@@ -91,7 +90,7 @@ def test_extending_a_run_equals_running_it_straight(tmp_path):
     pd.testing.assert_frame_equal(table(tmp_path / "straight"), table(tmp_path / "ext"), check_exact=True)
     a, b = morphgen.load_run(tmp_path / "straight"), morphgen.load_run(tmp_path / "ext")
     assert np.array_equal(a.final, b.final)
-    assert [g for g, _ in a.generalists] == [g for g, _ in b.generalists]
+    assert [m.generation for m in a.generalists] == [m.generation for m in b.generalists]
     assert b.config["generations"] == 5
 
 

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 import morphgen
-from morphgen import experiment, runstore
+from morphgen import experiment, store
 from morphgen.cli import main as cli_main
 from morphgen.errors import ConfigError, RunDirError
 
@@ -242,9 +242,9 @@ def test_evaluate_on_a_partly_finished_experiment_scores_what_is_done(tmp_path, 
     exp = tmp_path / "exp"
     spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
     experiment.run_experiment(spec, exp, jobs=1, progress=False)
-    stored = runstore.read_spec(exp)
+    stored = store.read_spec(exp)
     stored["seeds"] = [0, 1]  # seed 1 never ran
-    runstore.write_spec(exp, stored)
+    store.write_spec(exp, stored)
     (exp / "scores.csv").unlink()
     assert cli_main(["evaluate", str(exp), "--quiet"]) == 0
     assert "100 episodes scored" in capsys.readouterr().out

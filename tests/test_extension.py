@@ -13,10 +13,11 @@ from configs import straight_and_resumed, tiny_run
 
 import morphgen
 from morphgen import schedules, tasks
-from morphgen.errors import ConfigError
-from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
+from morphgen.errors import ConfigError, PluginError
+from morphgen.evaluation import backends
 from morphgen.optimizer import ALGORITHMS
-from morphgen.schedules.stateless import FieldState
+from morphgen.schedules.state import FieldState
+from morphgen.testing import check_backend, check_schedule, check_task
 
 USER_MODULE = '''
 import dataclasses
@@ -26,7 +27,7 @@ import numpy as np
 
 from morphgen import schedules, tasks
 from morphgen.evaluation.backends.serial import SerialBackend
-from morphgen.schedules.stateless import FieldState
+from morphgen.schedules.state import FieldState
 
 TASK = dataclasses.replace(tasks.get("bipedal"), name="narrow-bipedal")
 TASK = TASK.with_train_box({"leg_width": (9, 11), "leg_height": (30, 34)})
@@ -151,16 +152,8 @@ def _drive(schedule, generations, rng_seed=0, start=0):
 
 
 @pytest.mark.parametrize("name", schedules.names())
-def test_every_schedule_state_round_trips_through_json_and_continues_identically(name):
-    task = tasks.get("bipedal")
-    settings = {"fit_rate": 10} if name == "alp-gmm" else {}
-    make = lambda: schedules.make(name, task.train_low, task.train_high, task.validation_grid(), **settings)  # noqa: E731
-    straight = make()
-    _drive(straight, 25)
-    state = json.loads(json.dumps(straight.state()))
-    restored = make()
-    restored.load_state(state)
-    assert _drive(restored, 25, start=25) == _drive(straight, 25, start=25)
+def test_every_schedule_keeps_the_protocol_and_continues_identically_from_its_state(name):
+    check_schedule(name, **({"fit_rate": 10} if name == "alp-gmm" else {}))
 
 
 @pytest.mark.parametrize("name", list(ALGORITHMS))
@@ -172,25 +165,7 @@ def test_every_optimizer_resumes_equal_to_a_straight_run(tmp_path, name):
 
 @pytest.mark.parametrize("name", backends.names())
 def test_every_backend_returns_what_serial_returns(name):
-    task = tasks.get("walker2d")
-    ctl = morphgen.config.controller_of(morphgen.config.from_dict({"task": "walker2d"}))
-    rng = np.random.default_rng(4)
-    grid = task.validation_grid()
-    batch = EpisodeBatch(
-        "walker2d",
-        ctl,
-        grid[rng.integers(36, size=7)],
-        rng.normal(0, 0.8, (7, ctl.n_weights)),
-        rng.integers(0, 2**31, size=7),
-        60,
-    )
-    expected = run_batch(batch, EnvPool())
-    backend = backends.make(name, 2)
-    try:
-        got = backend.run(batch)
-    finally:
-        backend.close()
-    assert np.array_equal(got.returns, expected.returns) and np.array_equal(got.lengths, expected.lengths)
+    check_backend(name)
 
 
 def test_egreedy_explores_an_epsilon_share_and_learns_the_paying_arm():
@@ -248,6 +223,7 @@ def test_the_extending_walk_through_schedule_works_as_written(tmp_path, monkeypa
     monkeypatch.syspath_prepend(str(tmp_path))
     try:
         __import__("my_schedules")
+        check_schedule("widening")  # as the walk-through checks it
         out = tmp_path / "run"
         morphgen.train(small(task="bipedal", schedule={"name": "widening", "warmup": 2}), out=out, progress=False)
         frame = morphgen.load_run(out).generations
@@ -340,3 +316,64 @@ def test_a_task_whose_obs_dim_is_not_its_environments_is_refused_naming_it(user_
     tasks.register("wrong-bipedal", "my_wrong_task:TASK")
     with pytest.raises(ConfigError, match=r"task 'wrong-bipedal' \(.*\) declares obs_dim 25 and act_dim 4, but its "):
         morphgen.train(small(task="wrong-bipedal"), out=user_module / "run", progress=False)
+
+
+@dataclass
+class _Forgetful(FieldState):
+    """Keeps a counter in a field that ``state()`` does not see (a setting), so a restored copy drifts."""
+
+    low: np.ndarray
+    high: np.ndarray
+    grid: np.ndarray
+    seen: int = 0
+
+    def propose(self, generation, rng):
+        return self.low + (self.high - self.low) * ((self.seen % 3) / 2)
+
+    def observe(self, generation, morphology, f, pop_best=None):
+        self.seen += 1
+
+    def record(self):
+        return {}
+
+
+@dataclass
+class _OldProtocol(_Forgetful):
+    def observe(self, generation, morphology, f):  # written before observe took pop_best
+        self.seen += 1
+
+
+@pytest.mark.parametrize(
+    ("cls", "match"),
+    [
+        (_Forgetful, "restored from its state\\(\\), it does not continue as the original"),
+        (
+            _OldProtocol,
+            r"observe\(self, generation, morphology, f\) cannot be called as "
+            r"observe\(generation, morphology, f, pop_best\)",
+        ),
+    ],
+)
+def test_the_schedule_checker_names_a_plugin_that_breaks_the_protocol(cls, match):
+    schedules.register("broken-schedule", cls)
+    try:
+        with pytest.raises(PluginError, match=f"schedule 'broken-schedule' \\(.*_[A-Za-z]+\\): {match}"):
+            check_schedule("broken-schedule")
+        if cls is _OldProtocol:  # a run is refused at its start, naming the plugin, not deep inside it
+            with pytest.raises(PluginError, match="broken-schedule"):
+                morphgen.train(small(schedule={"name": "broken-schedule"}), out="/nonexistent/never", progress=False)
+    finally:
+        schedules.REGISTRY._entries.pop("broken-schedule")
+        schedules.REGISTRY._loaded.pop("broken-schedule", None)
+
+
+def test_the_task_checker_names_a_task_whose_spaces_are_not_its_environments(user_module):
+    (user_module / "my_wrong_act_task.py").write_text(
+        "import dataclasses\nfrom morphgen import tasks\n"
+        "TASK = dataclasses.replace(tasks.get('bipedal'), name='wrong-act-bipedal', act_dim=5)\n"
+    )
+    tasks.register("wrong-act-bipedal", "my_wrong_act_task:TASK")
+    with pytest.raises(
+        PluginError, match=r"task 'wrong-act-bipedal' \(my_wrong_act_task:TASK\) declares obs_dim 24 and act_dim 5"
+    ):
+        check_task("wrong-act-bipedal")

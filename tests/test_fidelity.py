@@ -16,7 +16,7 @@ from morphgen.controller import Controller
 from morphgen.errors import ConfigError
 from morphgen.evaluation import backends
 from morphgen.evolution import Trainer
-from morphgen.runstore import RunStore
+from morphgen.store import RunStore
 from morphgen.tasks import ant as ant_task
 
 FIXTURE = json.loads((Path(__file__).parent / "fixtures" / "authors_models.json").read_text())

@@ -15,7 +15,7 @@ from morphgen import tasks
 from morphgen.controller import Controller
 from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.tasks import bipedal_lockstep, edge_raycast
-from morphgen.tasks.lockstep import EnvLoop, lockstep_for
+from morphgen.tasks.stepping import OneByOne
 
 TASK = tasks.get("bipedal")
 ONE_BY_ONE = dataclasses.replace(TASK, name="bipedal-one-by-one", lockstep=None)
@@ -90,16 +90,16 @@ def lockstep_against(reference, morphs) -> list[int]:
 
 def test_lockstep_equals_single_envs_over_full_episodes_at_the_outer_corners():
     morphs = outer_corners() * 3 + [tuple(TASK.defaults)] * 3
-    ends = lockstep_against(EnvLoop([TASK.make_env(m) for m in morphs]), morphs)
+    ends = lockstep_against(OneByOne([TASK.make_env(m) for m in morphs]), morphs)
     assert len(set(ends)) >= 8, f"episodes should end at different steps, got {sorted(ends)}"
     assert max(ends) == 1000
 
 
 class _GymnasiumV3:
-    """gymnasium's own BipedalWalker-v3 envs behind the Lockstep interface."""
+    """gymnasium's own BipedalWalker-v3 envs behind the Stepper interface."""
 
     def __init__(self, k):
-        self.loop = EnvLoop([gym.make("BipedalWalker-v3").unwrapped for _ in range(k)])
+        self.loop = OneByOne([gym.make("BipedalWalker-v3").unwrapped for _ in range(k)])
 
     def reset(self, seeds, obs):
         self.loop.reset(seeds, obs)
@@ -115,21 +115,6 @@ def test_lockstep_equals_gymnasium_bipedal_walker_v3_at_the_default_morphology()
     morphs = [tuple(TASK.defaults)] * 9
     ends = lockstep_against(_GymnasiumV3(len(morphs)), morphs)
     assert len(set(ends)) >= 3
-
-
-@pytest.mark.parametrize("name", [name for name in tasks.names() if tasks.get(name).lockstep])
-def test_every_tasks_lockstep_returns_what_its_envs_return(name):
-    """The contract for any task's lockstep, bipedal's or a plugin's: EnvLoop's bytes, step for step."""
-    task = tasks.get(name)
-    morphs = [task.defaults, task.train_low, task.train_high]
-    reference = EnvLoop([task.make_env(m) for m in morphs])
-    ours = lockstep_for(task.lockstep, [task.make_env(m) for m in morphs])
-    rng = np.random.default_rng(1)
-
-    def act(episodes, _obs):
-        return rng.uniform(-1, 1, (len(episodes), task.act_dim))
-
-    side_by_side(reference, ours, [5, 6, 7], task.obs_dim, act, cap=60)
 
 
 @pytest.mark.parametrize("env_kwargs", [{}, {"hip_offset": "authors"}])
@@ -162,7 +147,7 @@ def test_training_run_is_unchanged_by_the_lockstep(tmp_path, one_by_one):
 
 def test_walkers_past_the_terrains_end_or_behind_its_start_end_as_one_env_does():
     envs_ref, envs_ours = ([TASK.make_env() for _ in range(3)] for _ in range(2))
-    reference, batched = EnvLoop(envs_ref), bipedal_lockstep.BipedalLockstep(envs_ours)
+    reference, batched = OneByOne(envs_ref), bipedal_lockstep.BipedalLockstep(envs_ours)
     obs_ref, obs_ours = np.zeros((3, 24)), np.zeros((3, 24))
     reference.reset(range(3), obs_ref)
     batched.reset(range(3), obs_ours)
@@ -182,7 +167,7 @@ def test_walkers_past_the_terrains_end_or_behind_its_start_end_as_one_env_does()
 
 def test_hardcore_walkers_take_the_single_env_path():
     morphs = outer_corners()
-    reference = EnvLoop([TASK.make_env(m, hardcore=True) for m in morphs])
+    reference = OneByOne([TASK.make_env(m, hardcore=True) for m in morphs])
     batched = bipedal_lockstep.BipedalLockstep([TASK.make_env(m, hardcore=True) for m in morphs])
     side_by_side(reference, batched, range(4), TASK.obs_dim, lambda episodes, _: np.full((len(episodes), 4), 0.3), 30)
 

@@ -16,7 +16,7 @@ import pytest
 from configs import tiny_run
 
 import morphgen
-from morphgen import runstore
+from morphgen import store
 from morphgen.cli import main as cli_main
 from morphgen.controller import Controller
 from morphgen.errors import RunDirError, WorkerError
@@ -133,7 +133,7 @@ def test_a_lock_record_from_another_host_is_honoured_until_its_heartbeat_is_stal
     (out / "run.lock").write_text(json.dumps(record))
     with pytest.raises(RunDirError, match="in use by pid 4242 on host node-7"):
         morphgen.train(resume=out, generations=5, progress=False)
-    old = time.time() - runstore.LOCK_STALE_S - 60
+    old = time.time() - store.LOCK_STALE_S - 60
     os.utime(out / "run.lock", (old, old))
     morphgen.train(resume=out, generations=5, progress=False)
     assert len(morphgen.load_run(out).generations) == 5
@@ -314,7 +314,7 @@ def test_bad_out_places_get_one_line(tmp_path, capsys, monkeypatch):
     assert code == 2 and err == f"morphgen: error: --out {file} is a file, not a directory\n"
     code, err = cli(capsys, "train", "--out", str(file / "run"), "--generations", "1", *FLAGS)
     assert code == 2 and "is a file, so no directory can be made under it" in err
-    monkeypatch.setattr(runstore.os, "access", lambda path, mode: False)  # tests run as root
+    monkeypatch.setattr(os, "access", lambda path, mode: False)  # tests run as root
     code, err = cli(capsys, "train", "--out", str(tmp_path / "ro" / "run"), "--generations", "1", *FLAGS)
     assert code == 2 and f"{tmp_path} is not writable" in err
     assert not (tmp_path / "ro").exists()
@@ -322,7 +322,7 @@ def test_bad_out_places_get_one_line(tmp_path, capsys, monkeypatch):
 
 def test_disk_full_is_one_line_and_loses_nothing(tmp_path, capsys, monkeypatch):
     out = run_dir(tmp_path, generations=4)
-    real = runstore.write_atomic
+    real = store.write_atomic
     calls = {"n": 0}
 
     def full(path, data):
@@ -331,11 +331,11 @@ def test_disk_full_is_one_line_and_loses_nothing(tmp_path, capsys, monkeypatch):
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
         real(path, data)
 
-    monkeypatch.setattr(runstore, "write_atomic", full)
+    monkeypatch.setattr(store.writer, "write_atomic", full)  # where the run store writes
     code, err = cli(capsys, "train", "--resume", str(out), "--generations", "8", "--quiet")
     assert code == 1 and err.count("\n") == 1 and "No space left on device" in err and "--resume" in err
-    monkeypatch.setattr(runstore, "write_atomic", real)
-    assert runstore.RunStore(out).load_checkpoint()[0] >= 4
+    monkeypatch.setattr(store.writer, "write_atomic", real)
+    assert store.RunStore(out).load_checkpoint()[0] >= 4
     morphgen.load_run(out)
     morphgen.train(resume=out, generations=8, progress=False)
     assert len(morphgen.load_run(out).generations) == 8

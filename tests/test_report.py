@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 from scipy import stats as sps
 
-from morphgen import experiment, runstore
+from morphgen import experiment, store
 from morphgen.analysis import report
 from morphgen.analysis import stats as st
 from morphgen.cli import main as cli_main
@@ -116,10 +116,10 @@ def test_a_report_holds_every_table_and_figure(tiny, capsys):
 def test_a_partial_experiment_with_one_variant_still_reports_and_says_so(tiny, tmp_path):
     exp = tmp_path / "partial"
     shutil.copytree(tiny, exp)
-    spec = runstore.read_spec(exp)
+    spec = store.read_spec(exp)
     spec["variants"] = {"random": spec["variants"]["random"]}
     spec["seeds"] = [0, 1, 2, 3]  # seed 3 never ran
-    runstore.write_spec(exp, spec)
+    store.write_spec(exp, spec)
     scores = pd.read_csv(exp / "scores.csv")
     scores[scores["variant"] == "random"].to_csv(exp / "scores.csv", index=False)
     page = report.build(exp).read_text()
@@ -131,9 +131,9 @@ def test_a_partial_experiment_with_one_variant_still_reports_and_says_so(tiny, t
 def test_the_paper_table_appears_for_a_paper_preset(tiny, tmp_path):
     exp = tmp_path / "paper"
     shutil.copytree(tiny, exp)
-    spec = runstore.read_spec(exp)
+    spec = store.read_spec(exp)
     spec["name"] = "paper-mab"
-    runstore.write_spec(exp, spec)
+    store.write_spec(exp, spec)
     report.build(exp)
     table = pd.read_csv(exp / "report" / "paper-vs-this.csv")
     assert set(table["schedule"]) == {"random", "bandit"} and set(table["set"]) == {"train", "test"}
@@ -199,11 +199,12 @@ def test_a_report_on_an_empty_or_foreign_directory_fails_early(tmp_path, capsys)
     assert not (tmp_path / "report").exists()
 
 
-def test_analysis_never_imports_the_training_loop():  # it reads a Spec, and loads no torch
+def test_settings_the_store_and_analysis_load_neither_torch_nor_the_training_loop():
     import subprocess
     import sys
 
-    code = "import sys, morphgen.analysis.report; print(sorted(m for m in sys.modules if m.split('.')[0] in "
+    code = "import sys, morphgen.config, morphgen.store, morphgen.analysis.report, morphgen.experiment.spec\n"
+    code += "print(sorted(m for m in sys.modules if m.split('.')[0] in "
     code += "('torch', 'evotorch', 'ray') or m in "
     code += "('morphgen.evolution', 'morphgen.searcher', 'morphgen.experiment.launch')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

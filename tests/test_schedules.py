@@ -21,7 +21,7 @@ def standardised(x):
     return (x - (LOW + HIGH) / 2) / (HIGH - LOW)
 
 
-@pytest.mark.parametrize("name", ["random", "incremental", "uniform", "gaussian", "cauchy", "beta", "bandit"])
+@pytest.mark.parametrize("name", schedules.names())
 def test_support_inside_training_box(name):
     x = draws(name)
     assert np.all(x >= LOW) and np.all(x <= HIGH)

@@ -45,7 +45,7 @@ def test_validation_scoring_replays_the_episodes_that_selected_the_final_general
         progress=False,
     )
     loaded = morphgen.load_run(run)
-    joined = loaded.generalists[-1][0]
+    joined = loaded.generalists[-1].generation
     row = loaded.generations.iloc[joined]
     validation = [row[f"val_{k:02d}"] for k in range(36)]
     grid = tasks.get("bipedal").validation_grid()

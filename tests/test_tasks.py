@@ -2,18 +2,17 @@
 
 import itertools
 import math
-import warnings
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import morphgen  # noqa: F401  (registers the ids)
 from morphgen import tasks
 from morphgen.tasks import ant as ant_task
 from morphgen.tasks import mujoco_model
+from morphgen.testing import check_task
 
 REFERENCE = {
     "bipedal": ("BipedalWalker-v3", {}),
@@ -71,14 +70,8 @@ def test_default_mujoco_models_are_bitwise_gymnasiums():
 
 
 @pytest.mark.parametrize("name", tasks.names())
-def test_check_env_at_default_corners_and_centre(name):
-    task = tasks.get(name)
-    for morph in [None, *corners(task), box_centre(task)]:
-        env = task.make_env(morphology=morph)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            check_env(env, skip_render_check=True)
-        env.close()
+def test_every_task_keeps_the_contract_and_passes_check_env_with_warnings_as_errors(name):
+    check_task(name)
 
 
 @pytest.mark.parametrize("name", tasks.names())

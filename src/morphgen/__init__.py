@@ -23,7 +23,7 @@ def __getattr__(name: str):
 
         return train
     if name == "load_run":
-        from morphgen.runstore import load_run
+        from morphgen.store import load_run
 
         return load_run
     if name == "render":

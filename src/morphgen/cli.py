@@ -10,8 +10,10 @@ import tomllib
 from typing import Any
 
 from morphgen import config as cfgmod
-from morphgen import schedules
+from morphgen import schedules, tasks
 from morphgen.errors import ConfigError, MorphgenError, Stopped
+from morphgen.evaluation import backends
+from morphgen.optimizer import ALGORITHMS
 
 # flag: dotted config key
 _FLAGS = {
@@ -163,14 +165,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     tr = sub.add_parser("train", help="evolve one generalist controller (Algorithm 1)")
-    tr.add_argument("--task", help="bipedal, walker2d or ant")
-    tr.add_argument("--profile", help="gymnasium (default) or authors: whose bodies, network and validation")
+    tr.add_argument("--task", help=", ".join(tasks.names()) + " (default bipedal)")
+    tr.add_argument(
+        "--profile",
+        help=f"{' or '.join(cfgmod.PROFILE_SETTINGS)}: whose bodies, network and validation (default gymnasium)",
+    )
     tr.add_argument("--schedule", help=", ".join(schedules.names()))
     tr.add_argument("--seed", type=int)
     tr.add_argument("--generations", type=int, help="default: the paper's for the task")
     tr.add_argument("--popsize", type=int, help="default: 4 + floor(3 ln n)")
-    tr.add_argument("--optimizer", help="xnes (default), snes, cmaes, pgpe")
-    tr.add_argument("--backend", help="processes (default), serial, ray")
+    tr.add_argument("--optimizer", help=", ".join(ALGORITHMS) + " (default xnes)")
+    tr.add_argument("--backend", help=", ".join(backends.names()) + " (default processes)")
     tr.add_argument("--workers", type=int, help="default: every core")
     tr.add_argument("--ray-address", dest="ray_address", help="auto or HOST:PORT of a running Ray cluster")
     tr.add_argument("--max-steps", dest="max_steps", type=int, help="episode cap (default 1000)")
@@ -203,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("evaluate", help="score final generalists on the training grid and test set")
     ev.add_argument("target", help="an experiment or run directory")
-    ev.add_argument("--backend", default="processes", choices=("serial", "processes", "ray"))
+    ev.add_argument("--backend", default="processes", choices=backends.names())
     ev.add_argument("--ray-address", dest="ray_address")
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=_evaluate)

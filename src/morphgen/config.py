@@ -128,7 +128,7 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
         else:
             kwargs[key] = value
     cfg = RunConfig(**kwargs)
-    validate(cfg)
+    check(cfg)
     return cfg
 
 
@@ -141,11 +141,11 @@ def apply_profile(data: dict[str, Any]) -> dict[str, Any]:
     try:
         name = schedules.canonical(schedule.get("name", "random")) if isinstance(schedule, dict) else None
     except ValueError:
-        name = None  # validate() names the unknown schedule
+        name = None  # check() names the unknown schedule
     try:
         task = tasks.get(out.get("task", "bipedal"))
     except ValueError:
-        task = None  # validate() names the unknown task
+        task = None  # check() names the unknown task
     own = dict(task.profile_settings.get(profile, {})) if task else {}
     for dotted, value in {**PROFILE_SETTINGS[profile], **own}.items():
         section, *rest = dotted.split(".")
@@ -222,7 +222,7 @@ MAX_INIT = 1e3
 """The widest initial search distribution: weights that large already saturate every tanh unit."""
 
 
-def validate(cfg: RunConfig) -> None:
+def check(cfg: RunConfig) -> None:
     """Raise ConfigError naming the first bad field; check everything that can be checked cheaply."""
     try:
         task = tasks.get(cfg.task)

@@ -24,9 +24,10 @@ from morphgen import kernels, schedules, tasks
 from morphgen import seeds as seedmod
 from morphgen.errors import ConfigError, RunDirError, Stopped
 from morphgen.evaluation import EpisodeBatch, backends
-from morphgen.runstore import RunLock, RunStore, read_config, settings_of
+from morphgen.generalists import GeneralistSet
 from morphgen.searcher import Optimizer
 from morphgen.stopping import stop_on_signals
+from morphgen.store import RunLock, RunStore, read_config, settings_of
 
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
 # Settings a resumed run may change: where episodes run never changes what they return.
@@ -96,10 +97,7 @@ class Trainer:
             options=opt.options,
         )
         self.generation = 0
-        self.best_f = np.inf
-        self.g_generations: list[int] = []
-        self.g_f: list[float] = []
-        self.g_weights: list[np.ndarray] = []
+        self.generalists = GeneralistSet()
 
     def _batch(self, morphologies: np.ndarray, weights: np.ndarray, seeds: np.ndarray) -> EpisodeBatch:
         ev = self.cfg.evaluation
@@ -114,48 +112,61 @@ class Trainer:
         return -res.returns, int(res.lengths.sum())
 
     def step(self) -> dict[str, Any]:
-        """Run one generation of Algorithm 1 and return its table row."""
-        i, cfg = self.generation, self.cfg
-        shared = cfg.evaluation.episode_seeds == "shared"
-        start = time.perf_counter()
-        morphology = self._checked(
-            self.schedule.propose(i, np.random.default_rng(seedmod.stream(cfg.seed, seedmod.SCHEDULE, i))), i
-        )
-        steps = 0
-
-        def evaluate(weights: np.ndarray) -> np.ndarray:
-            nonlocal steps
-            seeds = seedmod.episode_seeds(cfg.seed, seedmod.POPULATION, i, len(weights), shared)
-            res = self.backend.run(self._batch(np.tile(morphology, (len(weights), 1)), weights, seeds))
-            steps += int(res.lengths.sum())
-            return -res.returns
-
-        population, scores = self.optimizer.step(evaluate)
+        """Run one generation of Algorithm 1, write its row (and G if it grew), and return the row."""
+        i, start = self.generation, time.perf_counter()
+        rng = np.random.default_rng(seedmod.stream(self.cfg.seed, seedmod.SCHEDULE, i))
+        morphology = self._checked(self.schedule.propose(i, rng), i)
+        population, scores, steps = self._optimise(i, morphology)
         best = population[int(np.argmin(scores))]
         val_scores, val_steps = self.validate(best, i)
-        steps += val_steps
         f = float(val_scores.mean())
-        grew = f < self.best_f
+        grew = self.generalists.offer(i, f, best)
         if grew:
-            self.best_f = f
-            self.g_generations.append(i)
-            self.g_f.append(f)
-            self.g_weights.append(best.copy())
-            self.store.write_generalists(self.g_generations, self.g_f, self.g_weights)
+            self.store.write_generalists(self.generalists, self.controller.n_weights)
         observe_validation = getattr(self.schedule, "observe_validation", None)
         if observe_validation is not None:
             observe_validation(i, val_scores)
         self.schedule.observe(i, morphology, f, float(scores.min()))
         self.generation += 1
-        wall = time.perf_counter() - start
-        row: dict[str, Any] = {"generation": i}
+        row = self._row(i, morphology, scores, val_scores, grew, steps + val_steps, time.perf_counter() - start)
+        self.store.append_row(row)
+        return row
+
+    def _optimise(self, generation: int, morphology: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """One optimiser step with the population scored on ``morphology``: the population, its scores
+        and the env-steps taken. EvoTorch calls ``rollouts`` from inside ``Optimizer.step``."""
+        shared = self.cfg.evaluation.episode_seeds == "shared"
+        steps = 0
+
+        def rollouts(weights: np.ndarray) -> np.ndarray:
+            nonlocal steps
+            seeds = seedmod.episode_seeds(self.cfg.seed, seedmod.POPULATION, generation, len(weights), shared)
+            res = self.backend.run(self._batch(np.tile(morphology, (len(weights), 1)), weights, seeds))
+            steps += int(res.lengths.sum())
+            return -res.returns
+
+        population, scores = self.optimizer.step(rollouts)
+        return population, scores, steps
+
+    def _row(
+        self,
+        generation: int,
+        morphology: np.ndarray,
+        scores: np.ndarray,
+        val_scores: np.ndarray,
+        grew: bool,
+        steps: int,
+        wall: float,
+    ) -> dict[str, Any]:
+        """The generation's row of ``generations.csv``: morphgen's columns, then the schedule's own."""
+        row: dict[str, Any] = {"generation": generation}
         row.update({f"m_{name}": float(val) for name, val in zip(self.task.param_names, morphology, strict=True)})
         row.update(
             {
                 "pop_best": float(scores.min()),
                 "pop_median": float(np.median(scores)),
-                "f": f,
-                "best_f": float(self.best_f),
+                "f": float(val_scores.mean()),
+                "best_f": float(self.generalists.best_f),
                 "g_grew": bool(grew),
                 "env_steps": steps,
                 "wall_s": wall,
@@ -166,11 +177,10 @@ class Trainer:
         clash = sorted(set(extra) & set(row))
         if clash:
             raise ConfigError(
-                f"schedule {cfg.schedule.name!r}: record() returns {', '.join(clash)}, morphgen's own "
+                f"schedule {self.cfg.schedule.name!r}: record() returns {', '.join(clash)}, morphgen's own "
                 "columns of generations.csv; the schedule must name its columns otherwise"
             )
         row.update(extra)
-        self.store.append_row(row)
         return row
 
     def _checked(self, proposal: Any, generation: int) -> np.ndarray:
@@ -196,14 +206,15 @@ class Trainer:
         return morphology
 
     def checkpoint(self) -> None:
+        g = self.generalists.arrays(self.controller.n_weights)
         arrays = {f"opt/{k}": v for k, v in self.optimizer.state().items()}
-        arrays["g_weights"] = np.asarray(self.g_weights, dtype=np.float64).reshape(-1, self.controller.n_weights)
+        arrays["g_weights"] = g["weights"]
         meta = {
             "generation": self.generation,
             "config_sha256": fingerprint(self.cfg),
-            "best_f": self.best_f if np.isfinite(self.best_f) else None,
-            "g_generations": self.g_generations,
-            "g_f": self.g_f,
+            "best_f": self.generalists.best_f if self.generalists else None,
+            "g_generations": g["generation"].tolist(),
+            "g_f": g["f"].tolist(),
             "schedule": self.schedule.state(),
         }
         self.store.save_checkpoint(self.generation, arrays, meta)
@@ -226,11 +237,10 @@ class Trainer:
         self.optimizer.load_state({k[4:]: v for k, v in arrays.items() if k.startswith("opt/")})
         self.schedule.load_state(meta["schedule"])
         self.generation = generation
-        self.best_f = np.inf if meta["best_f"] is None else float(meta["best_f"])
-        self.g_generations = [int(g) for g in meta["g_generations"]]
-        self.g_f = [float(x) for x in meta["g_f"]]
-        self.g_weights = list(arrays["g_weights"])
-        self.store.write_generalists(self.g_generations, self.g_f, self.g_weights)
+        self.generalists = GeneralistSet.from_arrays(
+            np.array(meta["g_generations"], dtype=np.int64), np.array(meta["g_f"]), arrays["g_weights"]
+        )
+        self.store.write_generalists(self.generalists, self.controller.n_weights)
 
 
 def train(
@@ -348,18 +358,18 @@ def _loop(trainer: Trainer, progress: bool, lock: RunLock) -> Summary:
     with bar:
         while trainer.generation < total:
             row = trainer.step()
-            trainer.store.commit()
+            trainer.store.drop_replaced()
             lock.heartbeat()
             steps += row["env_steps"]
             wall += row["wall_s"]
             if trainer.generation % cfg.checkpoint_every == 0 or trainer.generation == total:
                 trainer.checkpoint()
             bar.update(1)
-            bar.set_postfix_str(f"f={row['f']:.1f} best={trainer.best_f:.1f} steps/s={steps / wall:,.0f}")
+            bar.set_postfix_str(f"f={row['f']:.1f} best={trainer.generalists.best_f:.1f} steps/s={steps / wall:,.0f}")
     return Summary(
         trainer.store.path,
         trainer.generation,
-        float(trainer.best_f),
-        len(trainer.g_generations),
+        float(trainer.generalists.best_f),
+        len(trainer.generalists),
         steps / wall if wall else 0.0,
     )

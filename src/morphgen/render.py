@@ -27,7 +27,7 @@ from morphgen import seeds as seedmod
 from morphgen import tasks
 from morphgen.controller import Controller
 from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
-from morphgen.runstore import SCORES, SPEC, load_run, read_scores, read_spec, run_path, write_atomic
+from morphgen.store import SCORES, SPEC, load_run, read_scores, read_spec, run_path, write_atomic
 
 FORMATS = (".gif", ".mp4")
 TILE = (320, 240)  # width, height of one morphology's picture
@@ -250,9 +250,9 @@ def render(
             raise RunDirError(f"{run_or_weights} has no generalist yet (no generation has finished)")
         config = loaded.config
         if generation is None:
-            generation, weights = loaded.generalists[-1]
+            generation, _, weights = loaded.generalists[-1]
         else:
-            members = dict(loaded.generalists)
+            members = {m.generation: m.weights for m in loaded.generalists}
             if generation not in members:
                 raise ConfigError(
                     f"--generation {generation} added nothing to G; members: {', '.join(map(str, members))}"
@@ -299,7 +299,7 @@ def filmstrip(
 
     loaded = load_run(run)
     config = loaded.config
-    generation, weights = loaded.generalists[-1]
+    generation, _, weights = loaded.generalists[-1]
     rows = []
     for m in morphologies:
         clip = rollout_frames(config, weights, [m], [episode_seed(config, generation, m)], steps, size=(200, 150))

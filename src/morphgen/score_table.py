@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from morphgen import tasks
-from morphgen.runstore import SCORE_KEYS
+from morphgen.store import SCORE_KEYS
 
 
 def expected(task: str, train_box: dict[str, Any], split: str, episodes: int) -> pd.DataFrame:

@@ -25,9 +25,8 @@ from morphgen import config as cfgmod
 from morphgen import score_table, seeds, tasks
 from morphgen.checks import one_of
 from morphgen.evaluation import EpisodeBatch, backends
-from morphgen.runstore import load_run, settings_of
+from morphgen.store import load_run, settings_of
 
-SETS = seeds.SETS
 SCORINGS = ("fresh", "validation")
 
 
@@ -47,7 +46,7 @@ def score_run(
         morphologies = frame[list(task.param_names)].to_numpy()
         reset = seeds.scoring_seeds(set_name, frame["morph_index"].to_numpy(), frame["episode"].to_numpy())
         if scoring == "validation":
-            reset = _validation_seeds(cfg, task, run.generalists[-1][0], morphologies, reset)
+            reset = _validation_seeds(cfg, task, run.generalists[-1].generation, morphologies, reset)
         batch = EpisodeBatch(
             cfg.task,
             controller,

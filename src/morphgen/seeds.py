@@ -15,7 +15,7 @@ VALIDATION_SEEDS = ("fixed", "per-generation", "zero")
 """fixed: one seed per validation morphology drawn once from the run seed (default);
 per-generation: fresh seeds every generation; zero: seed 0 everywhere (the authors' code)."""
 SCORING_BASE = 2**32
-SETS = ("train", "test")
+SCORED_SETS = ("train", "test")
 
 
 def stream(seed: int, stream_id: int, generation: int = 0) -> np.random.SeedSequence:
@@ -48,7 +48,7 @@ def validation_seed_of(
 
 def scoring_seeds(set_name: str, morph_index: np.ndarray, episode: np.ndarray) -> np.ndarray:
     """Reset seeds for scoring episodes, fixed per (set, morphology, episode) and the same for every run."""
-    code = SETS.index(set_name)
+    code = SCORED_SETS.index(set_name)
     return np.array(
         [
             SCORING_BASE + int(np.random.SeedSequence([SCORING, code, int(m), int(e)]).generate_state(1)[0])

@@ -21,7 +21,7 @@ from morphgen.analysis import figures
 from morphgen.analysis import stats as st
 from morphgen.errors import RenderUnavailable, RunDirError
 from morphgen.experiment.spec import Spec, stored_spec
-from morphgen.runstore import CONFIG, SCORES, TABLE, load_run, read_config, read_scores, run_path, write_atomic
+from morphgen.store import CONFIG, SCORES, TABLE, load_run, read_config, read_scores, run_path, write_atomic
 
 PAPER_RUNS = 30
 """Runs per cell behind each median the paper reports."""
@@ -324,7 +324,7 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     images: list[tuple[str, Path]] = []
     for task_name in dict.fromkeys(scores["task"]):
         task = _task(exp, spec, task_name)
-        for set_name in st.SETS:
+        for set_name in st.REPORTED_SETS:
             marks = paper_by_cell[(paper_by_cell["task"] == task_name) & (paper_by_cell["set"] == set_name)]
             box = figures.boxplot(
                 runs,

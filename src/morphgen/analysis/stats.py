@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-SETS = ("train", "test", "all")
+REPORTED_SETS = ("train", "test", "all")
 """robustness (training set), generalization (test set), and both together."""
 AGGREGATES = ("mean", "median")
 """A run's score over a set's morphologies: the mean (the paper's text) or the median (the authors'
@@ -41,7 +41,7 @@ def per_run(scores: pd.DataFrame, aggregate: str = "mean") -> pd.DataFrame:
     runs = by_morph.groupby([*keys, "set"], sort=False).agg(aggregate).reset_index()
     both = by_morph.groupby(keys, sort=False).agg(aggregate).reset_index().assign(set="all")
     out = pd.concat([runs, both], ignore_index=True)
-    out["set"] = pd.Categorical(out["set"], SETS, ordered=True)
+    out["set"] = pd.Categorical(out["set"], REPORTED_SETS, ordered=True)
     return out.sort_values(["scoring", "task", "variant", "set", "seed"], kind="stable").reset_index(drop=True)
 
 

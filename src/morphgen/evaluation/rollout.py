@@ -15,7 +15,7 @@ import numpy as np
 
 from morphgen import tasks
 from morphgen.controller import Controller
-from morphgen.tasks.lockstep import lockstep_for
+from morphgen.tasks.stepping import stepper_for
 
 
 @dataclass(frozen=True)
@@ -101,13 +101,13 @@ def run_batch(batch: EpisodeBatch, pool: EnvPool) -> EpisodeResults:
     """Run every episode of ``batch`` to termination or ``max_steps``; finished ones leave the batch.
 
     All episodes start together, so every one still running has taken the same number of steps.
-    The task's ``lockstep`` (``EnvLoop`` if it has none) steps the running ones together.
+    The task's ``lockstep`` (``OneByOne`` if it has none) steps the running ones together.
     """
     k = len(batch)
     tasks.REGISTRY.adopt({batch.task: batch.task_entry})
     task = tasks.get(batch.task)
     envs = pool.take(batch.task, batch.env_kwargs, batch.morphologies)
-    stepper = lockstep_for(task.lockstep, envs)
+    stepper = stepper_for(task.lockstep, envs)
     policy = batch.controller.policy(batch.weights)
     obs_rows = policy.obs[:, 0]
     stepper.reset(batch.seeds, obs_rows)

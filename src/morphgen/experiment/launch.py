@@ -23,7 +23,8 @@ from morphgen.evaluation import backends
 from morphgen.experiment.runs import check_run_matches, generations_of, run_state
 from morphgen.experiment.score import evaluate
 from morphgen.experiment.spec import RunSpec, Spec, merge, stored_spec
-from morphgen.runstore import (
+from morphgen.stopping import stop_on_signals
+from morphgen.store import (
     CONFIG,
     MANIFEST,
     RUNS,
@@ -33,7 +34,6 @@ from morphgen.runstore import (
     is_temporary,
     write_spec,
 )
-from morphgen.stopping import stop_on_signals
 
 # What an experiment directory holds beside its spec: a directory holding only these lost its spec.
 _EXPERIMENT_ENTRIES = (RUNS, SCORES, SCORES_LOCK, "report")

@@ -16,7 +16,7 @@ from morphgen.errors import RunDirError
 from morphgen.evaluation import backends
 from morphgen.experiment.runs import generations_of, run_state
 from morphgen.experiment.spec import Spec, stored_spec
-from morphgen.runstore import (
+from morphgen.store import (
     SCORE_COLUMNS,
     SCORE_KEYS,
     SCORES,

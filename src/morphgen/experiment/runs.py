@@ -7,7 +7,7 @@ from pathlib import Path
 from morphgen import config as cfgmod
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.experiment.spec import LAUNCHER_CHOOSES, RunSpec
-from morphgen.runstore import (
+from morphgen.store import (
     CONFIG,
     progress_of,
     read_config,

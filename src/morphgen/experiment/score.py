@@ -13,7 +13,8 @@ from morphgen.errors import RunDirError
 from morphgen.evaluation import backends
 from morphgen.experiment.runs import check_run_matches, run_state
 from morphgen.experiment.spec import stored_spec
-from morphgen.runstore import (
+from morphgen.scoring import score_run
+from morphgen.store import (
     CONFIG,
     SCORE_KEYS,
     SCORES,
@@ -24,7 +25,6 @@ from morphgen.runstore import (
     scores_lock,
     write_scores,
 )
-from morphgen.scoring import score_run
 
 
 def evaluate(

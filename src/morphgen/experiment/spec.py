@@ -13,12 +13,12 @@ from morphgen import config as cfgmod
 from morphgen import tasks
 from morphgen.checks import int_at_least, one_of
 from morphgen.errors import ConfigError, PluginError
-from morphgen.runstore import (
+from morphgen.scoring import SCORINGS
+from morphgen.store import (
     damaged_spec,
     read_spec,
     run_path,
 )
-from morphgen.scoring import SCORINGS
 from morphgen.tasks.base import SPLITS
 
 SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "evaluation")

@@ -10,12 +10,12 @@ installed packages can add theirs through the ``morphgen.schedules`` entry-point
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+import inspect
 from typing import Any, Protocol
 
 import numpy as np
 
-from morphgen.errors import ConfigError
+from morphgen.errors import ConfigError, PluginError
 from morphgen.registry import Registry
 
 
@@ -107,42 +107,33 @@ def make(name: str, low: np.ndarray, high: np.ndarray, grid: np.ndarray, **setti
                 f"allowed: {', '.join(allowed) or '(none)'}"
             )
     cls = REGISTRY.load(canonical(name))
+    check_protocol(canonical(name), cls)
     return cls(low=np.asarray(low, float), high=np.asarray(high, float), grid=np.asarray(grid, float), **settings)
 
 
-def state_of(schedule: Any) -> dict[str, Any]:
-    """A schedule's state: its dataclass fields that are not settings (``init=False``), as JSON values."""
-    return {f.name: _jsonable(getattr(schedule, f.name)) for f in dataclasses.fields(schedule) if not f.init}
+# method: how Algorithm 1 calls it (arguments after self), as the error shows it
+_CALLS = {
+    "propose": ((0, None), "propose(generation, rng)"),
+    "observe": ((0, None, 0.0, 0.0), "observe(generation, morphology, f, pop_best)"),
+    "record": ((), "record()"),
+    "state": ((), "state()"),
+    "load_state": (({},), "load_state(state)"),
+}
 
 
-def load_state_into(schedule: Any, state: dict[str, Any]) -> None:
-    """Restore what ``state_of`` captured, each value cast back to the type the field holds now."""
-    for f in dataclasses.fields(schedule):
-        if f.init or f.name not in state:
-            continue
-        current, value = getattr(schedule, f.name), state[f.name]
-        if isinstance(current, np.ndarray):
-            value = np.array(value, dtype=current.dtype)
-        elif isinstance(current, bool | int | float):
-            value = type(current)(value)
-        setattr(schedule, f.name, value)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    return value
-
-
-def truncated(sample: Callable[[], np.ndarray], low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """Redraw each parameter from ``sample`` (one value per parameter) until it lies in [low, high]."""
-    out = sample()
-    bad = (out < low) | (out > high)
-    while bad.any():
-        out = np.where(bad, sample(), out)
-        bad = (out < low) | (out > high)
-    return out
+def check_protocol(name: str, cls: type) -> None:
+    """PluginError naming the schedule, its entry point and the expected call if ``cls`` lacks a method
+    of the ``Schedule`` protocol or takes other arguments (a plugin written to an earlier protocol)."""
+    for method, (args, expected) in _CALLS.items():
+        found = getattr(cls, method, None)
+        if not callable(found):
+            raise PluginError(f"schedule {name!r} ({REGISTRY.entry(name)}) has no method {expected}")
+        try:
+            inspect.signature(found).bind(None, *args)
+        except TypeError:
+            raise PluginError(
+                f"schedule {name!r} ({REGISTRY.entry(name)}): {method}{inspect.signature(found)} cannot be called "
+                f"as {expected}, as morphgen calls it (see morphgen.schedules.Schedule)"
+            ) from None
+        except ValueError:
+            continue  # no signature to read (a builtin): it is called as it is

@@ -21,11 +21,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from morphgen.checks import int_at_least, unit_interval
-from morphgen.schedules import register
-from morphgen.schedules.stateless import FieldState
+from morphgen.schedules.state import FieldState
 
 
-@register("alp-gmm")
 @dataclass
 class AlpGmm(FieldState):
     low: np.ndarray

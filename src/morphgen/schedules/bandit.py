@@ -17,8 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from morphgen.checks import int_at_least, one_of, positive, unit_interval
-from morphgen.schedules import register
-from morphgen.schedules.stateless import FieldState
+from morphgen.schedules.state import FieldState
 
 REWARD_RULES = ("paper", "authors")
 
@@ -33,7 +32,6 @@ def improvement_reward(history: list[float], f: float, window: int, rule: str = 
     return int(f < np.mean(history[-window:]))
 
 
-@register("bandit")
 @dataclass
 class Bandit(FieldState):
     low: np.ndarray

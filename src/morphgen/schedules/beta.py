@@ -10,11 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from morphgen.checks import positive
-from morphgen.schedules import register
-from morphgen.schedules.stateless import Stateless
+from morphgen.schedules.state import Stateless
 
 
-@register("beta")
 @dataclass
 class Beta(Stateless):
     low: np.ndarray

@@ -19,11 +19,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from morphgen.checks import int_at_least, positive
-from morphgen.schedules import register
-from morphgen.schedules.stateless import FieldState
+from morphgen.schedules.state import FieldState
 
 
-@register("betawalk")
 @dataclass
 class BetaWalk(FieldState):
     low: np.ndarray

@@ -13,8 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen.schedules import register
-from morphgen.schedules.stateless import Stateless
+from morphgen.schedules.state import Stateless
 
 
 def border_walk(grid: np.ndarray) -> np.ndarray:
@@ -25,7 +24,6 @@ def border_walk(grid: np.ndarray) -> np.ndarray:
     return np.array(rows, dtype=float)
 
 
-@register("border-incremental")
 @dataclass
 class BorderIncremental(Stateless):
     low: np.ndarray

@@ -11,11 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from morphgen.checks import positive
-from morphgen.schedules import register, truncated
-from morphgen.schedules.stateless import Stateless
+from morphgen.schedules.sampling import truncated
+from morphgen.schedules.state import Stateless
 
 
-@register("cauchy")
 @dataclass
 class Cauchy(Stateless):
     low: np.ndarray

@@ -6,11 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen.schedules import register
-from morphgen.schedules.stateless import Stateless
+from morphgen.schedules.state import Stateless
 
 
-@register("random")
 @dataclass
 class DiscreteRandom(Stateless):
     low: np.ndarray

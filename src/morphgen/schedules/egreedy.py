@@ -18,12 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from morphgen.checks import int_at_least, one_of, unit_interval
-from morphgen.schedules import register
 from morphgen.schedules.bandit import REWARD_RULES, improvement_reward
-from morphgen.schedules.stateless import FieldState
+from morphgen.schedules.state import FieldState
 
 
-@register("egreedy")
 @dataclass
 class EpsilonGreedy(FieldState):
     low: np.ndarray

@@ -30,14 +30,13 @@ import numpy as np
 
 from morphgen import decomposition
 from morphgen.checks import int_at_least, one_of, unit_interval
-from morphgen.schedules import make, register
-from morphgen.schedules.stateless import FieldState
+from morphgen.schedules import make
+from morphgen.schedules.state import FieldState
 
 ORDERS = ("auto", "param1-first", "param2-first")
 WITHIN = ("uniform", "random", "gaussian", "cauchy", "beta")
 
 
-@register("feature-curriculum")
 @dataclass
 class FeatureCurriculum(FieldState):
     low: np.ndarray

@@ -12,13 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from morphgen.checks import one_of, positive
-from morphgen.schedules import register, truncated
-from morphgen.schedules.stateless import Stateless
+from morphgen.schedules.sampling import truncated
+from morphgen.schedules.state import Stateless
 
 MEANS = ("centre", "upper")
 
 
-@register("gaussian")
 @dataclass
 class Gaussian(Stateless):
     low: np.ndarray

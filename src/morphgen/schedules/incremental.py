@@ -11,13 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from morphgen.checks import one_of
-from morphgen.schedules import register
-from morphgen.schedules.stateless import Stateless
+from morphgen.schedules.state import Stateless
 
 ORDERS = ("param1-fastest", "param2-fastest")
 
 
-@register("incremental")
 @dataclass
 class Incremental(Stateless):
     low: np.ndarray

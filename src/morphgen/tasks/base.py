@@ -18,7 +18,7 @@ import numpy as np
 
 from morphgen.checks import one_of
 from morphgen.errors import ConfigError
-from morphgen.tasks.lockstep import Lockstep
+from morphgen.tasks.stepping import Stepper
 
 Morphology = Mapping[str, float] | Sequence[float] | np.ndarray | None
 
@@ -68,7 +68,7 @@ class Task:
     """Environment settings the env class reads from its keyword arguments (checked by the env itself)."""
     camera: str | None = None
     """The model's camera videos film through, placed by the task for each body (None: the env's own view)."""
-    lockstep: str | Callable[[list[Any]], Lockstep] | None = field(default=None, repr=False, compare=False)
+    lockstep: str | Callable[[list[Any]], Stepper] | None = field(default=None, repr=False, compare=False)
     """Builds what steps a batch of this task's environments together (``tasks.lockstep``), or its
     ``"module:attr"``; None: they are stepped one by one."""
 

@@ -15,7 +15,7 @@ from gymnasium.envs.box2d import bipedal_walker as gbw
 
 from morphgen.tasks import edge_raycast
 from morphgen.tasks.bipedal import _LIDAR_OFFSETS, _SPEEDS, MorphBipedalWalker
-from morphgen.tasks.lockstep import EnvLoop
+from morphgen.tasks.stepping import OneByOne
 
 _DX = np.array([dx for dx, _ in _LIDAR_OFFSETS])
 _DY = np.array([dy for _, dy in _LIDAR_OFFSETS])
@@ -45,12 +45,12 @@ class BipedalLockstep:
     """Steps MorphBipedalWalkers together, returning exactly what their own ``step`` returns.
 
     Rays the vectorised lidar cannot settle (a hit at t = 0, a hull beyond 1e6 or not finite) are
-    cast by Box2D. Hardcore terrain and human rendering go through ``EnvLoop``. The lidar
+    cast by Box2D. Hardcore terrain and human rendering go through ``OneByOne``. The lidar
     callbacks' fields, which only rendering draws, are left as they are.
     """
 
     def __init__(self, envs: list[MorphBipedalWalker]):
-        self._loop = EnvLoop(envs)
+        self._loop = OneByOne(envs)
         self.envs = self._loop.envs
         self._exact_only = any(env.hardcore or env.render_mode == "human" for env in envs)
 

@@ -2,9 +2,9 @@
 
 A task may give its ``Task`` a ``lockstep`` factory (the callable, or its ``"module:attr"`` entry
 point, loaded when first used): given the batch's environments, it returns an object with the
-three methods of ``EnvLoop`` that steps all still-running episodes at once (shared arithmetic,
+three methods of ``OneByOne`` that steps all still-running episodes at once (shared arithmetic,
 vectorised sensors). It must return exactly what ``env.reset`` and ``env.step`` return, one
-environment at a time; ``EnvLoop`` is that reference and what every other task uses.
+environment at a time; ``OneByOne`` is that reference and what every other task uses.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 from morphgen.registry import load_entry
 
 
-class Lockstep(Protocol):
+class Stepper(Protocol):
     """Steps environments 0..n-1 of its list together; slots can be swapped to keep live ones first."""
 
     def reset(self, seeds: Sequence[int], obs: np.ndarray) -> None:
@@ -33,17 +33,17 @@ class Lockstep(Protocol):
         """Exchange slots a and b."""
 
 
-def lockstep_for(factory: str | Callable[[list[Any]], Lockstep] | None, envs: Sequence[Any]) -> Lockstep:
-    """The Lockstep ``factory`` (a task's ``lockstep``) builds for ``envs``; ``EnvLoop`` without one."""
+def stepper_for(factory: str | Callable[[list[Any]], Stepper] | None, envs: Sequence[Any]) -> Stepper:
+    """The Stepper ``factory`` (a task's ``lockstep``) builds for ``envs``; ``OneByOne`` without one."""
     if factory is None:
-        return EnvLoop(envs)
+        return OneByOne(envs)
     if isinstance(factory, str):
         factory = load_entry(factory)
     return factory(list(envs))
 
 
-class EnvLoop:
-    """The reference Lockstep: ``env.reset`` and ``env.step``, one environment after another."""
+class OneByOne:
+    """The reference Stepper: ``env.reset`` and ``env.step``, one environment after another."""
 
     def __init__(self, envs: Sequence[Any]):
         self.envs = list(envs)

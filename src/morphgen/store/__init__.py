@@ -1,0 +1,77 @@
+"""The run store, the bottom layer: every file of a run and an experiment directory, written and read back.
+
+Nothing here loads torch. A run directory:
+
+Files (every one written to a temporary name, then renamed, except the table, which only
+ever grows by whole lines and is rewritten atomically when a resume cuts it back):
+
+- ``config.json``      the fully resolved config, seed, package versions and math-kernel record
+- ``generations.csv``  a row per generation (pandas: ``pd.read_csv(run / "generations.csv")``)
+- ``generalists.npz``  the generalist set G: ``generation``, ``f``, ``weights`` (one row per member)
+- ``checkpoint.json``  points at the newest ``checkpoints/gen-XXXXXX.npz`` with its SHA-256
+- ``schedule.json``    the schedule's state at the last checkpoint (the bandit: alpha, beta, counts)
+- ``run.lock``         while a process writes the run: its host, pid and start time
+
+A run directory is written by one process at a time (``RunLock``), checked when it is read back
+(``load_run``: header, consecutive generations, whole rows) and when it is resumed (the table must
+hold exactly the generations before the checkpoint; the checkpoint's SHA-256 covers its generation
+and a fingerprint of the config).
+"""
+
+from morphgen.store.layout import (
+    CHECKPOINTS,
+    CONFIG,
+    GENERALISTS,
+    LOCK,
+    MANIFEST,
+    RUNS,
+    SCHEDULE,
+    SCORES,
+    SCORES_LOCK,
+    SPEC,
+    TABLE,
+    is_temporary,
+    run_path,
+    write_atomic,
+)
+from morphgen.store.lock import LOCK_STALE_S, RunLock, scores_lock
+from morphgen.store.reader import RECORDS, Run, load_run, progress_of, read_config, read_generalists, settings_of
+from morphgen.store.scores import SCORE_COLUMNS, SCORE_KEYS, read_scores, write_scores
+from morphgen.store.spec_file import damaged_spec, read_spec, write_spec
+from morphgen.store.writer import RunStore, is_run_dir
+
+__all__ = [
+    "CHECKPOINTS",
+    "CONFIG",
+    "GENERALISTS",
+    "LOCK",
+    "LOCK_STALE_S",
+    "MANIFEST",
+    "RECORDS",
+    "RUNS",
+    "SCHEDULE",
+    "SCORES",
+    "SCORES_LOCK",
+    "SCORE_COLUMNS",
+    "SCORE_KEYS",
+    "SPEC",
+    "TABLE",
+    "Run",
+    "RunLock",
+    "RunStore",
+    "damaged_spec",
+    "is_run_dir",
+    "is_temporary",
+    "load_run",
+    "progress_of",
+    "read_config",
+    "read_generalists",
+    "read_scores",
+    "read_spec",
+    "run_path",
+    "scores_lock",
+    "settings_of",
+    "write_atomic",
+    "write_scores",
+    "write_spec",
+]

@@ -1,0 +1,83 @@
+"""Where everything lives: every file name of a run and an experiment directory, their paths, atomic writes."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CONFIG = "config.json"
+
+
+TABLE = "generations.csv"
+
+
+GENERALISTS = "generalists.npz"
+
+
+MANIFEST = "checkpoint.json"
+
+
+SCHEDULE = "schedule.json"
+
+
+CHECKPOINTS = "checkpoints"
+
+
+LOCK = "run.lock"
+
+
+TMP_GLOB = ".*.tmp"
+
+
+SPEC = "experiment.json"
+
+
+RUNS = "runs"
+
+
+SCORES = "scores.csv"
+
+
+SCORES_LOCK = ".scores.lock"
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never a mix."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TMP_GLOB[2:])
+    try:
+        os.fchmod(fd, 0o644)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def is_temporary(path: Path) -> bool:
+    """Whether ``path`` is a temporary ``write_atomic`` left behind when its process was killed."""
+    return path.match(TMP_GLOB)
+
+
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def json_bytes(obj: Any) -> bytes:
+    return (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode()
+
+
+def run_path(task: str, variant: str, seed: int) -> str:
+    """Where the run (task, variant, seed) of an experiment lives, relative to the experiment directory."""
+    return f"{RUNS}/{task}/{variant}/seed-{seed}"

@@ -1,0 +1,99 @@
+"""A run directory read back and checked: config, table, generalist set, how far it got."""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from morphgen.errors import RunDirError
+from morphgen.generalists import GeneralistSet
+from morphgen.store.layout import CONFIG, GENERALISTS, MANIFEST, TABLE
+from morphgen.store.table import check_table, complete_lines
+
+RECORDS = ("versions", "kernels")
+"""Keys of ``config.json`` that record where a run was computed, beside its settings."""
+
+
+def settings_of(config: dict[str, Any]) -> dict[str, Any]:
+    """A stored ``config.json`` without its records: the run's settings alone."""
+    return {k: v for k, v in config.items() if k not in RECORDS}
+
+
+def read_config(path: str | Path) -> dict[str, Any]:
+    """A run directory's config.json; RunDirError if there is none or it is damaged."""
+    path = Path(path)
+    if not (path / CONFIG).is_file():
+        raise RunDirError(f"{path} is not a morphgen run directory (no {CONFIG})")
+    try:
+        config = json.loads((path / CONFIG).read_text())
+    except (ValueError, OSError) as exc:
+        raise RunDirError(f"{path / CONFIG} is damaged ({exc})") from None
+    if not isinstance(config, dict):
+        raise RunDirError(f"{path / CONFIG} is damaged (not a JSON object)")
+    return config
+
+
+def read_generalists(path: str | Path) -> GeneralistSet:
+    """G from ``generalists.npz``; RunDirError if it is damaged."""
+    file = Path(path) / GENERALISTS
+    if not file.exists():
+        return GeneralistSet()
+    try:
+        with np.load(file, allow_pickle=False) as npz:
+            return GeneralistSet.from_arrays(npz["generation"], npz["f"], npz["weights"])
+    except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise RunDirError(f"{file} is damaged ({exc}); `morphgen train --resume` rebuilds it") from None
+
+
+@dataclass
+class Run:
+    """A run read back from its directory."""
+
+    path: Path
+    config: dict[str, Any]
+    generations: pd.DataFrame
+    generalists: GeneralistSet
+
+    @property
+    def final(self) -> np.ndarray:
+        """The final generalist: the last member added to G."""
+        if not self.generalists:
+            raise RunDirError(f"{self.path} has no generalist yet")
+        return self.generalists[-1].weights
+
+
+def load_run(path: str | Path) -> Run:
+    """Read a run directory: config, per-generation table, generalist set.
+
+    RunDirError naming the file (and line) if any of them is damaged; only a last table line cut
+    short by a kill mid-write is dropped, as the resume would drop it.
+    """
+    path = Path(path)
+    config = read_config(path)
+    table = path / TABLE
+    lines = complete_lines(table) if table.exists() else []
+    check_table(table, lines)
+    frame = pd.read_csv(io.StringIO("".join(lines))) if len(lines) > 1 else pd.DataFrame()
+    return Run(path, config, frame, read_generalists(path))
+
+
+def progress_of(path: str | Path) -> tuple[int, int] | None:
+    """(rows in the table, generation of the newest checkpoint) of a run directory, read cheaply and
+    without judging either; None if no run was started there."""
+    path = Path(path)
+    if not (path / CONFIG).exists():
+        return None
+    table = path / TABLE
+    rows = max(0, table.read_bytes().count(b"\n") - 1) if table.exists() else 0
+    try:
+        checkpoint = int(json.loads((path / MANIFEST).read_bytes())["generation"])
+    except (OSError, ValueError, KeyError, TypeError):
+        checkpoint = 0
+    return rows, checkpoint

@@ -1,0 +1,201 @@
+"""Writing one run directory: its config, a row per generation, G, checksummed checkpoints, a safe --force."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import os
+import shutil
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from morphgen.errors import RunDirError
+from morphgen.generalists import GeneralistSet
+from morphgen.store.layout import (
+    CHECKPOINTS,
+    CONFIG,
+    GENERALISTS,
+    MANIFEST,
+    SCHEDULE,
+    TABLE,
+    TMP_GLOB,
+    json_bytes,
+    npz_bytes,
+    write_atomic,
+)
+from morphgen.store.lock import RunLock
+from morphgen.store.table import check_table, complete_lines, header_of
+
+
+def is_run_dir(path: Path) -> bool:
+    """Whether ``path`` holds a morphgen run (a config.json that morphgen wrote)."""
+    try:
+        return "morphgen" in json.loads((path / CONFIG).read_text()).get("versions", {})
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _check_writable_target(path: Path) -> None:
+    """RunDirError naming the path if a run directory cannot be made there."""
+    if path.exists() and not path.is_dir():
+        raise RunDirError(f"--out {path} is a file, not a directory")
+    parent = path
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise RunDirError(f"--out {path}: {parent} is a file, so no directory can be made under it")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise RunDirError(f"--out {path}: {parent} is not writable")
+
+
+class RunStore:
+    """Writes one run directory."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self._columns: list[str] | None = None
+        self._replaced: Path | None = None
+        self.created = False
+
+    def refuse_existing(self, force: bool = False) -> None:
+        """RunDirError if a new run cannot start here: a file, an unwritable place, or (without
+        ``force``) a non-empty directory; with ``force``, a non-empty directory that is not a run."""
+        _check_writable_target(self.path)
+        if not (self.path.exists() and any(self.path.iterdir())):
+            return
+        if not force:
+            raise RunDirError(
+                f"{self.path} already exists and is not empty; use --force (force=True) to replace it, "
+                f"or --resume {self.path} to continue it"
+            )
+        if not is_run_dir(self.path):
+            raise RunDirError(f"{self.path} is not a morphgen run directory; --force replaces only run directories")
+        lock = RunLock(self.path)
+        lock.acquire()  # RunDirError naming the holder if a process is writing it
+        lock.release()
+
+    def create(self, config: dict[str, Any], force: bool = False) -> None:
+        """Start a new run directory. With ``force`` an existing run is moved aside, not deleted:
+        ``drop_replaced()`` deletes it once the new run has its first generation, ``abandon()`` restores it."""
+        self.refuse_existing(force)
+        if self.path.exists() and any(self.path.iterdir()):
+            self._replaced = self.path.with_name(f".{self.path.name}.replaced-{os.getpid()}")
+            os.replace(self.path, self._replaced)
+        self.path.mkdir(parents=True, exist_ok=True)
+        self.created = True
+        self.write_config(config)
+
+    def drop_replaced(self) -> None:
+        """The new run has started for real: delete the run it replaced."""
+        self.created = False
+        if self._replaced is not None:
+            shutil.rmtree(self._replaced, ignore_errors=True)
+            self._replaced = None
+
+    def abandon(self) -> None:
+        """A start that failed: remove what it made and put back the run it replaced."""
+        if not self.created:
+            return
+        shutil.rmtree(self.path, ignore_errors=True)
+        if self._replaced is not None:
+            os.replace(self._replaced, self.path)
+            self._replaced = None
+        self.created = False
+
+    def remove_temporaries(self) -> None:
+        """Delete half-written temporary files a killed process left (the caller holds the lock)."""
+        for folder in (self.path, self.path / CHECKPOINTS):
+            for tmp in folder.glob(TMP_GLOB):
+                tmp.unlink(missing_ok=True)
+
+    def write_config(self, config: dict[str, Any]) -> None:
+        write_atomic(self.path / CONFIG, json_bytes(config))
+
+    def append_row(self, row: dict[str, Any]) -> None:
+        """Add one generation's row to the table as a single whole-line write."""
+        table = self.path / TABLE
+        new = not table.exists() or table.stat().st_size == 0
+        if self._columns is None:
+            self._columns = list(row) if new else header_of(table)
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=self._columns, lineterminator="\n")
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
+        with open(table, "a", encoding="utf-8") as fh:
+            fh.write(buf.getvalue())
+            fh.flush()
+
+    def keep_rows(self, n: int) -> None:
+        """Cut the table back to generations 0..n-1 for a resume from checkpoint ``n``.
+
+        RunDirError if the table does not hold each of those generations whole and in order.
+        """
+        table = self.path / TABLE
+        if n == 0:
+            if table.exists():
+                write_atomic(table, b"")
+            self._columns = None
+            return
+        lines = complete_lines(table) if table.exists() else []
+        rows = check_table(table, lines, require=n)
+        write_atomic(table, "".join(lines[: rows[n - 1] + 1]).encode())
+        self._columns = None
+
+    def write_generalists(self, generalists: GeneralistSet, n_weights: int) -> None:
+        write_atomic(self.path / GENERALISTS, npz_bytes(generalists.arrays(n_weights)))
+
+    def save_checkpoint(self, generation: int, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        """Write checkpoint ``generation`` (arrays + JSON-able meta), then point the manifest at it."""
+        name = f"{CHECKPOINTS}/gen-{generation:06d}.npz"
+        data = npz_bytes({**arrays, "meta": np.frombuffer(json_bytes(meta), dtype=np.uint8)})
+        write_atomic(self.path / name, data)
+        manifest = {"generation": generation, "file": name, "sha256": hashlib.sha256(data).hexdigest()}
+        write_atomic(self.path / MANIFEST, json_bytes(manifest))
+        if "schedule" in meta:
+            write_atomic(self.path / SCHEDULE, json_bytes(meta["schedule"]))
+        for old in (self.path / CHECKPOINTS).glob("gen-*.npz"):
+            if old.name != Path(name).name:
+                old.unlink(missing_ok=True)
+
+    def load_checkpoint(self) -> tuple[int, dict[str, np.ndarray], dict[str, Any]] | None:
+        """The newest checkpoint, verified; None if the run never reached one.
+
+        A manifest or checkpoint that is unreadable, truncated or altered raises RunDirError.
+        """
+        manifest_path = self.path / MANIFEST
+        if not manifest_path.exists():
+            return None
+        try:
+            manifest = json.loads(manifest_path.read_text())
+            file = self.path / manifest["file"]
+            expected, generation = manifest["sha256"], int(manifest["generation"])
+        except (ValueError, KeyError, TypeError) as exc:
+            raise RunDirError(f"{manifest_path} is corrupted ({exc}); the run cannot be resumed from it") from None
+        if not file.exists():
+            raise RunDirError(f"checkpoint {file} named by {manifest_path} is missing")
+        data = file.read_bytes()
+        if hashlib.sha256(data).hexdigest() != expected:
+            raise RunDirError(
+                f"checkpoint {file} is corrupted or truncated (SHA-256 does not match {manifest_path}); it was not used"
+            )
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+                arrays = {k: npz[k] for k in npz.files}
+        except (ValueError, OSError, zipfile.BadZipFile) as exc:
+            raise RunDirError(f"checkpoint {file} cannot be read ({exc}); it was not used") from None
+        try:
+            meta = json.loads(arrays.pop("meta").tobytes())
+        except (KeyError, ValueError) as exc:
+            raise RunDirError(f"checkpoint {file} has no readable metadata ({exc}); it was not used") from None
+        if meta.get("generation") != generation or file.name != f"gen-{generation:06d}.npz":
+            raise RunDirError(
+                f"{manifest_path} names generation {generation} and {manifest['file']}, but the checkpoint holds "
+                f"generation {meta.get('generation')}; it was altered and was not used"
+            )
+        return generation, arrays, meta

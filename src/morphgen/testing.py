@@ -1,0 +1,155 @@
+"""Contract checks for plugin authors, as gymnasium's ``check_env``: what morphgen's own tests run over
+every registered schedule, task and backend. Each raises ``PluginError`` naming the plugin and the
+broken promise; ``check_task`` also runs gymnasium's ``check_env``, its warnings as errors (but the
+one gymnasium's own MuJoCo environments give, for their unbounded observation spaces).
+
+    from morphgen.testing import check_schedule
+    check_schedule("corners")        # after morphgen.schedules.register("corners", "pkg.mod:Corners")
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from morphgen import schedules, tasks
+from morphgen.controller import Controller
+from morphgen.errors import PluginError
+from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
+from morphgen.tasks.stepping import OneByOne, Stepper, stepper_for
+
+
+def _drive(schedule: Any, task: tasks.Task, start: int, generations: int) -> list[tuple[list[float], str]]:
+    """Propose and observe ``generations`` generations with made-up scores; what it proposed and recorded."""
+    rows = []
+    for g in range(start, start + generations):
+        m = np.asarray(schedule.propose(g, np.random.default_rng([0, g])), dtype=float)
+        if m.shape != (len(task.params),) or not np.isfinite(m).all():
+            raise PluginError(f"proposed {m.tolist()} at generation {g}: not {len(task.params)} finite numbers")
+        if np.any(m < task.train_low) or np.any(m > task.train_high):
+            raise PluginError(f"proposed {m.tolist()} at generation {g}, outside the training box")
+        f = float(np.sin(g) * 10 + m.sum())
+        schedule.observe(g, m, f, f - 1.0)
+        record = schedule.record()
+        if not isinstance(record, dict) or not all(isinstance(k, str) for k in record):
+            raise PluginError(f"record() returned {record!r} at generation {g}: not a dict of column names")
+        rows.append((m.tolist(), json.dumps(record, sort_keys=True, default=float)))
+    return rows
+
+
+def check_schedule(name: str, task: str = "bipedal", generations: int = 25, **settings: Any) -> None:
+    """Schedule ``name`` keeps the ``Schedule`` protocol on ``task``'s training box: its methods take
+    the calls morphgen makes, its proposals are morphologies inside the box, and its state survives
+    JSON so that a restored copy continues exactly as the original (what resuming a run needs)."""
+    the_task = tasks.get(task)
+    entry = f"schedule {schedules.canonical(name)!r} ({schedules.REGISTRY.entry(name)})"
+
+    def make() -> Any:
+        return schedules.make(name, the_task.train_low, the_task.train_high, the_task.validation_grid(), **settings)
+
+    try:
+        straight = make()
+        _drive(straight, the_task, 0, generations)
+        state = json.loads(json.dumps(straight.state()))
+        restored = make()
+        restored.load_state(state)
+        ours = _drive(restored, the_task, generations, generations)
+        theirs = _drive(straight, the_task, generations, generations)
+    except PluginError as exc:
+        raise PluginError(f"{entry}: {exc}") from None
+    except TypeError as exc:
+        raise PluginError(f"{entry}: its state is not JSON ({exc})") from None
+    if ours != theirs:
+        raise PluginError(f"{entry}: restored from its state(), it does not continue as the original")
+
+
+def _side_by_side(reference: Stepper, ours: Stepper, seeds: Sequence[int], task: tasks.Task, cap: int) -> None:
+    """Step two Steppers together from the same seeds and random actions; PluginError at the first
+    step where their observations, rewards or endings differ in a single bit."""
+    k, rng = len(seeds), np.random.default_rng(1)
+    obs_ref, obs_ours = np.zeros((k, task.obs_dim)), np.zeros((k, task.obs_dim))
+    reference.reset(seeds, obs_ref)
+    ours.reset(seeds, obs_ours)
+    live = k
+    for t in range(cap + 1):
+        if obs_ref[:live].tobytes() != obs_ours[:live].tobytes():
+            raise PluginError(f"observations differ from one env at a time at step {t}")
+        if t == cap or live == 0:
+            return
+        actions = rng.uniform(-1, 1, (live, task.act_dim))
+        r_ref, d_ref = reference.step(actions.copy(), obs_ref)
+        r_ours, d_ours = ours.step(actions, obs_ours)
+        if r_ref.tobytes() != r_ours.tobytes() or d_ref.tobytes() != d_ours.tobytes():
+            raise PluginError(f"rewards or endings differ from one env at a time at step {t + 1}")
+        for slot in np.flatnonzero(d_ours)[::-1].tolist():
+            live -= 1
+            reference.swap(slot, live)
+            ours.swap(slot, live)
+            obs_ref[[slot, live]], obs_ours[[slot, live]] = obs_ref[[live, slot]], obs_ours[[live, slot]]
+
+
+def check_task(name: str, steps: int = 60) -> None:
+    """Task ``name`` keeps the ``Task`` contract: at its default, its training box's corners and the
+    outer grid's corners, gymnasium's ``check_env`` passes with no warning and the spaces are
+    ``obs_dim`` and ``act_dim``; a task's own lock-step stepper returns, bit for bit, what its
+    environments return one at a time."""
+    task = tasks.get(name)
+    entry = f"task {name!r} ({tasks.REGISTRY.entry(name)})"
+    corners = [np.array(c, dtype=float) for c in itertools.product(*(p.outer for p in task.params))]
+    bodies = [task.defaults, task.train_low, task.train_high, *corners]
+    from gymnasium.utils.env_checker import check_env
+
+    for body in bodies:
+        env = task.make_env(morphology=body)
+        try:
+            shapes = (env.observation_space.shape, env.action_space.shape)
+            if shapes != ((task.obs_dim,), (task.act_dim,)):
+                raise PluginError(
+                    f"{entry} declares obs_dim {task.obs_dim} and act_dim {task.act_dim}, but at {body.tolist()} "
+                    f"its environment's spaces have shapes {shapes[0]} and {shapes[1]}"
+                )
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")
+                # gymnasium's own MuJoCo envs declare unbounded observations, and check_env says so
+                warnings.filterwarnings("ignore", message=r".*Box observation space (minimum|maximum) value is")
+                check_env(env, skip_render_check=True)
+        except (AssertionError, UserWarning) as exc:
+            raise PluginError(f"{entry} at {body.tolist()}: gymnasium's check_env: {exc}") from None
+        finally:
+            env.close()
+    if task.lockstep is not None:
+        reference = OneByOne([task.make_env(m) for m in bodies[:3]])
+        ours = stepper_for(task.lockstep, [task.make_env(m) for m in bodies[:3]])
+        try:
+            _side_by_side(reference, ours, [5, 6, 7], task, steps)
+        except PluginError as exc:
+            raise PluginError(f"{entry}: its lockstep: {exc}") from None
+
+
+def check_backend(name: str, task: str = "walker2d", workers: int = 2) -> None:
+    """Backend ``name`` returns, bit for bit, what running the episodes here one batch at a time returns."""
+    the_task = tasks.get(task)
+    controller = Controller(the_task.obs_dim, the_task.act_dim)
+    rng = np.random.default_rng(4)
+    grid = the_task.validation_grid()
+    batch = EpisodeBatch(
+        task,
+        controller,
+        grid[rng.integers(len(grid), size=7)],
+        rng.normal(0, 0.8, (7, controller.n_weights)),
+        rng.integers(0, 2**31, size=7),
+        60,
+    )
+    expected = run_batch(batch, EnvPool())
+    backend = backends.make(name, workers)
+    try:
+        got = backend.run(batch)
+    finally:
+        backend.close()
+    if not (np.array_equal(got.returns, expected.returns) and np.array_equal(got.lengths, expected.lengths)):
+        raise PluginError(f"backend {name!r} ({backends.REGISTRY.entry(name)}) returns other episodes than serial")
