@@ -1,4 +1,8 @@
-"""Settings shared by the tests."""
+"""Settings and helpers shared by the tests."""
+
+from pathlib import Path
+
+import pandas as pd
 
 
 def tiny_run(**extra) -> dict:
@@ -15,13 +19,16 @@ def tiny_run(**extra) -> dict:
     return data
 
 
+def table(run) -> pd.DataFrame:
+    """A run's generations.csv without its wall times: what must be the same bytes on any machine."""
+    return pd.read_csv(Path(run) / "generations.csv").drop(columns="wall_s")
+
+
 def straight_and_resumed(tmp_path, data: dict, stop: int):
     """The tables (without wall time) of ``data`` trained straight, and trained to ``stop`` then resumed."""
-    import pandas as pd
-
     import morphgen
 
     morphgen.train(data, out=tmp_path / "straight", progress=False)
     morphgen.train({**data, "generations": stop}, out=tmp_path / "resumed", progress=False)
     morphgen.train(resume=tmp_path / "resumed", generations=data["generations"], progress=False)
-    return tuple(pd.read_csv(tmp_path / n / "generations.csv").drop(columns="wall_s") for n in ("straight", "resumed"))
+    return table(tmp_path / "straight"), table(tmp_path / "resumed")

@@ -12,6 +12,7 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 import pytest
+from configs import table
 
 import morphgen
 from morphgen import tasks
@@ -79,10 +80,6 @@ def run_cfg(backend, **ev):
         "optimizer": {"popsize": 6},
         "evaluation": {"backend": backend, "workers": 2, "max_steps": 60, **ev},
     }
-
-
-def table(path):
-    return pd.read_csv(path / "generations.csv").drop(columns=["wall_s"])
 
 
 def test_serial_processes_and_ray_give_identical_tables(tmp_path):

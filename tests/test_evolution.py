@@ -12,13 +12,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from configs import table
 
 import morphgen
 from morphgen import config as cfgmod
 from morphgen.cli import main as cli_main
 from morphgen.errors import ConfigError, RunDirError
-
-TIMING = ["wall_s"]
 
 
 def small(task="bipedal", schedule="random", generations=3, **extra):
@@ -34,10 +33,6 @@ def small(task="bipedal", schedule="random", generations=3, **extra):
     }
     data.update(extra)
     return data
-
-
-def table(path):
-    return pd.read_csv(Path(path) / "generations.csv").drop(columns=TIMING)
 
 
 @pytest.mark.parametrize("task", ["bipedal", "walker2d", "ant"])

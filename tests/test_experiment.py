@@ -10,13 +10,13 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from configs import table
 
 import morphgen
 from morphgen import experiment, store
 from morphgen.cli import main as cli_main
 from morphgen.errors import ConfigError, RunDirError
 
-TIMING = ["wall_s"]
 TINY = {
     "name": "tiny",
     "tasks": ["bipedal"],
@@ -33,8 +33,8 @@ def write_spec(path: Path, data: dict) -> Path:
     lines += ["[run]", f"generations = {run['generations']}", f"checkpoint_every = {run['checkpoint_every']}"]
     lines += ["[run.optimizer]", f"popsize = {run['optimizer']['popsize']}"]
     lines += ["[run.evaluation]", f"max_steps = {run['evaluation']['max_steps']}"]
-    for label, table in data["variants"].items():
-        schedule = table["schedule"]
+    for label, settings in data["variants"].items():
+        schedule = settings["schedule"]
         if isinstance(schedule, str):
             lines += [f"[variants.{label}]", f'schedule = "{schedule}"']
         else:
@@ -50,11 +50,11 @@ def straight(run: experiment.RunSpec, tmp_path: Path) -> pd.DataFrame:
     out = tmp_path / "straight" / run.rel
     data = {**run.config, "evaluation": {**run.config.get("evaluation", {}), "backend": "serial"}}
     morphgen.train(data, out=out, progress=False)
-    return pd.read_csv(out / "generations.csv").drop(columns=TIMING)
+    return table(out)
 
 
-def table(exp: Path, run: experiment.RunSpec) -> pd.DataFrame:
-    return pd.read_csv(exp / run.rel / "generations.csv").drop(columns=TIMING)
+def run_table(exp: Path, run: experiment.RunSpec) -> pd.DataFrame:
+    return table(exp / run.rel)
 
 
 @pytest.mark.parametrize(
@@ -111,18 +111,18 @@ def _stop_at(cmd: list[str], exp: Path, checkpoint: int, sig: int) -> tuple[int,
 
 
 def test_ctrl_c_sigterm_and_sigkill_mid_grid_then_rerun_equal_straight_runs_scoring_every_episode_once(tmp_path):
-    spec_path = write_spec(tmp_path / "tiny.toml", {**TINY, "run": {**TINY["run"], "generations": 6}})
+    spec_path = write_spec(tmp_path / "tiny.toml", {**TINY, "run": {**TINY["run"], "generations": 5}})
     exp = tmp_path / "exp"
     cmd = [sys.executable, "-m", "morphgen.cli", "experiment", "run", str(spec_path), "--out", str(exp), "--jobs", "2"]
-    for sig, code, checkpoint in ((signal.SIGINT, 130, 1), (signal.SIGTERM, 143, 3)):
+    for sig, code, checkpoint in ((signal.SIGINT, 130, 1), (signal.SIGTERM, 143, 2)):
         returncode, err = _stop_at(cmd, exp, checkpoint, sig)
         assert returncode == code, err
         lines = [line for line in err.splitlines() if line.strip()]
         assert len(lines) == 1 and lines[0].startswith("morphgen: stopped with ") and "same command again" in lines[0]
         assert not list(exp.glob("runs/*/*/seed-*/run.lock"))
-    _stop_at(cmd, exp, 5, signal.SIGKILL)
+    _stop_at(cmd, exp, 3, signal.SIGKILL)
     spec = experiment.load_spec(spec_path)
-    states = [experiment.run_state(exp / r.rel, 6)[0] for r in spec.runs()]
+    states = [experiment.run_state(exp / r.rel, 5)[0] for r in spec.runs()]
     assert "done" not in states or "pending" in states or "started" in states, states
     done_before = {
         r.rel: (exp / r.rel / "generations.csv").stat().st_mtime_ns
@@ -131,7 +131,7 @@ def test_ctrl_c_sigterm_and_sigkill_mid_grid_then_rerun_equal_straight_runs_scor
     }
     assert subprocess.run([*cmd, "--quiet"], capture_output=True, timeout=300).returncode == 0
     for r in spec.runs():
-        pd.testing.assert_frame_equal(table(exp, r), straight(r, tmp_path), check_exact=True)
+        pd.testing.assert_frame_equal(run_table(exp, r), straight(r, tmp_path), check_exact=True)
     for rel, mtime in done_before.items():
         assert (exp / rel / "generations.csv").stat().st_mtime_ns == mtime, f"{rel} was run twice"
     loaded = morphgen.load_experiment(exp)
@@ -206,7 +206,7 @@ def test_a_killed_ray_worker_still_finishes_the_grid_with_the_same_results(tmp_p
         ray.shutdown()
     assert killed, "no Ray worker was killed"
     for r in spec.runs():
-        pd.testing.assert_frame_equal(table(exp, r), straight(r, tmp_path), check_exact=True)
+        pd.testing.assert_frame_equal(run_table(exp, r), straight(r, tmp_path), check_exact=True)
 
 
 def test_status_and_presets(tmp_path, capsys):

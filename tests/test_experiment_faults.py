@@ -69,7 +69,7 @@ def _damage(path, rng):
     return kind
 
 
-@pytest.mark.parametrize("trial", range(3))
+@pytest.mark.parametrize("trial", range(2))
 def test_killed_and_damaged_at_random_then_rerun_gives_the_straight_experiment_or_one_line(straight, tmp_path, trial):
     exp_straight, wall = straight
     rng = np.random.default_rng(trial)

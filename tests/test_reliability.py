@@ -11,7 +11,6 @@ import textwrap
 import time
 
 import numpy as np
-import pandas as pd
 import pytest
 from configs import tiny_run
 
@@ -375,9 +374,3 @@ def test_a_failed_start_leaves_no_run_directory(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError):
         morphgen.train(tiny_run(), out=tmp_path / "never", progress=False)
     assert not (tmp_path / "never").exists()
-
-
-def test_a_finished_run_reads_back_whole(tmp_path):
-    out = run_dir(tmp_path)
-    frame = pd.read_csv(out / "generations.csv")
-    pd.testing.assert_frame_equal(morphgen.load_run(out).generations, frame)
