@@ -1,6 +1,5 @@
 """Extension: user schedules, tasks and backends from outside the package; contracts over every registered name."""
 
-import json
 import subprocess
 import sys
 import textwrap
@@ -139,16 +138,6 @@ def test_installed_plugins_are_found_through_entry_points(user_module):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[1. 0.]"
-
-
-def _drive(schedule, generations, rng_seed=0, start=0):
-    rows = []
-    for g in range(start, start + generations):
-        m = schedule.propose(g, np.random.default_rng([rng_seed, g]))
-        f = float(np.sin(g) * 10 + m.sum())
-        schedule.observe(g, m, f, f - 1.0)
-        rows.append((m.tolist(), json.dumps(schedule.record(), sort_keys=True, default=float)))
-    return rows
 
 
 @pytest.mark.parametrize("name", schedules.names())

@@ -80,9 +80,9 @@ def _experiment_run(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be an integer >= 1, got {args.jobs}")
     spec = experiment.load_spec(args.spec, preset=args.preset)
-    if args.out:
-        spec = experiment.plan(spec, args.out)  # what is stored there, grown by this spec
     if args.dry_run:
+        if args.out:
+            spec = experiment.plan(spec, args.out)  # what is stored there, grown by this spec
         runs = spec.runs()
         for run in runs:
             print(f"{run.rel}")
@@ -99,7 +99,8 @@ def _experiment_run(args: argparse.Namespace) -> int:
     )
     from morphgen.analysis import report
 
-    print(f"{len(spec.runs())} runs trained, {len(scores)} episodes scored; files in {args.out}")
+    runs = len(experiment.stored_spec(args.out).runs())  # the stored spec: it may have grown by this one
+    print(f"{runs} runs trained, {len(scores)} episodes scored; files in {args.out}")
     print(f"report: {report.build(args.out)}")
     return 0
 

@@ -275,17 +275,14 @@ def check(cfg: RunConfig) -> None:
     try:
         task.check_env_settings(cfg.env)
         env = task.make_env(**cfg.env)
-        spaces = (env.observation_space.shape, env.action_space.shape)
-        env.close()
     except ConfigError:
         raise
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"env: {exc}") from None
-    if spaces != ((task.obs_dim,), (task.act_dim,)):
-        raise ConfigError(
-            f"task {cfg.task!r} ({tasks.REGISTRY.entry(cfg.task)}) declares obs_dim {task.obs_dim} and act_dim "
-            f"{task.act_dim}, but its environment's spaces have shapes {spaces[0]} and {spaces[1]}"
-        )
+    try:
+        tasks.check_spaces(cfg.task, env)
+    finally:
+        env.close()
 
 
 def differences(a: RunConfig, b: RunConfig, ignore: tuple[str, ...] = ()) -> list[tuple[str, Any, Any]]:

@@ -115,7 +115,7 @@ class Trainer:
         """Run one generation of Algorithm 1, write its row (and G if it grew), and return the row."""
         i, start = self.generation, time.perf_counter()
         rng = np.random.default_rng(seedmod.stream(self.cfg.seed, seedmod.SCHEDULE, i))
-        morphology = self._checked(self.schedule.propose(i, rng), i)
+        morphology = schedules.checked_proposal(self.cfg.schedule.name, self.task, self.schedule.propose(i, rng), i)
         population, scores, steps = self._optimise(i, morphology)
         best = population[int(np.argmin(scores))]
         val_scores, val_steps = self.validate(best, i)
@@ -182,28 +182,6 @@ class Trainer:
             )
         row.update(extra)
         return row
-
-    def _checked(self, proposal: Any, generation: int) -> np.ndarray:
-        """The schedule's proposal as a morphology; ConfigError naming the schedule if it is not one
-        value per parameter, all finite and inside the training box (beyond it lie test morphologies)."""
-        name, task = self.cfg.schedule.name, self.task
-        try:
-            morphology = np.asarray(proposal, dtype=float)
-        except (TypeError, ValueError):
-            morphology = None
-        if morphology is None or morphology.shape != (len(task.params),) or not np.isfinite(morphology).all():
-            raise ConfigError(
-                f"schedule {name!r} proposed {proposal!r} at generation {generation}: "
-                f"a morphology is {len(task.params)} finite numbers ({', '.join(task.param_names)})"
-            )
-        slack = 1e-9 * np.maximum(1.0, np.abs(task.train_high))
-        if np.any(morphology < task.train_low - slack) or np.any(morphology > task.train_high + slack):
-            box = ", ".join(f"{p.name} {list(p.train)}" for p in task.params)
-            raise ConfigError(
-                f"schedule {name!r} proposed {morphology.tolist()} at generation {generation}, outside the "
-                f"training box ({box}): the run would train on test-set morphologies"
-            )
-        return morphology
 
     def checkpoint(self) -> None:
         g = self.generalists.arrays(self.controller.n_weights)

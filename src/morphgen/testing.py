@@ -24,20 +24,18 @@ from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.tasks.stepping import OneByOne, Stepper, stepper_for
 
 
-def _drive(schedule: Any, task: tasks.Task, start: int, generations: int) -> list[tuple[list[float], str]]:
+def _drive(schedule: Any, name: str, task: tasks.Task, start: int, generations: int) -> list[tuple[list[float], str]]:
     """Propose and observe ``generations`` generations with made-up scores; what it proposed and recorded."""
     rows = []
     for g in range(start, start + generations):
-        m = np.asarray(schedule.propose(g, np.random.default_rng([0, g])), dtype=float)
-        if m.shape != (len(task.params),) or not np.isfinite(m).all():
-            raise PluginError(f"proposed {m.tolist()} at generation {g}: not {len(task.params)} finite numbers")
-        if np.any(m < task.train_low) or np.any(m > task.train_high):
-            raise PluginError(f"proposed {m.tolist()} at generation {g}, outside the training box")
+        m = schedules.checked_proposal(name, task, schedule.propose(g, np.random.default_rng([0, g])), g)
         f = float(np.sin(g) * 10 + m.sum())
         schedule.observe(g, m, f, f - 1.0)
         record = schedule.record()
         if not isinstance(record, dict) or not all(isinstance(k, str) for k in record):
-            raise PluginError(f"record() returned {record!r} at generation {g}: not a dict of column names")
+            raise PluginError(
+                f"schedule {name!r}: record() returned {record!r} at generation {g}, not a dict of columns"
+            )
         rows.append((m.tolist(), json.dumps(record, sort_keys=True, default=float)))
     return rows
 
@@ -47,25 +45,24 @@ def check_schedule(name: str, task: str = "bipedal", generations: int = 25, **se
     the calls morphgen makes, its proposals are morphologies inside the box, and its state survives
     JSON so that a restored copy continues exactly as the original (what resuming a run needs)."""
     the_task = tasks.get(task)
-    entry = f"schedule {schedules.canonical(name)!r} ({schedules.REGISTRY.entry(name)})"
+    named = f"{schedules.canonical(name)!r} ({schedules.REGISTRY.entry(name)})"
 
     def make() -> Any:
         return schedules.make(name, the_task.train_low, the_task.train_high, the_task.validation_grid(), **settings)
 
+    straight = make()
+    canonical = schedules.canonical(name)
+    _drive(straight, canonical, the_task, 0, generations)
     try:
-        straight = make()
-        _drive(straight, the_task, 0, generations)
         state = json.loads(json.dumps(straight.state()))
-        restored = make()
-        restored.load_state(state)
-        ours = _drive(restored, the_task, generations, generations)
-        theirs = _drive(straight, the_task, generations, generations)
-    except PluginError as exc:
-        raise PluginError(f"{entry}: {exc}") from None
     except TypeError as exc:
-        raise PluginError(f"{entry}: its state is not JSON ({exc})") from None
-    if ours != theirs:
-        raise PluginError(f"{entry}: restored from its state(), it does not continue as the original")
+        raise PluginError(f"schedule {named}: its state is not JSON ({exc})") from None
+    restored = make()
+    restored.load_state(state)
+    if _drive(restored, canonical, the_task, generations, generations) != _drive(
+        straight, canonical, the_task, generations, generations
+    ):
+        raise PluginError(f"schedule {named}: restored from its state(), it does not continue as the original")
 
 
 def _side_by_side(reference: Stepper, ours: Stepper, seeds: Sequence[int], task: tasks.Task, cap: int) -> None:
@@ -107,12 +104,7 @@ def check_task(name: str, steps: int = 60) -> None:
     for body in bodies:
         env = task.make_env(morphology=body)
         try:
-            shapes = (env.observation_space.shape, env.action_space.shape)
-            if shapes != ((task.obs_dim,), (task.act_dim,)):
-                raise PluginError(
-                    f"{entry} declares obs_dim {task.obs_dim} and act_dim {task.act_dim}, but at {body.tolist()} "
-                    f"its environment's spaces have shapes {shapes[0]} and {shapes[1]}"
-                )
+            tasks.check_spaces(name, env)
             with warnings.catch_warnings():
                 warnings.simplefilter("error")
                 # gymnasium's own MuJoCo envs declare unbounded observations, and check_env says so

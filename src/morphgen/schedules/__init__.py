@@ -111,6 +111,29 @@ def make(name: str, low: np.ndarray, high: np.ndarray, grid: np.ndarray, **setti
     return cls(low=np.asarray(low, float), high=np.asarray(high, float), grid=np.asarray(grid, float), **settings)
 
 
+def checked_proposal(name: str, task: Any, proposal: Any, generation: int) -> np.ndarray:
+    """Schedule ``name``'s proposal as a morphology of ``task``; PluginError naming the schedule if it
+    is not one value per parameter, all finite and inside the training box (beyond it lie test
+    morphologies)."""
+    try:
+        morphology = np.asarray(proposal, dtype=float)
+    except (TypeError, ValueError):
+        morphology = None
+    if morphology is None or morphology.shape != (len(task.params),) or not np.isfinite(morphology).all():
+        raise PluginError(
+            f"schedule {name!r} proposed {proposal!r} at generation {generation}: "
+            f"a morphology is {len(task.params)} finite numbers ({', '.join(task.param_names)})"
+        )
+    slack = 1e-9 * np.maximum(1.0, np.abs(task.train_high))
+    if np.any(morphology < task.train_low - slack) or np.any(morphology > task.train_high + slack):
+        box = ", ".join(f"{p.name} {list(p.train)}" for p in task.params)
+        raise PluginError(
+            f"schedule {name!r} proposed {morphology.tolist()} at generation {generation}, outside the "
+            f"training box ({box}): the run would train on test-set morphologies"
+        )
+    return morphology
+
+
 # method: how Algorithm 1 calls it (arguments after self), as the error shows it
 _CALLS = {
     "propose": ((0, None), "propose(generation, rng)"),

@@ -12,6 +12,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from morphgen.errors import PluginError
 from morphgen.registry import Registry
 from morphgen.tasks.base import Morphology, Param, Task
 
@@ -39,6 +40,17 @@ def register(name: str, target: str | Task | None = None) -> Any:
 def names() -> tuple[str, ...]:
     """Registered task names."""
     return REGISTRY.names()
+
+
+def check_spaces(name: str, env: Any) -> None:
+    """PluginError naming task ``name`` if ``env``'s spaces are not the ``obs_dim`` and ``act_dim`` it declares."""
+    task = get(name)
+    shapes = (env.observation_space.shape, env.action_space.shape)
+    if shapes != ((task.obs_dim,), (task.act_dim,)):
+        raise PluginError(
+            f"task {name!r} ({REGISTRY.entry(name)}) declares obs_dim {task.obs_dim} and act_dim {task.act_dim}, "
+            f"but its environment's spaces have shapes {shapes[0]} and {shapes[1]}"
+        )
 
 
 def get(name: str) -> Task:
