@@ -135,9 +135,9 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
             raise ConfigError(f"run.{key}: set {key}s with the experiment's `{key}s`, not in [run]")
     variants = _variants(data.get("variants"))
     for where, table in [("run", run), *((f"variants.{k}", v) for k, v in variants.items())]:
-        evaluation = table.get("evaluation", {})
+        episodes = table.get("evaluation", {})  # the run config's [evaluation]: where its episodes run
         for key in LAUNCHER_CHOOSES:
-            if isinstance(evaluation, dict) and key in evaluation:
+            if isinstance(episodes, dict) and key in episodes:
                 raise ConfigError(
                     f"{where}.evaluation.{key}: where an experiment's episodes run is chosen when it is run "
                     "(`morphgen experiment run --backend/--ray-address`), not in the spec; remove it"
