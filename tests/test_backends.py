@@ -228,7 +228,7 @@ def test_a_live_worker_carries_the_simulators_not_torch(tmp_path):
     script.write_text(
         "import json, sys\n"
         "import numpy as np\n"
-        "from morphgen.evolution import train  # what `morphgen train` imports: the training loop, torch\n"
+        "from morphgen.training import train  # what `morphgen train` imports: the training loop, torch\n"
         "from morphgen import tasks\n"
         "from morphgen.controller import Controller\n"
         "from morphgen.evaluation import EpisodeBatch\n"

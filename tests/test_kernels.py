@@ -35,7 +35,7 @@ TRAIN_ALL_TASKS = """
 import sys, morphgen
 for task in ("bipedal", "walker2d", "ant"):
     morphgen.train(
-        task=task, seed=5, generations=3, checkpoint_every=2, out=f"{sys.argv[1]}/{task}", progress=False,
+        task=task, seed=5, generations=2, checkpoint_every=1, out=f"{sys.argv[1]}/{task}", progress=False,
         schedule={"name": "beta"}, optimizer={"popsize": 5},
         evaluation={"backend": "serial", "max_steps": 80},
     )

@@ -19,7 +19,7 @@ __version__ = "0.1.0"
 
 def __getattr__(name: str):
     if name == "train":
-        from morphgen.evolution import train
+        from morphgen.training import train
 
         return train
     if name == "load_run":

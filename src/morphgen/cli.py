@@ -10,7 +10,7 @@ import tomllib
 from typing import Any
 
 from morphgen import config as cfgmod
-from morphgen import schedules, tasks
+from morphgen import profiles, schedules, tasks
 from morphgen.errors import ConfigError, MorphgenError, Stopped
 from morphgen.evaluation import backends
 from morphgen.optimizer import ALGORITHMS
@@ -40,17 +40,17 @@ def _parse_value(text: str) -> Any:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from morphgen.evolution import RESUMABLE_EVALUATION, train
+    from morphgen.training import train
 
     if args.resume:
-        allowed = ("generations", *RESUMABLE_EVALUATION)
+        allowed = ("generations", *cfgmod.PLACEMENT)
         given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k not in allowed and getattr(args, k) is not None]
         if given or args.config or args.set or args.out:
             raise ConfigError(
                 "--resume takes only --generations, --backend, --workers and --ray-address; "
                 f"drop {' '.join(given) or '--config/--set/--out'}"
             )
-        evaluation = {key: getattr(args, key) for key in RESUMABLE_EVALUATION if getattr(args, key) is not None}
+        evaluation = {key: getattr(args, key) for key in cfgmod.PLACEMENT if getattr(args, key) is not None}
         summary = train(
             resume=args.resume, generations=args.generations, evaluation=evaluation, progress=not args.quiet
         )
@@ -169,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--task", help=", ".join(tasks.names()) + " (default bipedal)")
     tr.add_argument(
         "--profile",
-        help=f"{' or '.join(cfgmod.PROFILE_SETTINGS)}: whose bodies, network and validation (default gymnasium)",
+        help=f"{' or '.join(profiles.SETTINGS)}: whose bodies, network and validation (default gymnasium)",
     )
     tr.add_argument("--schedule", help=", ".join(schedules.names()))
     tr.add_argument("--seed", type=int)

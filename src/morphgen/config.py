@@ -3,21 +3,18 @@
 Every error names the field (``optimizer.popsize``, ``schedule.sigma_fraction``, ...) and, where
 there is a fixed set, the allowed values. ``resolve`` fills the paper's per-task defaults.
 
-A *profile* is a named set of defaults: ``"gymnasium"`` (gymnasium's bodies and episodes) or
-``"authors"`` (what the paper's numbers were produced with, read from the authors' code). It fills
-only the settings a config leaves out, so any one of them can still be set alone.
+A *profile* (``profiles.py``) fills the settings a config leaves out.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from morphgen import schedules, tasks
+from morphgen import profiles, schedules, tasks
 from morphgen.checks import int_at_least, one_of, positive
 from morphgen.controller import Controller
 from morphgen.errors import ConfigError, PluginError
@@ -26,19 +23,9 @@ from morphgen.optimizer import check_name, check_options, default_popsize
 from morphgen.seeds import VALIDATION_SEEDS
 
 EPISODE_SEEDS = ("independent", "shared")
-# What each profile sets beside the tasks' own settings (Task.profiles, Task.profile_settings), with
-# the authors' file each comes from. A schedule entry applies only when that schedule is chosen.
-PROFILE_SETTINGS: dict[str, dict[str, Any]] = {
-    "gymnasium": {},
-    "authors": {
-        "controller.hidden_activation": "identity",  # nn.py: no activation on the hidden layer
-        "controller.output_bias_input": math.tanh(1.0),  # nn.py: the bias unit is tanh(ones)
-        "evaluation.validation_seeds": "zero",  # evo.py: every validation episode resets with seed 0
-        "evaluation.max_steps": 1001,  # evo.py, utils.py: the loop stops once s > nStep, after 1001 steps
-        "schedule.incremental.order": "param2-fastest",  # utils.py: the grid's inner loop is parameter 2
-        "schedule.bandit.reward_rule": "authors",  # evo.py: the mean includes the current f, ties win
-    },
-}
+PLACEMENT = ("backend", "workers", "ray_address")
+"""The settings that say where episodes run, never what they return: a resumed run may change
+them, and an experiment's launcher chooses them."""
 
 
 @dataclass
@@ -118,7 +105,7 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
     data = dict(data)
     top = {f.name for f in dataclasses.fields(RunConfig)}
     _reject_unknown(data, top, "the top level")
-    data = apply_profile(data)
+    data = profiles.apply(data)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key in _SECTIONS:
@@ -130,36 +117,6 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
     cfg = RunConfig(**kwargs)
     check(cfg)
     return cfg
-
-
-def apply_profile(data: dict[str, Any]) -> dict[str, Any]:
-    """A copy of ``data`` with every setting its profile sets and ``data`` leaves out filled in."""
-    profile = data.get("profile", "gymnasium")
-    one_of("profile", profile, tuple(PROFILE_SETTINGS))
-    out = {key: dict(value) if isinstance(value, dict) else value for key, value in data.items()}
-    schedule = out.get("schedule", {})
-    try:
-        name = schedules.canonical(schedule.get("name", "random")) if isinstance(schedule, dict) else None
-    except ValueError:
-        name = None  # check() names the unknown schedule
-    try:
-        task = tasks.get(out.get("task", "bipedal"))
-    except ValueError:
-        task = None  # check() names the unknown task
-    own = dict(task.profile_settings.get(profile, {})) if task else {}
-    for dotted, value in {**PROFILE_SETTINGS[profile], **own}.items():
-        section, *rest = dotted.split(".")
-        if section == "schedule":
-            if rest[0] != name:
-                continue
-            rest = rest[1:]
-        node = out.setdefault(section, {})
-        given = node.get("settings", {}) if section == "schedule" and isinstance(node, dict) else {}
-        if isinstance(node, dict) and isinstance(given, dict) and rest[0] not in given:
-            node.setdefault(rest[0], value)
-    if task is not None and isinstance(out.get("env", {}), dict):
-        out["env"] = {**task.profile_env(profile), **out.get("env", {})}
-    return out
 
 
 def controller_of(cfg: RunConfig) -> Controller:

@@ -7,40 +7,19 @@ figure as PNG and PDF. For the paper's presets it sets the paper's reported medi
 
 from __future__ import annotations
 
-import base64
-import html
-import json
 from collections.abc import Iterator
-from importlib import resources
 from pathlib import Path
 
 import pandas as pd
 
 from morphgen import decomposition, score_table, tasks
-from morphgen.analysis import figures
+from morphgen.analysis import figures, paper
 from morphgen.analysis import stats as st
+from morphgen.analysis.page import Page
+from morphgen.analysis.page import write as write_page
 from morphgen.errors import RenderUnavailable, RunDirError
 from morphgen.experiment.spec import Spec, stored_spec
-from morphgen.store import CONFIG, SCORES, TABLE, load_run, read_config, read_scores, run_path, write_atomic
-
-PAPER_RUNS = 30
-"""Runs per cell behind each median the paper reports."""
-
-
-def _paper_file(name: str, file: str) -> pd.DataFrame:
-    table = pd.read_csv(resources.files("morphgen.presets").joinpath(file).open())
-    study = name.removeprefix("paper-")
-    return table[table["study"] == study].reset_index(drop=True) if name.startswith("paper-") else table.iloc[:0]
-
-
-def paper_medians(name: str) -> pd.DataFrame:
-    """The medians the paper reports for the study a preset reproduces (empty for other experiments)."""
-    return _paper_file(name, "paper-results.csv")
-
-
-def paper_claims(name: str) -> pd.DataFrame:
-    """The paper's own significance claims, pair by pair, for the study a preset reproduces."""
-    return _paper_file(name, "paper-claims.csv")
+from morphgen.store import CONFIG, REPORT, SCORES, TABLE, load_run, read_config, read_scores, run_path, write_atomic
 
 
 def _load(exp: Path) -> tuple[Spec, pd.DataFrame, pd.DataFrame, pd.DataFrame, list[str]]:
@@ -169,84 +148,12 @@ def _variance_table(scores: pd.DataFrame, exp: Path, spec: Spec) -> pd.DataFrame
     return pd.DataFrame(rows, columns=["task", "variant", "part", "share"])
 
 
-def _cell(runs: pd.DataFrame, scoring: str, task: str, variant: str, set_name: str) -> pd.Series:
-    mask = (runs["scoring"] == scoring) & (runs["task"] == task) & (runs["variant"] == variant)
-    return runs.loc[mask & (runs["set"] == set_name), "score"]
-
-
-def _paper_table(
-    spec: Spec, means: pd.DataFrame, medians: pd.DataFrame, generations: pd.DataFrame, seed: int
-) -> pd.DataFrame:
-    """Per cell the paper reports: its median beside ours scored as the paper did (the validation
-    episodes; each run's mean, and its median, over morphologies), ours on fresh episodes, the gap
-    between the two (selection bias), and where an independent 30-run median of ours would fall."""
-    rows = []
-    for row in paper_medians(spec.name).itertuples(index=False):
-        as_paper = _cell(means, "validation", row.task, row.schedule, row.set)
-        fresh = _cell(means, "fresh", row.task, row.schedule, row.set)
-        basis = as_paper if len(as_paper) else fresh
-        if basis.empty:
-            continue
-        lo, hi = st.median_interval(basis.to_numpy(), PAPER_RUNS, seed)
-        done = generations[(generations["task"] == row.task) & (generations["variant"] == row.schedule)]
-        gens = int(done.groupby("seed")["generation"].max().median()) + 1 if not done.empty else 0
-        of_medians = _cell(medians, "validation", row.task, row.schedule, row.set)
-        median_as_paper = float(as_paper.median()) if len(as_paper) else float("nan")
-        median_fresh = float(fresh.median()) if len(fresh) else float("nan")
-        rows.append(
-            {
-                "task": row.task,
-                "schedule": row.schedule,
-                "set": row.set,
-                "paper_median": row.median_score,
-                "median_as_paper": median_as_paper,
-                "median_as_paper_of_run_medians": float(of_medians.median()) if len(of_medians) else float("nan"),
-                "median_fresh": median_fresh,
-                "selection_gap": median_as_paper - median_fresh,
-                "interval_lo": lo,
-                "interval_hi": hi,
-                "paper_inside": None if pd.isna(lo) else bool(lo <= row.median_score <= hi),
-                "n": len(basis),
-                "generations": gens,
-                "paper_note": "" if pd.isna(row.paper_note) else row.paper_note,
-            }
-        )
-    return pd.DataFrame(rows)
-
-
 def _primary(spec: Spec, runs: pd.DataFrame) -> str:
     """The scoring mode the page and figures show: the paper's own for paper presets, else fresh."""
     scored = set(runs["scoring"])
     if spec.name.startswith("paper-") and "validation" in scored:
         return "validation"
     return "fresh" if "fresh" in scored else min(scored)
-
-
-def _claims_table(spec: Spec, pairs: pd.DataFrame) -> pd.DataFrame:
-    """The paper's significance claims beside this experiment's verdict by the paper's criterion."""
-    rows = []
-    for claim in paper_claims(spec.name).itertuples(index=False):
-        cell = pairs[(pairs["task"] == claim.task) & (pairs["set"] == claim.set)]
-        hit = cell[
-            ((cell["a"] == claim.a) & (cell["b"] == claim.b)) | ((cell["a"] == claim.b) & (cell["b"] == claim.a))
-        ]
-        if hit.empty:
-            continue
-        ours = bool(hit.iloc[0]["p"] < 0.05)
-        rows.append(
-            {
-                "task": claim.task,
-                "set": claim.set,
-                "pair": f"{claim.a} vs {claim.b}",
-                "paper": "significant" if claim.significant else "not significant",
-                "paper_p": claim.p_reported,
-                "p": hit.iloc[0]["p"],
-                "p_holm": hit.iloc[0]["p_holm"],
-                "ours": "significant" if ours else "not significant",
-                "verdict": "agree" if ours == bool(claim.significant) else "disagree",
-            }
-        )
-    return pd.DataFrame(rows)
 
 
 def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, primary: str, criterion: str) -> list[str]:
@@ -294,7 +201,7 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     """Write the report of experiment ``exp`` to ``out`` (default ``EXP/report``); returns index.html's path."""
     exp = Path(exp)
     spec, scores, generations, arm_counts, problems = _load(exp)
-    out = Path(out) if out is not None else exp / "report"
+    out = Path(out) if out is not None else exp / REPORT
     out.mkdir(parents=True, exist_ok=True)
     means, medians = st.per_run(scores, "mean"), st.per_run(scores, "median")
     summary = st.summary(means, seed)
@@ -302,12 +209,12 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     is_paper = spec.name.startswith("paper-")
     primary = _primary(spec, means)
     criterion = "paper" if is_paper else "holm"
-    paper = _paper_table(spec, means, medians, generations, seed)
-    variance = _variance_table(scores[scores["scoring"] == _primary(spec, means)], exp, spec)
-    claims = _claims_table(spec, pairs[pairs["scoring"] == primary])
+    reported = paper.median_table(spec.name, means, medians, generations, seed)
+    variance = _variance_table(scores[scores["scoring"] == primary], exp, spec)
+    claims = paper.claims_table(spec.name, pairs[pairs["scoring"] == primary])
     tables = {"per-run": means, "summary": summary, "pairwise": pairs, "variance": variance}
-    if not paper.empty:
-        tables["paper-vs-this"] = paper
+    if not reported.empty:
+        tables["paper-vs-this"] = reported
     if not claims.empty:
         tables["paper-claims"] = claims
     for name, frame in tables.items():
@@ -319,7 +226,7 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     shown_pairs = pairs[pairs["scoring"] == primary]
     shown_summary = summary[summary["scoring"] == primary]
     shown_scores = scores[scores["scoring"] == primary]
-    paper_by_cell = paper_medians(spec.name)
+    paper_by_cell = paper.reported_medians(spec.name)
     star_column = "stars_paper" if criterion == "paper" else "stars"
     images: list[tuple[str, Path]] = []
     for task_name in dict.fromkeys(scores["task"]):
@@ -360,13 +267,11 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     sections = [("Summary per task, variant and set", summary), ("Pairwise tests (within a task and set)", pairs)]
     if not variance.empty:
         sections.append(("Which parameter matters: shares of the variance over the outer grid", variance))
-    if not paper.empty:
-        sections.append(("The paper vs this experiment", paper))
+    if not reported.empty:
+        sections.append(("The paper vs this experiment", reported))
     if not claims.empty:
         sections.append(("The paper's significance claims vs this experiment (the paper's criterion)", claims))
-    _write_markdown(out, spec, answers, status, problems, sections, images, versions)
-    _write_html(out, spec, answers, status, problems, sections, images, versions)
-    return out / "index.html"
+    return write_page(Page(spec.name, status, problems, answers, sections, images, spec.to_dict(), versions), out)
 
 
 def _filmstrip(
@@ -390,60 +295,3 @@ def _filmstrip(
         return None
     label = ", ".join(f"({', '.join(f'{v:g}' for v in m)})" for m in morphs)
     return f"{task.name}: {best.variant}, seed {seed}, on a training and a test morphology {label}", path
-
-
-def _write_markdown(out, spec, answers, status, problems, sections, images, versions) -> None:
-    lines = [f"# {spec.name}: report", "", status, ""]
-    if problems:
-        lines += ["What this report could not use:", "", *[f"- {p}" for p in problems], ""]
-    lines += [f"- {a}" for a in answers] + [""]
-    for title, frame in sections:
-        lines += [f"## {title}", "", st.markdown(frame), ""]
-    lines += ["## Figures", ""] + [f"![{title}]({path.name})" for title, path in images] + [""]
-    lines += [
-        "## Settings",
-        "",
-        "```json",
-        json.dumps(spec.to_dict(), indent=2),
-        "```",
-        "",
-        "Package versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
-        "",
-    ]
-    (out / "summary.md").write_text("\n".join(lines))
-
-
-def _write_html(out, spec, answers, status, problems, sections, images, versions) -> None:
-    esc = html.escape
-    parts = [
-        "<!doctype html><html><head><meta charset='utf-8'>",
-        f"<title>{esc(spec.name)}: morphgen report</title>",
-        "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-        "table{border-collapse:collapse;font-size:12px;margin-bottom:1.5em}td,th{border:1px solid #ccc;"
-        "padding:2px 6px;text-align:right}th{background:#eee}img{max-width:100%;margin:0.5em 0}</style>",
-        "</head><body>",
-        f"<h1>{esc(spec.name)}</h1>",
-        f"<p>{esc(status)}. Scores are minus episode returns: lower is better.</p>",
-        *(
-            ["<p>What this report could not use:</p><ul class='problems'>"]
-            + [f"<li>{esc(p)}</li>" for p in problems]
-            + ["</ul>"]
-            if problems
-            else []
-        ),
-        "<ul>" + "".join(f"<li>{esc(a)}</li>" for a in answers) + "</ul>",
-    ]
-    for title, frame in sections:
-        parts.append(f"<h2>{esc(title)}</h2>")
-        parts.append(frame.to_html(index=False, float_format=lambda x: f"{x:.4g}", na_rep="", border=0))
-    parts.append("<h2>Figures</h2>")
-    for title, path in images:
-        data = base64.b64encode(path.read_bytes()).decode()
-        parts.append(
-            f"<figure><img alt='{esc(title)}' src='data:image/png;base64,{data}'>"
-            f"<figcaption>{esc(title)}</figcaption></figure>"
-        )
-    parts.append("<h2>Settings</h2><pre>" + esc(json.dumps(spec.to_dict(), indent=2)) + "</pre>")
-    parts.append("<p>Package versions: " + esc(", ".join(f"{k} {v}" for k, v in versions.items())) + "</p>")
-    parts.append("</body></html>")
-    (out / "index.html").write_text("\n".join(parts))

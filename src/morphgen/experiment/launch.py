@@ -27,6 +27,7 @@ from morphgen.stopping import stop_on_signals
 from morphgen.store import (
     CONFIG,
     MANIFEST,
+    REPORT,
     RUNS,
     SCORES,
     SCORES_LOCK,
@@ -36,7 +37,7 @@ from morphgen.store import (
 )
 
 # What an experiment directory holds beside its spec: a directory holding only these lost its spec.
-_EXPERIMENT_ENTRIES = (RUNS, SCORES, SCORES_LOCK, "report")
+_EXPERIMENT_ENTRIES = (RUNS, SCORES, SCORES_LOCK, REPORT)
 
 
 def plan(spec: Spec, out: str | Path) -> Spec:
@@ -87,7 +88,7 @@ def _train_one(exp: str, run: RunSpec, evaluation: dict[str, Any], plugins: dict
 
     ``plugins``: the schedules, tasks and backends the experiment's process registered, by entry point.
     """
-    from morphgen.evolution import train
+    from morphgen.training import train
 
     registry.adopt(plugins)
     path = Path(exp) / run.rel

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from morphgen import config as cfgmod
 from morphgen.errors import ConfigError, RunDirError
-from morphgen.experiment.spec import LAUNCHER_CHOOSES, RunSpec
+from morphgen.experiment.spec import RunSpec
 from morphgen.store import (
     CONFIG,
     progress_of,
@@ -16,7 +16,7 @@ from morphgen.store import (
 
 # Settings a run of an experiment may hold otherwise than its spec: its length grows with the spec,
 # and where episodes run is the launcher's choice.
-_RUN_MAY_DIFFER = ("generations", *(f"evaluation.{key}" for key in LAUNCHER_CHOOSES))
+_RUN_MAY_DIFFER = ("generations", *(f"evaluation.{key}" for key in cfgmod.PLACEMENT))
 
 
 def check_run_matches(path: Path, run: RunSpec) -> None:

@@ -30,9 +30,6 @@ EVALUATION_KEYS = ("episodes", "scoring", "split")
 _FORMAT = 1
 
 
-LAUNCHER_CHOOSES = ("backend", "workers", "ray_address")
-
-
 MAX_RUNS = 100_000
 """The largest grid a spec may ask for (the paper's studies are 90-270 runs)."""
 
@@ -136,7 +133,7 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
     variants = _variants(data.get("variants"))
     for where, table in [("run", run), *((f"variants.{k}", v) for k, v in variants.items())]:
         episodes = table.get("evaluation", {})  # the run config's [evaluation]: where its episodes run
-        for key in LAUNCHER_CHOOSES:
+        for key in cfgmod.PLACEMENT:
             if isinstance(episodes, dict) and key in episodes:
                 raise ConfigError(
                     f"{where}.evaluation.{key}: where an experiment's episodes run is chosen when it is run "

@@ -47,6 +47,10 @@ SCORES = "scores.csv"
 SCORES_LOCK = ".scores.lock"
 
 
+REPORT = "report"
+"""The experiment's report directory (``morphgen report``'s default ``--out``)."""
+
+
 def write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never a mix."""
     path.parent.mkdir(parents=True, exist_ok=True)

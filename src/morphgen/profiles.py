@@ -1,0 +1,58 @@
+"""Profiles: named sets of defaults for the settings a config leaves out.
+
+``"gymnasium"`` is gymnasium's bodies and episodes; ``"authors"`` is what the paper's numbers were
+produced with, read from the authors' code. A profile fills only what a config leaves out, so any
+one of its settings can still be set alone.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from morphgen import schedules, tasks
+from morphgen.checks import one_of
+
+# What each profile sets beside the tasks' own settings (Task.profiles, Task.profile_settings), with
+# the authors' file each comes from. A schedule entry applies only when that schedule is chosen.
+SETTINGS: dict[str, dict[str, Any]] = {
+    "gymnasium": {},
+    "authors": {
+        "controller.hidden_activation": "identity",  # nn.py: no activation on the hidden layer
+        "controller.output_bias_input": math.tanh(1.0),  # nn.py: the bias unit is tanh(ones)
+        "evaluation.validation_seeds": "zero",  # evo.py: every validation episode resets with seed 0
+        "evaluation.max_steps": 1001,  # evo.py, utils.py: the loop stops once s > nStep, after 1001 steps
+        "schedule.incremental.order": "param2-fastest",  # utils.py: the grid's inner loop is parameter 2
+        "schedule.bandit.reward_rule": "authors",  # evo.py: the mean includes the current f, ties win
+    },
+}
+
+
+def apply(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` with every setting its profile sets and ``data`` leaves out filled in."""
+    profile = data.get("profile", "gymnasium")
+    one_of("profile", profile, tuple(SETTINGS))
+    out = {key: dict(value) if isinstance(value, dict) else value for key, value in data.items()}
+    schedule = out.get("schedule", {})
+    try:
+        name = schedules.canonical(schedule.get("name", "random")) if isinstance(schedule, dict) else None
+    except ValueError:
+        name = None  # check() names the unknown schedule
+    try:
+        task = tasks.get(out.get("task", "bipedal"))
+    except ValueError:
+        task = None  # check() names the unknown task
+    own = dict(task.profile_settings.get(profile, {})) if task else {}
+    for dotted, value in {**SETTINGS[profile], **own}.items():
+        section, *rest = dotted.split(".")
+        if section == "schedule":
+            if rest[0] != name:
+                continue
+            rest = rest[1:]
+        node = out.setdefault(section, {})
+        given = node.get("settings", {}) if section == "schedule" and isinstance(node, dict) else {}
+        if isinstance(node, dict) and isinstance(given, dict) and rest[0] not in given:
+            node.setdefault(rest[0], value)
+    if task is not None and isinstance(out.get("env", {}), dict):
+        out["env"] = {**task.profile_env(profile), **out.get("env", {})}
+    return out

@@ -1,0 +1,179 @@
+"""One run from start to finish: a new run or a resumed one, under its lock, generation by generation
+with a progress bar and checkpoints, stopped cleanly by Ctrl-C or SIGTERM (``morphgen train``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import platform
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from morphgen import config as cfgmod
+from morphgen import kernels
+from morphgen.errors import ConfigError, RunDirError, Stopped
+from morphgen.evaluation import backends
+from morphgen.evolution import Trainer
+from morphgen.stopping import stop_on_signals
+from morphgen.store import RunLock, RunStore, read_config, settings_of
+
+_PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for pkg in _PACKAGES:
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+@dataclasses.dataclass
+class Summary:
+    """What a finished (or paused) run reports in one line."""
+
+    path: Path
+    generations: int
+    final_f: float
+    generalists: int
+    steps_per_s: float
+
+    def line(self) -> str:
+        return (
+            f"{self.generations} generations: final generalist validation f = {self.final_f:.2f}, "
+            f"generalist set size {self.generalists}, {self.steps_per_s:,.0f} env-steps/s; files in {self.path}"
+        )
+
+
+def train(
+    config: cfgmod.RunConfig | dict[str, Any] | None = None,
+    *,
+    out: str | Path | None = None,
+    resume: str | Path | None = None,
+    generations: int | None = None,
+    force: bool = False,
+    progress: bool = True,
+    **overrides: Any,
+) -> Summary:
+    """Train one generalist (Algorithm 1), writing the run directory ``out`` as it goes.
+
+    ``train(task="bipedal", schedule="beta", generations=3000, seed=0, out="runs/x")`` starts a run;
+    ``train(resume="runs/x", generations=4000)`` continues one from its newest checkpoint, optionally
+    elsewhere: ``train(resume="runs/x", evaluation={"backend": "ray", "ray_address": "auto"})``.
+    """
+    if resume is not None:
+        evaluation = overrides.pop("evaluation", {})
+        if config is not None or overrides or out is not None:
+            raise ConfigError("resume takes only the run directory, generations and evaluation settings")
+        for key in evaluation:
+            if key not in cfgmod.PLACEMENT:
+                raise ConfigError(f"evaluation.{key} cannot change on resume; allowed: {', '.join(cfgmod.PLACEMENT)}")
+        path = Path(resume)
+        try:
+            data = read_config(path)
+        except RunDirError as exc:
+            raise RunDirError(f"cannot resume: {exc}") from None
+        made_with = data.get("kernels")
+        data = settings_of(data)
+        data["evaluation"] = {**data.get("evaluation", {}), **evaluation}
+        if "backend" in evaluation and evaluation["backend"] != "ray" and "ray_address" not in evaluation:
+            data["evaluation"]["ray_address"] = None
+        if generations is not None:
+            data["generations"] = generations
+        cfg = cfgmod.from_dict(data)
+    else:
+        if out is None:
+            raise ConfigError("out: a run directory is required (or resume=DIR)")
+        cfg = _build(config, overrides, generations)
+        path = Path(out)
+    cfg = cfgmod.resolve(cfg)
+    store = RunStore(path)
+    if resume is None:
+        store.refuse_existing(force)
+    kernels.pinned_torch()
+    here = kernels.record()
+    if resume is not None:
+        kernels.check_same(path, made_with, here)
+    ev = cfg.evaluation
+    backend = backends.make(ev.backend, ev.workers, ev.ray_address)
+    stored = {**cfg.to_dict(), "versions": _versions(), "kernels": here}
+    lock = RunLock(path)
+    trainer: Trainer | None = None
+    aborted = False
+    try:
+        with stop_on_signals():
+            trainer = Trainer(cfg, store, backend)
+            if resume is None:
+                store.create(stored, force=force)
+                lock.acquire()
+            else:
+                lock.acquire()
+                store.remove_temporaries()
+                trainer.restore()
+                store.write_config(stored)
+            return _loop(trainer, progress, lock)
+    except BaseException as exc:
+        aborted = True
+        store.abandon()
+        if isinstance(exc, Stopped):
+            raise Stopped(_stopped_message(trainer, store), exc.signal) from None
+        raise
+    finally:
+        lock.release()
+        backend.close(abort=aborted)
+
+
+def _stopped_message(trainer: Trainer | None, store: RunStore) -> str:
+    if trainer is None or not store.path.exists():
+        return "stopped before the first generation finished; nothing was kept"
+    found = store.load_checkpoint()
+    generation = 0 if found is None else found[0]
+    return f"stopped at generation {generation}; continue with `morphgen train --resume {store.path}`"
+
+
+def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> cfgmod.RunConfig:
+    data = config.to_dict() if isinstance(config, cfgmod.RunConfig) else dict(config or {})
+    for key, value in overrides.items():
+        if key == "schedule" and isinstance(value, str):
+            cfgmod.set_dotted(data, "schedule.name", value)
+        else:
+            data[key] = value
+    if generations is not None:
+        data["generations"] = generations
+    return cfgmod.from_dict(data)
+
+
+def _loop(trainer: Trainer, progress: bool, lock: RunLock) -> Summary:
+    cfg = trainer.cfg
+    total = cfg.generations
+    steps, wall = 0, 0.0
+    bar = tqdm(
+        total=total,
+        initial=trainer.generation,
+        disable=not progress,
+        unit="gen",
+        dynamic_ncols=True,
+        desc=f"{cfg.task}/{cfg.schedule.name}",
+    )
+    with bar:
+        while trainer.generation < total:
+            row = trainer.step()
+            trainer.store.drop_replaced()
+            lock.heartbeat()
+            steps += row["env_steps"]
+            wall += row["wall_s"]
+            if trainer.generation % cfg.checkpoint_every == 0 or trainer.generation == total:
+                trainer.checkpoint()
+            bar.update(1)
+            bar.set_postfix_str(f"f={row['f']:.1f} best={trainer.generalists.best_f:.1f} steps/s={steps / wall:,.0f}")
+    return Summary(
+        trainer.store.path,
+        trainer.generation,
+        float(trainer.generalists.best_f),
+        len(trainer.generalists),
+        steps / wall if wall else 0.0,
+    )
