@@ -17,7 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from morphgen import experiment
-from morphgen.evaluation.backends import default_workers
+from morphgen.rollout.backends import default_workers
 
 
 def grid(generations: int, max_steps: int, seeds: int) -> experiment.Spec:
@@ -26,7 +26,7 @@ def grid(generations: int, max_steps: int, seeds: int) -> experiment.Spec:
             "name": "throughput",
             "tasks": ["bipedal"],
             "seeds": seeds,
-            "run": {"generations": generations, "evaluation": {"max_steps": max_steps}},
+            "run": {"generations": generations, "rollout": {"max_steps": max_steps}},
             "variants": {"random": {"schedule": "random"}, "beta": {"schedule": "beta"}},
         }
     )

@@ -43,9 +43,9 @@ import numpy as np
 import morphgen  # noqa: F401  (registers the environments)
 from morphgen import kernels, tasks
 from morphgen.controller import Controller
-from morphgen.evaluation import EnvPool, EpisodeBatch, run_batch
-from morphgen.evaluation.backends import default_workers
-from morphgen.evaluation.backends.processes import ProcessBackend
+from morphgen.rollout import EnvPool, EpisodeBatch, run_batch
+from morphgen.rollout.backends import default_workers
+from morphgen.rollout.backends.processes import ProcessBackend
 from morphgen.optimizer import default_popsize
 
 GYMNASIUM = {

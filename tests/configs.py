@@ -13,7 +13,7 @@ def tiny_run(**extra) -> dict:
         "generations": 4,
         "checkpoint_every": 2,
         "optimizer": {"popsize": 4},
-        "evaluation": {"backend": "serial", "max_steps": 30},
+        "rollout": {"backend": "serial", "max_steps": 30},
     }
     data.update(extra)
     return data

@@ -18,9 +18,9 @@ import morphgen
 from morphgen import tasks
 from morphgen.controller import Controller
 from morphgen.errors import ConfigError
-from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
-from morphgen.evaluation.backends.processes import ProcessBackend
-from morphgen.evaluation.backends.ray_cluster import RayBackend
+from morphgen.rollout import EnvPool, EpisodeBatch, backends, run_batch
+from morphgen.rollout.backends.processes import ProcessBackend
+from morphgen.rollout.backends.ray_cluster import RayBackend
 
 
 def mixed_batch(task_name, k=9, cap=120, seed=0):
@@ -78,7 +78,7 @@ def run_cfg(backend, **ev):
         "generations": 3,
         "schedule": {"name": "bandit"},
         "optimizer": {"popsize": 6},
-        "evaluation": {"backend": backend, "workers": 2, "max_steps": 60, **ev},
+        "rollout": {"backend": backend, "workers": 2, "max_steps": 60, **ev},
     }
 
 
@@ -152,7 +152,7 @@ def test_worker_errors_are_reported_not_retried_and_leave_no_stale_results():
 
 def test_unanswered_ray_address_fails_fast_before_any_generation(tmp_path):
     start = time.monotonic()
-    with pytest.raises(ValueError, match="evaluation.ray_address: no Ray cluster answers at 127.0.0.1:9"):
+    with pytest.raises(ValueError, match="rollout.ray_address: no Ray cluster answers at 127.0.0.1:9"):
         morphgen.train(run_cfg("ray", ray_address="127.0.0.1:9"), out=tmp_path / "run", progress=False)
     assert time.monotonic() - start < 10
     assert not (tmp_path / "run").exists()
@@ -163,14 +163,14 @@ def test_unanswered_ray_address_fails_fast_before_any_generation(tmp_path):
 @pytest.mark.parametrize(
     ("ev", "match"),
     [
-        ({"backend": "threads"}, "evaluation.backend: unknown backend 'threads'; allowed: serial, processes, ray"),
-        ({"workers": 0}, "evaluation.workers must be an integer >= 1, got 0"),
-        ({"backend": "processes", "ray_address": "auto"}, "ray_address is only used with evaluation.backend = 'ray'"),
+        ({"backend": "threads"}, "rollout.backend: unknown backend 'threads'; allowed: serial, processes, ray"),
+        ({"workers": 0}, "rollout.workers must be an integer >= 1, got 0"),
+        ({"backend": "processes", "ray_address": "auto"}, "ray_address is only used with rollout.backend = 'ray'"),
     ],
 )
 def test_bad_backend_settings_are_refused_before_work(tmp_path, ev, match):
     with pytest.raises(ConfigError, match=match):
-        morphgen.train({**run_cfg("serial"), "evaluation": ev}, out=tmp_path / "run", progress=False)
+        morphgen.train({**run_cfg("serial"), "rollout": ev}, out=tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
 
 
@@ -231,8 +231,8 @@ def test_a_live_worker_carries_the_simulators_not_torch(tmp_path):
         "from morphgen.training import train  # what `morphgen train` imports: the training loop, torch\n"
         "from morphgen import tasks\n"
         "from morphgen.controller import Controller\n"
-        "from morphgen.evaluation import EpisodeBatch\n"
-        "from morphgen.evaluation.backends.processes import ProcessBackend\n"
+        "from morphgen.rollout import EpisodeBatch\n"
+        "from morphgen.rollout.backends.processes import ProcessBackend\n"
         "if __name__ == '__main__':\n"
         "    assert 'torch' in sys.modules\n"
         "    backend = ProcessBackend(2)\n"

@@ -29,7 +29,7 @@ def small(task="bipedal", schedule="random", generations=3, **extra):
         "checkpoint_every": 2,
         "schedule": {"name": schedule},
         "optimizer": {"popsize": 6},
-        "evaluation": {"backend": "serial", "max_steps": 40},
+        "rollout": {"backend": "serial", "max_steps": 40},
     }
     data.update(extra)
     return data
@@ -90,7 +90,7 @@ def test_extending_a_run_equals_running_it_straight(tmp_path):
 
 
 def test_shared_episode_seeds_option(tmp_path):
-    data = small(evaluation={"backend": "serial", "max_steps": 40, "episode_seeds": "shared"})
+    data = small(rollout={"backend": "serial", "max_steps": 40, "episode_seeds": "shared"})
     morphgen.train(data, out=tmp_path / "crn", progress=False)
     morphgen.train(small(), out=tmp_path / "ind", progress=False)
     assert not table(tmp_path / "crn").equals(table(tmp_path / "ind"))
@@ -181,10 +181,10 @@ def test_existing_run_directory_needs_force(tmp_path, capsys):
         ({"optimizer": {"popsize": 6, "sigma": 1}}, "unknown key 'sigma' in \\[optimizer\\]"),
         ({"colour": "red"}, "unknown key 'colour' in the top level"),
         (
-            {"evaluation": {"backend": "gpu"}},
-            "evaluation.backend: unknown backend 'gpu'; allowed: serial, processes, ray",
+            {"rollout": {"backend": "gpu"}},
+            "rollout.backend: unknown backend 'gpu'; allowed: serial, processes, ray",
         ),
-        ({"evaluation": {"workers": 0}}, "evaluation.workers must be an integer >= 1"),
+        ({"rollout": {"workers": 0}}, "rollout.workers must be an integer >= 1"),
         ({"optimizer": {"name": "adam"}}, "optimizer.name: unknown optimizer 'adam'; allowed: xnes"),
         ({"env": {"gravity": 3}}, "env.gravity: unknown setting for task .bipedal."),
     ],
@@ -211,7 +211,7 @@ def test_cli_config_file_flags_and_set(tmp_path, capsys):
     cfg = tmp_path / "run.toml"
     cfg.write_text(
         'task = "walker2d"\ngenerations = 2\n[schedule]\nname = "gaussian"\nsigma_fraction = 0.2\n'
-        '[optimizer]\npopsize = 6\n[evaluation]\nbackend = "serial"\nmax_steps = 30\n'
+        '[optimizer]\npopsize = 6\n[rollout]\nbackend = "serial"\nmax_steps = 30\n'
     )
     out = tmp_path / "run"
     code = cli_main(
@@ -243,7 +243,7 @@ def test_readme_toml_example_is_a_valid_config_that_trains(tmp_path):
     data = tomllib.loads(block)
     cfg = cfgmod.from_dict(data)
     assert cfg.task == "ant" and cfg.schedule.name == "gaussian" and cfg.env["healthy_z_range"] == [0.2, 5.0]
-    data.update(generations=1, optimizer={"popsize": 4}, evaluation={"backend": "serial", "max_steps": 5})
+    data.update(generations=1, optimizer={"popsize": 4}, rollout={"backend": "serial", "max_steps": 5})
     summary = morphgen.train(data, out=tmp_path / "run", progress=False)
     assert summary.generations == 1
 
@@ -267,9 +267,9 @@ def test_resume_may_move_to_another_backend_but_not_change_results(tmp_path, cap
     )
     assert code == 0
     pd.testing.assert_frame_equal(table(tmp_path / "straight"), table(tmp_path / "moved"), check_exact=True)
-    assert morphgen.load_run(tmp_path / "moved").config["evaluation"]["backend"] == "processes"
-    with pytest.raises(ConfigError, match="evaluation.max_steps cannot change on resume"):
-        morphgen.train(resume=tmp_path / "moved", evaluation={"max_steps": 10}, progress=False)
+    assert morphgen.load_run(tmp_path / "moved").config["rollout"]["backend"] == "processes"
+    with pytest.raises(ConfigError, match="rollout.max_steps cannot change on resume"):
+        morphgen.train(resume=tmp_path / "moved", rollout={"max_steps": 10}, progress=False)
     assert cli_main(["train", "--resume", str(tmp_path / "moved"), "--seed", "3"]) == 2
     assert "drop --seed" in capsys.readouterr().err
 

@@ -21,9 +21,9 @@ TINY = {
     "name": "tiny",
     "tasks": ["bipedal"],
     "seeds": [0, 1],
-    "run": {"generations": 3, "checkpoint_every": 1, "optimizer": {"popsize": 4}, "evaluation": {"max_steps": 25}},
+    "run": {"generations": 3, "checkpoint_every": 1, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 25}},
     "variants": {"random": {"schedule": "random"}, "bandit-fast": {"schedule": {"name": "bandit", "gamma": 0.2}}},
-    "evaluation": {"episodes": 1},
+    "scoring": {"episodes": 1},
 }
 
 
@@ -32,7 +32,7 @@ def write_spec(path: Path, data: dict) -> Path:
     run = data["run"]
     lines += ["[run]", f"generations = {run['generations']}", f"checkpoint_every = {run['checkpoint_every']}"]
     lines += ["[run.optimizer]", f"popsize = {run['optimizer']['popsize']}"]
-    lines += ["[run.evaluation]", f"max_steps = {run['evaluation']['max_steps']}"]
+    lines += ["[run.rollout]", f"max_steps = {run['rollout']['max_steps']}"]
     for label, settings in data["variants"].items():
         schedule = settings["schedule"]
         if isinstance(schedule, str):
@@ -41,14 +41,14 @@ def write_spec(path: Path, data: dict) -> Path:
             lines += [f"[variants.{label}.schedule]"] + [
                 f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v}" for k, v in schedule.items()
             ]
-    lines += ["[evaluation]", f"episodes = {data['evaluation']['episodes']}"]
+    lines += ["[scoring]", f"episodes = {data['scoring']['episodes']}"]
     path.write_text("\n".join(lines) + "\n")
     return path
 
 
 def straight(run: experiment.RunSpec, tmp_path: Path) -> pd.DataFrame:
     out = tmp_path / "straight" / run.rel
-    data = {**run.config, "evaluation": {**run.config.get("evaluation", {}), "backend": "serial"}}
+    data = {**run.config, "rollout": {**run.config.get("rollout", {}), "backend": "serial"}}
     morphgen.train(data, out=out, progress=False)
     return table(out)
 
@@ -67,7 +67,7 @@ def run_table(exp: Path, run: experiment.RunSpec) -> pd.DataFrame:
         ({"seeds": []}, "seeds must be a count >= 1 or a non-empty list"),
         ({"seeds": 0}, "seeds must be an integer >= 1"),
         ({"budget": 3}, "unknown key 'budget' in the experiment spec; allowed: name, tasks, seeds"),
-        ({"evaluation": {"episodes": 1, "repeats": 2}}, "unknown key 'repeats' in \\[evaluation\\]"),
+        ({"scoring": {"episodes": 1, "repeats": 2}}, "unknown key 'repeats' in \\[scoring\\]"),
         ({"variants": [1]}, "variants: each item is a schedule name or a table of run settings, got 1"),
         (
             {"variants": [["random"]]},
@@ -157,7 +157,7 @@ def test_extending_with_a_seed_trains_and_scores_only_that_seed(tmp_path):
     assert sorted(set(scores["seed"])) == [0, 5]
     pd.testing.assert_frame_equal(scores[scores["seed"] == 0].reset_index(drop=True), first)
     changed = experiment.spec_from_dict({**TINY, "seeds": [0], "run": {**TINY["run"], "generations": 4}})
-    with pytest.raises(ConfigError, match="other \\[run\\] or \\[evaluation\\] settings"):
+    with pytest.raises(ConfigError, match="other \\[run\\] or \\[scoring\\] settings"):
         experiment.run_experiment(changed, exp, progress=False)
 
 
@@ -166,7 +166,7 @@ def test_scores_are_the_same_on_processes_and_ray_and_use_scoring_seeds(tmp_path
     spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
     procs = experiment.run_experiment(spec, exp, jobs=2, progress=False)
     (exp / "scores.csv").unlink()
-    ray_scores = experiment.evaluate(exp, backend="ray", workers=2, progress=False)
+    ray_scores = experiment.score_experiment(exp, backend="ray", workers=2, progress=False)
     pd.testing.assert_frame_equal(procs, ray_scores, check_exact=True)
     run = morphgen.load_run(exp / "runs/bipedal/random/seed-0")
     train = procs[procs["set"] == "train"].sort_values("morph_index")
@@ -238,7 +238,7 @@ def test_readme_spec_example_is_a_valid_experiment():
     assert len(spec.runs()) == 3 * 2 * 30
 
 
-def test_evaluate_on_a_partly_finished_experiment_scores_what_is_done(tmp_path, capsys):
+def test_scoring_a_partly_finished_experiment_scores_what_is_done(tmp_path, capsys):
     exp = tmp_path / "exp"
     spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
     experiment.run_experiment(spec, exp, jobs=1, progress=False)
@@ -246,7 +246,7 @@ def test_evaluate_on_a_partly_finished_experiment_scores_what_is_done(tmp_path, 
     stored["seeds"] = [0, 1]  # seed 1 never ran
     store.write_spec(exp, stored)
     (exp / "scores.csv").unlink()
-    assert cli_main(["evaluate", str(exp), "--quiet"]) == 0
+    assert cli_main(["score", str(exp), "--quiet"]) == 0
     assert "100 episodes scored" in capsys.readouterr().out
     assert list(morphgen.load_experiment(exp).runs["state"]) == ["done", "pending"]
 
@@ -258,20 +258,20 @@ def test_paper_mab_dry_run_shows_the_authors_network_episodes_and_scoring(capsys
     assert "bipedal/bandit: network 24-20-4 (584 weights" in out and "reward_rule = 'authors'" in out
     assert "episodes of at most 1001 steps" in out
     preset = experiment.load_spec(preset="paper-mab")
-    assert preset.evaluation == {"episodes": 1, "scoring": ["fresh", "validation"], "split": "authors"}
+    assert preset.scoring == {"episodes": 1, "modes": ["fresh", "validation"], "split": "authors"}
 
 
 @pytest.mark.parametrize(
-    ("evaluation", "match"),
+    ("scoring", "match"),
     [
-        ({"scoring": ["fresh", "paper"]}, "evaluation.scoring must be one of fresh, validation, got 'paper'"),
-        ({"scoring": []}, "evaluation.scoring must be a list of distinct fresh and validation"),
-        ({"split": "round"}, "evaluation.split must be one of box, authors, got 'round'"),
+        ({"modes": ["fresh", "paper"]}, "scoring.modes must be one of fresh, validation, got 'paper'"),
+        ({"modes": []}, "scoring.modes must be a list of distinct fresh and validation"),
+        ({"split": "round"}, "scoring.split must be one of box, authors, got 'round'"),
     ],
 )
-def test_scoring_settings_are_checked_naming_the_key(evaluation, match):
+def test_scoring_settings_are_checked_naming_the_key(scoring, match):
     with pytest.raises(ConfigError, match=match):
-        experiment.spec_from_dict({**TINY, "evaluation": evaluation})
+        experiment.spec_from_dict({**TINY, "scoring": scoring})
 
 
 def test_a_run_directory_holding_another_run_than_the_spec_asks_for_is_refused(tmp_path, capsys):
@@ -288,7 +288,7 @@ def test_a_run_directory_holding_another_run_than_the_spec_asks_for_is_refused(t
         "seed 0.: its schedule.name is 'beta', the spec's is 'random'",
     ):
         experiment.run_experiment(spec, exp, jobs=1, progress=False)
-    assert cli_main(["evaluate", str(exp)]) == 2
+    assert cli_main(["score", str(exp)]) == 2
     assert "its schedule.name is 'beta'" in capsys.readouterr().err
     assert not (exp / "scores.csv").exists(), "nothing scored under the wrong label"
 
@@ -299,7 +299,7 @@ def test_more_jobs_than_cores_still_scores_and_an_unanswered_ray_address_fails_b
     scores = experiment.run_experiment(spec, tmp_path / "many", jobs=many, progress=False)
     assert not scores.empty and set(scores["seed"]) == {0}
     start = time.monotonic()
-    with pytest.raises(ConfigError, match="evaluation.ray_address: no Ray cluster answers at 127.0.0.1:1"):
+    with pytest.raises(ConfigError, match="rollout.ray_address: no Ray cluster answers at 127.0.0.1:1"):
         experiment.run_experiment(spec, tmp_path / "ray", backend="ray", ray_address="127.0.0.1:1", progress=False)
     assert time.monotonic() - start < 10 and not (tmp_path / "ray").exists()
 
@@ -341,7 +341,7 @@ def test_a_cut_or_edited_scores_file_is_rescored_to_the_same_scores(scored_once,
     garbled = _copy(scored_once, tmp_path / "garbled")
     (garbled / "scores.csv").write_bytes(original.encode()[:-40] + b"\x00\xff,junk\n")
     for exp in (cut, edited, digit, garbled):
-        experiment.evaluate(exp, backend="serial", progress=False)
+        experiment.score_experiment(exp, backend="serial", progress=False)
         again = pd.read_csv(exp / "scores.csv").sort_values(["seed", "set", "morph_index"], kind="stable")
         straight = pd.read_csv(scored_once / "scores.csv").sort_values(["seed", "set", "morph_index"], kind="stable")
         pd.testing.assert_frame_equal(again.reset_index(drop=True), straight.reset_index(drop=True), check_exact=True)
@@ -368,10 +368,10 @@ def test_a_damaged_scores_file_is_a_one_line_refusal_naming_it(scored_once, tmp_
     old = without_checks((exp / "scores.csv").read_text())
     (exp / "scores.csv").write_bytes(damage(old).encode("utf-8", "surrogateescape"))
     if match is None:  # an empty file is no scores: everything is scored again
-        experiment.evaluate(exp, backend="serial", progress=False)
+        experiment.score_experiment(exp, backend="serial", progress=False)
         assert len(pd.read_csv(exp / "scores.csv")) == len(pd.read_csv(scored_once / "scores.csv"))
         return
-    for command in (["evaluate", str(exp)], ["report", str(exp)]):
+    for command in (["score", str(exp)], ["report", str(exp)]):
         assert cli_main(command) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and match.split(":")[0] in err and "Traceback" not in err, err
@@ -381,7 +381,7 @@ def test_a_checked_scores_file_whose_header_was_altered_is_refused_naming_its_li
     exp = _copy(scored_once, tmp_path / "exp")
     text = (exp / "scores.csv").read_text()
     (exp / "scores.csv").write_text(text.replace("leg_width", "leg_wodth", 1))  # rows intact, header not
-    assert cli_main(["evaluate", str(exp)]) == 2
+    assert cli_main(["score", str(exp)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "scores.csv, line 1: the header is damaged; delete the file" in err
 
@@ -397,15 +397,15 @@ def test_rows_of_runs_the_spec_does_not_name_stay_out_of_the_statistics(scored_o
     summary = pd.read_csv(exp / "report" / "summary.csv")
     assert set(summary["n"]) == {2} and summary["median"].min() > -1e5
     assert "2 of 2 runs scored" in (exp / "report" / "index.html").read_text()
-    experiment.evaluate(exp, backend="serial", progress=False)
-    assert (pd.read_csv(exp / "scores.csv")["seed"] == 7).any(), "evaluate keeps what it does not own"
+    experiment.score_experiment(exp, backend="serial", progress=False)
+    assert (pd.read_csv(exp / "scores.csv")["seed"] == 7).any(), "scoring keeps what it does not own"
 
 
-def test_two_evaluates_at_once_lose_no_rows(scored_once, tmp_path):
+def test_two_scorings_at_once_lose_no_rows(scored_once, tmp_path):
     exp = _copy(scored_once, tmp_path / "exp")
     (exp / "scores.csv").unlink()
     procs = [
-        subprocess.Popen([sys.executable, "-m", "morphgen.cli", "evaluate", str(exp), "--backend", "serial", "--quiet"])
+        subprocess.Popen([sys.executable, "-m", "morphgen.cli", "score", str(exp), "--backend", "serial", "--quiet"])
         for _ in range(2)
     ]
     assert [p.wait(timeout=300) for p in procs] == [0, 0]
@@ -432,7 +432,7 @@ def test_status_calls_a_finished_run_whose_table_was_emptied_damaged_and_a_renam
 @pytest.mark.parametrize(
     ("command", "after"),
     [
-        ("_evaluate", "run `morphgen evaluate` again: finished scores are kept"),
+        ("_score", "run `morphgen score` again: finished scores are kept"),
         ("_experiment_run", "run the same command again: finished runs are kept"),
         ("_report", "run `morphgen report` again"),
         ("_train", "continue with `morphgen train --resume DIR`"),
@@ -449,7 +449,7 @@ def test_a_full_disk_hint_says_what_applies_to_the_command(monkeypatch, capsys, 
     monkeypatch.setattr(cli, command, full)
     monkeypatch.setattr(full, "__name__", command)
     argv = {
-        "_evaluate": ["evaluate", "x"],
+        "_score": ["score", "x"],
         "_experiment_run": ["experiment", "run", "--preset", "quick"],
         "_report": ["report", "x"],
         "_train": ["train", "--out", "x"],
@@ -488,7 +488,7 @@ def test_a_damaged_experiment_json_is_one_line_in_every_command_and_a_rerun_rest
     spec = write_spec(tmp_path / "s.toml", {**TINY, "variants": {"random": {"schedule": "random"}}})
     for command in (
         ["experiment", "status", str(exp)],
-        ["evaluate", str(exp)],
+        ["score", str(exp)],
         ["report", str(exp)],
         ["experiment", "run", str(spec), "--out", str(exp), "--quiet"],
     ):
@@ -510,12 +510,12 @@ def test_a_damaged_experiment_json_is_one_line_in_every_command_and_a_rerun_rest
         ({"seeds": [[1]]}, "seeds must be an integer >= 0, got \\[1\\]"),
         ({"seeds": list(range(60_000)), "tasks": ["bipedal", "ant"]}, "the grid has 240,000 runs"),
         (
-            {"run": {**TINY["run"], "evaluation": {"max_steps": 25, "backend": "ray"}}},
-            "run.evaluation.backend: where an experiment's episodes run is chosen when it is run",
+            {"run": {**TINY["run"], "rollout": {"max_steps": 25, "backend": "ray"}}},
+            "run.rollout.backend: where an experiment's episodes run is chosen when it is run",
         ),
         (
-            {"variants": {"r": {"schedule": "random", "evaluation": {"workers": 3}}}},
-            "variants.r.evaluation.workers: where an experiment's episodes run",
+            {"variants": {"r": {"schedule": "random", "rollout": {"workers": 3}}}},
+            "variants.r.rollout.workers: where an experiment's episodes run",
         ),
     ],
 )
@@ -530,7 +530,7 @@ def test_a_dry_run_with_out_checks_the_stored_spec_and_lists_the_grown_grid(scor
     exp = _copy(scored_once, tmp_path / "exp")
     other = write_spec(tmp_path / "other.toml", {**TINY, "run": {**TINY["run"], "generations": 5}})
     assert cli_main(["experiment", "run", str(other), "--out", str(exp), "--dry-run"]) == 2
-    assert "other [run] or [evaluation] settings" in capsys.readouterr().err
+    assert "other [run] or [scoring] settings" in capsys.readouterr().err
     more = write_spec(tmp_path / "more.toml", {**TINY, "seeds": [2], "variants": {"random": {"schedule": "random"}}})
     before = (exp / "experiment.json").read_bytes()
     assert cli_main(["experiment", "run", str(more), "--out", str(exp), "--dry-run"]) == 0

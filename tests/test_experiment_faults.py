@@ -24,7 +24,7 @@ generations = 3
 checkpoint_every = 1
 [run.optimizer]
 popsize = 4
-[run.evaluation]
+[run.rollout]
 max_steps = 10
 """
 KEYS = ["task", "variant", "seed", "scoring", "set", "morph_index", "episode"]

@@ -13,8 +13,8 @@ from configs import straight_and_resumed, tiny_run
 import morphgen
 from morphgen import schedules, tasks
 from morphgen.errors import ConfigError, PluginError
-from morphgen.evaluation import backends
 from morphgen.optimizer import ALGORITHMS
+from morphgen.rollout import backends
 from morphgen.schedules.state import FieldState
 from morphgen.testing import check_backend, check_schedule, check_task
 
@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from morphgen import schedules, tasks
-from morphgen.evaluation.backends.serial import SerialBackend
+from morphgen.rollout.backends.serial import SerialBackend
 from morphgen.schedules.state import FieldState
 
 TASK = dataclasses.replace(tasks.get("bipedal"), name="narrow-bipedal")
@@ -86,7 +86,7 @@ def test_user_schedule_task_and_backend_work_beside_the_builtins(user_module, tm
     assert {"serial", "processes", "ray", "counting"} <= set(backends.names())
     run = tmp_path / "run"
     morphgen.train(
-        small(task="narrow-bipedal", schedule={"name": "corners"}, evaluation={"backend": "counting", "max_steps": 30}),
+        small(task="narrow-bipedal", schedule={"name": "corners"}, rollout={"backend": "counting", "max_steps": 30}),
         out=run,
         progress=False,
     )
@@ -95,7 +95,7 @@ def test_user_schedule_task_and_backend_work_beside_the_builtins(user_module, tm
     assert backends.REGISTRY.load("counting").batches == 8  # population + validation per generation
     # The user's task on the processes backend: its entry point travels to the workers.
     morphgen.train(
-        small(task="narrow-bipedal", evaluation={"backend": "processes", "workers": 2, "max_steps": 30}),
+        small(task="narrow-bipedal", rollout={"backend": "processes", "workers": 2, "max_steps": 30}),
         out=tmp_path / "procs",
         progress=False,
     )
@@ -123,7 +123,7 @@ def test_registering_first_keeps_the_builtins_and_clashes_and_typos_are_clear(us
         schedules.canonical("bandt")
     with pytest.raises(ConfigError, match="did you mean 'walker2d'"):
         tasks.get("walker2")
-    with pytest.raises(ConfigError, match="evaluation.backend: .*did you mean 'processes'"):
+    with pytest.raises(ConfigError, match="rollout.backend: .*did you mean 'processes'"):
         backends.check("process", None)
 
 
@@ -195,7 +195,7 @@ def test_evolution_learns(tmp_path):
         "seed": 0,
         "generations": 25,
         "optimizer": {"popsize": 10},
-        "evaluation": {"backend": "processes", "workers": 2, "max_steps": 120},
+        "rollout": {"backend": "processes", "workers": 2, "max_steps": 120},
     }
     morphgen.train(data, out=tmp_path / "learn", progress=False)
     frame = morphgen.load_run(tmp_path / "learn").generations

@@ -14,8 +14,8 @@ from morphgen import config as cfgmod
 from morphgen import schedules, seeds, tasks
 from morphgen.controller import Controller
 from morphgen.errors import ConfigError
-from morphgen.evaluation import backends
 from morphgen.evolution import Trainer
+from morphgen.rollout import backends
 from morphgen.store import RunStore
 from morphgen.tasks import ant as ant_task
 
@@ -102,7 +102,7 @@ def _trainer(tmp_path, mode):
         "seed": 4,
         "generations": 10,
         "optimizer": {"popsize": 4},
-        "evaluation": {"backend": "serial", "max_steps": 60, "validation_seeds": mode},
+        "rollout": {"backend": "serial", "max_steps": 60, "validation_seeds": mode},
     }
     cfg = cfgmod.resolve(cfgmod.from_dict(data))
     return Trainer(cfg, RunStore(tmp_path), backends.make("serial"))
@@ -221,7 +221,7 @@ def test_authors_profile_sets_every_item_and_each_can_be_flipped_alone():
     assert cfg.profile == "authors"
     assert cfg.controller.hidden_activation == "identity"
     assert cfg.controller.output_bias_input == pytest.approx(math.tanh(1.0))
-    assert cfg.evaluation.validation_seeds == "zero"
+    assert cfg.rollout.validation_seeds == "zero"
     assert cfg.schedule.settings["order"] == "param2-fastest"
     assert cfg.env == {"start_height": 2.0, "contact_cost_weight": 0.0, "height_obs": "world"}
     flipped = cfgmod.from_dict(
@@ -230,14 +230,14 @@ def test_authors_profile_sets_every_item_and_each_can_be_flipped_alone():
             "profile": "authors",
             "schedule": {"name": "incremental", "order": "param1-fastest"},
             "controller": {"hidden_activation": "tanh"},
-            "evaluation": {"validation_seeds": "fixed"},
+            "rollout": {"validation_seeds": "fixed"},
             "env": {"height_obs": "relative"},
         }
     )
     assert flipped.schedule.settings["order"] == "param1-fastest"
     assert flipped.controller.hidden_activation == "tanh"
     assert flipped.controller.output_bias_input == pytest.approx(math.tanh(1.0))
-    assert flipped.evaluation.validation_seeds == "fixed"
+    assert flipped.rollout.validation_seeds == "fixed"
     assert flipped.env == {"start_height": 2.0, "contact_cost_weight": 0.0, "height_obs": "relative"}
     alone = cfgmod.from_dict({"task": "walker2d", "env": {"foot_friction": 0.9}})
     assert alone.profile == "gymnasium" and alone.controller.hidden_activation == "tanh"
@@ -253,13 +253,13 @@ def test_an_authors_run_resumes_in_its_profile(tmp_path):
         "generations": 2,
         "checkpoint_every": 1,
         "optimizer": {"popsize": 4},
-        "evaluation": {"backend": "serial", "max_steps": 20},
+        "rollout": {"backend": "serial", "max_steps": 20},
     }
     morphgen.train(data, out=tmp_path / "r", progress=False)
     morphgen.train(resume=tmp_path / "r", generations=3, progress=False)
     stored = morphgen.load_run(tmp_path / "r").config
     assert stored["profile"] == "authors" and stored["env"] == {"foot_friction": 0.9}
-    assert stored["evaluation"]["validation_seeds"] == "zero"
+    assert stored["rollout"]["validation_seeds"] == "zero"
     assert len(morphgen.load_run(tmp_path / "r").generations) == 3
 
 
@@ -270,7 +270,7 @@ def test_an_authors_run_resumes_in_its_profile(tmp_path):
         ({"env": {"hip_offset": "x"}}, "env.hip_offset must be one of gymnasium, authors"),
         ({"task": "walker2d", "env": {"foot_friction": -1}}, "env.foot_friction must be a finite number > 0"),
         ({"task": "ant", "env": {"height_obs": "up"}}, "env.height_obs must be one of relative, world"),
-        ({"evaluation": {"validation_seeds": "x"}}, "evaluation.validation_seeds must be one of fixed"),
+        ({"rollout": {"validation_seeds": "x"}}, "rollout.validation_seeds must be one of fixed"),
         ({"schedule": {"name": "incremental", "order": "x"}}, "schedule.order must be one of"),
         ({"controller": {"output_bias_input": "x"}}, "controller.output_bias_input must be a finite number"),
     ],
@@ -297,10 +297,10 @@ def test_authors_profile_reproduces_each_tasks_network_episode_length_and_bandit
     net = cfgmod.controller_of(authors)
     assert (net.obs_dim, net.hidden, net.act_dim) == AUTHORS_NETWORKS[task]
     assert authors.optimizer.popsize == {"bipedal": 23, "walker2d": 20, "ant": 23}[task]
-    assert authors.evaluation.max_steps == 1001, "the authors' loop breaks once s > nStep"
+    assert authors.rollout.max_steps == 1001, "the authors' loop breaks once s > nStep"
     assert authors.schedule.settings["reward_rule"] == "authors"
     paper = cfgmod.resolve(cfgmod.from_dict({"task": task, "schedule": {"name": "bandit"}}))
-    assert cfgmod.controller_of(paper).hidden == 20 and paper.evaluation.max_steps == 1000
+    assert cfgmod.controller_of(paper).hidden == 20 and paper.rollout.max_steps == 1000
     assert paper.schedule.settings["reward_rule"] == "paper"
     kept = cfgmod.from_dict(
         {
@@ -308,11 +308,11 @@ def test_authors_profile_reproduces_each_tasks_network_episode_length_and_bandit
             "profile": "authors",
             "schedule": {"name": "bandit", "reward_rule": "paper"},
             "controller": {"hidden": 20},
-            "evaluation": {"max_steps": 1000},
+            "rollout": {"max_steps": 1000},
         }
     )
     assert kept.schedule.settings["reward_rule"] == "paper"
-    assert kept.controller.hidden == 20 and kept.evaluation.max_steps == 1000
+    assert kept.controller.hidden == 20 and kept.rollout.max_steps == 1000
 
 
 def test_a_profile_never_overrides_an_explicit_setting_whatever_the_path_and_the_run_resumes(tmp_path):
@@ -321,7 +321,7 @@ def test_a_profile_never_overrides_an_explicit_setting_whatever_the_path_and_the
 
     explicit = {"name": "incremental", "order": "param1-fastest"}
     data = {"task": "bipedal", "profile": "authors", "schedule": explicit, "generations": 3}
-    data["optimizer"], data["evaluation"] = {"popsize": 4}, {"backend": "serial", "max_steps": 20}
+    data["optimizer"], data["rollout"] = {"popsize": 4}, {"backend": "serial", "max_steps": 20}
     cfg = cfgmod.from_dict(data)
     assert cfgmod.from_dict(cfg.to_dict()).schedule.settings["order"] == "param1-fastest", "a stored config"
     args = ["train", "--task", "bipedal", "--profile", "authors", "--schedule", "incremental", "--set"]

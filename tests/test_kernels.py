@@ -37,7 +37,7 @@ for task in ("bipedal", "walker2d", "ant"):
     morphgen.train(
         task=task, seed=5, generations=2, checkpoint_every=1, out=f"{sys.argv[1]}/{task}", progress=False,
         schedule={"name": "beta"}, optimizer={"popsize": 5},
-        evaluation={"backend": "serial", "max_steps": 80},
+        rollout={"backend": "serial", "max_steps": 80},
     )
 """
 
@@ -85,8 +85,8 @@ def test_a_run_is_byte_identical_whichever_kernels_the_cpu_would_pick(runs_under
 
 
 def _small(backend: str) -> dict:
-    evaluation = {"backend": backend, "workers": 2, "max_steps": 150}
-    return tiny_run(task="walker2d", seed=4, generations=2, schedule={"name": "beta"}, evaluation=evaluation)
+    rollout = {"backend": backend, "workers": 2, "max_steps": 150}
+    return tiny_run(task="walker2d", seed=4, generations=2, schedule={"name": "beta"}, rollout=rollout)
 
 
 def test_workers_started_under_other_kernels_give_the_serial_table(tmp_path, monkeypatch):
@@ -156,7 +156,7 @@ def test_a_run_recorded_with_other_kernels_is_not_continued(tmp_path, edit, matc
 def _train_code(out: Path) -> str:
     return (
         f"morphgen.train(task='bipedal', generations=1, optimizer={{'popsize': 4}}, out=r'{out}', "
-        "evaluation={'backend': 'serial', 'max_steps': 20}, progress=False)"
+        "rollout={'backend': 'serial', 'max_steps': 20}, progress=False)"
     )
 
 
@@ -219,7 +219,7 @@ def test_box2d_episodes_do_not_depend_on_the_c_librarys_fma_variants(tmp_path):
     # Box2D is scalar SSE float32 without FMA; numpy's uniform draws call no libm: the whole bipedal run matches.
     code = (
         "import sys, morphgen; morphgen.train(task='bipedal', seed=2, generations=2, schedule='uniform', "
-        "optimizer={'popsize': 4}, evaluation={'backend': 'serial', 'max_steps': 200}, out=sys.argv[1], progress=False)"
+        "optimizer={'popsize': 4}, rollout={'backend': 'serial', 'max_steps': 200}, out=sys.argv[1], progress=False)"
     )
     for name, extra in (("default", {}), ("no-fma", {"GLIBC_TUNABLES": NO_FMA})):
         subprocess.run([sys.executable, "-c", code, str(tmp_path / name)], env=_environment(**extra), check=True)

@@ -13,7 +13,7 @@ from gymnasium.envs.box2d import bipedal_walker as gbw
 import morphgen
 from morphgen import tasks
 from morphgen.controller import Controller
-from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
+from morphgen.rollout import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.tasks import bipedal_lockstep, edge_raycast
 from morphgen.tasks.stepping import OneByOne
 
@@ -135,7 +135,7 @@ def test_training_run_is_unchanged_by_the_lockstep(tmp_path, one_by_one):
         "generations": 3,
         "schedule": {"name": "uniform"},
         "optimizer": {"popsize": 6},
-        "evaluation": {"backend": "serial", "max_steps": 120},
+        "rollout": {"backend": "serial", "max_steps": 120},
     }
     morphgen.train({"task": "bipedal", **config}, out=tmp_path / "lockstep", progress=False)
     morphgen.train({"task": one_by_one, **config}, out=tmp_path / "one", progress=False)

@@ -19,9 +19,9 @@ from morphgen import store
 from morphgen.cli import main as cli_main
 from morphgen.controller import Controller
 from morphgen.errors import RunDirError, WorkerError
-from morphgen.evaluation import EpisodeBatch
-from morphgen.evaluation.backends.processes import ProcessBackend
 from morphgen.evolution import Trainer
+from morphgen.rollout import EpisodeBatch
+from morphgen.rollout.backends.processes import ProcessBackend
 
 FLAGS = ["--max-steps", "30", "--popsize", "4", "--backend", "serial", "--quiet", "--checkpoint-every", "2"]
 
@@ -248,7 +248,7 @@ def test_a_script_without_the_main_guard_runs_on_the_processes_backend(tmp_path)
             import morphgen
             morphgen.train(task="bipedal", generations=2, seed=1, out={str(tmp_path / "r")!r}, progress=False,
                            optimizer={{"popsize": 4}},
-                           evaluation={{"backend": "processes", "workers": 2, "max_steps": 30}})
+                           rollout={{"backend": "processes", "workers": 2, "max_steps": 30}})
             print("finished")
             """
         )
@@ -299,7 +299,7 @@ def test_ctrl_c_and_sigterm_stop_cleanly_with_one_line(tmp_path, sig, code):
     generation = json.loads((out / "checkpoint.json").read_text())["generation"]
     assert lines[0] == f"morphgen: stopped at generation {generation}; continue with `morphgen train --resume {out}`"
     assert not (out / "run.lock").exists()
-    morphgen.train(resume=out, generations=generation + 1, evaluation={"backend": "serial"}, progress=False)
+    morphgen.train(resume=out, generations=generation + 1, rollout={"backend": "serial"}, progress=False)
     assert len(morphgen.load_run(out).generations) == generation + 1
 
 
@@ -350,7 +350,7 @@ def test_disk_full_is_one_line_and_loses_nothing(tmp_path, capsys, monkeypatch):
         (["--task", "walker2d", "--set", "env.healthy_z_range=[6.0, 0.8]"], "with low < high"),
         (["--set", "env.healthy_z_range=[0.8, 6.0]"], "env.healthy_z_range: unknown setting for task 'bipedal'"),
         (["--set", "optimizer.options.learning_rate=0.1"], "optimizer.options: unknown option 'learning_rate'"),
-        (["--workers", "1000", "--backend", "processes"], "evaluation.workers = 1000 is more than 4 per core"),
+        (["--workers", "1000", "--backend", "processes"], "rollout.workers = 1000 is more than 4 per core"),
         (["--set", 'task=["bipedal"]'], "a task is named by a string, got ['bipedal']"),
         (["--set", "optimizer.stdev_init=1e308"], "optimizer.stdev_init must be in (0, 1000], got 1e+308"),
         (["--set", "optimizer.center_init=1e300"], "optimizer.center_init must be in (0, 1000]"),

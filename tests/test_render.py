@@ -25,7 +25,7 @@ def short_run(tmp_path, task, generations=2, max_steps=40):
         "seed": 2,
         "generations": generations,
         "optimizer": {"popsize": 4},
-        "evaluation": {"backend": "serial", "max_steps": max_steps},
+        "rollout": {"backend": "serial", "max_steps": max_steps},
     }
     morphgen.train(data, out=out, progress=False)
     return out
@@ -84,7 +84,7 @@ def test_episode_replays_a_row_of_scores_csv(tmp_path):
             "name": "r",
             "tasks": ["bipedal"],
             "seeds": [0],
-            "run": {"generations": 2, "optimizer": {"popsize": 4}, "evaluation": {"max_steps": 30}},
+            "run": {"generations": 2, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 30}},
             "variants": {"random": {"schedule": "random"}},
         }
     )
@@ -156,7 +156,7 @@ def test_an_unusable_mujoco_gl_is_one_line_and_the_report_notes_the_missing_film
             "name": "gl",
             "tasks": ["walker2d"],
             "seeds": [0],
-            "run": {"generations": 1, "optimizer": {"popsize": 4}, "evaluation": {"max_steps": 5}},
+            "run": {"generations": 1, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 5}},
             "variants": ["random"],
         }
     )

@@ -20,9 +20,9 @@ SPEC = {
     "name": "tiny-report",
     "tasks": ["bipedal"],
     "seeds": [0, 1, 2],
-    "run": {"generations": 3, "checkpoint_every": 1, "optimizer": {"popsize": 4}, "evaluation": {"max_steps": 25}},
+    "run": {"generations": 3, "checkpoint_every": 1, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 25}},
     "variants": {"random": {"schedule": "random"}, "bandit": {"schedule": "bandit"}},
-    "evaluation": {"scoring": ["fresh", "validation"]},
+    "scoring": {"modes": ["fresh", "validation"]},
 }
 
 

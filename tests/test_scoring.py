@@ -5,7 +5,7 @@ import pytest
 
 import morphgen
 from morphgen import tasks
-from morphgen.evaluation.backends.serial import SerialBackend
+from morphgen.rollout.backends.serial import SerialBackend
 from morphgen.scoring import score_run
 
 
@@ -40,7 +40,7 @@ def test_validation_scoring_replays_the_episodes_that_selected_the_final_general
         seed=2,
         generations=4,
         optimizer={"popsize": 4},
-        evaluation={"backend": "serial", "max_steps": 40, "validation_seeds": validation_seeds},
+        rollout={"backend": "serial", "max_steps": 40, "validation_seeds": validation_seeds},
         out=run,
         progress=False,
     )

@@ -12,8 +12,8 @@ from typing import Any
 from morphgen import config as cfgmod
 from morphgen import profiles, schedules, tasks
 from morphgen.errors import ConfigError, MorphgenError, Stopped
-from morphgen.evaluation import backends
 from morphgen.optimizer import ALGORITHMS
+from morphgen.rollout import backends
 
 # flag: dotted config key
 _FLAGS = {
@@ -24,10 +24,10 @@ _FLAGS = {
     "generations": "generations",
     "popsize": "optimizer.popsize",
     "optimizer": "optimizer.name",
-    "backend": "evaluation.backend",
-    "workers": "evaluation.workers",
-    "ray_address": "evaluation.ray_address",
-    "max_steps": "evaluation.max_steps",
+    "backend": "rollout.backend",
+    "workers": "rollout.workers",
+    "ray_address": "rollout.ray_address",
+    "max_steps": "rollout.max_steps",
     "checkpoint_every": "checkpoint_every",
 }
 
@@ -50,10 +50,8 @@ def _train(args: argparse.Namespace) -> int:
                 "--resume takes only --generations, --backend, --workers and --ray-address; "
                 f"drop {' '.join(given) or '--config/--set/--out'}"
             )
-        evaluation = {key: getattr(args, key) for key in cfgmod.PLACEMENT if getattr(args, key) is not None}
-        summary = train(
-            resume=args.resume, generations=args.generations, evaluation=evaluation, progress=not args.quiet
-        )
+        placement = {key: getattr(args, key) for key in cfgmod.PLACEMENT if getattr(args, key) is not None}
+        summary = train(resume=args.resume, generations=args.generations, rollout=placement, progress=not args.quiet)
     else:
         if not args.out:
             raise ConfigError("--out DIR is required (or --resume DIR)")
@@ -120,10 +118,10 @@ def _experiment_presets(args: argparse.Namespace) -> int:
     return 0
 
 
-def _evaluate(args: argparse.Namespace) -> int:
+def _score(args: argparse.Namespace) -> int:
     from morphgen import experiment
 
-    scores = experiment.evaluate(
+    scores = experiment.score_experiment(
         args.target, backend=args.backend, ray_address=args.ray_address, progress=not args.quiet
     )
     print(f"{len(scores)} episodes scored; {args.target}/scores.csv")
@@ -207,12 +205,12 @@ def build_parser() -> argparse.ArgumentParser:
     es.set_defaults(func=_experiment_status)
     ex.add_parser("presets", help="the shipped specs").set_defaults(func=_experiment_presets)
 
-    ev = sub.add_parser("evaluate", help="score final generalists on the training grid and test set")
+    ev = sub.add_parser("score", aliases=["evaluate"], help="score final generalists on the training grid and test set")
     ev.add_argument("target", help="an experiment or run directory")
     ev.add_argument("--backend", default="processes", choices=backends.names())
     ev.add_argument("--ray-address", dest="ray_address")
     ev.add_argument("--quiet", action="store_true")
-    ev.set_defaults(func=_evaluate)
+    ev.set_defaults(func=_score)
 
     rp = sub.add_parser("report", help="statistics, figures and one HTML report of an experiment")
     rp.add_argument("exp", help="an experiment directory")
@@ -236,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
 _AFTER_DISK_FULL = {
     "_train": "continue with `morphgen train --resume DIR`",
     "_experiment_run": "run the same command again: finished runs are kept",
-    "_evaluate": "run `morphgen evaluate` again: finished scores are kept",
+    "_score": "run `morphgen score` again: finished scores are kept",
     "_report": "run `morphgen report` again",
     "_render": "render again",
 }

@@ -18,9 +18,10 @@ from morphgen import profiles, schedules, tasks
 from morphgen.checks import int_at_least, one_of, positive
 from morphgen.controller import Controller
 from morphgen.errors import ConfigError, PluginError
-from morphgen.evaluation import backends
 from morphgen.optimizer import check_name, check_options, default_popsize
+from morphgen.rollout import backends
 from morphgen.seeds import VALIDATION_SEEDS
+from morphgen.store import current_names
 
 EPISODE_SEEDS = ("independent", "shared")
 PLACEMENT = ("backend", "workers", "ray_address")
@@ -57,7 +58,7 @@ class ControllerConfig:
 
 
 @dataclass
-class EvaluationConfig:
+class RolloutConfig:
     backend: str = "processes"
     workers: int | None = None
     """None: every core."""
@@ -82,7 +83,7 @@ class RunConfig:
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
-    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)
     train_box: dict[str, list[float]] = field(default_factory=dict)
     """Training ranges to replace, e.g. {"leg_width": [8, 16]}."""
     env: dict[str, Any] = field(default_factory=dict)
@@ -96,13 +97,13 @@ _SECTIONS = {
     "schedule": ScheduleConfig,
     "optimizer": OptimizerConfig,
     "controller": ControllerConfig,
-    "evaluation": EvaluationConfig,
+    "rollout": RolloutConfig,
 }
 
 
 def from_dict(data: dict[str, Any]) -> RunConfig:
     """Build and validate a RunConfig from nested dicts (as read from TOML or JSON)."""
-    data = dict(data)
+    data = current_names(data)
     top = {f.name for f in dataclasses.fields(RunConfig)}
     _reject_unknown(data, top, "the top level")
     data = profiles.apply(data)
@@ -201,7 +202,7 @@ def check(cfg: RunConfig) -> None:
         schedules.make(
             cfg.schedule.name, task.train_low, task.train_high, task.validation_grid(), **cfg.schedule.settings
         )
-        backends.check(cfg.evaluation.backend, cfg.evaluation.workers, cfg.evaluation.ray_address)
+        backends.check(cfg.rollout.backend, cfg.rollout.workers, cfg.rollout.ray_address)
     except PluginError:
         raise
     except ValueError as exc:
@@ -221,12 +222,12 @@ def check(cfg: RunConfig) -> None:
                 "every unit, and far wider ones overflow the network to NaN)"
             )
     controller_of(cfg)
-    ev = cfg.evaluation
-    int_at_least("evaluation.max_steps", ev.max_steps, 1)
-    one_of("evaluation.episode_seeds", ev.episode_seeds, EPISODE_SEEDS)
-    one_of("evaluation.validation_seeds", ev.validation_seeds, VALIDATION_SEEDS)
+    ev = cfg.rollout
+    int_at_least("rollout.max_steps", ev.max_steps, 1)
+    one_of("rollout.episode_seeds", ev.episode_seeds, EPISODE_SEEDS)
+    one_of("rollout.validation_seeds", ev.validation_seeds, VALIDATION_SEEDS)
     if ev.ray_address is not None and ev.backend != "ray":
-        raise ConfigError("evaluation.ray_address is only used with evaluation.backend = 'ray'")
+        raise ConfigError("rollout.ray_address is only used with rollout.backend = 'ray'")
     if not isinstance(cfg.env, dict):
         raise ConfigError(f"[env] must be a table of environment keyword arguments, got {cfg.env!r}")
     try:

@@ -18,8 +18,8 @@ from morphgen import config as cfgmod
 from morphgen import schedules, tasks
 from morphgen import seeds as seedmod
 from morphgen.errors import ConfigError, RunDirError
-from morphgen.evaluation import EpisodeBatch, backends
 from morphgen.generalists import GeneralistSet
+from morphgen.rollout import EpisodeBatch, backends
 from morphgen.searcher import Optimizer
 from morphgen.store import RunStore
 
@@ -29,7 +29,8 @@ def fingerprint(cfg: cfgmod.RunConfig) -> str:
     data = cfg.to_dict()
     data.pop("generations")
     for key in cfgmod.PLACEMENT:
-        data["evaluation"].pop(key)
+        data["rollout"].pop(key)
+    data["evaluation"] = data.pop("rollout")  # its name before the rename: older checkpoints still match
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=repr).encode()).hexdigest()
 
 
@@ -63,12 +64,12 @@ class Trainer:
         self.generalists = GeneralistSet()
 
     def _batch(self, morphologies: np.ndarray, weights: np.ndarray, seeds: np.ndarray) -> EpisodeBatch:
-        ev = self.cfg.evaluation
+        ev = self.cfg.rollout
         return EpisodeBatch(self.cfg.task, self.controller, morphologies, weights, seeds, ev.max_steps, self.cfg.env)
 
     def validate(self, weights: np.ndarray, generation: int) -> tuple[np.ndarray, int]:
         """Scores of ``weights`` on every validation morphology at ``generation``, and the env-steps taken."""
-        ev, v = self.cfg.evaluation, len(self.validation)
+        ev, v = self.cfg.rollout, len(self.validation)
         shared = ev.episode_seeds == "shared"
         seeds = seedmod.validation_seeds(ev.validation_seeds, self.cfg.seed, generation, v, shared)
         res = self.backend.run(self._batch(self.validation, np.tile(weights, (v, 1)), seeds))
@@ -98,7 +99,7 @@ class Trainer:
     def _optimise(self, generation: int, morphology: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """One optimiser step with the population scored on ``morphology``: the population, its scores
         and the env-steps taken. EvoTorch calls ``rollouts`` from inside ``Optimizer.step``."""
-        shared = self.cfg.evaluation.episode_seeds == "shared"
+        shared = self.cfg.rollout.episode_seeds == "shared"
         steps = 0
 
         def rollouts(weights: np.ndarray) -> np.ndarray:

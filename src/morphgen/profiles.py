@@ -20,8 +20,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "authors": {
         "controller.hidden_activation": "identity",  # nn.py: no activation on the hidden layer
         "controller.output_bias_input": math.tanh(1.0),  # nn.py: the bias unit is tanh(ones)
-        "evaluation.validation_seeds": "zero",  # evo.py: every validation episode resets with seed 0
-        "evaluation.max_steps": 1001,  # evo.py, utils.py: the loop stops once s > nStep, after 1001 steps
+        "rollout.validation_seeds": "zero",  # evo.py: every validation episode resets with seed 0
+        "rollout.max_steps": 1001,  # evo.py, utils.py: the loop stops once s > nStep, after 1001 steps
         "schedule.incremental.order": "param2-fastest",  # utils.py: the grid's inner loop is parameter 2
         "schedule.bandit.reward_rule": "authors",  # evo.py: the mean includes the current f, ties win
     },

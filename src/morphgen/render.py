@@ -64,7 +64,7 @@ def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode:
     """The reset seed the run used for ``morphology``: its validation seed at ``generation`` if it is a
     validation morphology, else its scoring seed (training grid first, then test set), else 0."""
     task = tasks.get(config["task"]).with_train_box(config.get("train_box", {}))
-    ev = config["evaluation"]
+    ev = config["rollout"]
     played = seedmod.validation_seed_of(
         ev.get("validation_seeds", "fixed"),
         config["seed"],
@@ -95,7 +95,7 @@ def rollout_frames(
 
     name = config["task"]
     task = tasks.get(name)
-    cap = min(steps or config["evaluation"]["max_steps"], config["evaluation"]["max_steps"])
+    cap = min(steps or config["rollout"]["max_steps"], config["rollout"]["max_steps"])
     controller = Controller(task.obs_dim, task.act_dim, **config["controller"])  # the config's [controller] section
     policy = controller.policy(np.asarray(weights, dtype=np.float64)[None, :])
     envs = [filming_env(task, m, size, config.get("env", {})) for m in morphologies]

@@ -1,10 +1,10 @@
-"""Scores of finished generalists on a task's training and test sets: the paper's evaluation.
+"""Scores of finished generalists on a task's training and test sets: what the paper reports.
 
 Two ways to pick the episodes (``SCORINGS``):
 
 - ``"fresh"`` (the default, the honest number): reset seeds fixed per (set, morphology, episode),
   the same for every run and apart from every validation seed (``seeds.scoring_seeds``), so a
-  training-set score is a re-evaluation, not the number that selected the generalist.
+  training-set score comes from new episodes, not the ones that selected the generalist.
 - ``"validation"`` (the paper's): one episode per morphology from the reset seed the run's own
   validation used, so on a validation morphology it is the very episode that selected the final
   generalist (its ``val_*`` score at the generation it joined G). With ``validation_seeds = "zero"``
@@ -24,7 +24,7 @@ import pandas as pd
 from morphgen import config as cfgmod
 from morphgen import score_table, seeds, tasks
 from morphgen.checks import one_of
-from morphgen.evaluation import EpisodeBatch, backends
+from morphgen.rollout import EpisodeBatch, backends
 from morphgen.store import load_run, settings_of
 
 SCORINGS = ("fresh", "validation")
@@ -53,7 +53,7 @@ def score_run(
             morphologies,
             np.tile(run.final, (len(frame), 1)),
             reset,
-            cfg.evaluation.max_steps,
+            cfg.rollout.max_steps,
             cfg.env,
         )
         res = backend.run(batch)
@@ -66,7 +66,7 @@ def _validation_seeds(
 ) -> np.ndarray:
     """Each morphology's reset seed in the validation of ``generation`` (seed 0 for all under "zero";
     ``fresh`` where validation never played the morphology)."""
-    ev = cfg.evaluation
+    ev = cfg.rollout
     if ev.validation_seeds == "zero":
         return np.zeros(len(morphologies), dtype=np.int64)
     validation, shared = task.validation_grid(), ev.episode_seeds == "shared"

@@ -1,4 +1,4 @@
-"""The optimiser at work: an EvoTorch searcher behind ``step(evaluate)`` and array state.
+"""The optimiser at work: an EvoTorch searcher behind ``step(rollouts)`` and array state.
 
 The state is captured as plain arrays (no pickle) so a checkpoint restores the search exactly,
 and torch runs the kernels ``kernels`` pins, so the search is the same on every CPU. What can be
@@ -21,7 +21,7 @@ from morphgen.optimizer import ALGORITHMS, check_name, searcher_class
 
 logging.getLogger("evotorch").setLevel(logging.WARNING)
 
-Evaluate = Callable[[np.ndarray], np.ndarray]
+Rollouts = Callable[[np.ndarray], np.ndarray]
 
 
 class Optimizer:
@@ -41,7 +41,7 @@ class Optimizer:
         check_name(name)
         kernels.pinned_torch()
         cls, defaults = searcher_class(name), ALGORITHMS[name][1]
-        self._evaluate: Evaluate | None = None
+        self._rollouts: Rollouts | None = None
         self.problem = Problem(
             "min",
             self._objective,
@@ -53,20 +53,20 @@ class Optimizer:
         self.searcher = cls(self.problem, popsize=popsize, stdev_init=stdev_init, **{**defaults, **(options or {})})
 
     def _objective(self, values: torch.Tensor) -> torch.Tensor:
-        assert self._evaluate is not None
-        scores = self._evaluate(values.detach().cpu().numpy().astype(np.float64))
+        assert self._rollouts is not None
+        scores = self._rollouts(values.detach().cpu().numpy().astype(np.float64))
         return torch.as_tensor(np.asarray(scores), dtype=values.dtype)
 
-    def step(self, evaluate: Evaluate) -> tuple[np.ndarray, np.ndarray]:
-        """Sample a population, score it with ``evaluate`` (weights (P, n) -> scores (P,)), update.
+    def step(self, rollouts: Rollouts) -> tuple[np.ndarray, np.ndarray]:
+        """Sample a population, score it with ``rollouts`` (weights (P, n) -> scores (P,)), update.
 
         Returns the population's weights and scores.
         """
-        self._evaluate = evaluate
+        self._rollouts = rollouts
         try:
             self.searcher.step()
         finally:
-            self._evaluate = None
+            self._rollouts = None
         pop = self.searcher.population
         return pop.values.detach().numpy().astype(np.float64), pop.evals[:, 0].detach().numpy().astype(np.float64)
 

@@ -1,6 +1,6 @@
 """Episode reset seeds: every one derives from (run seed, stream, generation) or is fixed by design.
 
-Training and validation seeds are 32-bit draws; scoring seeds (the re-evaluation of a finished
+Training and validation seeds are 32-bit draws; scoring seeds (scoring a finished
 generalist on the training grid and test set) live at 2**32 and above, so a score is never the
 episode that selected the generalist, whatever a run's seed.
 """

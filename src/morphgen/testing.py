@@ -20,7 +20,7 @@ import numpy as np
 from morphgen import schedules, tasks
 from morphgen.controller import Controller
 from morphgen.errors import PluginError
-from morphgen.evaluation import EnvPool, EpisodeBatch, backends, run_batch
+from morphgen.rollout import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.tasks.stepping import OneByOne, Stepper, stepper_for
 
 

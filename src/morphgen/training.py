@@ -14,10 +14,10 @@ from tqdm import tqdm
 from morphgen import config as cfgmod
 from morphgen import kernels
 from morphgen.errors import ConfigError, RunDirError, Stopped
-from morphgen.evaluation import backends
 from morphgen.evolution import Trainer
+from morphgen.rollout import backends
 from morphgen.stopping import stop_on_signals
-from morphgen.store import RunLock, RunStore, read_config, settings_of
+from morphgen.store import RunLock, RunStore, current_names, read_config, settings_of
 
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
 
@@ -63,15 +63,16 @@ def train(
 
     ``train(task="bipedal", schedule="beta", generations=3000, seed=0, out="runs/x")`` starts a run;
     ``train(resume="runs/x", generations=4000)`` continues one from its newest checkpoint, optionally
-    elsewhere: ``train(resume="runs/x", evaluation={"backend": "ray", "ray_address": "auto"})``.
+    elsewhere: ``train(resume="runs/x", rollout={"backend": "ray", "ray_address": "auto"})``.
     """
+    overrides = current_names(overrides)
     if resume is not None:
-        evaluation = overrides.pop("evaluation", {})
+        placement = overrides.pop("rollout", {})
         if config is not None or overrides or out is not None:
-            raise ConfigError("resume takes only the run directory, generations and evaluation settings")
-        for key in evaluation:
+            raise ConfigError("resume takes only the run directory, generations and where episodes run")
+        for key in placement:
             if key not in cfgmod.PLACEMENT:
-                raise ConfigError(f"evaluation.{key} cannot change on resume; allowed: {', '.join(cfgmod.PLACEMENT)}")
+                raise ConfigError(f"rollout.{key} cannot change on resume; allowed: {', '.join(cfgmod.PLACEMENT)}")
         path = Path(resume)
         try:
             data = read_config(path)
@@ -79,9 +80,9 @@ def train(
             raise RunDirError(f"cannot resume: {exc}") from None
         made_with = data.get("kernels")
         data = settings_of(data)
-        data["evaluation"] = {**data.get("evaluation", {}), **evaluation}
-        if "backend" in evaluation and evaluation["backend"] != "ray" and "ray_address" not in evaluation:
-            data["evaluation"]["ray_address"] = None
+        data["rollout"] = {**data.get("rollout", {}), **placement}
+        if "backend" in placement and placement["backend"] != "ray" and "ray_address" not in placement:
+            data["rollout"]["ray_address"] = None
         if generations is not None:
             data["generations"] = generations
         cfg = cfgmod.from_dict(data)
@@ -98,7 +99,7 @@ def train(
     here = kernels.record()
     if resume is not None:
         kernels.check_same(path, made_with, here)
-    ev = cfg.evaluation
+    ev = cfg.rollout
     backend = backends.make(ev.backend, ev.workers, ev.ray_address)
     stored = {**cfg.to_dict(), "versions": _versions(), "kernels": here}
     lock = RunLock(path)

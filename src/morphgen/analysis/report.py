@@ -26,18 +26,17 @@ def _load(exp: Path) -> tuple[Spec, pd.DataFrame, pd.DataFrame, pd.DataFrame, li
     """The spec, the scores, every run's generations table, the bandit's arm counts, and a line for
     each run left out of the tables for a reason the reader should know."""
     spec = stored_spec(exp)
-    evaluation = spec.evaluation
     box = spec.run.get("train_box", {})
     runs = [
         (task, variant, seed, {**box, **spec.variants[variant].get("train_box", {})})
         for task, variant, seed, _ in _run_dirs(exp, spec)
     ]
     scores = score_table.complete_blocks(
-        read_scores(exp / SCORES), runs, evaluation.get("split", "box"), evaluation.get("episodes", 1)
+        read_scores(exp / SCORES), runs, spec.scoring["split"], spec.scoring["episodes"]
     )  # only the spec's runs, and only those scored completely
     if scores.empty:
         held = f"no {SCORES}" if not (exp / SCORES).exists() else f"{SCORES} holds no run of the spec completely"
-        raise RunDirError(f"{exp} has no scored runs yet ({held}); finish some runs, then `morphgen evaluate {exp}`")
+        raise RunDirError(f"{exp} has no scored runs yet ({held}); finish some runs, then `morphgen score {exp}`")
     scored = set(zip(scores["task"], scores["variant"], scores["seed"], strict=True))
     tables, arms, notes = [], [], []
     for task, variant, seed, path in _run_dirs(exp, spec):

@@ -22,7 +22,7 @@ _HOMES = {
     "status": "readback",
     "check_run_matches": "runs",
     "run_state": "runs",
-    "evaluate": "score",
+    "score_experiment": "score",
     "RunSpec": "spec",
     "Spec": "spec",
     "load_spec": "spec",

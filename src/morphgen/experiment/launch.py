@@ -19,10 +19,10 @@ from tqdm import tqdm
 
 from morphgen import registry
 from morphgen.errors import ConfigError, RunDirError, Stopped
-from morphgen.evaluation import backends
 from morphgen.experiment.runs import check_run_matches, generations_of, run_state
-from morphgen.experiment.score import evaluate
+from morphgen.experiment.score import score_experiment
 from morphgen.experiment.spec import RunSpec, Spec, merge, stored_spec
+from morphgen.rollout import backends
 from morphgen.stopping import stop_on_signals
 from morphgen.store import (
     CONFIG,
@@ -52,8 +52,8 @@ def plan(spec: Spec, out: str | Path) -> Spec:
         old = stored_spec(exp)
         if old.name != spec.name:
             raise ConfigError(f"{exp} holds the experiment {old.name!r}, not {spec.name!r}; use another --out")
-        if old.run != spec.run or old.evaluation != spec.evaluation:
-            raise ConfigError(f"{exp} holds an experiment with other [run] or [evaluation] settings; use another --out")
+        if old.run != spec.run or old.scoring != spec.scoring:
+            raise ConfigError(f"{exp} holds an experiment with other [run] or [scoring] settings; use another --out")
         for label, table in old.variants.items():
             if spec.variants.get(label, table) != table:
                 raise ConfigError(f"{exp}: variant {label!r} has other settings than when the experiment started")
@@ -83,7 +83,7 @@ def _run_process() -> None:
     os.setpgrp()
 
 
-def _train_one(exp: str, run: RunSpec, evaluation: dict[str, Any], plugins: dict[str, dict[str, str]]) -> str:
+def _train_one(exp: str, run: RunSpec, placement: dict[str, Any], plugins: dict[str, dict[str, str]]) -> str:
     """Train (or resume) one run of the grid to its full length; returns its relative path.
 
     ``plugins``: the schedules, tasks and backends the experiment's process registered, by entry point.
@@ -93,9 +93,9 @@ def _train_one(exp: str, run: RunSpec, evaluation: dict[str, Any], plugins: dict
     registry.adopt(plugins)
     path = Path(exp) / run.rel
     if (path / MANIFEST).exists():
-        train(resume=path, evaluation=evaluation, progress=False)
+        train(resume=path, rollout=placement, progress=False)
     else:
-        data = merge(copy.deepcopy(run.config), {"evaluation": evaluation})
+        data = merge(copy.deepcopy(run.config), {"rollout": placement})
         train(data, out=path, force=(path / CONFIG).exists(), progress=False)
     return run.rel
 
@@ -113,7 +113,7 @@ def run_experiment(
     exp = Path(out)
     backends.check(backend, None, ray_address)  # what scoring will need, before the first run
     if backend == "ray" and ray_address not in (None, "auto"):
-        from morphgen.evaluation.backends.ray_cluster import check_reachable
+        from morphgen.rollout.backends.ray_cluster import check_reachable
 
         check_reachable(ray_address)
     spec = _open(exp, spec)
@@ -134,7 +134,7 @@ def run_experiment(
                 else:
                     _train_locally(exp, todo, jobs or backends.default_workers(), tick)
                 tick()
-            return evaluate(exp, backend=backend, ray_address=ray_address, progress=progress)  # every core
+            return score_experiment(exp, backend=backend, ray_address=ray_address, progress=progress)  # every core
     except Stopped as exc:
         done = sum(run_state(exp / rel, length)[0] == "done" for rel, length in lengths.items())
         raise Stopped(
@@ -188,9 +188,9 @@ def _keep_busy(
         while pending and len(running) < jobs:
             free = min(jobs, backends.default_workers()) - len(running)  # the cores no run holds
             cores = max(1, free // len(pending))
-            evaluation = {"backend": "serial"} if cores == 1 else {"backend": "processes", "workers": cores}
+            placement = {"backend": "serial"} if cores == 1 else {"backend": "processes", "workers": cores}
             run = pending.pop(0)
-            running[pool.submit(_train_one, str(exp), run, evaluation, registry.snapshot())] = run
+            running[pool.submit(_train_one, str(exp), run, placement, registry.snapshot())] = run
         finished, _ = wait(list(running), timeout=1.0, return_when=FIRST_COMPLETED)
         for future in finished:
             running.pop(future)

@@ -13,9 +13,9 @@ import pandas as pd
 from morphgen import config as cfgmod
 from morphgen import tasks
 from morphgen.errors import RunDirError
-from morphgen.evaluation import backends
 from morphgen.experiment.runs import generations_of, run_state
 from morphgen.experiment.spec import Spec, stored_spec
+from morphgen.rollout import backends
 from morphgen.store import (
     SCORE_COLUMNS,
     SCORE_KEYS,
@@ -114,7 +114,7 @@ def describe(spec: Spec) -> list[str]:
         lines[r.task, r.variant] = (
             f"{r.task}/{r.variant}: network {net.obs_dim}-{net.hidden}-{net.act_dim} ({net.n_weights} weights, "
             f"hidden {net.hidden_activation}), population {cfg.optimizer.popsize}, {cfg.generations} generations, "
-            f"episodes of at most {cfg.evaluation.max_steps} steps, profile {cfg.profile}, "
+            f"episodes of at most {cfg.rollout.max_steps} steps, profile {cfg.profile}, "
             f"schedule {cfg.schedule.name}" + (f" ({settings})" if settings else "")
         )
     return list(lines.values())
@@ -124,7 +124,7 @@ def estimate(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, float]]
     """Core-hours the grid takes at most (every episode to its step cap), from a short calibration
     of each task's steps per second on this machine; also returns the calibrated rates."""
     from morphgen.controller import Controller
-    from morphgen.evaluation import EnvPool, EpisodeBatch, run_batch
+    from morphgen.rollout import EnvPool, EpisodeBatch, run_batch
 
     rates: dict[str, float] = {}
     for name in spec.tasks:
@@ -142,7 +142,7 @@ def estimate(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, float]]
     for r in spec.runs():
         cfg = cfgmod.resolve(cfgmod.from_dict(r.config))
         task = tasks.get(cfg.task)
-        per_generation = (cfg.optimizer.popsize + len(task.validation_grid())) * cfg.evaluation.max_steps
-        scoring = (len(task.train_grid()) + len(task.test_set())) * spec.evaluation["episodes"]
-        total += (cfg.generations * per_generation + scoring * cfg.evaluation.max_steps) / rates[cfg.task]
+        per_generation = (cfg.optimizer.popsize + len(task.validation_grid())) * cfg.rollout.max_steps
+        scoring = (len(task.train_grid()) + len(task.test_set())) * spec.scoring["episodes"]
+        total += (cfg.generations * per_generation + scoring * cfg.rollout.max_steps) / rates[cfg.task]
     return total / 3600, rates

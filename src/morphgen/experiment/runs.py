@@ -16,7 +16,7 @@ from morphgen.store import (
 
 # Settings a run of an experiment may hold otherwise than its spec: its length grows with the spec,
 # and where episodes run is the launcher's choice.
-_RUN_MAY_DIFFER = ("generations", *(f"evaluation.{key}" for key in cfgmod.PLACEMENT))
+_RUN_MAY_DIFFER = ("generations", *(f"rollout.{key}" for key in cfgmod.PLACEMENT))
 
 
 def check_run_matches(path: Path, run: RunSpec) -> None:

@@ -10,9 +10,9 @@ from tqdm import tqdm
 
 from morphgen import score_table
 from morphgen.errors import RunDirError
-from morphgen.evaluation import backends
 from morphgen.experiment.runs import check_run_matches, run_state
 from morphgen.experiment.spec import stored_spec
+from morphgen.rollout import backends
 from morphgen.scoring import score_run
 from morphgen.store import (
     CONFIG,
@@ -27,7 +27,7 @@ from morphgen.store import (
 )
 
 
-def evaluate(
+def score_experiment(
     target: str | Path,
     *,
     backend: str = "processes",
@@ -44,8 +44,8 @@ def evaluate(
     target = Path(target)
     if (target / SPEC).exists():
         spec = stored_spec(target)
-        episodes = episodes or spec.evaluation["episodes"]
-        modes, split = spec.evaluation["scoring"], spec.evaluation["split"]
+        episodes = episodes or spec.scoring["episodes"]
+        modes, split = spec.scoring["modes"], spec.scoring["split"]
         for r in spec.runs():
             check_run_matches(target / r.rel, r)
         runs = [(r.task, r.variant, r.seed, target / r.rel, r.config.get("train_box", {})) for r in spec.runs()]

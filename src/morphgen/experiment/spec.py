@@ -15,16 +15,24 @@ from morphgen.checks import int_at_least, one_of
 from morphgen.errors import ConfigError, PluginError
 from morphgen.scoring import SCORINGS
 from morphgen.store import (
+    current_names,
     damaged_spec,
     read_spec,
     run_path,
 )
 from morphgen.tasks.base import SPLITS
 
-SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "evaluation")
+SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "scoring")
 
 
-EVALUATION_KEYS = ("episodes", "scoring", "split")
+SCORING_KEYS = ("episodes", "modes", "split")
+
+
+RENAMED = {"evaluation": "scoring"}
+"""The spec's tables under their names before the rename (old: new), as older specs hold them."""
+
+
+SCORING_RENAMED = {"scoring": "modes"}
 
 
 _FORMAT = 1
@@ -57,7 +65,7 @@ class Spec:
     seeds: list[int]
     run: dict[str, Any]
     variants: dict[str, dict[str, Any]]
-    evaluation: dict[str, Any]
+    scoring: dict[str, Any]
 
     def to_dict(self) -> dict[str, Any]:
         return {"format": _FORMAT, **dataclasses.asdict(self)}
@@ -97,7 +105,7 @@ def load_spec(path: str | Path | None = None, preset: str | None = None) -> Spec
 
 def spec_from_dict(data: dict[str, Any]) -> Spec:
     """Check every key of an experiment spec and every run it makes, before any work."""
-    data = {k: v for k, v in data.items() if k != "format"}
+    data = current_names({k: v for k, v in data.items() if k != "format"}, RENAMED)
     for key in data:
         if key not in SPEC_KEYS:
             raise ConfigError(f"unknown key {key!r} in the experiment spec; allowed: {', '.join(SPEC_KEYS)}")
@@ -127,36 +135,38 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
     run = data.get("run", {})
     if not isinstance(run, dict):
         raise ConfigError(f"[run] must be a table of run settings, got {run!r}")
+    run = current_names(run, where="run.")
     for key in ("task", "seed"):
         if key in run:
             raise ConfigError(f"run.{key}: set {key}s with the experiment's `{key}s`, not in [run]")
     variants = _variants(data.get("variants"))
     for where, table in [("run", run), *((f"variants.{k}", v) for k, v in variants.items())]:
-        episodes = table.get("evaluation", {})  # the run config's [evaluation]: where its episodes run
+        rollout = table.get("rollout", {})
         for key in cfgmod.PLACEMENT:
-            if isinstance(episodes, dict) and key in episodes:
+            if isinstance(rollout, dict) and key in rollout:
                 raise ConfigError(
-                    f"{where}.evaluation.{key}: where an experiment's episodes run is chosen when it is run "
+                    f"{where}.rollout.{key}: where an experiment's episodes run is chosen when it is run "
                     "(`morphgen experiment run --backend/--ray-address`), not in the spec; remove it"
                 )
-    evaluation = data.get("evaluation", {})
-    if not isinstance(evaluation, dict):
-        raise ConfigError(f"[evaluation] must be a table, got {evaluation!r}")
-    for key in evaluation:
-        if key not in EVALUATION_KEYS:
-            raise ConfigError(f"unknown key {key!r} in [evaluation]; allowed: {', '.join(EVALUATION_KEYS)}")
-    scorings = evaluation.get("scoring", ["fresh"])
-    scorings = [scorings] if isinstance(scorings, str) else scorings
-    if not isinstance(scorings, list) or not scorings or len(set(map(str, scorings))) != len(scorings):
-        raise ConfigError(f"evaluation.scoring must be a list of distinct {' and '.join(SCORINGS)}, got {scorings!r}")
-    for mode in scorings:
-        one_of("evaluation.scoring", mode, SCORINGS)
-    evaluation = {
-        "episodes": int_at_least("evaluation.episodes", evaluation.get("episodes", 1), 1),
-        "scoring": scorings,
-        "split": one_of("evaluation.split", evaluation.get("split", "box"), SPLITS),
+    scoring = data.get("scoring", {})
+    if not isinstance(scoring, dict):
+        raise ConfigError(f"[scoring] must be a table, got {scoring!r}")
+    scoring = current_names(scoring, SCORING_RENAMED, "scoring.")
+    for key in scoring:
+        if key not in SCORING_KEYS:
+            raise ConfigError(f"unknown key {key!r} in [scoring]; allowed: {', '.join(SCORING_KEYS)}")
+    modes = scoring.get("modes", ["fresh"])
+    modes = [modes] if isinstance(modes, str) else modes
+    if not isinstance(modes, list) or not modes or len(set(map(str, modes))) != len(modes):
+        raise ConfigError(f"scoring.modes must be a list of distinct {' and '.join(SCORINGS)}, got {modes!r}")
+    for mode in modes:
+        one_of("scoring.modes", mode, SCORINGS)
+    scoring = {
+        "episodes": int_at_least("scoring.episodes", scoring.get("episodes", 1), 1),
+        "modes": modes,
+        "split": one_of("scoring.split", scoring.get("split", "box"), SPLITS),
     }
-    spec = Spec(name, list(task_names), [int(s) for s in seeds], run, variants, evaluation)
+    spec = Spec(name, list(task_names), [int(s) for s in seeds], run, variants, scoring)
     size = len(spec.tasks) * len(spec.variants) * len(spec.seeds)
     if size > MAX_RUNS:
         raise ConfigError(f"the grid has {size:,} runs (tasks x variants x seeds); at most {MAX_RUNS:,}")
@@ -203,7 +213,7 @@ def _variants(raw: Any) -> dict[str, dict[str, Any]]:
                 raise ConfigError(
                     f"variants.{label}.{key}: set {key}s with the experiment's `{key}s`, not in a variant"
                 )
-        table = copy.deepcopy(table)
+        table = current_names(copy.deepcopy(table), where=f"variants.{label}.")
         if isinstance(table.get("schedule"), str):
             table["schedule"] = {"name": table["schedule"]}
         out[label] = table

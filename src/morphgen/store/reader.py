@@ -12,9 +12,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from morphgen.errors import RunDirError
+from morphgen.errors import ConfigError, RunDirError
 from morphgen.generalists import GeneralistSet
 from morphgen.store.layout import CONFIG, GENERALISTS, MANIFEST, TABLE
+from morphgen.store.renames import current_names
 from morphgen.store.table import check_table, complete_lines
 
 RECORDS = ("versions", "kernels")
@@ -27,7 +28,8 @@ def settings_of(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def read_config(path: str | Path) -> dict[str, Any]:
-    """A run directory's config.json; RunDirError if there is none or it is damaged."""
+    """A run directory's config.json, its settings under today's names; RunDirError if there is none or it
+    is damaged."""
     path = Path(path)
     if not (path / CONFIG).is_file():
         raise RunDirError(f"{path} is not a morphgen run directory (no {CONFIG})")
@@ -37,7 +39,10 @@ def read_config(path: str | Path) -> dict[str, Any]:
         raise RunDirError(f"{path / CONFIG} is damaged ({exc})") from None
     if not isinstance(config, dict):
         raise RunDirError(f"{path / CONFIG} is damaged (not a JSON object)")
-    return config
+    try:
+        return current_names(config)
+    except ConfigError as exc:
+        raise RunDirError(f"{path / CONFIG} is damaged ({exc})") from None
 
 
 def read_generalists(path: str | Path) -> GeneralistSet:

@@ -50,7 +50,7 @@ def _checked_rows(path: Path, data: bytes) -> bytes:
     if last == _OLD_LAST:
         return data
     if last != f"{ROW_CHECK}-".encode() + _digest(head):
-        raise RunDirError(f"{path}, line 1: the header is damaged; delete the file and `morphgen evaluate`")
+        raise RunDirError(f"{path}, line 1: the header is damaged; delete the file and `morphgen score`")
     kept = [head]
     for line in lines[1:]:
         body, _, check = line.rpartition(b",")
@@ -74,10 +74,10 @@ def read_scores(path: str | Path) -> pd.DataFrame:
         return pd.DataFrame()
     except (UnicodeDecodeError, pd.errors.ParserError, ValueError) as exc:
         reason = str(exc).splitlines()[0]
-        raise RunDirError(f"{path} is damaged ({reason}); delete it and `morphgen evaluate`") from None
+        raise RunDirError(f"{path} is damaged ({reason}); delete it and `morphgen score`") from None
     missing = [c for c in SCORE_COLUMNS if c not in scores]
     if missing:
-        raise RunDirError(f"{path} is damaged: no column {', '.join(missing)}; delete it and `morphgen evaluate`")
+        raise RunDirError(f"{path} is damaged: no column {', '.join(missing)}; delete it and `morphgen score`")
     for column in ("score", "seed", "morph_index", "episode", "steps"):
         values = pd.to_numeric(scores[column], errors="coerce")
         bad = ~np.isfinite(values.to_numpy(dtype=float))
@@ -85,7 +85,7 @@ def read_scores(path: str | Path) -> pd.DataFrame:
             line = int(np.flatnonzero(bad)[0]) + 2
             raise RunDirError(
                 f"{path} line {line}: {column} {scores[column].iloc[line - 2]!r} is not a finite number; "
-                "delete the file (or that run's rows) and `morphgen evaluate`"
+                "delete the file (or that run's rows) and `morphgen score`"
             )
         scores[column] = values.astype(float if column == "score" else np.int64)
     if "scoring" not in scores:

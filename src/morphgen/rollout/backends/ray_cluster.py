@@ -14,8 +14,8 @@ import socket
 
 from morphgen import kernels
 from morphgen.errors import ConfigError, ReproducibilityError
-from morphgen.evaluation.backends import split_batch
-from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
+from morphgen.rollout.backends import split_batch
+from morphgen.rollout.episodes import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
 MAX_RETRIES = 5
 CONNECT_TIMEOUT_S = 3.0
@@ -41,13 +41,13 @@ def check_reachable(address: str) -> None:
     """ConfigError within seconds if nothing answers at ``address`` (HOST:PORT), instead of Ray's long wait."""
     host, sep, port = address.rpartition(":")
     if not sep or not port.isdigit():
-        raise ConfigError(f"evaluation.ray_address must be 'auto' or HOST:PORT, got {address!r}")
+        raise ConfigError(f"rollout.ray_address must be 'auto' or HOST:PORT, got {address!r}")
     try:
         with socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S):
             pass
     except OSError as exc:
         raise ConfigError(
-            f"evaluation.ray_address: no Ray cluster answers at {address} ({exc}); "
+            f"rollout.ray_address: no Ray cluster answers at {address} ({exc}); "
             "start one with `ray start --head` or drop --ray-address for a local Ray"
         ) from None
 
@@ -67,7 +67,7 @@ class RayBackend:
                 try:
                     ray.init(address=address, log_to_driver=False, configure_logging=False)
                 except ConnectionError as exc:
-                    raise ConfigError(f"evaluation.ray_address: {exc}") from None
+                    raise ConfigError(f"rollout.ray_address: {exc}") from None
             self._owns_ray = True
         self.workers = workers if address is None else max(1, int(ray.cluster_resources().get("CPU", workers)))
         self._remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_run_slice)

@@ -16,16 +16,16 @@ from typing import Any, Protocol
 from morphgen import tasks
 from morphgen.checks import int_at_least
 from morphgen.errors import ConfigError
-from morphgen.evaluation.rollout import EpisodeBatch, EpisodeResults
 from morphgen.registry import Registry
+from morphgen.rollout.episodes import EpisodeBatch, EpisodeResults
 
 REGISTRY = Registry(
     "backend",
     "morphgen.backends",
     {
-        "serial": "morphgen.evaluation.backends.serial:SerialBackend",
-        "processes": "morphgen.evaluation.backends.processes:ProcessBackend",
-        "ray": "morphgen.evaluation.backends.ray_cluster:RayBackend",
+        "serial": "morphgen.rollout.backends.serial:SerialBackend",
+        "processes": "morphgen.rollout.backends.processes:ProcessBackend",
+        "ray": "morphgen.rollout.backends.ray_cluster:RayBackend",
     },
 )
 
@@ -69,13 +69,13 @@ def check(name: str, workers: int | None, ray_address: str | None = None) -> Non
     try:
         REGISTRY.canonical(name)
     except ConfigError as exc:
-        raise ConfigError(f"evaluation.backend: {exc}") from None
+        raise ConfigError(f"rollout.backend: {exc}") from None
     if workers is not None:
-        int_at_least("evaluation.workers", workers, 1)
+        int_at_least("rollout.workers", workers, 1)
         cores = default_workers()
         if ray_address is None and workers > MAX_WORKERS_PER_CORE * cores:
             raise ConfigError(
-                f"evaluation.workers = {workers} is more than {MAX_WORKERS_PER_CORE} per core "
+                f"rollout.workers = {workers} is more than {MAX_WORKERS_PER_CORE} per core "
                 f"({cores} cores here); use at most {MAX_WORKERS_PER_CORE * cores}"
             )
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
+from morphgen.rollout.episodes import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
 
 class SerialBackend:

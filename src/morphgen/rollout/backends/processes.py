@@ -26,8 +26,8 @@ from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 
 from morphgen.errors import WorkerError
-from morphgen.evaluation.backends import split_batch
-from morphgen.evaluation.rollout import EnvPool, EpisodeBatch, EpisodeResults, run_batch
+from morphgen.rollout.backends import split_batch
+from morphgen.rollout.episodes import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
 _CTX = mp.get_context("spawn")
 MAX_START_FAILURES = 3

@@ -1,0 +1,22 @@
+"""Settings under the names they had before a rename, read as today's, so that every run directory
+and experiment written before it still loads, resumes and reports."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from morphgen.errors import ConfigError
+
+RUN_SETTINGS = {"evaluation": "rollout"}
+"""A run's settings tables, old name: new name (``config.json``, ``--config`` files, specs' [run])."""
+
+
+def current_names(data: dict[str, Any], renamed: dict[str, str] = RUN_SETTINGS, where: str = "") -> dict[str, Any]:
+    """A copy of ``data`` with each key under an old name put under its new one, in place; ConfigError
+    if both names are given."""
+    for old, new in renamed.items():
+        if old in data and new in data:
+            raise ConfigError(
+                f"{where}{old} and {where}{new} name the same settings: give {where}{new} only ({old} is its old name)"
+            )
+    return {renamed.get(key, key): value for key, value in data.items()}
