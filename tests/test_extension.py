@@ -1,5 +1,6 @@
 """Extension: user schedules, tasks and backends from outside the package; contracts over every registered name."""
 
+import dataclasses
 import subprocess
 import sys
 import textwrap
@@ -366,3 +367,53 @@ def test_the_task_checker_names_a_task_whose_spaces_are_not_its_environments(use
         PluginError, match=r"task 'wrong-act-bipedal' \(my_wrong_act_task:TASK\) declares obs_dim 24 and act_dim 5"
     ):
         check_task("wrong-act-bipedal")
+
+
+class _OldBackend(backends.REGISTRY.load("serial")):
+    def run(self, batch, generation):  # written to a protocol that passed the generation
+        return super().run(batch)
+
+
+class _NoAddressBackend:
+    def __init__(self, workers):
+        self.workers = workers
+
+
+class _OldStepper:
+    def __init__(self, envs):
+        self.envs = envs
+
+    def reset(self, seeds):  # before reset took the observations to fill
+        pass
+
+    def step(self, actions, obs):
+        pass
+
+    def swap(self, a, b):
+        pass
+
+
+_NOT_A_TASK = {"name": "old-plugin"}
+_OLD_STEPPER_TASK = dataclasses.replace(tasks.get("bipedal"), name="old-plugin", lockstep=_OldStepper)
+
+
+@pytest.mark.parametrize(
+    ("kind", "plugin", "match"),
+    [
+        ("backend", _OldBackend, r"run\(self, batch, generation\) cannot be called as run\(batch\)"),
+        ("backend", _NoAddressBackend, r"cls\(workers\) cannot be called as cls\(workers=N, address=A\)"),
+        ("task", "test_extension:_OLD_STEPPER_TASK", r"reset\(self, seeds\) cannot be called as reset\(seeds, obs\)"),
+        ("task", "morphgen.tasks.bipedal:TASK", r"is registered as 'old-plugin' but calls itself 'bipedal'"),
+        ("task", "test_extension:_NOT_A_TASK", r"is a dict, not a morphgen.tasks.Task"),
+    ],
+)
+def test_a_task_or_backend_written_to_another_protocol_is_refused_when_first_used_naming_it(kind, plugin, match):
+    registry = {"backend": backends.REGISTRY, "task": tasks.REGISTRY}[kind]
+    registry.register("old-plugin", plugin)
+    settings = {"rollout": {"backend": "old-plugin"}} if kind == "backend" else {"task": "old-plugin"}
+    try:
+        with pytest.raises(PluginError, match=f"{kind} 'old-plugin' \\(.*\\)[: ].*{match}"):
+            morphgen.train(small(**settings), out="/nonexistent/never", progress=False)
+    finally:
+        registry._entries.pop("old-plugin")
+        registry._loaded.pop("old-plugin", None)

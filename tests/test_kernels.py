@@ -17,17 +17,22 @@ from morphgen import fixedmath, kernels
 from morphgen.errors import ReproducibilityError
 
 # Each the way a machine with other CPU features would choose its kernels (numpy's SIMD level,
-# OpenBLAS's core, torch's ATen capability, MKL's instruction set).
+# OpenBLAS's core, torch's ATen capability, MKL's instruction set). Each value of each variable is in
+# one of the two: were any to change a number, that run would differ from the default's.
+NPY_BASELINE = "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"
 KERNEL_CHOICES = {
     "default": {},
-    "openblas-haswell": {"OPENBLAS_CORETYPE": "Haswell"},
-    "openblas-prescott": {"OPENBLAS_CORETYPE": "Prescott"},
-    "aten-avx2": {"ATEN_CPU_CAPABILITY": "avx2"},
-    "mkl-avx2": {"MKL_ENABLE_INSTRUCTIONS": "AVX2"},
-    "mkl-sse4_2": {"MKL_ENABLE_INSTRUCTIONS": "SSE4_2"},
-    "aten-avx2-mkl-avx2": {"ATEN_CPU_CAPABILITY": "avx2", "MKL_ENABLE_INSTRUCTIONS": "AVX2"},
-    "numpy-avx2": {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"},
-    "numpy-baseline": {"NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"},
+    "avx2-haswell": {
+        "OPENBLAS_CORETYPE": "Haswell",
+        "ATEN_CPU_CAPABILITY": "avx2",
+        "MKL_ENABLE_INSTRUCTIONS": "AVX2",
+        "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
+    },
+    "baseline-prescott": {
+        "OPENBLAS_CORETYPE": "Prescott",
+        "MKL_ENABLE_INSTRUCTIONS": "SSE4_2",
+        "NPY_DISABLE_CPU_FEATURES": NPY_BASELINE,
+    },
 }
 KERNEL_VARIABLES = {key for env in KERNEL_CHOICES.values() for key in env} | {"GLIBC_TUNABLES"}
 
@@ -93,7 +98,7 @@ def test_workers_started_under_other_kernels_give_the_serial_table(tmp_path, mon
     morphgen.train(_small("serial"), out=tmp_path / "serial", progress=False)
     # Workers inherit the environment as they start; this process's numpy and BLAS are already chosen.
     monkeypatch.setenv("OPENBLAS_CORETYPE", "Prescott")
-    monkeypatch.setenv("NPY_DISABLE_CPU_FEATURES", KERNEL_CHOICES["numpy-baseline"]["NPY_DISABLE_CPU_FEATURES"])
+    monkeypatch.setenv("NPY_DISABLE_CPU_FEATURES", NPY_BASELINE)
     for backend in ("processes", "ray"):
         morphgen.train(_small(backend), out=tmp_path / backend, progress=False)
         _same_run(tmp_path / "serial", tmp_path / backend)

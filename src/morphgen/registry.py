@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import inspect
+from collections.abc import Callable
 from importlib import metadata
 from typing import Any
 
@@ -31,10 +33,22 @@ def adopt(entries: dict[str, dict[str, str]]) -> None:
 
 
 class Registry:
-    """Names -> entry points for one kind of plugin (``kind``: "schedule", "task", "backend")."""
+    """Names -> entry points for one kind of plugin (``kind``: "schedule", "task", "backend").
 
-    def __init__(self, kind: str, group: str, builtins: dict[str, str], aliases: dict[str, str] | None = None):
+    ``check(name, obj)``, if given, runs once on each object as it is first loaded and raises
+    PluginError if the object cannot be used as morphgen will use it (``check_call``).
+    """
+
+    def __init__(
+        self,
+        kind: str,
+        group: str,
+        builtins: dict[str, str],
+        aliases: dict[str, str] | None = None,
+        check: Callable[[str, Any], None] | None = None,
+    ):
         _ALL[kind] = self
+        self._check, self._checked = check, set()
         self.kind, self.group = kind, group
         self._entries = dict(builtins)
         self._builtins = frozenset(builtins)
@@ -52,6 +66,11 @@ class Registry:
                 return obj
 
             return deco
+        if not isinstance(target, str) and not hasattr(target, "__qualname__"):
+            raise ConfigError(
+                f"{self.kind} {name!r}: register {type(target).__name__} objects by their entry point, "
+                "'module:attr' (only a class or function knows where it is defined)"
+            )
         entry = target if isinstance(target, str) else f"{target.__module__}:{target.__qualname__}"
         if ":" not in entry:
             raise ConfigError(f"{self.kind} {name!r}: an entry point is 'module:attr', got {entry!r}")
@@ -61,6 +80,7 @@ class Registry:
             if taken is not None and taken != entry:
                 raise ConfigError(f"{self.kind} {key!r} is already registered (as {taken}); pick another name")
         self._entries[name] = entry
+        self._checked.discard(name)
         for alias in aliases:
             self._aliases[alias] = name
         if not isinstance(target, str):
@@ -104,6 +124,10 @@ class Registry:
         """The entry point of ``name``: what a worker needs to find it."""
         return self._entries[self.canonical(name)]
 
+    def describe(self, name: str) -> str:
+        """``name`` as errors name a plugin: its kind, name and entry point."""
+        return f"{self.kind} {name!r} ({self.entry(name)})"
+
     def load(self, name: str) -> Any:
         """The object ``name`` stands for (imported on first use)."""
         name = self.canonical(name)
@@ -116,6 +140,9 @@ class Registry:
                 raise PluginError(
                     f"{self.kind} {name!r}: its entry point {entry!r} cannot be loaded ({reason})"
                 ) from None
+        if self._check is not None and name not in self._checked:
+            self._check(name, self._loaded[name])
+            self._checked.add(name)
         return self._loaded[name]
 
     def user_entries(self) -> dict[str, str]:
@@ -127,6 +154,27 @@ class Registry:
         for name, entry in entries.items():
             if self._entries.get(name) != entry:
                 self.register(name, entry)
+
+
+def check_call(
+    what: str, fn: Any, call: str, args: tuple = (), kwargs: dict[str, Any] | None = None, protocol: str = ""
+) -> None:
+    """PluginError if ``fn`` cannot take ``args`` and ``kwargs``, the call morphgen makes (``call``, as
+    the error shows it); ``what`` names the plugin, ``protocol`` where the calls are described. A
+    callable whose signature cannot be read (a builtin) passes."""
+    see = f" (see {protocol})" if protocol else ""
+    if not callable(fn):
+        raise PluginError(f"{what} has no method {call}{see}")
+    try:
+        signature = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return
+    try:
+        signature.bind(*args, **(kwargs or {}))
+    except TypeError:
+        raise PluginError(
+            f"{what}: {call.split('(')[0]}{signature} cannot be called as {call}, as morphgen calls it{see}"
+        ) from None
 
 
 def load_entry(entry: str) -> Any:

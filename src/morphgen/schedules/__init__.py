@@ -10,13 +10,12 @@ installed packages can add theirs through the ``morphgen.schedules`` entry-point
 from __future__ import annotations
 
 import dataclasses
-import inspect
 from typing import Any, Protocol
 
 import numpy as np
 
 from morphgen.errors import ConfigError, PluginError
-from morphgen.registry import Registry
+from morphgen.registry import Registry, check_call
 
 
 class Schedule(Protocol):
@@ -63,8 +62,30 @@ _BUILTINS = {
     "feature-curriculum": "morphgen.schedules.feature_curriculum:FeatureCurriculum",
 }
 _GIVEN = ("low", "high", "grid")
+# method: how Algorithm 1 calls it (arguments after self), as the error shows it
+_CALLS = {
+    "propose": ((0, None), "propose(generation, rng)"),
+    "observe": ((0, None, 0.0, 0.0), "observe(generation, morphology, f, pop_best)"),
+    "record": ((), "record()"),
+    "state": ((), "state()"),
+    "load_state": (({},), "load_state(state)"),
+}
+
+
+def _check_protocol(name: str, cls: type) -> None:
+    """PluginError naming the schedule, its entry point and the expected call if ``cls`` lacks a method
+    of the ``Schedule`` protocol or takes other arguments (a plugin written to an earlier protocol)."""
+    for method, (args, call) in _CALLS.items():
+        found = getattr(cls, method, None)
+        check_call(REGISTRY.describe(name), found, call, (None, *args), protocol="morphgen.schedules.Schedule")
+
+
 REGISTRY = Registry(
-    "schedule", "morphgen.schedules", _BUILTINS, aliases={"mab": "bandit", "border_incr": "border-incremental"}
+    "schedule",
+    "morphgen.schedules",
+    _BUILTINS,
+    aliases={"mab": "bandit", "border_incr": "border-incremental"},
+    check=_check_protocol,
 )
 
 
@@ -107,7 +128,6 @@ def make(name: str, low: np.ndarray, high: np.ndarray, grid: np.ndarray, **setti
                 f"allowed: {', '.join(allowed) or '(none)'}"
             )
     cls = REGISTRY.load(canonical(name))
-    check_protocol(canonical(name), cls)
     return cls(low=np.asarray(low, float), high=np.asarray(high, float), grid=np.asarray(grid, float), **settings)
 
 
@@ -132,31 +152,3 @@ def checked_proposal(name: str, task: Any, proposal: Any, generation: int) -> np
             f"training box ({box}): the run would train on test-set morphologies"
         )
     return morphology
-
-
-# method: how Algorithm 1 calls it (arguments after self), as the error shows it
-_CALLS = {
-    "propose": ((0, None), "propose(generation, rng)"),
-    "observe": ((0, None, 0.0, 0.0), "observe(generation, morphology, f, pop_best)"),
-    "record": ((), "record()"),
-    "state": ((), "state()"),
-    "load_state": (({},), "load_state(state)"),
-}
-
-
-def check_protocol(name: str, cls: type) -> None:
-    """PluginError naming the schedule, its entry point and the expected call if ``cls`` lacks a method
-    of the ``Schedule`` protocol or takes other arguments (a plugin written to an earlier protocol)."""
-    for method, (args, expected) in _CALLS.items():
-        found = getattr(cls, method, None)
-        if not callable(found):
-            raise PluginError(f"schedule {name!r} ({REGISTRY.entry(name)}) has no method {expected}")
-        try:
-            inspect.signature(found).bind(None, *args)
-        except TypeError:
-            raise PluginError(
-                f"schedule {name!r} ({REGISTRY.entry(name)}): {method}{inspect.signature(found)} cannot be called "
-                f"as {expected}, as morphgen calls it (see morphgen.schedules.Schedule)"
-            ) from None
-        except ValueError:
-            continue  # no signature to read (a builtin): it is called as it is

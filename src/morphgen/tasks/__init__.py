@@ -13,8 +13,9 @@ from typing import Any
 import gymnasium as gym
 
 from morphgen.errors import PluginError
-from morphgen.registry import Registry
+from morphgen.registry import Registry, check_call, load_entry
 from morphgen.tasks.base import Morphology, Param, Task
+from morphgen.tasks.stepping import check_stepper
 
 MAX_EPISODE_STEPS = 1000
 
@@ -28,12 +29,27 @@ _GYM_IDS = {
     "morphgen/Walker2d-v0": "morphgen.tasks.walker2d:MorphWalker2d",
     "morphgen/Ant-v0": "morphgen.tasks.ant:MorphAnt",
 }
-REGISTRY = Registry("task", "morphgen.tasks", _BUILTINS)
 
 
-def register(name: str, target: str | Task | None = None) -> Any:
-    """Add task ``name``: ``register("hopper", "mypkg.hopper:TASK")`` (a ``Task`` whose ``name`` is
-    ``name``), or the Task object itself from an importable module."""
+def _check_task(name: str, task: Any) -> None:
+    """PluginError naming the task if it is not a ``Task`` called ``name`` whose environment factory and
+    lockstep take the calls morphgen makes."""
+    what = REGISTRY.describe(name)
+    if not isinstance(task, Task):
+        raise PluginError(f"{what} is a {type(task).__name__}, not a morphgen.tasks.Task")
+    if task.name != name:
+        raise PluginError(f"{what} is registered as {name!r} but calls itself {task.name!r}")
+    check_call(what, task.env_factory, "env_factory(morphology=m, **env)", kwargs={"morphology": None})
+    if task.lockstep is not None:
+        check_stepper(what, load_entry(task.lockstep) if isinstance(task.lockstep, str) else task.lockstep)
+
+
+REGISTRY = Registry("task", "morphgen.tasks", _BUILTINS, check=_check_task)
+
+
+def register(name: str, target: str) -> Any:
+    """Add task ``name``: ``register("hopper", "mypkg.hopper:TASK")``, the entry point of a ``Task``
+    whose ``name`` is ``name`` (by entry point, so that worker processes find it too)."""
     return REGISTRY.register(name, target)
 
 

@@ -16,8 +16,24 @@ from typing import Any, Protocol
 from morphgen import tasks
 from morphgen.checks import int_at_least
 from morphgen.errors import ConfigError
-from morphgen.registry import Registry
+from morphgen.registry import Registry, check_call
 from morphgen.rollout.episodes import EpisodeBatch, EpisodeResults
+
+# how a run calls a backend (arguments after self for methods), as the error shows it
+_CALLS = {
+    "run": ((None,), {}, "run(batch)"),
+    "close": ((), {"abort": False}, "close(abort=False)"),
+}
+
+
+def _check_backend(name: str, cls: Any) -> None:
+    """PluginError naming the backend if it cannot be built as ``cls(workers=N, address=A)`` or lacks
+    a method of the ``Backend`` protocol, or takes other arguments."""
+    what, protocol = REGISTRY.describe(name), "morphgen.rollout.backends.Backend"
+    check_call(what, cls, "cls(workers=N, address=A)", kwargs={"workers": 1, "address": None}, protocol=protocol)
+    for method, (args, kwargs, call) in _CALLS.items():
+        check_call(what, getattr(cls, method, None), call, (None, *args), kwargs, protocol=protocol)
+
 
 REGISTRY = Registry(
     "backend",
@@ -27,6 +43,7 @@ REGISTRY = Registry(
         "processes": "morphgen.rollout.backends.processes:ProcessBackend",
         "ray": "morphgen.rollout.backends.ray_cluster:RayBackend",
     },
+    check=_check_backend,
 )
 
 
