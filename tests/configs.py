@@ -19,6 +19,21 @@ def tiny_run(**extra) -> dict:
     return data
 
 
+def tiny_spec(**extra) -> dict:
+    """A small real experiment: bipedal, seeds 0 and 1, random and a fast-forgetting bandit, runs of
+    3 generations of 4 candidates and 25-step episodes, one scoring episode per morphology."""
+    data = {
+        "name": "tiny",
+        "tasks": ["bipedal"],
+        "seeds": [0, 1],
+        "run": {"generations": 3, "checkpoint_every": 1, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 25}},
+        "variants": {"random": {"schedule": "random"}, "bandit-fast": {"schedule": {"name": "bandit", "gamma": 0.2}}},
+        "scoring": {"episodes": 1},
+    }
+    data.update(extra)
+    return data
+
+
 def table(run) -> pd.DataFrame:
     """A run's generations.csv without its wall times: what must be the same bytes on any machine."""
     return pd.read_csv(Path(run) / "generations.csv").drop(columns="wall_s")

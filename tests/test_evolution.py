@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from configs import table
+from configs import table, tiny_run
 
 import morphgen
 from morphgen import config as cfgmod
@@ -22,17 +22,7 @@ from morphgen.errors import ConfigError, RunDirError
 
 def small(task="bipedal", schedule="random", generations=3, **extra):
     """A short real run: real simulators, small population, short episodes."""
-    data = {
-        "task": task,
-        "seed": 7,
-        "generations": generations,
-        "checkpoint_every": 2,
-        "schedule": {"name": schedule},
-        "optimizer": {"popsize": 6},
-        "rollout": {"backend": "serial", "max_steps": 40},
-    }
-    data.update(extra)
-    return data
+    return tiny_run(task=task, schedule={"name": schedule}, generations=generations, **extra)
 
 
 @pytest.mark.parametrize("task", ["bipedal", "walker2d", "ant"])
@@ -43,7 +33,7 @@ def test_short_run_writes_every_file(tmp_path, task):
         assert (out / name).exists(), name
     run = morphgen.load_run(out)
     cfg = run.config
-    assert cfg["task"] == task and cfg["seed"] == 7 and cfg["generations"] == 3
+    assert cfg["task"] == task and cfg["seed"] == 3 and cfg["generations"] == 3
     assert cfg["optimizer"]["stdev_init"] == (0.01 if task == "ant" else 0.1)
     assert cfg["schedule"]["settings"]["gamma"] == 0.01 and "torch" in cfg["versions"]
     df = run.generations
@@ -52,7 +42,7 @@ def test_short_run_writes_every_file(tmp_path, task):
     assert len([c for c in df.columns if c.startswith("val_")]) == 36
     assert len([c for c in df.columns if c.startswith("alpha_")]) == 36
     assert np.allclose(df["f"], df[[f"val_{k:02d}" for k in range(36)]].mean(axis=1))
-    assert (df["env_steps"] > 0).all() and (df["env_steps"] <= (6 + 36) * 40).all()
+    assert (df["env_steps"] > 0).all() and (df["env_steps"] <= (4 + 36) * 30).all()
     assert df["g_grew"].iloc[0]
     assert len(run.generalists) == df["g_grew"].sum() == summary.generalists
     assert run.generalists[0].generation == 0 and run.generalists[0].f == df.loc[0, "f"]
@@ -90,7 +80,7 @@ def test_extending_a_run_equals_running_it_straight(tmp_path):
 
 
 def test_shared_episode_seeds_option(tmp_path):
-    data = small(rollout={"backend": "serial", "max_steps": 40, "episode_seeds": "shared"})
+    data = small(rollout={"backend": "serial", "max_steps": 30, "episode_seeds": "shared"})
     morphgen.train(data, out=tmp_path / "crn", progress=False)
     morphgen.train(small(), out=tmp_path / "ind", progress=False)
     assert not table(tmp_path / "crn").equals(table(tmp_path / "ind"))

@@ -10,21 +10,14 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from configs import table
+from configs import table, tiny_spec
 
 import morphgen
 from morphgen import experiment, store
 from morphgen.cli import main as cli_main
 from morphgen.errors import ConfigError, RunDirError
 
-TINY = {
-    "name": "tiny",
-    "tasks": ["bipedal"],
-    "seeds": [0, 1],
-    "run": {"generations": 3, "checkpoint_every": 1, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 25}},
-    "variants": {"random": {"schedule": "random"}, "bandit-fast": {"schedule": {"name": "bandit", "gamma": 0.2}}},
-    "scoring": {"episodes": 1},
-}
+TINY = tiny_spec()
 
 
 def write_spec(path: Path, data: dict) -> Path:

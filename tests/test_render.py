@@ -4,6 +4,7 @@ import re
 
 import numpy as np
 import pytest
+from configs import tiny_run
 from PIL import Image
 
 import morphgen
@@ -20,13 +21,7 @@ except RenderUnavailable:
 
 def short_run(tmp_path, task, generations=2, max_steps=40):
     out = tmp_path / task
-    data = {
-        "task": task,
-        "seed": 2,
-        "generations": generations,
-        "optimizer": {"popsize": 4},
-        "rollout": {"backend": "serial", "max_steps": max_steps},
-    }
+    data = tiny_run(task=task, seed=2, generations=generations, rollout={"backend": "serial", "max_steps": max_steps})
     morphgen.train(data, out=out, progress=False)
     return out
 

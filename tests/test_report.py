@@ -7,6 +7,7 @@ import shutil
 import numpy as np
 import pandas as pd
 import pytest
+from configs import tiny_spec
 from PIL import Image
 from scipy import stats as sps
 
@@ -16,14 +17,12 @@ from morphgen.analysis import stats as st
 from morphgen.cli import main as cli_main
 from morphgen.errors import RunDirError
 
-SPEC = {
-    "name": "tiny-report",
-    "tasks": ["bipedal"],
-    "seeds": [0, 1, 2],
-    "run": {"generations": 3, "checkpoint_every": 1, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 25}},
-    "variants": {"random": {"schedule": "random"}, "bandit": {"schedule": "bandit"}},
-    "scoring": {"modes": ["fresh", "validation"]},
-}
+SPEC = tiny_spec(
+    name="tiny-report",
+    seeds=[0, 1, 2],
+    variants={"random": {"schedule": "random"}, "bandit": {"schedule": "bandit"}},
+    scoring={"modes": ["fresh", "validation"]},
+)
 
 
 def test_mann_whitney_p_is_scipys_and_a12_holm_iqm_match_hand_worked_values():

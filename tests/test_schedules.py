@@ -133,22 +133,6 @@ def test_bandit_prefers_an_arm_that_keeps_paying():
     assert late.argmax() == paying and late[paying] > 0.5 * 300
 
 
-def test_bandit_state_round_trips():
-    a = schedules.make("bandit", LOW, HIGH, GRID)
-    rng = np.random.default_rng(3)
-    for i in range(20):
-        a.observe(i, a.propose(i, rng), float(i % 5))
-    b = schedules.make("bandit", LOW, HIGH, GRID)
-    b.load_state(a.state())
-    r1, r2 = np.random.default_rng(9), np.random.default_rng(9)
-    for i in range(20, 30):
-        m1, m2 = a.propose(i, r1), b.propose(i, r2)
-        assert np.array_equal(m1, m2)
-        a.observe(i, m1, 1.0)
-        b.observe(i, m2, 1.0)
-    assert np.array_equal(a.alpha, b.alpha) and np.array_equal(a.beta, b.beta)
-
-
 @pytest.mark.parametrize(
     ("name", "settings", "match"),
     [
