@@ -8,6 +8,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from configs import tiny_run
 
 import morphgen
 from morphgen import config as cfgmod
@@ -246,15 +247,7 @@ def test_authors_profile_sets_every_item_and_each_can_be_flipped_alone():
 
 
 def test_an_authors_run_resumes_in_its_profile(tmp_path):
-    data = {
-        "task": "walker2d",
-        "profile": "authors",
-        "seed": 1,
-        "generations": 2,
-        "checkpoint_every": 1,
-        "optimizer": {"popsize": 4},
-        "rollout": {"backend": "serial", "max_steps": 20},
-    }
+    data = tiny_run(task="walker2d", profile="authors", generations=2, rollout={"backend": "serial", "max_steps": 20})
     morphgen.train(data, out=tmp_path / "r", progress=False)
     morphgen.train(resume=tmp_path / "r", generations=3, progress=False)
     stored = morphgen.load_run(tmp_path / "r").config
