@@ -1,4 +1,4 @@
-"""Throughput of morphgen's evaluation engine against plain gymnasium and a naive reference loop.
+"""Throughput of morphgen's rollout engine against plain gymnasium and a naive reference loop.
 
 Per task, at the default morphology (the population phase of (d) at the training box's centre):
   (a) raw_steps_per_s           a bare loop over the task's own gymnasium environment (BipedalWalker-v3,
@@ -9,7 +9,7 @@ Per task, at the default morphology (the population phase of (d) at the training
   (c) parallel_over_batched     the processes backend on every core running the same batches, relative to (b)
   (d) generation_speedup_vs_naive  env-steps per second over a full generation (population + 36
       validations) of morphgen (processes backend) over a naive reference written here in the style of the
-      paper's authors' code (a fresh env per evaluation, an unbatched network call per step, a serial
+      paper's authors' code (a fresh env per episode, an unbatched network call per step, a serial
       population, validation spread over every core). The two networks lay their weights out differently,
       so the same weights make different episodes: seconds per generation (also printed) compare unequal
       work, steps per second do not. The optimiser's update is left out of both: it is the same code.
@@ -43,10 +43,10 @@ import numpy as np
 import morphgen  # noqa: F401  (registers the environments)
 from morphgen import kernels, tasks
 from morphgen.controller import Controller
+from morphgen.optimizer import default_popsize
 from morphgen.rollout import EnvPool, EpisodeBatch, run_batch
 from morphgen.rollout.backends import default_workers
 from morphgen.rollout.backends.processes import ProcessBackend
-from morphgen.optimizer import default_popsize
 
 GYMNASIUM = {
     "bipedal": ("BipedalWalker-v3", {}),

@@ -109,7 +109,7 @@ def test_resume_after_sigkill_equals_uninterrupted_run(tmp_path):
         "--quiet",
     ]
     straight, killed = tmp_path / "straight", tmp_path / "killed"
-    subprocess.run(_cli("train", *args, "--generations", "9", "--out", straight), check=True)
+    alongside = subprocess.Popen(_cli("train", *args, "--generations", "9", "--out", straight))
     proc = subprocess.Popen(_cli("train", *args, "--generations", "9", "--out", killed))
     deadline = time.time() + 120
     while time.time() < deadline:
@@ -123,6 +123,7 @@ def test_resume_after_sigkill_equals_uninterrupted_run(tmp_path):
     partial = morphgen.load_run(killed).generations
     assert 5 <= len(partial) < 9, "killed mid-way"
     subprocess.run(_cli("train", "--resume", killed, "--quiet"), check=True)
+    assert alongside.wait(timeout=120) == 0
     pd.testing.assert_frame_equal(table(straight), table(killed), check_exact=True)
     assert np.array_equal(morphgen.load_run(straight).final, morphgen.load_run(killed).final)
 
