@@ -20,19 +20,13 @@ from morphgen.store import (
     read_spec,
     run_path,
 )
+from morphgen.store.renames import SCORING_SETTINGS, SPEC_TABLES
 from morphgen.tasks.base import SPLITS
 
 SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "scoring")
 
 
 SCORING_KEYS = ("episodes", "modes", "split")
-
-
-RENAMED = {"evaluation": "scoring"}
-"""The spec's tables under their names before the rename (old: new), as older specs hold them."""
-
-
-SCORING_RENAMED = {"scoring": "modes"}
 
 
 _FORMAT = 1
@@ -105,7 +99,7 @@ def load_spec(path: str | Path | None = None, preset: str | None = None) -> Spec
 
 def spec_from_dict(data: dict[str, Any]) -> Spec:
     """Check every key of an experiment spec and every run it makes, before any work."""
-    data = current_names({k: v for k, v in data.items() if k != "format"}, RENAMED)
+    data = current_names({k: v for k, v in data.items() if k != "format"}, SPEC_TABLES)
     for key in data:
         if key not in SPEC_KEYS:
             raise ConfigError(f"unknown key {key!r} in the experiment spec; allowed: {', '.join(SPEC_KEYS)}")
@@ -151,7 +145,7 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
     scoring = data.get("scoring", {})
     if not isinstance(scoring, dict):
         raise ConfigError(f"[scoring] must be a table, got {scoring!r}")
-    scoring = current_names(scoring, SCORING_RENAMED, "scoring.")
+    scoring = current_names(scoring, SCORING_SETTINGS, "scoring.")
     for key in scoring:
         if key not in SCORING_KEYS:
             raise ConfigError(f"unknown key {key!r} in [scoring]; allowed: {', '.join(SCORING_KEYS)}")

@@ -10,6 +10,12 @@ from morphgen.errors import ConfigError
 RUN_SETTINGS = {"evaluation": "rollout"}
 """A run's settings tables, old name: new name (``config.json``, ``--config`` files, specs' [run])."""
 
+SPEC_TABLES = {"evaluation": "scoring"}
+"""An experiment spec's tables (``experiment.json``, spec files)."""
+
+SCORING_SETTINGS = {"scoring": "modes"}
+"""The settings of a spec's [scoring] table."""
+
 
 def current_names(data: dict[str, Any], renamed: dict[str, str] = RUN_SETTINGS, where: str = "") -> dict[str, Any]:
     """A copy of ``data`` with each key under an old name put under its new one, in place; ConfigError
