@@ -103,6 +103,30 @@ def _stop_at(cmd: list[str], exp: Path, checkpoint: int, sig: int) -> tuple[int,
     return proc.returncode, err
 
 
+IDLE_RUN_PROCESS = """
+import concurrent.futures, multiprocessing, os, signal, time
+import tqdm
+from morphgen.experiment import launch
+
+def hold_a_named_semaphore():
+    tqdm.tqdm(disable=True)  # tqdm's lock, as every run's progress bar makes it
+    return os.getpid()
+
+if __name__ == "__main__":
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=context, initializer=launch._run_process) as pool:
+        os.kill(pool.submit(hold_a_named_semaphore).result(), signal.SIGTERM)  # between two runs
+        time.sleep(1)
+"""
+
+
+def test_a_run_process_stopped_between_runs_leaves_nothing_for_the_resource_tracker_to_warn_of(tmp_path):
+    script = tmp_path / "idle.py"
+    script.write_text(IDLE_RUN_PROCESS)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert "leaked semaphore" not in done.stderr, done.stderr
+
+
 def test_ctrl_c_sigterm_and_sigkill_mid_grid_then_rerun_equal_straight_runs_scoring_every_episode_once(tmp_path):
     spec_path = write_spec(tmp_path / "tiny.toml", {**TINY, "run": {**TINY["run"], "generations": 5}})
     exp = tmp_path / "exp"

@@ -76,11 +76,19 @@ def _open(exp: Path, spec: Spec) -> Spec:
 
 
 def _run_process() -> None:
-    """In a run process: end when the experiment's process ends, however it ends (Linux), and leave
-    Ctrl-C to the experiment's process (its own process group), which stops each run once."""
+    """In a run process: end when the experiment's process ends, however it ends (Linux), leave
+    Ctrl-C to the experiment's process (its own process group), which stops each run once, and
+    end on SIGTERM between runs too as Python ends, releasing what the process holds."""
     with contextlib.suppress(OSError):
         ctypes.CDLL("libc.so.6").prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     os.setpgrp()
+    signal.signal(signal.SIGTERM, _exit)
+
+
+def _exit(signum: int, _frame: object) -> None:
+    # Killed outright, a process leaves its named semaphores (tqdm's lock, a queue's) to the
+    # resource tracker, which then warns on the experiment's stderr.
+    raise SystemExit(128 + signum)
 
 
 def _train_one(exp: str, run: RunSpec, placement: dict[str, Any], plugins: dict[str, dict[str, str]]) -> str:
