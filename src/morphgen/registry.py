@@ -177,6 +177,13 @@ def check_call(
         ) from None
 
 
+def check_methods(what: str, cls: Any, calls: dict[str, tuple[tuple, dict[str, Any], str]], protocol: str) -> None:
+    """``check_call`` for each method of ``calls`` (name: (arguments after self, keywords, the call as
+    the error shows it)) on class ``cls``."""
+    for method, (args, kwargs, call) in calls.items():
+        check_call(what, getattr(cls, method, None), call, (None, *args), kwargs, protocol=protocol)
+
+
 def load_entry(entry: str) -> Any:
     """Import ``"module:attr"`` (attr may be dotted)."""
     module, _, attr = entry.partition(":")

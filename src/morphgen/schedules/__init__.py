@@ -15,7 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from morphgen.errors import ConfigError, PluginError
-from morphgen.registry import Registry, check_call
+from morphgen.registry import Registry, check_methods
 
 
 class Schedule(Protocol):
@@ -62,22 +62,20 @@ _BUILTINS = {
     "feature-curriculum": "morphgen.schedules.feature_curriculum:FeatureCurriculum",
 }
 _GIVEN = ("low", "high", "grid")
-# method: how Algorithm 1 calls it (arguments after self), as the error shows it
+# method: how Algorithm 1 calls it (arguments after self, keywords), as the error shows it
 _CALLS = {
-    "propose": ((0, None), "propose(generation, rng)"),
-    "observe": ((0, None, 0.0, 0.0), "observe(generation, morphology, f, pop_best)"),
-    "record": ((), "record()"),
-    "state": ((), "state()"),
-    "load_state": (({},), "load_state(state)"),
+    "propose": ((0, None), {}, "propose(generation, rng)"),
+    "observe": ((0, None, 0.0, 0.0), {}, "observe(generation, morphology, f, pop_best)"),
+    "record": ((), {}, "record()"),
+    "state": ((), {}, "state()"),
+    "load_state": (({},), {}, "load_state(state)"),
 }
 
 
 def _check_protocol(name: str, cls: type) -> None:
     """PluginError naming the schedule, its entry point and the expected call if ``cls`` lacks a method
     of the ``Schedule`` protocol or takes other arguments (a plugin written to an earlier protocol)."""
-    for method, (args, call) in _CALLS.items():
-        found = getattr(cls, method, None)
-        check_call(REGISTRY.describe(name), found, call, (None, *args), protocol="morphgen.schedules.Schedule")
+    check_methods(REGISTRY.describe(name), cls, _CALLS, "morphgen.schedules.Schedule")
 
 
 REGISTRY = Registry(

@@ -18,8 +18,8 @@ SCORING_SETTINGS = {"scoring": "modes"}
 
 
 def current_names(data: dict[str, Any], renamed: dict[str, str] = RUN_SETTINGS, where: str = "") -> dict[str, Any]:
-    """A copy of ``data`` with each key under an old name put under its new one, in place; ConfigError
-    if both names are given."""
+    """A copy of ``data`` with each key under an old name put under its new one, keeping the keys'
+    order; ConfigError if both names are given."""
     for old, new in renamed.items():
         if old in data and new in data:
             raise ConfigError(

@@ -64,7 +64,7 @@ def check_spaces(name: str, env: Any) -> None:
     shapes = (env.observation_space.shape, env.action_space.shape)
     if shapes != ((task.obs_dim,), (task.act_dim,)):
         raise PluginError(
-            f"task {name!r} ({REGISTRY.entry(name)}) declares obs_dim {task.obs_dim} and act_dim {task.act_dim}, "
+            f"{REGISTRY.describe(name)} declares obs_dim {task.obs_dim} and act_dim {task.act_dim}, "
             f"but its environment's spaces have shapes {shapes[0]} and {shapes[1]}"
         )
 

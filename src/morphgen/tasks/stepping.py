@@ -14,7 +14,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from morphgen.registry import check_call, load_entry
+from morphgen.registry import check_call, check_methods, load_entry
 
 
 class Stepper(Protocol):
@@ -65,20 +65,18 @@ class OneByOne:
         self.envs[a], self.envs[b] = self.envs[b], self.envs[a]
 
 
-# method: how a batch of episodes calls it (arguments after self), as the error shows it
+# method: how a batch of episodes calls it (arguments after self, keywords), as the error shows it
 _CALLS = {
-    "reset": ((None, None), "reset(seeds, obs)"),
-    "step": ((None, None), "step(actions, obs)"),
-    "swap": ((0, 1), "swap(a, b)"),
+    "reset": ((None, None), {}, "reset(seeds, obs)"),
+    "step": ((None, None), {}, "step(actions, obs)"),
+    "swap": ((0, 1), {}, "swap(a, b)"),
 }
+_PROTOCOL = "morphgen.tasks.stepping.Stepper"
 
 
 def check_stepper(what: str, factory: Any) -> None:
     """PluginError naming the task (``what``) if its lockstep cannot be built as ``factory(envs)`` or,
     when it is a class, lacks a method of the ``Stepper`` protocol or takes other arguments."""
-    check_call(what, factory, "lockstep(envs)", ([],), protocol="morphgen.tasks.stepping.Stepper")
+    check_call(what, factory, "lockstep(envs)", ([],), protocol=_PROTOCOL)
     if isinstance(factory, type):
-        for method, (args, call) in _CALLS.items():
-            check_call(
-                what, getattr(factory, method, None), call, (None, *args), protocol="morphgen.tasks.stepping.Stepper"
-            )
+        check_methods(what, factory, _CALLS, _PROTOCOL)

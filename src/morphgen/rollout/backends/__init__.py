@@ -16,10 +16,10 @@ from typing import Any, Protocol
 from morphgen import tasks
 from morphgen.checks import int_at_least
 from morphgen.errors import ConfigError
-from morphgen.registry import Registry, check_call
+from morphgen.registry import Registry, check_call, check_methods
 from morphgen.rollout.episodes import EpisodeBatch, EpisodeResults
 
-# how a run calls a backend (arguments after self for methods), as the error shows it
+# method: how a run calls it (arguments after self, keywords), as the error shows it
 _CALLS = {
     "run": ((None,), {}, "run(batch)"),
     "close": ((), {"abort": False}, "close(abort=False)"),
@@ -31,8 +31,7 @@ def _check_backend(name: str, cls: Any) -> None:
     a method of the ``Backend`` protocol, or takes other arguments."""
     what, protocol = REGISTRY.describe(name), "morphgen.rollout.backends.Backend"
     check_call(what, cls, "cls(workers=N, address=A)", kwargs={"workers": 1, "address": None}, protocol=protocol)
-    for method, (args, kwargs, call) in _CALLS.items():
-        check_call(what, getattr(cls, method, None), call, (None, *args), kwargs, protocol=protocol)
+    check_methods(what, cls, _CALLS, protocol)
 
 
 REGISTRY = Registry(
