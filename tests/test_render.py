@@ -4,7 +4,7 @@ import re
 
 import numpy as np
 import pytest
-from configs import tiny_run
+from configs import tiny_run, tiny_spec
 from PIL import Image
 
 import morphgen
@@ -74,15 +74,7 @@ def test_cli_render_and_mp4(tmp_path, capsys):
 def test_episode_replays_a_row_of_scores_csv(tmp_path):
     from morphgen import experiment
 
-    spec = experiment.spec_from_dict(
-        {
-            "name": "r",
-            "tasks": ["bipedal"],
-            "seeds": [0],
-            "run": {"generations": 2, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 30}},
-            "variants": {"random": {"schedule": "random"}},
-        }
-    )
+    spec = experiment.spec_from_dict(tiny_spec(seeds=[0], variants=["random"]))
     scores = experiment.run_experiment(spec, tmp_path / "exp", jobs=1, progress=False)
     row = int(np.flatnonzero((scores["set"] == "test").to_numpy())[5])
     run = tmp_path / "exp/runs/bipedal/random/seed-0"
@@ -146,15 +138,7 @@ def test_an_unusable_mujoco_gl_is_one_line_and_the_report_notes_the_missing_film
 
     from morphgen import experiment
 
-    spec = experiment.spec_from_dict(
-        {
-            "name": "gl",
-            "tasks": ["walker2d"],
-            "seeds": [0],
-            "run": {"generations": 1, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 5}},
-            "variants": ["random"],
-        }
-    )
+    spec = experiment.spec_from_dict(tiny_spec(tasks=["walker2d"], seeds=[0], variants=["random"]))
     exp = tmp_path / "exp"
     experiment.run_experiment(spec, exp, progress=False)
     run = exp / "runs/walker2d/random/seed-0"
