@@ -46,9 +46,10 @@ def score_experiment(
         spec = stored_spec(target)
         episodes = episodes or spec.scoring["episodes"]
         modes, split = spec.scoring["modes"], spec.scoring["split"]
-        for r in spec.runs():
+        grid = spec.runs()
+        for r in grid:
             check_run_matches(target / r.rel, r)
-        runs = [(r.task, r.variant, r.seed, target / r.rel, r.config.get("train_box", {})) for r in spec.runs()]
+        runs = [(r.task, r.variant, r.seed, target / r.rel, r.config.get("train_box", {})) for r in grid]
     elif (target / CONFIG).exists():
         config = read_config(target)
         runs = [(config["task"], config["schedule"]["name"], config["seed"], target, config.get("train_box", {}))]

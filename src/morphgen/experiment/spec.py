@@ -66,14 +66,13 @@ class Spec:
 
     def runs(self) -> list[RunSpec]:
         """Every run of the grid, task by task, variant by variant, seed by seed."""
-        out = []
-        for task in self.tasks:
-            for label, overrides in self.variants.items():
-                for seed in self.seeds:
-                    data = merge(copy.deepcopy(self.run), overrides)
-                    data.update(task=task, seed=seed)
-                    out.append(RunSpec(task, label, seed, data))
-        return out
+        return [self.run_of(task, label, seed) for task in self.tasks for label in self.variants for seed in self.seeds]
+
+    def run_of(self, task: str, label: str, seed: int) -> RunSpec:
+        """The run of ``task``, variant ``label`` and ``seed``: the spec's [run] with the variant's overrides."""
+        data = merge(copy.deepcopy(self.run), self.variants[label])
+        data.update(task=task, seed=seed)
+        return RunSpec(task, label, seed, data)
 
 
 def presets() -> dict[str, str]:
@@ -166,9 +165,8 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
         raise ConfigError(f"the grid has {size:,} runs (tasks x variants x seeds); at most {MAX_RUNS:,}")
     for task in spec.tasks:
         for label in spec.variants:
-            one = next(r for r in spec.runs() if r.task == task and r.variant == label)
             try:
-                cfgmod.from_dict(one.config)
+                cfgmod.from_dict(spec.run_of(task, label, spec.seeds[0]).config)
             except PluginError:
                 raise
             except ConfigError as exc:
