@@ -86,3 +86,90 @@ def test_the_score_command_answers_to_its_old_name(tmp_path, capsys):
     exp = shutil.copytree(OLD / "experiment", tmp_path / "exp")
     assert cli_main(["evaluate", str(exp), "--quiet"]) == 0
     assert "episodes scored" in capsys.readouterr().out
+
+
+OLD_FILE = "[evaluation]\nmax_steps = 20\n"
+PLACEMENTS = [
+    (["--backend", "serial"], {"backend": "serial"}),
+    (["--workers", "1"], {"backend": "processes", "workers": 1}),
+    (["--backend", "processes", "--workers", "2"], {"backend": "processes", "workers": 2}),
+    (["--backend", "ray", "--ray-address", "auto"], {"backend": "ray", "ray_address": "auto"}),
+]
+
+
+@pytest.mark.parametrize("source", ["config file", "--set"])
+@pytest.mark.parametrize(("flags", "placement"), PLACEMENTS, ids=lambda v: " ".join(v) if isinstance(v, list) else "")
+def test_an_old_name_in_one_source_combines_with_every_placement_flag(tmp_path, monkeypatch, source, flags, placement):
+    built = []
+    monkeypatch.setattr("morphgen.training.train", lambda cfg, **kw: built.append(cfg) or _Done())
+    (tmp_path / "old.toml").write_text(OLD_FILE)
+    old = ["--config", str(tmp_path / "old.toml")] if source == "config file" else ["--set", "evaluation.max_steps=20"]
+    assert cli_main(["train", "--task", "bipedal", *old, *flags, "--out", str(tmp_path / "run")]) == 0
+    rollout = built[0].rollout
+    assert rollout.max_steps == 20
+    assert {key: getattr(rollout, key) for key in placement} == placement
+
+
+class _Done:
+    def line(self) -> str:
+        return "done"
+
+
+def test_one_source_giving_both_names_is_refused_naming_the_source(tmp_path, capsys):
+    (tmp_path / "both.toml").write_text(OLD_FILE + "[rollout]\nbackend = 'serial'\n")
+    out = str(tmp_path / "run")
+    assert cli_main(["train", "--config", str(tmp_path / "both.toml"), "--out", out]) == 2
+    assert f"config file {tmp_path / 'both.toml'}: evaluation and rollout" in capsys.readouterr().err
+    assert cli_main(["train", "--set", "evaluation.max_steps=5", "--set", "rollout.backend=serial", "--out", out]) == 2
+    assert "--set evaluation and --set rollout name the same settings" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="evaluation and rollout name the same settings"):
+        morphgen.train({"rollout": {}, "evaluation": {}}, out=out)
+    with pytest.raises(ConfigError, match="evaluation and rollout name the same settings"):
+        morphgen.train(out=out, rollout={"max_steps": 5}, evaluation={"backend": "serial"})
+    assert not (tmp_path / "run").exists()
+
+
+def test_runs_started_with_old_names_train_resume_with_placement_flags_and_equal_a_straight_run(tmp_path):
+    (tmp_path / "old.toml").write_text(OLD_FILE + "[optimizer]\npopsize = 4\n")
+    start = ["train", "--task", "bipedal", "--seed", "1", "--generations", "1", "--quiet"]
+    a, b, c = (str(tmp_path / name) for name in "abc")
+    assert cli_main([*start, "--config", str(tmp_path / "old.toml"), "--backend", "serial", "--out", a]) == 0
+    assert cli_main([*start, "--set", "evaluation.max_steps=20", "--popsize", "4", "--workers", "2", "--out", b]) == 0
+    morphgen.train(
+        {"task": "bipedal", "seed": 1, "generations": 1, "evaluation": {"max_steps": 20}, "optimizer": {"popsize": 4}},
+        rollout={"backend": "serial"},
+        out=c,
+        progress=False,
+    )
+    assert cli_main(["train", "--resume", a, "--generations", "2", "--backend", "processes", "--workers", "2"]) == 0
+    assert cli_main(["train", "--resume", b, "--generations", "2", "--backend", "serial", "--quiet"]) == 0
+    morphgen.train(resume=c, generations=2, evaluation={"backend": "processes", "workers": 2}, progress=False)
+    straight = {"task": "bipedal", "seed": 1, "generations": 2, "optimizer": {"popsize": 4}}
+    morphgen.train(straight, rollout={"backend": "serial", "max_steps": 20}, out=tmp_path / "s", progress=False)
+    for run in (a, b, c):
+        pd.testing.assert_frame_equal(_table(run), _table(tmp_path / "s"), check_exact=True)
+
+
+def _table(run) -> pd.DataFrame:
+    return pd.read_csv(Path(run) / "generations.csv").drop(columns="wall_s")
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_spec_in_old_names_runs_and_resumes_on_every_placement_the_launcher_picks(tmp_path, jobs):
+    spec = {
+        "name": "old",
+        "seeds": [0],
+        "run": {"generations": 2, "optimizer": {"popsize": 4}, "evaluation": {"max_steps": 20}},
+        "variants": {"random": {"schedule": "random", "evaluation": {"episode_seeds": "shared"}}},
+        "evaluation": {"scoring": ["fresh"], "episodes": 1},
+    }
+    exp = tmp_path / "exp"
+    run = experiment.spec_from_dict(spec).runs()[0]
+    morphgen.train({**run.config, "generations": 1}, out=exp / run.rel, progress=False)  # started, to resume
+    experiment.run_experiment(experiment.spec_from_dict(spec), exp, jobs=jobs, progress=False)
+    rollout = morphgen.load_run(exp / run.rel).config["rollout"]
+    assert (rollout["max_steps"], rollout["episode_seeds"]) == (20, "shared")
+    assert rollout["backend"] == ("serial" if jobs == 1 else "processes")
+    straight = morphgen.train(run.config, out=tmp_path / "straight", progress=False)
+    assert straight.generations == 2
+    pd.testing.assert_frame_equal(_table(exp / run.rel), _table(tmp_path / "straight"), check_exact=True)

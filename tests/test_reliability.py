@@ -18,7 +18,7 @@ import morphgen
 from morphgen import store
 from morphgen.cli import main as cli_main
 from morphgen.controller import Controller
-from morphgen.errors import RunDirError, WorkerError
+from morphgen.errors import RunDirError, Stopped, WorkerError
 from morphgen.evolution import Trainer
 from morphgen.rollout import EpisodeBatch
 from morphgen.rollout.backends.processes import ProcessBackend
@@ -374,3 +374,28 @@ def test_a_failed_start_leaves_no_run_directory(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError):
         morphgen.train(tiny_run(), out=tmp_path / "never", progress=False)
     assert not (tmp_path / "never").exists()
+
+
+class _SignalledWhileFinalised:
+    """An object whose ``__del__`` is running when SIGTERM's handler runs, as Box2D's can be."""
+
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGTERM)
+        sum(range(10_000))  # the handler runs here, inside the finaliser
+
+
+def test_a_stop_that_arrives_inside_a_finaliser_is_not_lost(capsys):
+    from morphgen.experiment.launch import _exit
+    from morphgen.stopping import stop_on_signals
+
+    with pytest.raises(Stopped), stop_on_signals():
+        _SignalledWhileFinalised()
+        time.sleep(2)
+    previous = signal.signal(signal.SIGTERM, _exit)  # a run process between runs
+    try:
+        with pytest.raises(SystemExit):
+            _SignalledWhileFinalised()
+            time.sleep(2)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert "Exception ignored" not in capsys.readouterr().err

@@ -14,6 +14,7 @@ from morphgen import profiles, schedules, tasks
 from morphgen.errors import ConfigError, MorphgenError, Stopped
 from morphgen.optimizer import ALGORITHMS
 from morphgen.rollout import backends
+from morphgen.store import current_keys, current_names
 
 # flag: dotted config key
 _FLAGS = {
@@ -39,6 +40,27 @@ def _parse_value(text: str) -> Any:
         return text
 
 
+def _config_file(path: str) -> dict[str, Any]:
+    """A ``--config`` file's settings under today's names: each source is translated on its own, so
+    an old name in the file and the flags' new ones never count as one source giving both."""
+    try:
+        return current_names(cfgmod.load_toml(path))
+    except ConfigError as exc:
+        raise ConfigError(f"config file {path}: {exc}") from None
+
+
+def _sets(items: list[str]) -> list[tuple[str, Any]]:
+    """``--set KEY=VALUE`` items as (dotted key under today's names, value)."""
+    pairs = []
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
+        pairs.append((key.strip(), _parse_value(text.strip())))
+    keys = current_keys([key for key, _ in pairs], where="--set ")
+    return [(key, value) for key, (_, value) in zip(keys, pairs, strict=True)]
+
+
 def _train(args: argparse.Namespace) -> int:
     from morphgen.training import train
 
@@ -55,16 +77,13 @@ def _train(args: argparse.Namespace) -> int:
     else:
         if not args.out:
             raise ConfigError("--out DIR is required (or --resume DIR)")
-        data = cfgmod.load_toml(args.config) if args.config else {}
+        data = _config_file(args.config) if args.config else {}
         for flag, key in _FLAGS.items():
             value = getattr(args, flag)
             if value is not None:
                 cfgmod.set_dotted(data, key, value)
-        for item in args.set:
-            key, sep, text = item.partition("=")
-            if not sep:
-                raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
-            cfgmod.set_dotted(data, key.strip(), _parse_value(text.strip()))
+        for key, value in _sets(args.set):
+            cfgmod.set_dotted(data, key, value)
         summary = train(cfgmod.from_dict(data), out=args.out, force=args.force, progress=not args.quiet)
     print(summary.line())
     return 0

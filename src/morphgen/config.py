@@ -8,6 +8,7 @@ A *profile* (``profiles.py``) fills the settings a config leaves out.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import tomllib
 from dataclasses import dataclass, field
@@ -174,6 +175,21 @@ def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
         if not isinstance(node, dict):
             raise ConfigError(f"{dotted}: {part!r} is not a table")
     node[last] = value
+
+
+def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over``'s settings laid over ``base`` table by table (in place; returns ``base``).
+
+    Another schedule than the base's replaces the base's schedule table: its settings do not apply.
+    """
+    for key, value in over.items():
+        if key == "schedule" and isinstance(value, dict) and value.get("name") != base.get("schedule", {}).get("name"):
+            base[key] = copy.deepcopy(value)
+        elif isinstance(value, dict) and isinstance(base.get(key), dict):
+            merge(base[key], value)
+        else:
+            base[key] = copy.deepcopy(value)
+    return base
 
 
 MAX_INIT = 1e3

@@ -4,6 +4,7 @@ with a progress bar and checkpoints, stopped cleanly by Ctrl-C or SIGTERM (``mor
 from __future__ import annotations
 
 import dataclasses
+import os
 import platform
 from importlib import metadata
 from pathlib import Path
@@ -50,7 +51,7 @@ class Summary:
 
 
 def train(
-    config: cfgmod.RunConfig | dict[str, Any] | None = None,
+    config: cfgmod.RunConfig | dict[str, Any] | str | Path | None = None,
     *,
     out: str | Path | None = None,
     resume: str | Path | None = None,
@@ -61,11 +62,19 @@ def train(
 ) -> Summary:
     """Train one generalist (Algorithm 1), writing the run directory ``out`` as it goes.
 
-    ``train(task="bipedal", schedule="beta", generations=3000, seed=0, out="runs/x")`` starts a run;
+    ``train(task="bipedal", schedule="beta", generations=3000, seed=0, out="runs/x")`` starts a run
+    (``config``: a RunConfig, a dict of settings or the path of a TOML file, as ``--config``);
     ``train(resume="runs/x", generations=4000)`` continues one from its newest checkpoint, optionally
     elsewhere: ``train(resume="runs/x", rollout={"backend": "ray", "ray_address": "auto"})``.
     """
     overrides = current_names(overrides)
+    for name, value in (("out", out), ("resume", resume)):
+        if value is not None and not isinstance(value, str | os.PathLike):
+            raise ConfigError(f"{name} must be a directory path (str or Path), got {value!r}")
+    if isinstance(config, str | os.PathLike):
+        config = cfgmod.load_toml(config)
+    elif config is not None and not isinstance(config, cfgmod.RunConfig | dict):
+        raise ConfigError(f"config must be a RunConfig, a dict of settings or a TOML file's path, got {config!r}")
     if resume is not None:
         placement = overrides.pop("rollout", {})
         if config is not None or overrides or out is not None:
@@ -137,12 +146,14 @@ def _stopped_message(trainer: Trainer | None, store: RunStore) -> str:
 
 
 def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> cfgmod.RunConfig:
-    data = config.to_dict() if isinstance(config, cfgmod.RunConfig) else dict(config or {})
+    """The config ``train`` was given, with its keyword overrides laid over it table by table; each of
+    the two is under today's names on its own (an old name in one and the new in the other is fine)."""
+    data = config.to_dict() if isinstance(config, cfgmod.RunConfig) else current_names(dict(config or {}))
     for key, value in overrides.items():
         if key == "schedule" and isinstance(value, str):
             cfgmod.set_dotted(data, "schedule.name", value)
         else:
-            data[key] = value
+            cfgmod.merge(data, {key: value})
     if generations is not None:
         data["generations"] = generations
     return cfgmod.from_dict(data)

@@ -12,18 +12,20 @@ import sys
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import pandas as pd
 from tqdm import tqdm
 
+from morphgen import config as cfgmod
 from morphgen import registry
 from morphgen.errors import ConfigError, RunDirError, Stopped
 from morphgen.experiment.runs import check_run_matches, generations_of, run_state
 from morphgen.experiment.score import score_experiment
-from morphgen.experiment.spec import RunSpec, Spec, merge, stored_spec
+from morphgen.experiment.spec import RunSpec, Spec, stored_spec
 from morphgen.rollout import backends
-from morphgen.stopping import stop_on_signals
+from morphgen.stopping import raise_outside_finalisers, stop_on_signals
 from morphgen.store import (
     CONFIG,
     MANIFEST,
@@ -85,10 +87,10 @@ def _run_process() -> None:
     signal.signal(signal.SIGTERM, _exit)
 
 
-def _exit(signum: int, _frame: object) -> None:
+def _exit(signum: int, frame: FrameType | None) -> None:
     # Killed outright, a process leaves its named semaphores (tqdm's lock, a queue's) to the
     # resource tracker, which then warns on the experiment's stderr.
-    raise SystemExit(128 + signum)
+    raise_outside_finalisers(SystemExit(128 + signum), signum, frame)
 
 
 def _train_one(exp: str, run: RunSpec, placement: dict[str, Any], plugins: dict[str, dict[str, str]]) -> str:
@@ -101,9 +103,9 @@ def _train_one(exp: str, run: RunSpec, placement: dict[str, Any], plugins: dict[
     registry.adopt(plugins)
     path = Path(exp) / run.rel
     if (path / MANIFEST).exists():
-        train(resume=path, rollout=placement, progress=False)
+        train(resume=path, generations=generations_of(run), rollout=placement, progress=False)
     else:
-        data = merge(copy.deepcopy(run.config), {"rollout": placement})
+        data = cfgmod.merge(copy.deepcopy(run.config), {"rollout": placement})
         train(data, out=path, force=(path / CONFIG).exists(), progress=False)
     return run.rel
 

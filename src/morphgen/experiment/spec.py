@@ -70,7 +70,7 @@ class Spec:
 
     def run_of(self, task: str, label: str, seed: int) -> RunSpec:
         """The run of ``task``, variant ``label`` and ``seed``: the spec's [run] with the variant's overrides."""
-        data = merge(copy.deepcopy(self.run), self.variants[label])
+        data = cfgmod.merge(copy.deepcopy(self.run), self.variants[label])
         data.update(task=task, seed=seed)
         return RunSpec(task, label, seed, data)
 
@@ -217,17 +217,6 @@ def _schedule_name(table: dict[str, Any]) -> str:
     if not isinstance(schedule, str | dict):
         raise ConfigError(f"variants: schedule must be a schedule name or a table, got {schedule!r}")
     return schedule if isinstance(schedule, str) else schedule.get("name", "random")
-
-
-def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    for key, value in over.items():
-        if key == "schedule" and isinstance(value, dict) and value.get("name") != base.get("schedule", {}).get("name"):
-            base[key] = copy.deepcopy(value)  # another schedule: the base's schedule settings do not apply
-        elif isinstance(value, dict) and isinstance(base.get(key), dict):
-            merge(base[key], value)
-        else:
-            base[key] = copy.deepcopy(value)
-    return base
 
 
 def stored_spec(exp: str | Path) -> Spec:

@@ -37,7 +37,7 @@ from morphgen.store.layout import (
 )
 from morphgen.store.lock import LOCK_STALE_S, RunLock, scores_lock
 from morphgen.store.reader import RECORDS, Run, load_run, progress_of, read_config, read_generalists, settings_of
-from morphgen.store.renames import current_names
+from morphgen.store.renames import current_keys, current_names
 from morphgen.store.scores import SCORE_COLUMNS, SCORE_KEYS, read_scores, write_scores
 from morphgen.store.spec_file import damaged_spec, read_spec, write_spec
 from morphgen.store.writer import RunStore, is_run_dir
@@ -62,6 +62,7 @@ __all__ = [
     "Run",
     "RunLock",
     "RunStore",
+    "current_keys",
     "current_names",
     "damaged_spec",
     "is_run_dir",

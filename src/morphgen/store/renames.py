@@ -26,3 +26,14 @@ def current_names(data: dict[str, Any], renamed: dict[str, str] = RUN_SETTINGS, 
                 f"{where}{old} and {where}{new} name the same settings: give {where}{new} only ({old} is its old name)"
             )
     return {renamed.get(key, key): value for key, value in data.items()}
+
+
+def current_keys(dotted: list[str], renamed: dict[str, str] = RUN_SETTINGS, where: str = "") -> list[str]:
+    """Dotted keys (``evaluation.max_steps``) with an old first part under its new name; ConfigError if
+    the list gives both names (one source of settings, such as one command's ``--set`` values)."""
+    current_names(dict.fromkeys(key.partition(".")[0] for key in dotted), renamed, where)
+    out = []
+    for key in dotted:
+        head, dot, rest = key.partition(".")
+        out.append(f"{renamed.get(head, head)}{dot}{rest}")
+    return out
