@@ -575,3 +575,61 @@ def test_status_and_report_say_which_runs_they_could_not_use(scored_once, tmp_pa
     shutil.rmtree(exp / "runs/bipedal/random/seed-0")
     page = report.build(exp).read_text()
     assert "runs/bipedal/random/seed-0 is scored, but its run directory is gone" in page
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        "",  # header only
+        "0,1.5,a\n1,2.5,b\n2,3.5,c\n",
+        "0,1.5,a\n1,2.5,b\n2,3.5",  # the last line cut short by a kill mid-write
+        "".join(f"{g},{g * 0.5},{'x' * 3000}\n" for g in range(100)),  # rows wider than a tenth of the tail
+        "".join(f"{g},{g * 0.5},{'x' * 70_000}\n" for g in range(3)),  # one row wider than the tail
+    ],
+    ids=["header only", "rows", "cut short", "wide rows", "rows wider than the tail"],
+)
+def test_a_tables_end_reads_as_the_whole_table_read_says(tmp_path, body):
+    path = tmp_path / "generations.csv"
+    path.write_text("generation,best_f,note\n" + body)
+    tail = store.tail_of(path)
+    whole = pd.read_csv(io.StringIO("".join(store.complete_lines(path))), dtype=str)
+    assert (not tail.damaged and tail.rows == len(whole) and len(tail.recent) > 0) or tail.rows == 0
+    assert tail.recent == whole.tail(len(tail.recent)).to_dict("records")
+
+
+def test_a_tables_end_that_is_not_a_whole_row_is_damaged(tmp_path):
+    path = tmp_path / "generations.csv"
+    for body in ("0,1.5,a\n1,2.5\n", "0,1.5,a\nx,2.5,b\n", "0,1.5,a\n1,,b\n"):
+        path.write_text("generation,best_f,note\n" + body)
+        assert store.tail_of(path).damaged, body
+    path.write_bytes(b"generation,best_f,note\n0,1.5,a\n\xff\xfe,1\n")
+    assert store.tail_of(path).damaged
+
+
+def test_watching_a_grid_reads_each_finished_run_once(scored_once, monkeypatch):
+    from tqdm import tqdm
+
+    from morphgen.experiment import launch
+
+    lengths = experiment.lengths_of(experiment.stored_spec(scored_once))
+    read = []
+    real = launch.run_state
+    monkeypatch.setattr(launch, "run_state", lambda path, length: read.append(path) or real(path, length))
+    watch = launch.Watch(scored_once, lengths, set())
+    bar = tqdm(total=sum(lengths.values()), disable=True)
+    watch.show(bar, announce=False)
+    assert len(read) == len(lengths) and watch.finished == set(lengths) and bar.n == sum(lengths.values())
+    for _ in range(3):
+        watch.show(bar, announce=False)
+    assert len(read) == len(lengths), "a finished run was read again"
+
+
+def test_a_run_without_its_generalist_set_is_damaged_everywhere_and_resume_rebuilds_it(scored_once, tmp_path):
+    exp = _copy(scored_once, tmp_path / "exp")
+    run = exp / "runs/bipedal/random/seed-0"
+    (run / "generalists.npz").unlink()
+    with pytest.raises(RunDirError, match="generalists.npz is missing though .* holds 3 generations"):
+        morphgen.load_run(run)
+    assert experiment.status(exp).iloc[0][["done", "damaged"]].tolist() == [1, 1]
+    morphgen.train(resume=run, progress=False)
+    assert len(morphgen.load_run(run).generalists) >= 1

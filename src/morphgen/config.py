@@ -107,6 +107,8 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
     data = current_names(data)
     top = {f.name for f in dataclasses.fields(RunConfig)}
     _reject_unknown(data, top, "the top level")
+    if isinstance(data.get("schedule"), str):
+        data["schedule"] = {"name": data["schedule"]}
     data = profiles.apply(data)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():

@@ -21,6 +21,7 @@ _HOMES = {
     "load_experiment": "readback",
     "status": "readback",
     "check_run_matches": "runs",
+    "lengths_of": "runs",
     "run_state": "runs",
     "score_experiment": "score",
     "RunSpec": "spec",

@@ -21,7 +21,7 @@ from tqdm import tqdm
 from morphgen import config as cfgmod
 from morphgen import registry
 from morphgen.errors import ConfigError, RunDirError, Stopped
-from morphgen.experiment.runs import check_run_matches, generations_of, run_state
+from morphgen.experiment.runs import check_run_matches, generations_of, lengths_of, run_state
 from morphgen.experiment.score import score_experiment
 from morphgen.experiment.spec import RunSpec, Spec, stored_spec
 from morphgen.rollout import backends
@@ -127,15 +127,16 @@ def run_experiment(
 
         check_reachable(ray_address)
     spec = _open(exp, spec)
-    runs = spec.runs()
-    lengths = {r.rel: generations_of(r) for r in runs}
-    todo = [r for r in runs if run_state(exp / r.rel, lengths[r.rel])[0] != "done"]
+    lengths = lengths_of(spec)
+    states = {rel: run_state(exp / rel, length)[0] for rel, length in lengths.items()}
+    todo = [r for r in spec.runs() if states[r.rel] != "done"]
     terminal = progress and sys.stderr.isatty()
     bar = tqdm(
         total=sum(lengths.values()), disable=not terminal, unit="gen", dynamic_ncols=True, desc=f"{spec.name}: runs"
     )
-    seen = {r.rel for r in runs if r not in todo}
-    tick = lambda: _refresh(bar, exp, lengths, seen if progress and not terminal else None)  # noqa: E731
+    watch = Watch(exp, lengths, {rel for rel, state in states.items() if state == "done"})
+    announce = progress and not terminal
+    tick = lambda: watch.show(bar, announce)  # noqa: E731
     try:
         with stop_on_signals():
             with bar:
@@ -146,28 +147,51 @@ def run_experiment(
                 tick()
             return score_experiment(exp, backend=backend, ray_address=ray_address, progress=progress)  # every core
     except Stopped as exc:
-        done = sum(run_state(exp / rel, length)[0] == "done" for rel, length in lengths.items())
+        watch.refresh()
         raise Stopped(
-            f"stopped with {done} of {len(lengths)} runs trained; run the same command again to continue "
-            "(finished runs and scores are kept, the others resume from their checkpoints)",
+            f"stopped with {len(watch.finished)} of {len(lengths)} runs trained; run the same command again to "
+            "continue (finished runs and scores are kept, the others resume from their checkpoints)",
             exc.signal,
         ) from None
 
 
-def _refresh(bar: tqdm, exp: Path, lengths: dict[str, int], announced: set[str] | None = None) -> None:
-    """Show the grid's generations done and runs finished (read from the run directories); where
-    there is no terminal (``announced``: the runs already reported), one line per run that finished."""
-    done = finished = 0
-    for rel, length in lengths.items():
-        state, generations = run_state(exp / rel, length)
-        done += generations
-        finished += state == "done"
-        if announced is not None and state == "done" and rel not in announced:
-            announced.add(rel)
-            print(f"{exp.name}: {rel} done ({len(announced)}/{len(lengths)} runs)", file=sys.stderr, flush=True)
-    bar.n = min(done, bar.total)
-    bar.set_postfix_str(f"{finished}/{len(lengths)} runs done")
-    bar.refresh()
+class Watch:
+    """A grid's progress as its run directories show it. A finished run is read once; each refresh
+    reads only the unfinished runs' newest rows, so watching costs the same whatever the tables' length."""
+
+    def __init__(self, exp: Path, lengths: dict[str, int], finished: set[str]):
+        self.exp, self.lengths = exp, lengths
+        self.finished = set(finished)
+        self.done = {rel: 0 for rel in lengths if rel not in self.finished}
+        """Generations done of each unfinished run."""
+
+    def refresh(self) -> list[str]:
+        """Read the unfinished runs again; returns the runs that finished since the last refresh."""
+        now = []
+        for rel in list(self.done):
+            state, self.done[rel] = run_state(self.exp / rel, self.lengths[rel])
+            if state == "done":
+                now.append(rel)
+                self.finished.add(rel)
+                del self.done[rel]
+        return now
+
+    def generations(self) -> int:
+        return sum(self.lengths[rel] for rel in self.finished) + sum(self.done.values())
+
+    def show(self, bar: tqdm, announce: bool) -> None:
+        """Refresh, then show the generations done and runs finished on ``bar``; with ``announce`` (no
+        terminal), one line per run that finished."""
+        for rel in self.refresh():
+            if announce:
+                print(
+                    f"{self.exp.name}: {rel} done ({len(self.finished)}/{len(self.lengths)} runs)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+        bar.n = min(self.generations(), bar.total)
+        bar.set_postfix_str(f"{len(self.finished)}/{len(self.lengths)} runs done")
+        bar.refresh()
 
 
 def _train_locally(exp: Path, todo: list[RunSpec], jobs: int, tick: Callable[[], None]) -> None:

@@ -13,7 +13,7 @@ import pandas as pd
 from morphgen import config as cfgmod
 from morphgen import tasks
 from morphgen.errors import RunDirError
-from morphgen.experiment.runs import generations_of, run_state
+from morphgen.experiment.runs import lengths_of, run_state
 from morphgen.experiment.spec import Spec, stored_spec
 from morphgen.rollout import backends
 from morphgen.store import (
@@ -21,6 +21,8 @@ from morphgen.store import (
     SCORE_KEYS,
     SCORES,
     load_run,
+    progress_of,
+    read_config,
     read_scores,
     run_path,
 )
@@ -44,9 +46,10 @@ def load_experiment(path: str | Path) -> Experiment:
     """Read an experiment directory: ``.spec``, ``.runs`` (one row per run with its state), ``.scores``."""
     path = Path(path)
     spec = stored_spec(path)
+    lengths = lengths_of(spec)
     rows = []
     for r in spec.runs():
-        generations = generations_of(r)
+        generations = lengths[r.rel]
         state, done = run_state(path / r.rel, generations)
         rows.append(
             {
@@ -67,23 +70,23 @@ def load_experiment(path: str | Path) -> Experiment:
 
 def status(path: str | Path) -> pd.DataFrame:
     """Per task x variant: runs done / started / pending / damaged, generations done, median best f so
-    far, ETA. A run whose files cannot be read counts as damaged (resuming it says why)."""
+    far, ETA (from the runs' recent generations). A run whose config or table end cannot be read counts
+    as damaged (resuming it says why). Each table's end is read, never the whole table."""
     exp = load_experiment(path)
     rows = []
     for (task, variant), group in exp.runs.groupby(["task", "variant"], sort=False):
         best, walls = [], []
         group = group.copy()
         for index, rel in group["path"].items():
-            if group.at[index, "generations_done"] == 0:
+            progress = progress_of(exp.path / rel)
+            if progress is None or not progress.recent:
                 continue
             try:
-                frame = load_run(exp.path / rel).generations
-            except RunDirError:
+                read_config(exp.path / rel)
+                best.append(float(progress.recent[-1]["best_f"]))
+                walls.append(statistics.median(float(row["wall_s"]) for row in progress.recent))
+            except (RunDirError, KeyError, ValueError):
                 group.at[index, "state"] = "damaged"
-                continue
-            if not frame.empty:
-                best.append(float(frame["best_f"].iloc[-1]))
-                walls.append(float(frame["wall_s"].median()))
         left = int((group["generations"] - group["generations_done"]).clip(lower=0).sum())
         eta = left * statistics.median(walls) / backends.default_workers() if walls else float("nan")
         rows.append(

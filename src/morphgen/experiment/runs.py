@@ -6,11 +6,12 @@ from pathlib import Path
 
 from morphgen import config as cfgmod
 from morphgen.errors import ConfigError, RunDirError
-from morphgen.experiment.spec import RunSpec
+from morphgen.experiment.spec import RunSpec, Spec
 from morphgen.store import (
     CONFIG,
     progress_of,
     read_config,
+    run_path,
     settings_of,
 )
 
@@ -36,14 +37,27 @@ def check_run_matches(path: Path, run: RunSpec) -> None:
 
 
 def run_state(path: Path, generations: int) -> tuple[str, int]:
-    """("done" | "started" | "damaged" | "pending", generations done) of one run directory."""
+    """("done" | "started" | "damaged" | "pending", generations done) of one run directory, in time
+    independent of its table's length (``progress_of``)."""
     progress = progress_of(path)
     if progress is None:
         return "pending", 0
-    done, checkpoint = progress
-    if checkpoint >= generations:  # a finished run whose table lost rows is not done: resuming it says why
-        return ("done" if done >= generations else "damaged"), done
-    return "started", done
+    if progress.damaged:
+        return "damaged", progress.rows
+    if progress.checkpoint >= generations:  # a finished run whose table lost rows is not done: resuming it says why
+        return ("done" if progress.rows >= generations else "damaged"), progress.rows
+    return "started", progress.rows
+
+
+def lengths_of(spec: Spec) -> dict[str, int]:
+    """The length each run of ``spec`` trains to, by its relative path (the task's default where the
+    spec sets none); one config check per task and variant, whatever the number of seeds."""
+    out = {}
+    for task in spec.tasks:
+        for label in spec.variants:
+            length = generations_of(spec.run_of(task, label, spec.seeds[0]))
+            out.update({run_path(task, label, seed): length for seed in spec.seeds})
+    return out
 
 
 def generations_of(run: RunSpec) -> int:

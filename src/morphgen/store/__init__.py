@@ -36,10 +36,20 @@ from morphgen.store.layout import (
     write_atomic,
 )
 from morphgen.store.lock import LOCK_STALE_S, RunLock, scores_lock
-from morphgen.store.reader import RECORDS, Run, load_run, progress_of, read_config, read_generalists, settings_of
+from morphgen.store.reader import (
+    RECORDS,
+    Progress,
+    Run,
+    load_run,
+    progress_of,
+    read_config,
+    read_generalists,
+    settings_of,
+)
 from morphgen.store.renames import current_keys, current_names
 from morphgen.store.scores import SCORE_COLUMNS, SCORE_KEYS, read_scores, write_scores
 from morphgen.store.spec_file import damaged_spec, read_spec, write_spec
+from morphgen.store.table import Tail, complete_lines, tail_of
 from morphgen.store.writer import RunStore, is_run_dir
 
 __all__ = [
@@ -59,9 +69,12 @@ __all__ = [
     "SCORE_KEYS",
     "SPEC",
     "TABLE",
+    "Progress",
     "Run",
     "RunLock",
     "RunStore",
+    "Tail",
+    "complete_lines",
     "current_keys",
     "current_names",
     "damaged_spec",
@@ -76,6 +89,7 @@ __all__ = [
     "run_path",
     "scores_lock",
     "settings_of",
+    "tail_of",
     "write_atomic",
     "write_scores",
     "write_spec",

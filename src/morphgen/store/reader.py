@@ -16,7 +16,7 @@ from morphgen.errors import ConfigError, RunDirError
 from morphgen.generalists import GeneralistSet
 from morphgen.store.layout import CONFIG, GENERALISTS, MANIFEST, TABLE
 from morphgen.store.renames import current_names
-from morphgen.store.table import check_table, complete_lines
+from morphgen.store.table import check_table, complete_lines, tail_of
 
 RECORDS = ("versions", "kernels")
 """Keys of ``config.json`` that record where a run was computed, beside its settings."""
@@ -86,19 +86,39 @@ def load_run(path: str | Path) -> Run:
     lines = complete_lines(table) if table.exists() else []
     check_table(table, lines)
     frame = pd.read_csv(io.StringIO("".join(lines))) if len(lines) > 1 else pd.DataFrame()
-    return Run(path, config, frame, read_generalists(path))
+    generalists = read_generalists(path)
+    if len(frame) and not generalists:  # G is written before the generation's row
+        raise RunDirError(
+            f"{path / GENERALISTS} is missing though {table} holds {len(frame)} generations; "
+            "`morphgen train --resume` rebuilds it"
+        )
+    return Run(path, config, frame, generalists)
 
 
-def progress_of(path: str | Path) -> tuple[int, int] | None:
-    """(rows in the table, generation of the newest checkpoint) of a run directory, read cheaply and
-    without judging either; None if no run was started there."""
+@dataclass(frozen=True)
+class Progress:
+    """How far a run directory got, read in time independent of its table's length."""
+
+    rows: int
+    """Generations done, as the table's last whole row says."""
+    checkpoint: int
+    """The newest checkpoint's generation (0: none)."""
+    damaged: bool
+    """The table's header or last row is not whole, or G is missing though generations are done."""
+    recent: list[dict[str, str]]
+    """The table's last rows (``tail_of``)."""
+
+
+def progress_of(path: str | Path) -> Progress | None:
+    """How far the run in ``path`` got, from its table's end, its checkpoint manifest and whether G
+    is there; None if no run was started there. Nothing else is read or judged."""
     path = Path(path)
     if not (path / CONFIG).exists():
         return None
-    table = path / TABLE
-    rows = max(0, table.read_bytes().count(b"\n") - 1) if table.exists() else 0
+    tail = tail_of(path / TABLE)
     try:
         checkpoint = int(json.loads((path / MANIFEST).read_bytes())["generation"])
     except (OSError, ValueError, KeyError, TypeError):
         checkpoint = 0
-    return rows, checkpoint
+    lost_g = tail.rows > 0 and not (path / GENERALISTS).exists()
+    return Progress(tail.rows, checkpoint, tail.damaged or lost_g, tail.recent)

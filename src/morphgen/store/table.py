@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import csv
+import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from morphgen.errors import RunDirError
@@ -61,3 +63,59 @@ def check_table(table: Path, lines: list[str], require: int | None = None) -> li
             "the run cannot be resumed exactly"
         )
     return rows
+
+
+TAIL_BYTES = 1 << 16
+"""How much of a table's end ``tail_of`` reads at first: some tens of rows of the widest tables."""
+
+
+@dataclass(frozen=True)
+class Tail:
+    """A table's last rows, read without reading the rest: what watching a run needs."""
+
+    rows: int
+    """Generations done, as the last whole row says (its generation + 1); 0 for a table without rows."""
+    damaged: bool
+    """The header or the last row is not whole (wrong field count, not a number, not UTF-8)."""
+    recent: list[dict[str, str]] = field(default_factory=list)
+    """The whole rows at the end of the table, oldest first, by column."""
+
+
+def tail_of(table: Path) -> Tail:
+    """The end of a generations table in time independent of its length. A last line cut short by a
+    kill mid-write is left out, as everywhere; rows before the tail are not checked (``check_table``
+    does that where a table is read whole)."""
+    try:
+        with open(table, "rb") as fh:
+            size = fh.seek(0, os.SEEK_END)
+            fh.seek(0)
+            head = fh.readline()
+            start = max(len(head), size - TAIL_BYTES)
+            while True:
+                fh.seek(start)
+                block = fh.read(size - start)
+                if start == len(head) or block.count(b"\n") >= 2:
+                    break
+                start = max(len(head), start - len(block))
+    except FileNotFoundError:
+        return Tail(0, False)
+    if not head.endswith(b"\n"):
+        return Tail(0, bool(head))  # no whole header: nothing written yet, or the table was cut inside it
+    block = block[: block.rfind(b"\n") + 1]
+    lines = block.split(b"\n")[:-1]
+    if start > len(head):
+        lines = lines[1:]  # the block began inside a row
+    try:
+        header = next(csv.reader([head.decode("utf-8")]))
+        rows = list(csv.reader(line.decode("utf-8") for line in lines))
+    except UnicodeDecodeError:
+        return Tail(0, True)
+    if not header or header[0] != "generation":
+        return Tail(0, True)
+    recent = [dict(zip(header, fields, strict=True)) for fields in rows if len(fields) == len(header)]
+    if not rows:
+        return Tail(0, False)
+    last = rows[-1]
+    if len(last) != len(header) or "" in last or not last[0].isdigit():
+        return Tail(0, True)
+    return Tail(int(last[0]) + 1, False, recent)
