@@ -10,7 +10,7 @@ import tomllib
 from typing import Any
 
 from morphgen import config as cfgmod
-from morphgen import profiles, schedules, tasks
+from morphgen import kernels, profiles, schedules, tasks
 from morphgen.errors import ConfigError, MorphgenError, Stopped
 from morphgen.optimizer import ALGORITHMS
 from morphgen.rollout import backends
@@ -69,14 +69,22 @@ def _train(args: argparse.Namespace) -> int:
         given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k not in allowed and getattr(args, k) is not None]
         if given or args.config or args.set or args.out:
             raise ConfigError(
-                "--resume takes only --generations, --backend, --workers and --ray-address; "
+                "--resume takes only --generations, --backend, --workers, --ray-address and --accept-kernel-change; "
                 f"drop {' '.join(given) or '--config/--set/--out'}"
             )
         placement = {key: getattr(args, key) for key in cfgmod.PLACEMENT if getattr(args, key) is not None}
-        summary = train(resume=args.resume, generations=args.generations, rollout=placement, progress=not args.quiet)
+        summary = train(
+            resume=args.resume,
+            generations=args.generations,
+            rollout=placement,
+            progress=not args.quiet,
+            accept_kernel_change=args.accept_kernel_change,
+        )
     else:
         if not args.out:
             raise ConfigError("--out DIR is required (or --resume DIR)")
+        if args.accept_kernel_change:
+            raise ConfigError("--accept-kernel-change goes with --resume DIR (a new run has no kernels to change)")
         data = _config_file(args.config) if args.config else {}
         for flag, key in _FLAGS.items():
             value = getattr(args, flag)
@@ -112,7 +120,13 @@ def _experiment_run(args: argparse.Namespace) -> int:
     if not args.out:
         raise ConfigError("--out EXP is required (the experiment directory)")
     scores = experiment.run_experiment(
-        spec, args.out, jobs=args.jobs, backend=args.backend, ray_address=args.ray_address, progress=not args.quiet
+        spec,
+        args.out,
+        jobs=args.jobs,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        progress=not args.quiet,
+        accept_kernel_change=args.accept_kernel_change,
     )
     from morphgen.analysis import report
 
@@ -141,7 +155,11 @@ def _score(args: argparse.Namespace) -> int:
     from morphgen import experiment
 
     scores = experiment.score_experiment(
-        args.target, backend=args.backend, ray_address=args.ray_address, progress=not args.quiet
+        args.target,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        progress=not args.quiet,
+        accept_kernel_change=args.accept_kernel_change,
     )
     print(f"{len(scores)} episodes scored; {args.target}/scores.csv")
     return 0
@@ -179,6 +197,10 @@ def _render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _accept_kernel_change(parser: argparse.ArgumentParser, help: str) -> None:
+    parser.add_argument(kernels.ACCEPT_FLAG, dest="accept_kernel_change", action="store_true", help=help)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -204,6 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its newest checkpoint")
     tr.add_argument("--force", action="store_true", help="replace an existing run directory")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    _accept_kernel_change(tr, "continue a run computed under other math kernels, recording from which generation")
     tr.set_defaults(func=_train)
 
     ex = sub.add_parser("experiment", help="grids of runs: run, status, presets").add_subparsers(
@@ -218,6 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     er.add_argument("--ray-address", dest="ray_address", help="auto or HOST:PORT of a running Ray cluster")
     er.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours")
     er.add_argument("--quiet", action="store_true")
+    _accept_kernel_change(er, "continue and score runs computed under other math kernels, recording it")
     er.set_defaults(func=_experiment_run)
     es = ex.add_parser("status", help="runs done / running / pending per task and variant")
     es.add_argument("exp")
@@ -229,6 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--backend", default="processes", choices=backends.names())
     ev.add_argument("--ray-address", dest="ray_address")
     ev.add_argument("--quiet", action="store_true")
+    _accept_kernel_change(ev, "score runs trained under other math kernels, recording it")
     ev.set_defaults(func=_score)
 
     rp = sub.add_parser("report", help="statistics, figures and one HTML report of an experiment")

@@ -82,16 +82,55 @@ def record() -> dict[str, Any]:
     }
 
 
-def check_same(path: Any, stored: dict[str, Any] | None, current: dict[str, Any]) -> None:
-    """ReproducibilityError naming the first setting in which ``current`` differs from the run's record."""
+ACCEPT_FLAG = "--accept-kernel-change"
+"""How a user says that a run may continue (or be scored) under other kernels than it was computed with."""
+
+EPISODE_KEYS = ("machine", "libc", "libm_fingerprint")
+"""The parts of the record an episode depends on (torch computes nothing in an episode)."""
+
+
+def check_same(
+    path: Any,
+    stored: dict[str, Any] | None,
+    current: dict[str, Any],
+    keys: tuple[str, ...] = (),
+    verb: str = "continue",
+) -> None:
+    """ReproducibilityError naming the first setting (of ``keys``, default all) in which ``current``
+    differs from the run's record, and the flag that accepts the change."""
+    accept = f"; {ACCEPT_FLAG} (accept_kernel_change=True) goes on anyway and records the change"
     if stored is None:
         raise ReproducibilityError(
-            f"cannot continue {path}: it was made by a morphgen that did not pin its math kernels, so no "
-            "machine can continue its numbers exactly; train it again"
+            f"cannot {verb} {path}: it was made by a morphgen that did not pin its math kernels, so no "
+            f"machine can {verb} it with its own numbers; train it again{accept}"
         )
     for key, value in current.items():
-        if stored.get(key) != value:
+        if (not keys or key in keys) and stored.get(key) != value:
             raise ReproducibilityError(
-                f"cannot continue {path} here: it was computed with {key} = {stored.get(key)!r}, this machine "
-                f"gives {value!r}, so it would continue a different run"
+                f"cannot {verb} {path} here: it was computed with {key} = {stored.get(key)!r}, this machine "
+                f"gives {value!r}, so its numbers would differ{accept}"
             )
+
+
+HISTORY = "kernel_history"
+"""The key of ``config.json`` that lists, when a run's numbers mix kernels, from which generation
+each record applied: ``[{"from_generation": 0, "kernels": {...}}, {"from_generation": 1200, ...}]``."""
+
+SCORED_WITH = "scored_with"
+"""The key of ``config.json`` holding the record its scores were computed with, where that is not
+the run's own (scoring with ``--accept-kernel-change``)."""
+
+
+def history_after(config: dict[str, Any], generation: int, current: dict[str, Any]) -> list[dict[str, Any]]:
+    """A run's kernel history once it continues from ``generation`` under ``current``: the records
+    that applied before that generation, then ``current``."""
+    history = config.get(HISTORY) or [{"from_generation": 0, "kernels": config.get("kernels")}]
+    kept = [entry for entry in history if entry["from_generation"] < generation]
+    if kept and kept[-1]["kernels"] == current:
+        return kept
+    return [*kept, {"from_generation": generation, "kernels": current}]
+
+
+def mixes_kernels(config: dict[str, Any]) -> bool:
+    """Whether a run's numbers (its generations or its scores) were computed under several kernel records."""
+    return len(config.get(HISTORY) or ()) > 1 or SCORED_WITH in config

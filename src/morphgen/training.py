@@ -58,6 +58,7 @@ def train(
     generations: int | None = None,
     force: bool = False,
     progress: bool = True,
+    accept_kernel_change: bool = False,
     **overrides: Any,
 ) -> Summary:
     """Train one generalist (Algorithm 1), writing the run directory ``out`` as it goes.
@@ -65,9 +66,14 @@ def train(
     ``train(task="bipedal", schedule="beta", generations=3000, seed=0, out="runs/x")`` starts a run
     (``config``: a RunConfig, a dict of settings or the path of a TOML file, as ``--config``);
     ``train(resume="runs/x", generations=4000)`` continues one from its newest checkpoint, optionally
-    elsewhere: ``train(resume="runs/x", rollout={"backend": "ray", "ray_address": "auto"})``.
+    elsewhere: ``train(resume="runs/x", rollout={"backend": "ray", "ray_address": "auto"})``. A run
+    continues only under the kernels it was computed with, unless ``accept_kernel_change``: then
+    ``config.json`` records from which generation which kernels applied (``kernels.HISTORY``).
     """
     overrides = current_names(overrides)
+    previous: dict[str, Any] = {}  # a resumed run's config.json, with its records
+    if accept_kernel_change and resume is None:
+        raise ConfigError("accept_kernel_change (--accept-kernel-change) applies to a resumed run only")
     for name, value in (("out", out), ("resume", resume)):
         if value is not None and not isinstance(value, str | os.PathLike):
             raise ConfigError(f"{name} must be a directory path (str or Path), got {value!r}")
@@ -87,7 +93,7 @@ def train(
             data = read_config(path)
         except RunDirError as exc:
             raise RunDirError(f"cannot resume: {exc}") from None
-        made_with = data.get("kernels")
+        previous = data
         data = settings_of(data)
         data["rollout"] = {**data.get("rollout", {}), **placement}
         if "backend" in placement and placement["backend"] != "ray" and "ray_address" not in placement:
@@ -106,8 +112,8 @@ def train(
         store.refuse_existing(force)
     kernels.pinned_torch()
     here = kernels.record()
-    if resume is not None:
-        kernels.check_same(path, made_with, here)
+    if resume is not None and not accept_kernel_change:
+        kernels.check_same(path, previous.get("kernels"), here)
     ev = cfg.rollout
     backend = backends.make(ev.backend, ev.workers, ev.ray_address)
     stored = {**cfg.to_dict(), "versions": _versions(), "kernels": here}
@@ -124,7 +130,11 @@ def train(
                 lock.acquire()
                 store.remove_temporaries()
                 trainer.restore()
-                store.write_config(stored)
+                history = kernels.history_after(previous, trainer.generation, here)
+                records = {kernels.HISTORY: history} if len(history) > 1 else {}
+                if kernels.SCORED_WITH in previous:
+                    records[kernels.SCORED_WITH] = previous[kernels.SCORED_WITH]
+                store.write_config({**stored, **records})
             return _loop(trainer, progress, lock)
     except BaseException as exc:
         aborted = True

@@ -45,10 +45,17 @@ def _load(exp: Path) -> tuple[Spec, pd.DataFrame, pd.DataFrame, pd.DataFrame, li
                 notes.append(f"{path.relative_to(exp)} is scored, but its run directory is gone: not in the curves")
             continue
         try:
-            frame = load_run(path).generations
+            run = load_run(path)
         except RunDirError as exc:
             notes.append(f"Left out of the curves: {exc}")
             continue
+        if run.mixes_kernels:
+            notes.append(
+                f"{path.relative_to(exp)}: its numbers mix math kernels (continued or scored with "
+                "--accept-kernel-change; config.json says from which generation which applied), so another "
+                "machine would not reproduce them exactly"
+            )
+        frame = run.generations
         if frame.empty:
             if (task, variant, seed) in scored:
                 notes.append(f"{path.relative_to(exp)} is scored, but its {TABLE} is empty: not in the curves")

@@ -93,7 +93,9 @@ def _exit(signum: int, frame: FrameType | None) -> None:
     raise_outside_finalisers(SystemExit(128 + signum), signum, frame)
 
 
-def _train_one(exp: str, run: RunSpec, placement: dict[str, Any], plugins: dict[str, dict[str, str]]) -> str:
+def _train_one(
+    exp: str, run: RunSpec, placement: dict[str, Any], plugins: dict[str, dict[str, str]], accept_kernel_change: bool
+) -> str:
     """Train (or resume) one run of the grid to its full length; returns its relative path.
 
     ``plugins``: the schedules, tasks and backends the experiment's process registered, by entry point.
@@ -103,7 +105,13 @@ def _train_one(exp: str, run: RunSpec, placement: dict[str, Any], plugins: dict[
     registry.adopt(plugins)
     path = Path(exp) / run.rel
     if (path / MANIFEST).exists():
-        train(resume=path, generations=generations_of(run), rollout=placement, progress=False)
+        train(
+            resume=path,
+            generations=generations_of(run),
+            rollout=placement,
+            progress=False,
+            accept_kernel_change=accept_kernel_change,
+        )
     else:
         data = cfgmod.merge(copy.deepcopy(run.config), {"rollout": placement})
         train(data, out=path, force=(path / CONFIG).exists(), progress=False)
@@ -118,8 +126,12 @@ def run_experiment(
     backend: str = "processes",
     ray_address: str | None = None,
     progress: bool = True,
+    accept_kernel_change: bool = False,
 ) -> pd.DataFrame:
-    """Train every unfinished run of ``spec`` in ``out``, then score every unscored one; returns the scores."""
+    """Train every unfinished run of ``spec`` in ``out``, then score every unscored one; returns the scores.
+
+    ``accept_kernel_change``: runs computed under other kernels than this machine's continue and
+    are scored here, recording it (``train``, ``score_experiment``)."""
     exp = Path(out)
     backends.check(backend, None, ray_address)  # what scoring will need, before the first run
     if backend == "ray" and ray_address not in (None, "auto"):
@@ -141,11 +153,17 @@ def run_experiment(
         with stop_on_signals():
             with bar:
                 if backend == "ray":
-                    _train_on_ray(exp, todo, ray_address, tick)
+                    _train_on_ray(exp, todo, ray_address, tick, accept_kernel_change)
                 else:
-                    _train_locally(exp, todo, jobs or backends.default_workers(), tick)
+                    _train_locally(exp, todo, jobs or backends.default_workers(), tick, accept_kernel_change)
                 tick()
-            return score_experiment(exp, backend=backend, ray_address=ray_address, progress=progress)  # every core
+            return score_experiment(  # on every core
+                exp,
+                backend=backend,
+                ray_address=ray_address,
+                progress=progress,
+                accept_kernel_change=accept_kernel_change,
+            )
     except Stopped as exc:
         watch.refresh()
         raise Stopped(
@@ -194,14 +212,14 @@ class Watch:
         bar.refresh()
 
 
-def _train_locally(exp: Path, todo: list[RunSpec], jobs: int, tick: Callable[[], None]) -> None:
+def _train_locally(exp: Path, todo: list[RunSpec], jobs: int, tick: Callable[[], None], accept: bool) -> None:
     """Up to ``jobs`` runs at once, one core each; the last runs get the idle cores as episode workers."""
     ctx = mp.get_context("spawn")
     pending = list(todo)
     running: dict[Future, RunSpec] = {}
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_run_process) as pool:
         try:
-            _keep_busy(pool, pending, running, jobs, exp, tick)
+            _keep_busy(pool, pending, running, jobs, exp, tick, accept)
         except BaseException:
             for child in mp.active_children():  # each run stops at its next safe point, as `train` does
                 child.terminate()
@@ -216,6 +234,7 @@ def _keep_busy(
     jobs: int,
     exp: Path,
     tick: Callable[[], None],
+    accept: bool,
 ) -> None:
     """Submit runs as cores free up until every run has finished; a run's error ends the grid."""
     while pending or running:
@@ -224,7 +243,7 @@ def _keep_busy(
             cores = max(1, free // len(pending))
             placement = {"backend": "serial"} if cores == 1 else {"backend": "processes", "workers": cores}
             run = pending.pop(0)
-            running[pool.submit(_train_one, str(exp), run, placement, registry.snapshot())] = run
+            running[pool.submit(_train_one, str(exp), run, placement, registry.snapshot(), accept)] = run
         finished, _ = wait(list(running), timeout=1.0, return_when=FIRST_COMPLETED)
         for future in finished:
             running.pop(future)
@@ -232,7 +251,7 @@ def _keep_busy(
         tick()
 
 
-def _train_on_ray(exp: Path, todo: list[RunSpec], address: str | None, tick: Callable[[], None]) -> None:
+def _train_on_ray(exp: Path, todo: list[RunSpec], address: str | None, tick: Callable[[], None], accept: bool) -> None:
     """Each run as a Ray task of one CPU; a task lost with its worker or node is retried and resumes."""
     import ray
 
@@ -242,7 +261,7 @@ def _train_on_ray(exp: Path, todo: list[RunSpec], address: str | None, tick: Cal
     try:
         remote = ray.remote(num_cpus=1, max_retries=-1, retry_exceptions=False)(_train_one)
         plugins = registry.snapshot()
-        refs = [remote.remote(str(exp.resolve()), run, {"backend": "serial"}, plugins) for run in todo]
+        refs = [remote.remote(str(exp.resolve()), run, {"backend": "serial"}, plugins, accept) for run in todo]
         while refs:
             done, refs = ray.wait(refs, num_returns=len(refs), timeout=1.0)
             ray.get(done)

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from morphgen import config as cfgmod
-from morphgen import tasks
+from morphgen import kernels, tasks
 from morphgen.errors import RunDirError
 from morphgen.experiment.runs import lengths_of, run_state
 from morphgen.experiment.spec import Spec, stored_spec
@@ -70,19 +70,20 @@ def load_experiment(path: str | Path) -> Experiment:
 
 def status(path: str | Path) -> pd.DataFrame:
     """Per task x variant: runs done / started / pending / damaged, generations done, median best f so
-    far, ETA (from the runs' recent generations). A run whose config or table end cannot be read counts
-    as damaged (resuming it says why). Each table's end is read, never the whole table."""
+    far, ETA (from the runs' recent generations), runs whose numbers mix math kernels. A run whose
+    config or table end cannot be read counts as damaged (resuming it says why). Each table's end is
+    read, never the whole table."""
     exp = load_experiment(path)
     rows = []
     for (task, variant), group in exp.runs.groupby(["task", "variant"], sort=False):
-        best, walls = [], []
+        best, walls, mixed = [], [], 0
         group = group.copy()
         for index, rel in group["path"].items():
             progress = progress_of(exp.path / rel)
             if progress is None or not progress.recent:
                 continue
             try:
-                read_config(exp.path / rel)
+                mixed += kernels.mixes_kernels(read_config(exp.path / rel))
                 best.append(float(progress.recent[-1]["best_f"]))
                 walls.append(statistics.median(float(row["wall_s"]) for row in progress.recent))
             except (RunDirError, KeyError, ValueError):
@@ -100,6 +101,7 @@ def status(path: str | Path) -> pd.DataFrame:
                 "generations": f"{int(group['generations_done'].sum())}/{int(group['generations'].sum())}",
                 "median_best_f": statistics.median(best) if best else float("nan"),
                 "eta_h": eta / 3600,
+                "mixed_kernels": mixed,
             }
         )
     return pd.DataFrame(rows)

@@ -8,8 +8,8 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
-from morphgen import score_table
-from morphgen.errors import RunDirError
+from morphgen import kernels, score_table
+from morphgen.errors import ReproducibilityError, RunDirError
 from morphgen.experiment.runs import check_run_matches, run_state
 from morphgen.experiment.spec import stored_spec
 from morphgen.rollout import backends
@@ -19,6 +19,8 @@ from morphgen.store import (
     SCORE_KEYS,
     SCORES,
     SPEC,
+    RunLock,
+    RunStore,
     load_run,
     read_config,
     read_scores,
@@ -35,11 +37,14 @@ def score_experiment(
     workers: int | None = None,
     episodes: int | None = None,
     progress: bool = True,
+    accept_kernel_change: bool = False,
 ) -> pd.DataFrame:
     """Score every finished, unscored run of an experiment (or one run directory); returns all scores.
 
     Writes ``scores.csv`` beside ``experiment.json`` (or in the run directory), adding only the
-    runs not scored yet.
+    runs not scored yet. A run is scored only where episodes compute as they did when it was
+    trained, unless ``accept_kernel_change``: then its ``config.json`` records the kernels its
+    scores were computed with (``kernels.SCORED_WITH``).
     """
     target = Path(target)
     if (target / SPEC).exists():
@@ -75,6 +80,8 @@ def score_experiment(
         ]
         if not todo:
             return scores
+        for path in dict.fromkeys(path for *_, path, _ in todo):
+            _check_kernels(path, accept_kernel_change)
         engine = backends.make(backend, workers, ray_address)
         try:
             terminal = progress and sys.stderr.isatty()
@@ -94,3 +101,20 @@ def score_experiment(
         finally:
             engine.close()
     return scores
+
+
+def _check_kernels(path: Path, accept: bool) -> None:
+    """ReproducibilityError naming the flag if the run's episodes would compute otherwise here than
+    when it was trained; with ``accept``, record in its config.json what they are computed with."""
+    config, here = read_config(path), kernels.record()
+    try:
+        kernels.check_same(path, config.get("kernels"), here, kernels.EPISODE_KEYS, verb="score")
+    except ReproducibilityError:
+        if not accept:
+            raise
+        lock = RunLock(path)
+        lock.acquire()
+        try:
+            RunStore(path).write_config({**read_config(path), kernels.SCORED_WITH: here})
+        finally:
+            lock.release()

@@ -12,13 +12,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from morphgen import kernels
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.generalists import GeneralistSet
 from morphgen.store.layout import CONFIG, GENERALISTS, MANIFEST, TABLE
 from morphgen.store.renames import current_names
 from morphgen.store.table import check_table, complete_lines, tail_of
 
-RECORDS = ("versions", "kernels")
+RECORDS = ("versions", "kernels", kernels.HISTORY, kernels.SCORED_WITH)
 """Keys of ``config.json`` that record where a run was computed, beside its settings."""
 
 
@@ -65,6 +66,11 @@ class Run:
     config: dict[str, Any]
     generations: pd.DataFrame
     generalists: GeneralistSet
+
+    @property
+    def mixes_kernels(self) -> bool:
+        """Whether the run's numbers were computed under several kernel records (``--accept-kernel-change``)."""
+        return kernels.mixes_kernels(self.config)
 
     @property
     def final(self) -> np.ndarray:
