@@ -251,3 +251,27 @@ def test_a_live_worker_carries_the_simulators_not_torch(tmp_path):
     for modules in workers:
         assert {"gymnasium", "mujoco", "Box2D"} <= set(modules)
         assert not {"torch", "evotorch", "pandas", "ray"} & set(modules)
+
+
+def test_starting_workers_changes_nothing_another_thread_can_see():
+    main = sys.modules["__main__"]
+    seen: list[bool] = []
+    stop = threading.Event()
+
+    def look() -> None:
+        while not stop.is_set():
+            seen.append(sys.modules["__main__"] is main)
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads as often as the interpreter can
+    watcher = threading.Thread(target=look)
+    watcher.start()
+    try:
+        backend = ProcessBackend(2)
+        backend.run(mixed_batch("bipedal", k=4, cap=10))
+        backend.close()
+    finally:
+        stop.set()
+        watcher.join()
+        sys.setswitchinterval(interval)
+    assert seen and all(seen), f"__main__ was replaced in {seen.count(False)} of {len(seen)} looks"

@@ -633,3 +633,26 @@ def test_a_run_without_its_generalist_set_is_damaged_everywhere_and_resume_rebui
     assert experiment.status(exp).iloc[0][["done", "damaged"]].tolist() == [1, 1]
     morphgen.train(resume=run, progress=False)
     assert len(morphgen.load_run(run).generalists) >= 1
+
+
+def test_a_failing_grid_stops_its_own_run_processes_and_no_other_process_of_its_caller(tmp_path):
+    import json
+    import multiprocessing as mp
+
+    from morphgen.errors import ReproducibilityError
+
+    spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
+    run = spec.runs()[0]
+    path = tmp_path / "exp" / run.rel
+    morphgen.train({**run.config, "generations": 1}, out=path, progress=False)
+    cfg = json.loads((path / "config.json").read_text())
+    (path / "config.json").write_text(json.dumps({**cfg, "kernels": {**cfg["kernels"], "machine": "elsewhere"}}))
+    ours = mp.get_context("spawn").Process(target=time.sleep, args=(60,))
+    ours.start()
+    try:
+        with pytest.raises(ReproducibilityError, match="machine = 'elsewhere'"):
+            experiment.run_experiment(spec, tmp_path / "exp", jobs=1, progress=False)
+        assert ours.is_alive(), "the experiment stopped a process that is not its own"
+    finally:
+        ours.kill()
+        ours.join()

@@ -273,7 +273,7 @@ def test_workers_that_die_at_start_up_stop_the_run(monkeypatch):
     def dying():
         worker = spawn()
         worker.process.kill()
-        worker.process.join()
+        worker.process.wait()
         return worker
 
     monkeypatch.setattr(ProcessBackend, "_spawn", staticmethod(dying))

@@ -226,3 +226,21 @@ def test_episode_settings_are_overridable():
     assert truncated
     assert gym.make("morphgen/Ant-v0").observation_space.shape == (27,)
     assert gym.make("morphgen/Ant-v0", include_cfrc_ext_in_observation=True).observation_space.shape == (105,)
+
+
+def test_bad_morphologies_weights_and_grids_are_morphgen_errors_naming_what_is_wrong():
+    from morphgen import decomposition
+    from morphgen.controller import BatchPolicy, Controller
+    from morphgen.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown morphology parameter 'x' for task 'ant'; allowed: upper_leg"):
+        gym.make("morphgen/Ant-v0", morphology={"x": 1})
+    with pytest.raises(ConfigError, match="morphology parameter 'thigh' must be finite"):
+        gym.make("morphgen/Walker2d-v0", morphology=[float("nan"), 0.2])
+    with pytest.raises(ConfigError, match=r"train_box.leg_width: morphology parameter 'leg_width' must be finite"):
+        tasks.get("bipedal").with_train_box({"leg_width": [-1, 8]})
+    controller = Controller(24, 4)
+    with pytest.raises(ConfigError, match=f"weights must have shape \\(K, {controller.n_weights}\\)"):
+        BatchPolicy(controller, np.zeros((2, 3)))
+    with pytest.raises(ConfigError, match="the morphologies must form a full grid"):
+        decomposition.as_grid(np.array([[1.0, 2.0], [1.0, 2.0]]), np.array([0.0, 1.0]))

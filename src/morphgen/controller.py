@@ -58,7 +58,7 @@ class BatchPolicy:
     def __init__(self, controller: Controller, weights: np.ndarray):
         weights = np.asarray(weights, dtype=np.float64)
         if weights.ndim != 2 or weights.shape[1] != controller.n_weights:
-            raise ValueError(f"weights must have shape (K, {controller.n_weights}), got {weights.shape}")
+            raise ConfigError(f"weights must have shape (K, {controller.n_weights}), got {weights.shape}")
         k, i, h, o = len(weights), controller.obs_dim, controller.hidden, controller.act_dim
         cuts = np.cumsum([i * h, h, h * o])
         w1, b1, w2, b2 = np.split(weights, cuts, axis=1)

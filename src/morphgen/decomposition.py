@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from morphgen.errors import ConfigError
+
 PARTS = ("param1", "param2", "interaction")
 
 
@@ -25,7 +27,7 @@ def as_grid(morphologies: np.ndarray, values: np.ndarray) -> np.ndarray:
     grid = np.full((len(firsts), len(seconds)), np.nan)
     grid[i, j] = values
     if len(morphologies) != grid.size or np.isnan(grid).any():
-        raise ValueError("the morphologies must form a full grid, each point once")
+        raise ConfigError("the morphologies must form a full grid, each point once")
     return grid
 
 

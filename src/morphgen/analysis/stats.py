@@ -14,6 +14,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from morphgen.errors import ConfigError
+
 REPORTED_SETS = ("train", "test", "all")
 """robustness (training set), generalization (test set), and both together."""
 AGGREGATES = ("mean", "median")
@@ -34,7 +36,7 @@ def per_run(scores: pd.DataFrame, aggregate: str = "mean") -> pd.DataFrame:
     """One value per (task, variant, seed, set) and scoring mode: the run's mean (or median) score over
     that set's morphologies (each morphology's score is the mean over its episodes)."""
     if aggregate not in AGGREGATES:
-        raise ValueError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
+        raise ConfigError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
     scores = _with_scoring(scores)
     keys = ["scoring", "task", "variant", "seed"]
     by_morph = scores.groupby([*keys, "set", "morph_index"], sort=False)["score"].mean()

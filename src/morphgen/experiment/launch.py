@@ -221,7 +221,9 @@ def _train_locally(exp: Path, todo: list[RunSpec], jobs: int, tick: Callable[[],
         try:
             _keep_busy(pool, pending, running, jobs, exp, tick, accept)
         except BaseException:
-            for child in mp.active_children():  # each run stops at its next safe point, as `train` does
+            # The pool's own run processes only (the caller may have processes of its own); each
+            # stops at its next safe point, as `train` does.
+            for child in list(pool._processes.values()):
                 child.terminate()
             pool.shutdown(wait=True, cancel_futures=True)
             raise

@@ -100,7 +100,7 @@ class Task:
         if isinstance(morphology, Mapping):
             for key, value in morphology.items():
                 if key not in self.param_names:
-                    raise ValueError(
+                    raise ConfigError(
                         f"unknown morphology parameter {key!r} for task {self.name!r}; "
                         f"allowed: {', '.join(self.param_names)}"
                     )
@@ -108,7 +108,7 @@ class Task:
             return values
         seq = list(np.asarray(morphology, dtype=object).ravel())
         if len(seq) > len(self.params):
-            raise ValueError(
+            raise ConfigError(
                 f"task {self.name!r} takes at most {len(self.params)} morphology values "
                 f"({', '.join(self.param_names)}), got {len(seq)}"
             )
@@ -122,11 +122,11 @@ class Task:
         try:
             v = float(value)  # type: ignore[arg-type]
         except (TypeError, ValueError):
-            raise ValueError(
+            raise ConfigError(
                 f"morphology parameter {p.name!r} must be a number in [{lo}, {hi}] {p.unit}, got {value!r}"
             ) from None
         if not math.isfinite(v) or v <= 0 or not lo <= v <= hi:
-            raise ValueError(
+            raise ConfigError(
                 f"morphology parameter {p.name!r} must be finite, positive and in [{lo}, {hi}] {p.unit}, got {value!r}"
             )
         return v
@@ -136,16 +136,19 @@ class Task:
         params = list(self.params)
         for key, bounds in box.items():
             if key not in self.param_names:
-                raise ValueError(
+                raise ConfigError(
                     f"train_box: unknown parameter {key!r} for task {self.name!r}; "
                     f"allowed: {', '.join(self.param_names)}"
                 )
             i = self.param_names.index(key)
             if len(bounds) != 2:
-                raise ValueError(f"train_box.{key} must be [low, high], got {list(bounds)!r}")
-            lo, hi = self._check(i, bounds[0]), self._check(i, bounds[1])
+                raise ConfigError(f"train_box.{key} must be [low, high], got {list(bounds)!r}")
+            try:
+                lo, hi = self._check(i, bounds[0]), self._check(i, bounds[1])
+            except ConfigError as exc:
+                raise ConfigError(f"train_box.{key}: {exc}") from None
             if lo >= hi:
-                raise ValueError(f"train_box.{key}: low ({lo}) must be below high ({hi})")
+                raise ConfigError(f"train_box.{key}: low ({lo}) must be below high ({hi})")
             params[i] = dataclasses.replace(params[i], train=(lo, hi))
         return dataclasses.replace(self, params=tuple(params))
 
@@ -206,7 +209,7 @@ class Task:
     def profile_env(self, profile: str) -> dict[str, object]:
         """The environment settings ``profile`` sets for this task; ValueError naming the allowed profiles."""
         if profile not in PROFILES:
-            raise ValueError(f"profile must be one of {', '.join(PROFILES)}, got {profile!r}")
+            raise ConfigError(f"profile must be one of {', '.join(PROFILES)}, got {profile!r}")
         return dict(self.profiles.get(profile, {}))
 
     def env_defaults(self) -> dict[str, Any]:

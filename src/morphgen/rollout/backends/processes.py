@@ -6,33 +6,41 @@ dies (killed, out of memory) is replaced and its slice re-run; since an episode 
 row, the results are the same as without the fault. Workers that keep dying before they answer
 are an error, not a fault to retry.
 
-Workers are spawned without the parent's ``__main__``: they need only the rollout code, so a
-script that calls ``morphgen.train`` at top level is not re-run in each of them, and a worker
-carries numpy, gymnasium and the simulators, not torch or the training loop.
+Workers are fresh interpreters that import only the rollout code (``python -c``, talking over a
+socket pair), never the parent's ``__main__``: a script that calls ``morphgen.train`` at top level
+is not re-run in each of them, nothing of the parent process is changed to start them (so a run
+started from a thread races no other thread), and a worker carries numpy, gymnasium and the
+simulators, not torch or the training loop. A worker sees its parent's environment and ``sys.path``.
 """
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import os
 import signal
+import subprocess
 import sys
 import traceback
-import types
 from collections import deque
-from collections.abc import Iterator
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
-from multiprocessing.process import BaseProcess
 
 from morphgen.errors import WorkerError
 from morphgen.rollout.backends import split_batch
 from morphgen.rollout.episodes import EnvPool, EpisodeBatch, EpisodeResults, run_batch
 
-_CTX = mp.get_context("spawn")
 MAX_START_FAILURES = 3
-_MODULES = "modules"
 """Workers that die before answering this many times in a row stop the run."""
+
+_MODULES = "modules"
+
+_START = "from morphgen.rollout.backends.processes import serve; serve({fd})"
+
+
+def serve(fd: int) -> None:
+    """A worker process's life: answer batches on the connection ``fd`` until told to stop or orphaned."""
+    _worker_main(Connection(fd))
 
 
 def _worker_main(conn: Connection) -> None:
@@ -57,20 +65,9 @@ def _worker_main(conn: Connection) -> None:
     pool.close()
 
 
-@contextlib.contextmanager
-def _without_main() -> Iterator[None]:
-    """Hide ``__main__`` while a process is spawned, so the child does not import it again."""
-    main = sys.modules["__main__"]
-    sys.modules["__main__"] = types.ModuleType("__main__")
-    try:
-        yield
-    finally:
-        sys.modules["__main__"] = main
-
-
 @dataclass
 class _Worker:
-    process: BaseProcess
+    process: subprocess.Popen
     conn: Connection
     answered: bool = False
 
@@ -84,15 +81,21 @@ class ProcessBackend:
 
     @staticmethod
     def _spawn() -> _Worker:
-        parent, child = _CTX.Pipe()
-        proc = _CTX.Process(target=_worker_main, args=(child,), daemon=True, name="morphgen-worker")
-        with _without_main():
-            proc.start()
-        child.close()
+        parent, child = mp.Pipe()
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+        try:
+            proc = subprocess.Popen(
+                [sys.executable, "-c", _START.format(fd=child.fileno())],
+                pass_fds=(child.fileno(),),
+                stdin=subprocess.DEVNULL,
+                env=env,
+            )
+        finally:
+            child.close()
         return _Worker(proc, parent)
 
     def worker_pids(self) -> list[int]:
-        return [w.process.pid for w in self._pool if w.process.pid is not None]
+        return [w.process.pid for w in self._pool]
 
     def worker_modules(self) -> list[list[str]]:
         """The modules each live worker has imported (asked between batches; waits for start-up)."""
@@ -103,13 +106,14 @@ class ProcessBackend:
     def _replace(self, index: int) -> None:
         old = self._pool[index]
         old.conn.close()
-        old.process.join(timeout=1)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            old.process.wait(timeout=1)
         if not old.answered:
             self._start_failures += 1
             if self._start_failures >= MAX_START_FAILURES:
                 raise WorkerError(
                     f"episode workers died before answering {self._start_failures} times in a row "
-                    f"(last exit code {old.process.exitcode}); see the messages above"
+                    f"(last exit code {old.process.returncode}); see the messages above"
                 )
         self._pool[index] = self._spawn()
         self.restarts += 1
@@ -125,8 +129,7 @@ class ProcessBackend:
                 self._dispatch(batch, slices, todo, busy)
             if not busy:
                 continue
-            waitables = {self._pool[w].conn: w for w in busy}
-            waitables.update({self._pool[w].process.sentinel: w for w in busy})
+            waitables = {self._pool[w].conn: w for w in busy}  # a dead worker's end reads as closed
             for ready in wait(list(waitables)):
                 w = waitables[ready]
                 if w not in busy:
@@ -173,8 +176,10 @@ class ProcessBackend:
                 with contextlib.suppress(BrokenPipeError, OSError):
                     worker.conn.send(None)
         for worker in self._pool:
-            worker.process.join(timeout=5)
-            if worker.process.is_alive():
+            try:
+                worker.process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
                 worker.process.kill()
+                worker.process.wait()
             worker.conn.close()
         self._pool = []
