@@ -334,6 +334,20 @@ def without_checks(text: str) -> str:
     return "".join(line.rsplit(",", 1)[0] + "\n" for line in text.splitlines())
 
 
+def as_before_checks(exp: Path) -> str:
+    """Make ``exp``'s experiment.json as written before files had checks (no sha256, [scoring] under its
+    old name); returns its scores.csv's text without row checks, as then."""
+    import json
+
+    spec = json.loads((exp / "experiment.json").read_text())
+    del spec["sha256"]
+    scoring = spec.pop("scoring")
+    modes = scoring.pop("modes")
+    spec["evaluation"] = {**scoring, "scoring": modes}
+    (exp / "experiment.json").write_text(json.dumps(spec))
+    return without_checks((exp / "scores.csv").read_text())
+
+
 def _copy(src, dst):
     import shutil
 
@@ -347,7 +361,7 @@ def test_a_cut_or_edited_scores_file_is_rescored_to_the_same_scores(scored_once,
     cut = _copy(scored_once, tmp_path / "cut")
     (cut / "scores.csv").write_text("".join(lines[: len(lines) // 2 + 7]))  # seed 1's block cut short
     edited = _copy(scored_once, tmp_path / "edited")
-    frame = pd.read_csv(io.StringIO(without_checks(original)))
+    frame = pd.read_csv(io.StringIO(as_before_checks(edited)))
     frame.loc[5, "leg_width"] = 99.0  # a row that is not its morphology any more
     frame.to_csv(edited / "scores.csv", index=False)
     digit = _copy(scored_once, tmp_path / "digit")
@@ -382,7 +396,7 @@ def test_a_cut_or_edited_scores_file_is_rescored_to_the_same_scores(scored_once,
 )
 def test_a_damaged_scores_file_is_a_one_line_refusal_naming_it(scored_once, tmp_path, damage, match, capsys):
     exp = _copy(scored_once, tmp_path / "exp")
-    old = without_checks((exp / "scores.csv").read_text())
+    old = as_before_checks(exp)
     (exp / "scores.csv").write_bytes(damage(old).encode("utf-8", "surrogateescape"))
     if match is None:  # an empty file is no scores: everything is scored again
         experiment.score_experiment(exp, backend="serial", progress=False)
@@ -656,3 +670,31 @@ def test_a_failing_grid_stops_its_own_run_processes_and_no_other_process_of_its_
     finally:
         ours.kill()
         ours.join()
+
+
+def test_removing_the_checksums_of_todays_files_does_not_make_them_old_ones(scored_once, tmp_path, capsys):
+    import json
+
+    exp = _copy(scored_once, tmp_path / "exp")
+    frame = pd.read_csv(io.StringIO(without_checks((exp / "scores.csv").read_text())))
+    frame.loc[3, "score"] = -12.5  # an edit its row check would have caught
+    frame.to_csv(exp / "scores.csv", index=False)
+    for command in (["score", str(exp)], ["report", str(exp)], ["experiment", "status", str(exp)]):
+        assert cli_main(command) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "scores.csv has no row checks" in err and "they were removed" in err, err
+    spec = json.loads((exp / "experiment.json").read_text())
+    del spec["sha256"]
+    (exp / "experiment.json").write_text(json.dumps(spec))
+    with pytest.raises(RunDirError, match="experiment.json is damaged .its sha256 was removed"):
+        experiment.load_experiment(exp)
+
+
+def test_an_old_experiment_rerun_gives_its_scores_their_checks_before_its_spec(scored_once, tmp_path):
+    exp = _copy(scored_once, tmp_path / "exp")
+    (exp / "scores.csv").write_text(as_before_checks(exp))
+    before = pd.read_csv(exp / "scores.csv")
+    spec = experiment.spec_from_dict({**TINY, "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}})
+    experiment.run_experiment(spec, exp, jobs=1, progress=False)
+    assert not store.scores.is_unchecked(exp / "scores.csv")
+    pd.testing.assert_frame_equal(store.read_scores(exp / "scores.csv"), before, check_exact=True, check_dtype=False)

@@ -194,6 +194,9 @@ def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return base
 
 
+MAX_SEED = 2**63 - 1
+"""The largest seed: ``scores.csv`` and the tables store seeds as 64-bit integers."""
+
 MAX_INIT = 1e3
 """The widest initial search distribution: weights that large already saturate every tanh unit."""
 
@@ -206,7 +209,10 @@ def check(cfg: RunConfig) -> None:
         raise
     except ValueError as exc:
         raise ConfigError(f"task: {exc}") from None
-    int_at_least("seed", cfg.seed, 0)
+    if int_at_least("seed", cfg.seed, 0) > MAX_SEED:
+        raise ConfigError(
+            f"seed must be at most {MAX_SEED} (2**63 - 1: it is stored as a 64-bit integer), got {cfg.seed}"
+        )
     if cfg.generations is not None:
         int_at_least("generations", cfg.generations, 1)
     int_at_least("checkpoint_every", cfg.checkpoint_every, 1)

@@ -21,7 +21,7 @@ from morphgen.errors import ConfigError, RunDirError
 from morphgen.generalists import GeneralistSet
 from morphgen.rollout import EpisodeBatch, backends
 from morphgen.searcher import Optimizer
-from morphgen.store import RunStore
+from morphgen.store import MANIFEST, TABLE, RunStore, tail_of
 
 
 def fingerprint(cfg: cfgmod.RunConfig) -> str:
@@ -137,14 +137,7 @@ class Trainer:
             }
         )
         row.update({f"val_{k:02d}": float(s) for k, s in enumerate(val_scores)})
-        extra = self.schedule.record()
-        clash = sorted(set(extra) & set(row))
-        if clash:
-            raise ConfigError(
-                f"schedule {self.cfg.schedule.name!r}: record() returns {', '.join(clash)}, morphgen's own "
-                "columns of generations.csv; the schedule must name its columns otherwise"
-            )
-        row.update(extra)
+        row.update(schedules.checked_record(self.cfg.schedule.name, self.schedule.record(), set(row), generation))
         return row
 
     def checkpoint(self) -> None:
@@ -165,6 +158,13 @@ class Trainer:
         """Continue from the newest checkpoint (or from scratch if there is none)."""
         found = self.store.load_checkpoint()
         if found is None:
+            rows = tail_of(self.store.path / TABLE).rows
+            if rows > self.cfg.checkpoint_every:  # a checkpoint was made, and its manifest is gone
+                raise RunDirError(
+                    f"{self.store.path / MANIFEST} is missing, though {TABLE} holds {rows} generations and a "
+                    f"checkpoint is made every {self.cfg.checkpoint_every}; the run cannot be resumed exactly "
+                    "(restore the file, or start the run again with --force)"
+                )
             self.store.keep_rows(0)
             return
         generation, arrays, meta = found

@@ -108,6 +108,7 @@ def train(
         path = Path(out)
     cfg = cfgmod.resolve(cfg)
     store = RunStore(path)
+    store.recover_replaced()
     if resume is None:
         store.refuse_existing(force)
     kernels.pinned_torch()

@@ -35,8 +35,12 @@ from morphgen.store import (
     SCORES_LOCK,
     SPEC,
     is_temporary,
+    read_scores,
+    scores_lock,
+    write_scores,
     write_spec,
 )
+from morphgen.store.scores import is_unchecked
 
 # What an experiment directory holds beside its spec: a directory holding only these lost its spec.
 _EXPERIMENT_ENTRIES = (RUNS, SCORES, SCORES_LOCK, REPORT)
@@ -73,6 +77,9 @@ def _open(exp: Path, spec: Spec) -> Spec:
     """``plan``, then store the planned spec in ``exp`` (created if need be)."""
     spec = plan(spec, exp)
     exp.mkdir(parents=True, exist_ok=True)
+    if (exp / SCORES).exists() and is_unchecked(exp / SCORES):
+        with scores_lock(exp):  # a checked spec means checked rows: give an old file its checks first
+            write_scores(exp / SCORES, read_scores(exp / SCORES))
     write_spec(exp, spec.to_dict())
     return spec
 

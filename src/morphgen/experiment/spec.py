@@ -32,6 +32,9 @@ SCORING_KEYS = ("episodes", "modes", "split")
 _FORMAT = 1
 
 
+MAX_LABEL_BYTES = 255
+"""The longest variant label: a file name on the usual file systems (NAME_MAX)."""
+
 MAX_RUNS = 100_000
 """The largest grid a spec may ask for (the paper's studies are 90-270 runs)."""
 
@@ -122,7 +125,8 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
         seeds = list(range(seeds))
     if isinstance(seeds, list):
         for seed in seeds:
-            int_at_least("seeds", seed, 0)
+            if int_at_least("seeds", seed, 0) > cfgmod.MAX_SEED:
+                raise ConfigError(f"seeds: each seed at most {cfgmod.MAX_SEED} (2**63 - 1), got {seed}")
     if not isinstance(seeds, list) or not seeds or len(set(seeds)) != len(seeds):
         raise ConfigError(f"seeds must be a count >= 1 or a non-empty list of distinct seeds, got {seeds!r}")
     run = data.get("run", {})
@@ -184,7 +188,7 @@ def _variants(raw: Any) -> dict[str, dict[str, Any]]:
             if not isinstance(item, str | dict):
                 raise ConfigError(f"variants: each item is a schedule name or a table of run settings, got {item!r}")
             table = {"schedule": item} if isinstance(item, str) else dict(item)
-            label = table.pop("label", None) or _schedule_name(table)
+            label = table.pop("label") if "label" in table else _schedule_name(table)
             if label in items:
                 raise ConfigError(f"variants: two variants are labelled {label!r}; give each a `label`")
             items[label] = table
@@ -193,10 +197,17 @@ def _variants(raw: Any) -> dict[str, dict[str, Any]]:
         raise ConfigError(f"variants must be a table of labelled run overrides, got {raw!r}")
     out = {}
     for label, table in raw.items():
-        if not isinstance(label, str) or not label.isprintable() or "/" in label or label.startswith("."):
+        if (
+            not isinstance(label, str)
+            or not label
+            or not label.isprintable()
+            or "/" in label
+            or label.startswith(".")
+            or len(label.encode()) > MAX_LABEL_BYTES
+        ):
             raise ConfigError(
-                f"variants: {label!r} is not a usable label (a directory name: printable, no '/', not starting "
-                "with '.')"
+                f"variants: {label!r} is not a usable label (a directory name: non-empty, printable, no '/', not "
+                f"starting with '.', at most {MAX_LABEL_BYTES} bytes)"
             )
         if not isinstance(table, dict):
             raise ConfigError(f"variants.{label} must be a table of run settings, got {table!r}")

@@ -150,3 +150,29 @@ def checked_proposal(name: str, task: Any, proposal: Any, generation: int) -> np
             f"training box ({box}): the run would train on test-set morphologies"
         )
     return morphology
+
+
+def checked_record(name: str, record: Any, own: set[str], generation: int) -> dict[str, Any]:
+    """Schedule ``name``'s ``record()`` as columns of ``generations.csv``; PluginError naming the
+    schedule if it is not a table of named numbers and one-line texts (a newline or an empty value
+    would break the table's whole-line rows), or names one of morphgen's own columns."""
+    if not isinstance(record, dict):
+        raise PluginError(
+            f"schedule {name!r}: record() returned {record!r} at generation {generation}; it returns a dict "
+            "of column name: number or text (an empty dict for none)"
+        )
+    for key, value in record.items():
+        text = isinstance(value, str) and value and "\n" not in value and "\r" not in value
+        number = isinstance(value, bool | int | float | np.integer | np.floating)
+        if not isinstance(key, str) or not key.isprintable() or not key or not (text or number):
+            raise PluginError(
+                f"schedule {name!r}: record() returned {key!r}: {value!r} at generation {generation}; a column "
+                "is a printable name with a number or a non-empty one-line text"
+            )
+    clash = sorted(set(record) & own)
+    if clash:
+        raise PluginError(
+            f"schedule {name!r}: record() returns {', '.join(clash)}, morphgen's own columns of "
+            "generations.csv; the schedule must name its columns otherwise"
+        )
+    return record

@@ -27,7 +27,8 @@ def _process_start(pid: int) -> str | None:
         return None
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this host."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -103,7 +104,7 @@ class RunLock:
             except OSError:
                 return True
         pid = holder.get("pid")
-        if not isinstance(pid, int) or pid == os.getpid() or not _alive(pid):
+        if not isinstance(pid, int) or pid == os.getpid() or not alive(pid):
             return True
         return holder.get("process_start") != _process_start(pid)
 

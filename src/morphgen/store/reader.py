@@ -19,6 +19,9 @@ from morphgen.store.layout import CONFIG, GENERALISTS, MANIFEST, TABLE
 from morphgen.store.renames import current_names
 from morphgen.store.table import check_table, complete_lines, tail_of
 
+CONFIG_KEYS = ("task", "seed", "generations", "schedule", "rollout")
+"""Settings every ``config.json`` morphgen wrote holds (resolved, so never left out)."""
+
 RECORDS = ("versions", "kernels", kernels.HISTORY, kernels.SCORED_WITH)
 """Keys of ``config.json`` that record where a run was computed, beside its settings."""
 
@@ -41,9 +44,14 @@ def read_config(path: str | Path) -> dict[str, Any]:
     if not isinstance(config, dict):
         raise RunDirError(f"{path / CONFIG} is damaged (not a JSON object)")
     try:
-        return current_names(config)
+        config = current_names(config)
     except ConfigError as exc:
         raise RunDirError(f"{path / CONFIG} is damaged ({exc})") from None
+    missing = [key for key in CONFIG_KEYS if key not in config]
+    if missing or not isinstance(config["schedule"], dict) or "name" not in config["schedule"]:
+        what = f"no {', '.join(missing)}" if missing else "schedule is not a table with a name"
+        raise RunDirError(f"{path / CONFIG} is damaged ({what}: morphgen writes every resolved setting there)")
+    return config
 
 
 def read_generalists(path: str | Path) -> GeneralistSet:

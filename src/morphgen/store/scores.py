@@ -11,6 +11,7 @@ import pandas as pd
 
 from morphgen.errors import RunDirError
 from morphgen.store.layout import write_atomic
+from morphgen.store.spec_file import has_check
 
 SCORE_KEYS = ("task", "variant", "seed", "scoring")
 """What one run's block of an experiment's ``scores.csv`` rows is keyed by."""
@@ -32,6 +33,12 @@ def _digest(line: bytes) -> bytes:
     return hashlib.sha256(line).hexdigest()[:16].encode()
 
 
+def is_unchecked(path: str | Path) -> bool:
+    """Whether a ``scores.csv`` was written before rows had checks (``upgrade`` gives it them)."""
+    with open(path, "rb") as fh:
+        return fh.readline().rstrip(b"\r\n").rpartition(b",")[2] == _OLD_LAST
+
+
 def write_scores(path: str | Path, scores: pd.DataFrame) -> None:
     """Write an experiment's ``scores.csv`` atomically, each row ending in its own check."""
     lines = scores.to_csv(index=False).encode().splitlines()
@@ -48,6 +55,11 @@ def _checked_rows(path: Path, data: bytes) -> bytes:
         return data
     head, _, last = lines[0].rpartition(b",")
     if last == _OLD_LAST:
+        if has_check(path.parent):
+            raise RunDirError(
+                f"{path} has no row checks, though its experiment was written by a morphgen that writes them "
+                "(they were removed); delete the file and `morphgen score`"
+            )
         return data
     if last != f"{ROW_CHECK}-".encode() + _digest(head):
         raise RunDirError(f"{path}, line 1: the header is damaged; delete the file and `morphgen score`")

@@ -12,6 +12,9 @@ from morphgen.store.layout import SPEC, json_bytes, write_atomic
 
 SPEC_CHECK = "sha256"
 
+TODAYS_MARK = "scoring"
+"""A key only specs stored after checksums came have (the [scoring] table, named ``evaluation`` before)."""
+
 
 def _spec_check(data: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
@@ -30,9 +33,20 @@ def read_spec(exp: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise damaged_spec(exp, "not a JSON table")
     stored = data.pop(SPEC_CHECK, None)
-    if stored is not None and stored != _spec_check(data):  # specs stored before checks have none
+    if stored is None and TODAYS_MARK in data:  # only specs stored before checks, in the old names, have none
+        raise damaged_spec(exp, f"its {SPEC_CHECK} was removed, though it is written in today's names")
+    if stored is not None and stored != _spec_check(data):
         raise damaged_spec(exp, f"its {SPEC_CHECK} does not match its settings: it was edited or garbled")
     return data
+
+
+def has_check(exp: str | Path) -> bool:
+    """Whether ``experiment.json`` in ``exp`` carries its checksum, so that the experiment was written
+    by a morphgen that checks its files (and its ``scores.csv`` must carry row checks too)."""
+    try:
+        return SPEC_CHECK in json.loads((Path(exp) / SPEC).read_text(encoding="utf-8"))
+    except (ValueError, OSError, TypeError):
+        return False
 
 
 def write_spec(exp: str | Path, data: dict[str, Any]) -> None:

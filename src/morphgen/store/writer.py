@@ -20,16 +20,23 @@ from morphgen.store.layout import (
     CHECKPOINTS,
     CONFIG,
     GENERALISTS,
+    LOCK,
     MANIFEST,
     SCHEDULE,
+    SCORES,
+    SCORES_LOCK,
     TABLE,
     TMP_GLOB,
+    is_temporary,
     json_bytes,
     npz_bytes,
     write_atomic,
 )
-from morphgen.store.lock import RunLock
+from morphgen.store.lock import RunLock, alive
 from morphgen.store.table import check_table, complete_lines, header_of
+
+RUN_ENTRIES = (CONFIG, TABLE, GENERALISTS, MANIFEST, SCHEDULE, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK)
+"""What a run directory holds (its own scores when scored alone)."""
 
 
 def is_run_dir(path: Path) -> bool:
@@ -66,6 +73,12 @@ class RunStore:
         """RunDirError if a new run cannot start here: a file, an unwritable place, or (without
         ``force``) a non-empty directory; with ``force``, a non-empty directory that is not a run."""
         _check_writable_target(self.path)
+        for parent in self.path.absolute().parents:
+            if is_run_dir(parent):
+                raise RunDirError(
+                    f"--out {self.path} is inside the run directory {parent}, whose --force would delete it; "
+                    "choose a place outside it"
+                )
         if not (self.path.exists() and any(self.path.iterdir())):
             return
         if not force:
@@ -75,6 +88,12 @@ class RunStore:
             )
         if not is_run_dir(self.path):
             raise RunDirError(f"{self.path} is not a morphgen run directory; --force replaces only run directories")
+        foreign = sorted(p.name for p in self.path.iterdir() if p.name not in RUN_ENTRIES and not is_temporary(p))
+        if foreign:
+            raise RunDirError(
+                f"{self.path} holds {', '.join(foreign)}, which morphgen did not write there; --force would delete "
+                "it with the run: move it away first"
+            )
         lock = RunLock(self.path)
         lock.acquire()  # RunDirError naming the holder if a process is writing it
         lock.release()
@@ -89,6 +108,20 @@ class RunStore:
         self.path.mkdir(parents=True, exist_ok=True)
         self.created = True
         self.write_config(config)
+
+    def recover_replaced(self) -> None:
+        """Finish what a ``--force`` start killed outright left: the run it was replacing, moved aside as
+        ``.NAME.replaced-PID``, is put back if the new run never finished a generation, else deleted."""
+        for old in self.path.parent.glob(f".{self.path.name}.replaced-*"):
+            pid = old.name.rpartition("-")[2]
+            if not pid.isdigit() or int(pid) == os.getpid() or alive(int(pid)):
+                continue
+            table = self.path / TABLE
+            if table.exists() and table.stat().st_size > 0 and complete_lines(table)[1:]:
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                shutil.rmtree(self.path, ignore_errors=True)
+                os.replace(old, self.path)
 
     def drop_replaced(self) -> None:
         """The new run has started for real: delete the run it replaced."""
