@@ -233,6 +233,7 @@ class _Misbehaving(FieldState):
     grid: np.ndarray
     proposal: object = None
     columns: tuple = ()
+    recorded: object = "columns"
 
     def propose(self, generation, rng):
         return self.low if self.proposal is None else self.proposal
@@ -241,7 +242,7 @@ class _Misbehaving(FieldState):
         return None
 
     def record(self):
-        return dict.fromkeys(self.columns, 1.0)
+        return dict.fromkeys(self.columns, 1.0) if self.recorded == "columns" else self.recorded
 
 
 @pytest.mark.parametrize(
@@ -252,6 +253,10 @@ class _Misbehaving(FieldState):
         ({"proposal": [float("nan"), 34.0]}, "a morphology is 2 finite numbers .leg_width, leg_height."),
         ({"proposal": [8.0, 30.0, 1.0]}, "a morphology is 2 finite numbers"),
         ({"proposal": "wide"}, "proposed 'wide' at generation 0"),
+        ({"recorded": {"note": "a\nb"}}, r"record\(\) returned 'note': 'a\\nb' at generation 0; a column is"),
+        ({"recorded": {"note": ""}}, r"record\(\) returned 'note': '' at generation 0"),
+        ({"recorded": None}, r"record\(\) returned None at generation 0; it returns a dict"),
+        ({"recorded": {"a,b": [1]}}, r"record\(\) returned 'a,b': \[1\]"),
     ],
 )
 def test_a_misbehaving_plugin_schedule_stops_the_run_at_once_naming_itself(tmp_path, settings, match):

@@ -18,7 +18,7 @@ import morphgen
 from morphgen import store
 from morphgen.cli import main as cli_main
 from morphgen.controller import Controller
-from morphgen.errors import RunDirError, Stopped, WorkerError
+from morphgen.errors import ConfigError, RunDirError, Stopped, WorkerError
 from morphgen.evolution import Trainer
 from morphgen.rollout import EpisodeBatch
 from morphgen.rollout.backends.processes import ProcessBackend
@@ -399,3 +399,90 @@ def test_a_stop_that_arrives_inside_a_finaliser_is_not_lost(capsys):
     finally:
         signal.signal(signal.SIGTERM, previous)
     assert "Exception ignored" not in capsys.readouterr().err
+
+
+def test_a_run_cannot_be_made_inside_another_and_force_keeps_what_it_did_not_write(tmp_path, capsys):
+    outer = run_dir(tmp_path, "outer", generations=2)
+    code, err = cli(capsys, "train", "--generations", "1", *FLAGS, "--out", str(outer / "inner"))
+    assert code == 2 and f"is inside the run directory {outer}" in err and not (outer / "inner").exists()
+    (outer / "notes").mkdir()
+    (outer / "notes" / "mine.txt").write_text("keep me")
+    code, err = cli(capsys, "train", "--generations", "1", *FLAGS, "--force", "--out", str(outer))
+    assert code == 2 and "holds notes, which morphgen did not write there" in err
+    assert (outer / "notes" / "mine.txt").read_text() == "keep me" and len(morphgen.load_run(outer).generations) == 2
+
+
+def test_seeds_beyond_64_bits_are_refused_in_runs_and_specs():
+    from morphgen import config as cfgmod
+    from morphgen import experiment
+
+    with pytest.raises(ConfigError, match=r"seed must be at most 9223372036854775807 \(2\*\*63 - 1"):
+        cfgmod.from_dict(tiny_run(seed=2**63))
+    with pytest.raises(ConfigError, match=r"seeds: each seed at most 9223372036854775807"):
+        experiment.spec_from_dict({"variants": ["random"], "seeds": [0, 2**64]})
+
+
+@pytest.mark.parametrize(
+    ("label", "match"),
+    [("", "'' is not a usable label"), ("x" * 256, "at most 255 bytes")],
+    ids=["empty", "300 bytes"],
+)
+def test_labels_that_make_no_directory_are_refused_before_anything_is_stored(label, match):
+    from morphgen import experiment
+
+    for variants in ({label: {"schedule": "random"}}, [{"label": label, "schedule": "random"}]):
+        with pytest.raises(ConfigError, match=match):
+            experiment.spec_from_dict({"variants": variants})
+
+
+def test_a_force_start_killed_outright_puts_the_old_run_back(tmp_path):
+    old = run_dir(tmp_path, "run", generations=2)
+    before = (old / "generations.csv").read_bytes()
+    script = f"""
+import os, morphgen
+from morphgen import training
+def killed(*args, **kwargs):
+    os.kill(os.getpid(), 9)  # SIGKILL before the new run's first generation
+training._loop = killed
+morphgen.train({tiny_run(seed=5)!r}, out={str(old)!r}, force=True, progress=False)
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == -9, proc.stderr
+    assert list(tmp_path.glob(".run.replaced-*")), "the old run was moved aside"
+    morphgen.train(resume=old, progress=False)  # the next command on the run finds and restores it
+    assert not list(tmp_path.glob(".run.replaced-*"))
+    assert (old / "generations.csv").read_bytes().startswith(before)
+    assert morphgen.load_run(old).config["seed"] == 3
+
+
+def test_a_resume_without_its_checkpoint_manifest_is_refused_instead_of_starting_over(tmp_path):
+    run = run_dir(tmp_path, generations=4)
+    (run / "checkpoint.json").unlink()
+    with pytest.raises(RunDirError, match="checkpoint.json is missing, though generations.csv holds 4 generations"):
+        morphgen.train(resume=run, generations=6, progress=False)
+    assert len(morphgen.load_run(run).generations) == 4
+
+
+@pytest.mark.parametrize(
+    ("config", "match"),
+    [({}, "no task, seed, generations, schedule, rollout"), ({**tiny_run(), "schedule": "random"}, "schedule is not")],
+    ids=["empty", "schedule not a table"],
+)
+def test_a_config_json_without_its_resolved_settings_is_damaged(tmp_path, config, match, capsys):
+    run = run_dir(tmp_path, generations=2)
+    (run / "config.json").write_text(json.dumps(config))
+    with pytest.raises(RunDirError, match=f"config.json is damaged .{match}"):
+        morphgen.load_run(run)
+    code, err = cli(capsys, "score", str(run), "--backend", "serial", "--quiet")
+    assert code == 2 and "config.json is damaged" in err and err.count("\n") == 1
+
+
+def test_train_takes_a_toml_path_and_refuses_an_out_that_is_no_path(tmp_path):
+    (tmp_path / "c.toml").write_text(
+        'task = "bipedal"\ngenerations = 1\n[optimizer]\npopsize = 4\n[rollout]\nbackend = "serial"\nmax_steps = 20\n'
+    )
+    assert morphgen.train(str(tmp_path / "c.toml"), out=tmp_path / "run", progress=False).generations == 1
+    with pytest.raises(ConfigError, match="out must be a directory path .str or Path., got 123"):
+        morphgen.train(tiny_run(), out=123)
+    with pytest.raises(ConfigError, match="config must be a RunConfig, a dict of settings or a TOML file's path"):
+        morphgen.train(42, out=tmp_path / "x")

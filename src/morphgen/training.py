@@ -81,6 +81,8 @@ def train(
         config = cfgmod.load_toml(config)
     elif config is not None and not isinstance(config, cfgmod.RunConfig | dict):
         raise ConfigError(f"config must be a RunConfig, a dict of settings or a TOML file's path, got {config!r}")
+    if resume is not None or out is not None:
+        RunStore(resume if resume is not None else out).recover_replaced()
     if resume is not None:
         placement = overrides.pop("rollout", {})
         if config is not None or overrides or out is not None:
@@ -108,7 +110,6 @@ def train(
         path = Path(out)
     cfg = cfgmod.resolve(cfg)
     store = RunStore(path)
-    store.recover_replaced()
     if resume is None:
         store.refuse_existing(force)
     kernels.pinned_torch()
