@@ -56,7 +56,8 @@ def run_table(exp: Path, run: experiment.RunSpec) -> pd.DataFrame:
         ({"tasks": ["hopper"]}, "tasks: unknown task 'hopper'"),
         ({"variants": {"x": {"schedule": "sideways"}}}, "variants.x on bipedal: schedule.name: unknown schedule"),
         ({"variants": {"x": {"schedule": "random", "colour": 1}}}, "variants.x on bipedal: unknown key 'colour'"),
-        ({"run": {"generations": 0}}, "variants.random on bipedal: generations must be an integer >= 1"),
+        ({"run": {"generations": 0}}, "run on bipedal: generations must be an integer >= 1"),
+        ({"run": {"colour": 1}}, "run on bipedal: unknown key .colour. in the top level"),
         ({"seeds": []}, "seeds must be a count >= 1 or a non-empty list"),
         ({"seeds": 0}, "seeds must be an integer >= 1"),
         ({"budget": 3}, "unknown key 'budget' in the experiment spec; allowed: name, tasks, seeds"),
@@ -466,7 +467,7 @@ def test_status_calls_a_finished_run_whose_table_was_emptied_damaged_and_a_renam
         ("_score", "run `morphgen score` again: finished scores are kept"),
         ("_experiment_run", "run the same command again: finished runs are kept"),
         ("_report", "run `morphgen report` again"),
-        ("_train", "continue with `morphgen train --resume DIR`"),
+        ("_train", "continue with `morphgen train --resume x`"),
     ],
 )
 def test_a_full_disk_hint_says_what_applies_to_the_command(monkeypatch, capsys, command, after):
@@ -561,7 +562,7 @@ def test_a_dry_run_with_out_checks_the_stored_spec_and_lists_the_grown_grid(scor
     exp = _copy(scored_once, tmp_path / "exp")
     other = write_spec(tmp_path / "other.toml", {**TINY, "run": {**TINY["run"], "generations": 5}})
     assert cli_main(["experiment", "run", str(other), "--out", str(exp), "--dry-run"]) == 2
-    assert "other [run] or [scoring] settings" in capsys.readouterr().err
+    assert "holds an experiment whose run.generations is 3 (the spec asks for 5)" in capsys.readouterr().err
     more = write_spec(tmp_path / "more.toml", {**TINY, "seeds": [2], "variants": {"random": {"schedule": "random"}}})
     before = (exp / "experiment.json").read_bytes()
     assert cli_main(["experiment", "run", str(more), "--out", str(exp), "--dry-run"]) == 0

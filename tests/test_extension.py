@@ -422,3 +422,15 @@ def test_a_task_or_backend_written_to_another_protocol_is_refused_when_first_use
     finally:
         registry._entries.pop("old-plugin")
         registry._loaded.pop("old-plugin", None)
+
+
+def test_a_task_plugin_whose_files_are_missing_is_a_plugin_error_naming_it(user_module, capsys):
+    (user_module / "my_asset_task.py").write_text(
+        "import dataclasses\nfrom morphgen import tasks\n"
+        "def factory(morphology=None, **env):\n"
+        "    open('/nonexistent/asset.xml')\n"
+        "TASK = dataclasses.replace(tasks.get('bipedal'), name='asset-bipedal', env_factory=factory)\n"
+    )
+    tasks.register("asset-bipedal", "my_asset_task:TASK")
+    with pytest.raises(PluginError, match=r"task 'asset-bipedal' \(my_asset_task:TASK\): its environment cannot be"):
+        morphgen.train(small(task="asset-bipedal"), out=user_module / "run", progress=False)

@@ -355,6 +355,14 @@ def test_disk_full_is_one_line_and_loses_nothing(tmp_path, capsys, monkeypatch):
         (["--set", "optimizer.stdev_init=1e308"], "optimizer.stdev_init must be in (0, 1000], got 1e+308"),
         (["--set", "optimizer.center_init=1e300"], "optimizer.center_init must be in (0, 1000]"),
         (["--config", "{dir}/latin1.toml"], "latin1.toml is not UTF-8 text (byte 11), so it is not TOML"),
+        (["--set", "optimizer.options.center_learning_rate=nan"], "center_learning_rate must be a finite number"),
+        (["--set", 'optimizer.options.center_learning_rate="abc"'], "must be a finite number for xnes, got 'abc'"),
+        (["--popsize", "100000000"], "optimizer.popsize must be at most 10,000, got 100,000,000"),
+        (["--set", "controller.hidden=100000"], "gives 2,900,004 network weights; xnes takes at most 5,000"),
+        (
+            ["--task", "ant", "--set", "env.contact_cost_weight=-1e308"],
+            "env.contact_cost_weight must be a finite number of at most 1e+06 in size, not negative",
+        ),
     ],
 )
 def test_bad_settings_get_one_line_and_create_nothing(tmp_path, capsys, args, match):
@@ -486,3 +494,125 @@ def test_train_takes_a_toml_path_and_refuses_an_out_that_is_no_path(tmp_path):
         morphgen.train(tiny_run(), out=123)
     with pytest.raises(ConfigError, match="config must be a RunConfig, a dict of settings or a TOML file's path"):
         morphgen.train(42, out=tmp_path / "x")
+
+
+def test_every_command_stopped_at_any_moment_says_so_in_one_line(tmp_path):
+    source = tmp_path / "source"
+    spec = {
+        "name": "stops",
+        "seeds": [0, 1, 2],
+        "run": {"generations": 1, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 100}},
+        "variants": ["random"],
+    }
+    from morphgen import experiment
+
+    experiment.run_experiment(experiment.spec_from_dict(spec), source, jobs=2, progress=False)
+    (source / "scores.csv").unlink()
+    stopped = 0
+    for delay, sig in ((0.6, signal.SIGINT), (1.5, signal.SIGTERM), (3.0, signal.SIGINT)):
+        import shutil
+
+        exp = shutil.copytree(source, tmp_path / f"exp-{delay}")
+        cmd = [sys.executable, "-m", "morphgen.cli", "score", str(exp), "--quiet"]
+        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(sig)
+        err = proc.communicate(timeout=120)[1]
+        if proc.returncode == 0:
+            continue  # finished before the signal came
+        stopped += 1
+        lines = [line for line in err.splitlines() if line.strip()]
+        assert proc.returncode == 128 + sig and len(lines) == 1 and lines[0].startswith("morphgen: stopped"), err
+    assert stopped, "no stop arrived while scoring"
+
+
+def test_a_report_stopped_half_way_leaves_the_report_directory_as_it_was(tmp_path, monkeypatch):
+    from configs import tiny_spec
+
+    from morphgen import experiment
+    from morphgen.analysis import figures, report
+
+    exp = tmp_path / "exp"
+    experiment.run_experiment(experiment.spec_from_dict(tiny_spec(seeds=[0])), exp, jobs=2, progress=False)
+    report.build(exp)
+    before = {p.name: p.read_bytes() for p in (exp / "report").iterdir()}
+
+    def stopped(*args, **kwargs):
+        raise Stopped("stopped", signal.SIGINT)
+
+    monkeypatch.setattr(figures, "curves", stopped)
+    with pytest.raises(Stopped):
+        report.build(exp)
+    assert {p.name: p.read_bytes() for p in (exp / "report").iterdir()} == before
+    assert not [p for p in exp.iterdir() if store.is_temporary(p)], "a temporary directory was left"
+
+
+def test_a_forced_start_stopped_before_its_first_generation_says_the_old_run_is_kept(tmp_path, monkeypatch):
+    from morphgen import training
+
+    old = run_dir(tmp_path, generations=2)
+    before = (old / "generations.csv").read_bytes()
+
+    def stopped(*args, **kwargs):
+        raise Stopped("stopped", signal.SIGTERM)
+
+    monkeypatch.setattr(training, "_loop", stopped)
+    with pytest.raises(Stopped, match="before the first generation finished; nothing was kept; the run it was to"):
+        morphgen.train(tiny_run(seed=8), out=old, force=True, progress=False)
+    assert (old / "generations.csv").read_bytes() == before
+
+
+def test_the_processes_backend_runs_inside_a_multiprocessing_pool_worker(tmp_path):
+    script = f"""
+import multiprocessing as mp
+import morphgen
+
+def one(seed):
+    data = {tiny_run()!r}
+    data["rollout"] = {{"backend": "processes", "workers": 2, "max_steps": 20}}
+    return morphgen.train({{**data, "seed": seed}}, out=r"{tmp_path}/run-%d" % seed, progress=False).generations
+
+if __name__ == "__main__":
+    with mp.get_context("fork").Pool(1) as pool:
+        print(pool.map(one, [0]))
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0 and proc.stdout.strip().endswith("[4]"), proc.stderr[-2000:]
+
+
+def test_a_deleted_run_lock_stops_the_writer_naming_it(tmp_path):
+    lock = store.RunLock(tmp_path)
+    lock.acquire()
+    (tmp_path / "run.lock").unlink()
+    with pytest.raises(RunDirError, match=f"{tmp_path / 'run.lock'} was deleted while this process held it"):
+        lock.heartbeat()
+    lock.release()
+
+
+def test_a_full_disk_names_the_file_and_the_run_to_resume(tmp_path, capsys, monkeypatch):
+    out = run_dir(tmp_path, generations=2)
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "fsync", full)
+    code, err = cli(capsys, "train", "--resume", str(out), "--generations", "4", "--quiet")
+    assert code == 1 and err.count("\n") == 1 and f"({out}/" in err and f"`morphgen train --resume {out}`" in err, err
+
+
+def test_scoring_an_unfinished_run_says_why_nothing_was_scored(tmp_path, capsys):
+    run = tmp_path / "run"
+    morphgen.train(tiny_run(generations=2), out=run, progress=False)
+    config = json.loads((run / "config.json").read_text())
+    (run / "config.json").write_text(json.dumps({**config, "generations": 4}))  # as if stopped half-way
+    code, err = cli(capsys, "score", str(run), "--backend", "serial", "--quiet")
+    assert code == 2 and "is started (2 of 4 generations), so it has no final generalist to score yet" in err
+
+
+def test_render_refuses_weights_that_are_not_the_networks(tmp_path):
+    from morphgen import render
+
+    with pytest.raises(ConfigError, match="weights must be 584 finite numbers .the bipedal network's., got shape .3,"):
+        render.render(np.zeros(3), [[8, 34]], out=tmp_path / "a.gif", task="bipedal", steps=2)
+    with pytest.raises(ConfigError, match="with values that are not finite"):
+        render.render(np.full(584, np.nan), [[8, 34]], out=tmp_path / "a.gif", task="bipedal", steps=2)

@@ -208,3 +208,13 @@ def test_settings_the_store_and_analysis_load_neither_torch_nor_the_training_loo
     code += "('morphgen.evolution', 'morphgen.training', 'morphgen.searcher', 'morphgen.experiment.launch')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_labels_that_look_like_formulas_or_html_stay_text_in_the_reports_files():
+    from morphgen.analysis import page, stats
+
+    frame = pd.DataFrame({"variant": ["=HYPERLINK(1)", "ok", "-x", "<b>"], "median": [-1.5, 2.0, 3.0, 4.0]})
+    text = stats.csv_bytes(frame).decode()
+    assert "\n'=HYPERLINK(1),-1.5\n" in text and "\n'-x,3.0\n" in text and "\nok,2.0\n" in text
+    md = page.markdown(page.Page("<i>exp</i>", "1 of 1 runs scored", [], ["<b> beats ok"], [("t", frame)], [], {}, {}))
+    assert "<b>" not in md and "<i>" not in md and "&lt;b&gt;" in md

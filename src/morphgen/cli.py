@@ -9,12 +9,12 @@ import sys
 import tomllib
 from typing import Any
 
-from morphgen import config as cfgmod
-from morphgen import kernels, profiles, schedules, tasks
+from morphgen import kernels
 from morphgen.errors import ConfigError, MorphgenError, Stopped
-from morphgen.optimizer import ALGORITHMS
-from morphgen.rollout import backends
-from morphgen.store import current_keys, current_names
+from morphgen.stopping import stop_on_signals
+
+# The simulators, torch and pandas load inside main (each command imports what it needs), so that a
+# Ctrl-C while they load is one line as well.
 
 # flag: dotted config key
 _FLAGS = {
@@ -43,6 +43,9 @@ def _parse_value(text: str) -> Any:
 def _config_file(path: str) -> dict[str, Any]:
     """A ``--config`` file's settings under today's names: each source is translated on its own, so
     an old name in the file and the flags' new ones never count as one source giving both."""
+    from morphgen import config as cfgmod
+    from morphgen.store import current_names
+
     try:
         return current_names(cfgmod.load_toml(path))
     except ConfigError as exc:
@@ -51,6 +54,8 @@ def _config_file(path: str) -> dict[str, Any]:
 
 def _sets(items: list[str]) -> list[tuple[str, Any]]:
     """``--set KEY=VALUE`` items as (dotted key under today's names, value)."""
+    from morphgen.store import current_keys
+
     pairs = []
     for item in items:
         key, sep, text = item.partition("=")
@@ -62,6 +67,7 @@ def _sets(items: list[str]) -> list[tuple[str, Any]]:
 
 
 def _train(args: argparse.Namespace) -> int:
+    from morphgen import config as cfgmod
     from morphgen.training import train
 
     if args.resume:
@@ -202,6 +208,11 @@ def _accept_kernel_change(parser: argparse.ArgumentParser, help: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command's parser; its lists of names come from the registries, so they cannot drift."""
+    from morphgen import profiles, schedules, tasks
+    from morphgen.optimizer import ALGORITHMS
+    from morphgen.rollout import backends
+
     parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     tr = sub.add_parser("train", help="evolve one generalist controller (Algorithm 1)")
@@ -276,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 # What to do after a full disk, per command.
 _AFTER_DISK_FULL = {
-    "_train": "continue with `morphgen train --resume DIR`",
+    "_train": "continue with `morphgen train --resume {run}`",
     "_experiment_run": "run the same command again: finished runs are kept",
     "_score": "run `morphgen score` again: finished scores are kept",
     "_report": "run `morphgen report` again",
@@ -296,20 +307,35 @@ def _join_values(argv: list[str]) -> list[str]:
     return out
 
 
+# What a stop means, per command, where the command has not said more itself.
+_AFTER_STOP = {
+    "_score": "finished scores are kept: run `morphgen score` again to score the rest",
+    "_report": "the report directory was left as it was",
+    "_render": "no video was written",
+}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the command; morphgen's own errors and OS errors (disk full, permissions) are one line."""
-    args = build_parser().parse_args(_join_values(sys.argv[1:] if argv is None else list(argv)))
+    """Run the command; morphgen's own errors, OS errors (disk full, permissions) and a stop (Ctrl-C,
+    SIGTERM) at any point of it are one line."""
+    args = argparse.Namespace()
+    name = ""
     try:
-        return args.func(args)
+        with stop_on_signals():
+            args = build_parser().parse_args(_join_values(sys.argv[1:] if argv is None else list(argv)))
+            name = getattr(args.func, "__name__", "")
+            return args.func(args)
     except Stopped as exc:
-        print(f"morphgen: {exc}", file=sys.stderr)
+        after = _AFTER_STOP.get(name, "nothing was changed")
+        print(f"morphgen: {exc}" if str(exc) != "stopped" else f"morphgen: stopped; {after}", file=sys.stderr)
         return 128 + exc.signal
     except MorphgenError as exc:
         print(f"morphgen: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
         where = f" ({exc.filename})" if exc.filename else ""
-        after = _AFTER_DISK_FULL.get(getattr(args.func, "__name__", ""), "run it again")
+        run = getattr(args, "resume", None) or getattr(args, "out", None)
+        after = _AFTER_DISK_FULL.get(name, "run it again").format(run=run)
         hint = f"; free some space, then {after}" if exc.errno == errno.ENOSPC else ""
         print(f"morphgen: error: {exc.strerror or exc}{where}{hint}", file=sys.stderr)
         return 1

@@ -19,7 +19,7 @@ from morphgen import profiles, schedules, tasks
 from morphgen.checks import int_at_least, one_of, positive
 from morphgen.controller import Controller
 from morphgen.errors import ConfigError, PluginError
-from morphgen.optimizer import check_name, check_options, default_popsize
+from morphgen.optimizer import check_name, check_options, check_size, default_popsize
 from morphgen.rollout import backends
 from morphgen.seeds import VALIDATION_SEEDS
 from morphgen.store import current_names
@@ -245,7 +245,8 @@ def check(cfg: RunConfig) -> None:
                 f"optimizer.{key} must be in (0, {MAX_INIT:g}], got {value!r} (wider starts only saturate "
                 "every unit, and far wider ones overflow the network to NaN)"
             )
-    controller_of(cfg)
+    n_weights = controller_of(cfg).n_weights
+    check_size(opt.name, n_weights, opt.popsize or default_popsize(n_weights))
     ev = cfg.rollout
     int_at_least("rollout.max_steps", ev.max_steps, 1)
     one_of("rollout.episode_seeds", ev.episode_seeds, EPISODE_SEEDS)
@@ -261,6 +262,8 @@ def check(cfg: RunConfig) -> None:
         raise
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"env: {exc}") from None
+    except OSError as exc:  # a plugin task's own files (models, assets), not a disk full of runs
+        raise PluginError(f"{tasks.REGISTRY.describe(cfg.task)}: its environment cannot be built ({exc})") from None
     try:
         tasks.check_spaces(cfg.task, env)
     finally:
@@ -270,7 +273,7 @@ def check(cfg: RunConfig) -> None:
 def differences(a: RunConfig, b: RunConfig, ignore: tuple[str, ...] = ()) -> list[tuple[str, Any, Any]]:
     """Every dotted setting (``schedule.settings.gamma``, ...) whose value differs between ``a`` and
     ``b``, with both values; settings named in ``ignore`` (or under them) are left out."""
-    flat_a, flat_b = _flatten(a.to_dict()), _flatten(b.to_dict())
+    flat_a, flat_b = flatten(a.to_dict()), flatten(b.to_dict())
     keys = sorted(set(flat_a) | set(flat_b))
     skip = tuple(ignore)
     return [
@@ -280,11 +283,12 @@ def differences(a: RunConfig, b: RunConfig, ignore: tuple[str, ...] = ()) -> lis
     ]
 
 
-def _flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+def flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested settings as dotted keys: ``{"rollout": {"max_steps": 5}}`` -> ``{"rollout.max_steps": 5}``."""
     out: dict[str, Any] = {}
     for key, value in data.items():
         if isinstance(value, dict) and value:
-            out.update(_flatten(value, f"{prefix}{key}."))
+            out.update(flatten(value, f"{prefix}{key}."))
         else:
             out[f"{prefix}{key}"] = value
     return out

@@ -27,7 +27,7 @@ from morphgen import seeds as seedmod
 from morphgen import tasks
 from morphgen.controller import Controller
 from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
-from morphgen.store import SCORES, SPEC, load_run, read_scores, read_spec, run_path, write_atomic
+from morphgen.store import SCORES, SPEC, load_run, read_scores, read_spec, run_path, settings_of, write_atomic
 
 FORMATS = (".gif", ".mp4")
 TILE = (320, 240)  # width, height of one morphology's picture
@@ -259,6 +259,7 @@ def render(
                 )
             weights = members[generation]
     task_obj = tasks.get(config["task"])
+    weights = _checked_weights(weights, config)
     if episode is not None:
         morphs, seeds = _score_row(Path(run_or_weights), config, task_obj, episode)
     else:
@@ -267,6 +268,20 @@ def render(
     clip = rollout_frames(config, weights, morphs, seeds, steps)
     write_atomic(out, _encode(clip.frames, out.suffix, fps))
     return clip
+
+
+def _checked_weights(weights: np.ndarray, config: dict) -> np.ndarray:
+    """The controller's weights as one finite vector of the run's network size; ConfigError otherwise."""
+    from morphgen import config as cfgmod
+
+    n = cfgmod.controller_of(cfgmod.from_dict(settings_of(config))).n_weights
+    weights = np.asarray(weights, dtype=float)
+    if weights.shape != (n,) or not np.isfinite(weights).all():
+        raise ConfigError(
+            f"weights must be {n} finite numbers (the {config['task']} network's), got shape {weights.shape}"
+            + ("" if np.isfinite(weights).all() else " with values that are not finite")
+        )
+    return weights
 
 
 def _score_row(run: Path, config: dict, task: tasks.Task, row: int) -> tuple[list[np.ndarray], list[int]]:

@@ -142,16 +142,17 @@ def train(
         aborted = True
         store.abandon()
         if isinstance(exc, Stopped):
-            raise Stopped(_stopped_message(trainer, store), exc.signal) from None
+            raise Stopped(_stopped_message(trainer, store, resume is None), exc.signal) from None
         raise
     finally:
         lock.release()
         backend.close(abort=aborted)
 
 
-def _stopped_message(trainer: Trainer | None, store: RunStore) -> str:
-    if trainer is None or not store.path.exists():
-        return "stopped before the first generation finished; nothing was kept"
+def _stopped_message(trainer: Trainer | None, store: RunStore, new: bool) -> str:
+    if trainer is None or not store.path.exists() or (new and trainer.generation == 0):
+        kept = "; the run it was to replace is as it was" if new and store.path.exists() else ""
+        return f"stopped before the first generation finished; nothing was kept{kept}"
     found = store.load_checkpoint()
     generation = 0 if found is None else found[0]
     return f"stopped at generation {generation}; continue with `morphgen train --resume {store.path}`"

@@ -44,13 +44,14 @@ def _versions_line(page: Page) -> str:
 
 
 def markdown(page: Page) -> str:
-    lines = [f"# {page.name}: report", "", page.status, ""]
+    esc = st.markdown_text
+    lines = [f"# {esc(page.name)}: report", "", esc(page.status), ""]
     if page.problems:
-        lines += ["What this report could not use:", "", *[f"- {p}" for p in page.problems], ""]
-    lines += [f"- {a}" for a in page.answers] + [""]
+        lines += ["What this report could not use:", "", *[f"- {esc(p)}" for p in page.problems], ""]
+    lines += [f"- {esc(a)}" for a in page.answers] + [""]
     for title, frame in page.sections:
-        lines += [f"## {title}", "", st.markdown(frame), ""]
-    lines += ["## Figures", ""] + [f"![{title}]({path.name})" for title, path in page.images] + [""]
+        lines += [f"## {esc(title)}", "", st.markdown(frame), ""]
+    lines += ["## Figures", ""] + [f"![{esc(title)}]({path.name})" for title, path in page.images] + [""]
     lines += ["## Settings", "", "```json", json.dumps(page.settings, indent=2), "```", "", _versions_line(page), ""]
     return "\n".join(lines)
 

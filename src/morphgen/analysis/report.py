@@ -7,6 +7,8 @@ figure as PNG and PDF. For the paper's presets it sets the paper's reported medi
 
 from __future__ import annotations
 
+import os
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -19,7 +21,18 @@ from morphgen.analysis.page import Page
 from morphgen.analysis.page import write as write_page
 from morphgen.errors import RenderUnavailable, RunDirError
 from morphgen.experiment.spec import Spec, stored_spec
-from morphgen.store import CONFIG, REPORT, SCORES, TABLE, load_run, read_config, read_scores, run_path, write_atomic
+from morphgen.store import (
+    CONFIG,
+    REPORT,
+    SCORES,
+    TABLE,
+    load_run,
+    read_config,
+    read_scores,
+    run_path,
+    temporary_dir,
+    write_atomic,
+)
 
 
 def _load(exp: Path) -> tuple[Spec, pd.DataFrame, pd.DataFrame, pd.DataFrame, list[str]]:
@@ -204,11 +217,27 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, primary: str, criterion: str
 
 
 def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path:
-    """Write the report of experiment ``exp`` to ``out`` (default ``EXP/report``); returns index.html's path."""
+    """Write the report of experiment ``exp`` to ``out`` (default ``EXP/report``); returns index.html's path.
+
+    The report is made in a temporary directory beside ``out`` and its files then moved in, so a
+    report stopped or failing half-way leaves ``out`` as it was."""
     exp = Path(exp)
-    spec, scores, generations, arm_counts, problems = _load(exp)
     out = Path(out) if out is not None else exp / REPORT
-    out.mkdir(parents=True, exist_ok=True)
+    work = temporary_dir(out)
+    shutil.rmtree(work, ignore_errors=True)
+    try:
+        index = _build(exp, work, seed)
+        out.mkdir(parents=True, exist_ok=True)
+        for file in sorted(work.iterdir(), key=lambda p: p == index):  # index.html last
+            os.replace(file, out / file.name)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return out / index.name
+
+
+def _build(exp: Path, out: Path, seed: int) -> Path:
+    spec, scores, generations, arm_counts, problems = _load(exp)
+    out.mkdir(parents=True)
     means, medians = st.per_run(scores, "mean"), st.per_run(scores, "median")
     summary = st.summary(means, seed)
     pairs = st.pairwise(means)
@@ -224,7 +253,7 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     if not claims.empty:
         tables["paper-claims"] = claims
     for name, frame in tables.items():
-        write_atomic(out / f"{name}.csv", frame.to_csv(index=False).encode())
+        write_atomic(out / f"{name}.csv", st.csv_bytes(frame))
         if name != "per-run":
             write_atomic(out / f"{name}.tex", st.latex(frame).encode())
 

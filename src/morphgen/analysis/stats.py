@@ -7,6 +7,7 @@ interval for the median an independent replication would find.
 
 from __future__ import annotations
 
+import html
 import itertools
 import math
 
@@ -252,9 +253,32 @@ def markdown(frame: pd.DataFrame, floatfmt: str = ".3g") -> str:
     def cell(value: object) -> str:
         if isinstance(value, float):
             return "" if np.isnan(value) else format(value, floatfmt)
-        return str(value)
+        return markdown_text(str(value)).replace("|", "\\|")
 
-    head = "| " + " | ".join(map(str, frame.columns)) + " |"
+    head = "| " + " | ".join(map(cell, frame.columns)) + " |"
     rule = "|" + "|".join("---" for _ in frame.columns) + "|"
     body = ["| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)]
     return "\n".join([head, rule, *body])
+
+
+def markdown_text(text: str) -> str:
+    """``text`` as Markdown shows it literally: no HTML of its own (a label is a user's text)."""
+    return html.escape(text, quote=False)
+
+
+_FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_bytes(frame: pd.DataFrame) -> bytes:
+    """``frame`` as CSV that a spreadsheet opens as data: a text cell that would start a formula
+    (``=cmd...``, as a label can) is prefixed with ``'`` (numbers are left as they are)."""
+
+    def safe(value: object) -> object:
+        return f"'{value}" if isinstance(value, str) and value.startswith(_FORMULA_STARTS) else value
+
+    out = frame.copy()
+    for column in out.columns:
+        if not pd.api.types.is_numeric_dtype(out[column]):
+            out[column] = out[column].map(safe)
+    out.columns = [safe(str(c)) for c in out.columns]
+    return out.to_csv(index=False).encode()

@@ -58,11 +58,21 @@ def plan(spec: Spec, out: str | Path) -> Spec:
         old = stored_spec(exp)
         if old.name != spec.name:
             raise ConfigError(f"{exp} holds the experiment {old.name!r}, not {spec.name!r}; use another --out")
-        if old.run != spec.run or old.scoring != spec.scoring:
-            raise ConfigError(f"{exp} holds an experiment with other [run] or [scoring] settings; use another --out")
-        for label, table in old.variants.items():
-            if spec.variants.get(label, table) != table:
-                raise ConfigError(f"{exp}: variant {label!r} has other settings than when the experiment started")
+        changed = [
+            *_changes("run", old.run, spec.run),
+            *_changes("scoring", old.scoring, spec.scoring),
+            *(
+                c
+                for k, v in old.variants.items()
+                if k in spec.variants
+                for c in _changes(f"variants.{k}", v, spec.variants[k])
+            ),
+        ]
+        if changed:
+            raise ConfigError(
+                f"{exp} holds an experiment whose {changed[0]}; a spec may grow (tasks, seeds, variants) but not "
+                "change: use another --out"
+            )
         spec.tasks = [*old.tasks, *[t for t in spec.tasks if t not in old.tasks]]
         spec.seeds = [*old.seeds, *[s for s in spec.seeds if s not in old.seeds]]
         spec.variants = {**old.variants, **{k: v for k, v in spec.variants.items() if k not in old.variants}}
@@ -71,6 +81,17 @@ def plan(spec: Spec, out: str | Path) -> Spec:
     for r in spec.runs():
         check_run_matches(exp / r.rel, r)
     return spec
+
+
+def _changes(where: str, stored: dict[str, Any], asked: dict[str, Any]) -> list[str]:
+    """Each setting under ``where`` whose value the spec asks to change, as "``key`` is ... (the spec
+    asks for ...)"."""
+    a, b = cfgmod.flatten(stored), cfgmod.flatten(asked)
+    return [
+        f"{where}.{key} is {a.get(key)!r} (the spec asks for {b.get(key)!r})"
+        for key in sorted(a.keys() | b.keys())
+        if a.get(key) != b.get(key)
+    ]
 
 
 def _open(exp: Path, spec: Spec) -> Spec:

@@ -79,6 +79,13 @@ def score_experiment(
             and run_state(path, read_config(path)["generations"])[0] == "done"
         ]
         if not todo:
+            if (target / CONFIG).exists() and not scores.size:
+                length = read_config(target)["generations"]
+                state, done = run_state(target, length)
+                raise RunDirError(
+                    f"{target} is {state} ({done} of {length} generations), so it has no final generalist to "
+                    f"score yet; finish it with `morphgen train --resume {target}`"
+                )
             return scores
         for path in dict.fromkeys(path for *_, path, _ in todo):
             _check_kernels(path, accept_kernel_change)

@@ -174,6 +174,10 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
             except PluginError:
                 raise
             except ConfigError as exc:
+                try:  # whose setting it is: [run]'s own, or the variant's
+                    cfgmod.from_dict({**copy.deepcopy(spec.run), "task": task, "seed": spec.seeds[0]})
+                except ConfigError as of_run:
+                    raise ConfigError(f"run on {task}: {of_run}") from None
                 raise ConfigError(f"variants.{label} on {task}: {exc}") from None
     return spec
 

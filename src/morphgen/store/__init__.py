@@ -33,6 +33,7 @@ from morphgen.store.layout import (
     TABLE,
     is_temporary,
     run_path,
+    temporary_dir,
     write_atomic,
 )
 from morphgen.store.lock import LOCK_STALE_S, RunLock, scores_lock
@@ -90,6 +91,7 @@ __all__ = [
     "scores_lock",
     "settings_of",
     "tail_of",
+    "temporary_dir",
     "write_atomic",
     "write_scores",
     "write_spec",

@@ -62,9 +62,16 @@ def write_atomic(path: Path, data: bytes) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(path)  # a failed write names no file of its own
         raise
+
+
+def temporary_dir(path: Path) -> Path:
+    """Where a directory ``path`` is built before its files move into place (``is_temporary`` knows it)."""
+    return path.with_name(f".{path.name}.{os.getpid()}{TMP_GLOB[2:]}")
 
 
 def is_temporary(path: Path) -> bool:

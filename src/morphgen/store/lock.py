@@ -73,14 +73,27 @@ class RunLock:
             "process_start": _process_start(os.getpid()),
             "since": time.strftime("%Y-%m-%d %H:%M:%S"),
         }
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, json_bytes(record), 0)
-        os.fsync(fd)
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, json_bytes(record), 0)
+            os.fsync(fd)
+        except OSError as exc:
+            os.close(fd)
+            exc.filename = exc.filename or str(self.file)  # a failed write names no file of its own
+            raise
         self._fd = fd
 
     def heartbeat(self) -> None:
-        if self._fd is not None:
+        """Show other hosts that the holder is alive; RunDirError naming the file if it was taken away."""
+        if self._fd is None:
+            return
+        try:
             os.utime(self.file)
+        except FileNotFoundError:
+            raise RunDirError(
+                f"{self.file} was deleted while this process held it, so another process may be writing the "
+                f"run too; the run stopped here: check that none is, then `morphgen train --resume {self.file.parent}`"
+            ) from None
 
     def release(self) -> None:
         if self._fd is None:

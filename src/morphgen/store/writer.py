@@ -160,9 +160,13 @@ class RunStore:
         if new:
             writer.writeheader()
         writer.writerow(row)
-        with open(table, "a", encoding="utf-8") as fh:
-            fh.write(buf.getvalue())
-            fh.flush()
+        try:
+            with open(table, "a", encoding="utf-8") as fh:
+                fh.write(buf.getvalue())
+                fh.flush()
+        except OSError as exc:
+            exc.filename = exc.filename or str(table)  # a failed write names no file of its own
+            raise
 
     def keep_rows(self, n: int) -> None:
         """Cut the table back to generations 0..n-1 for a resume from checkpoint ``n``.

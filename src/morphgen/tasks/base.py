@@ -242,6 +242,11 @@ class Task:
         return self.env_factory(morphology=morphology, **env_kwargs)
 
 
+MAX_ENV_NUMBER = 1e6
+"""The largest size of a numeric environment setting (a weight, a scale, a count): beyond it the
+rewards overflow or the episode never ends."""
+
+
 def _is_number(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
@@ -253,7 +258,8 @@ def _check_like(name: str, value: Any, default: Any) -> None:
     if isinstance(default, bool):
         ok, kind = isinstance(value, bool), "true or false"
     elif _is_number(default):
-        ok, kind = _is_number(value), "a finite number"
+        ok = _is_number(value) and abs(value) <= MAX_ENV_NUMBER and (value >= 0 or default < 0)
+        kind = f"a finite number of at most {MAX_ENV_NUMBER:g} in size" + (", not negative" if default >= 0 else "")
     elif isinstance(default, str):
         ok, kind = isinstance(value, str), "a string"
     elif isinstance(default, tuple | list):

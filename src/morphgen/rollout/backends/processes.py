@@ -58,10 +58,14 @@ def _worker_main(conn: Connection) -> None:
             continue
         key, batch = msg
         try:
-            conn.send((key, run_batch(batch, pool)))
+            answer = (key, run_batch(batch, pool))
         except Exception as exc:
             exc.add_note(f"raised in a morphgen worker process:\n{traceback.format_exc()}")
-            conn.send((key, exc))
+            answer = (key, exc)
+        try:
+            conn.send(answer)
+        except OSError:  # the parent is gone (stopped, or killed): nothing is waiting for the answer
+            break
     pool.close()
 
 
@@ -89,6 +93,7 @@ class ProcessBackend:
                 pass_fds=(child.fileno(),),
                 stdin=subprocess.DEVNULL,
                 env=env,
+                process_group=0,  # a terminal's Ctrl-C is the parent's to handle; a worker ends with it
             )
         finally:
             child.close()
