@@ -175,7 +175,7 @@ def test_extending_with_a_seed_trains_and_scores_only_that_seed(tmp_path):
     assert sorted(set(scores["seed"])) == [0, 5]
     pd.testing.assert_frame_equal(scores[scores["seed"] == 0].reset_index(drop=True), first)
     changed = experiment.spec_from_dict({**TINY, "seeds": [0], "run": {**TINY["run"], "generations": 4}})
-    with pytest.raises(ConfigError, match="other \\[run\\] or \\[scoring\\] settings"):
+    with pytest.raises(ConfigError, match=r"holds an experiment whose run.generations is 3 \(the spec asks for 4\)"):
         experiment.run_experiment(changed, exp, progress=False)
 
 

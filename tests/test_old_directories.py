@@ -11,7 +11,7 @@ import pytest
 
 import morphgen
 from morphgen import config as cfgmod
-from morphgen import experiment
+from morphgen import experiment, store
 from morphgen.analysis import report
 from morphgen.cli import main as cli_main
 from morphgen.errors import ConfigError, ReproducibilityError
@@ -47,8 +47,9 @@ def test_an_old_experiment_reads_back_scores_nothing_again_and_reports(tmp_path)
 
 def test_an_old_experiment_rerun_with_its_spec_in_todays_names_trains_and_scores_nothing(tmp_path):
     exp = shutil.copytree(OLD / "experiment", tmp_path / "exp")
-    kept = [p for p in exp.rglob("*") if p.is_file() and p.name != "experiment.json"]
+    kept = [p for p in exp.rglob("*") if p.is_file() and p.name not in ("experiment.json", "scores.csv")]
     stamps = {p: p.stat().st_mtime_ns for p in kept}
+    scores = store.read_scores(exp / "scores.csv")
     today = {
         "name": "pre-restructure",
         "tasks": ["bipedal"],
@@ -64,7 +65,10 @@ def test_an_old_experiment_rerun_with_its_spec_in_todays_names_trains_and_scores
         "scoring": {"episodes": 1, "modes": ["fresh", "validation"]},
     }
     experiment.run_experiment(experiment.spec_from_dict(today), exp, jobs=1, progress=False)
-    assert {p: p.stat().st_mtime_ns for p in kept} == stamps, "a run was trained or scored again"
+    assert {p: p.stat().st_mtime_ns for p in kept} == stamps, "a run was trained again"
+    # Its spec is stored anew with a checksum, so its scores got their row checks: the same scores.
+    assert not store.scores.is_unchecked(exp / "scores.csv"), "an old scores.csv kept no checks beside a checked spec"
+    pd.testing.assert_frame_equal(store.read_scores(exp / "scores.csv"), scores, check_exact=True)
     assert experiment.stored_spec(exp) == experiment.spec_from_dict(today)
 
 

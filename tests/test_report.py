@@ -1,6 +1,5 @@
 """Statistics against known values; a report from a tiny real experiment, partial ones, and bad directories."""
 
-import json
 import re
 import shutil
 
@@ -190,7 +189,7 @@ def test_smallest_reachable_p_and_per_run_median_aggregate():
 def test_a_report_on_an_empty_or_foreign_directory_fails_early(tmp_path, capsys):
     with pytest.raises(RunDirError, match="not a morphgen experiment directory .no experiment.json"):
         report.build(tmp_path)
-    (tmp_path / "experiment.json").write_text(json.dumps(SPEC))
+    store.write_spec(tmp_path, experiment.spec_from_dict(SPEC).to_dict())
     with pytest.raises(RunDirError, match="has no scored runs yet .no scores.csv"):
         report.build(tmp_path)
     assert cli_main(["report", str(tmp_path / "nowhere")]) == 2
