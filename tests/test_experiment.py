@@ -196,8 +196,15 @@ def test_a_killed_ray_worker_still_finishes_the_grid_with_the_same_results(tmp_p
     import ray
 
     exp = tmp_path / "exp"
-    data = {**TINY, "seeds": [0], "run": {**TINY["run"], "generations": 6}}
-    spec = experiment.spec_from_dict(data)
+    run = {k: v for k, v in TINY["run"].items() if k != "rollout"}
+    variants = {**TINY["variants"], "random": {"schedule": "random", "evaluation": {"episode_seeds": "independent"}}}
+    data = {
+        **TINY,
+        "seeds": [0],
+        "run": {**run, "generations": 6, "evaluation": {"max_steps": 25}},
+        "variants": variants,
+    }
+    spec = experiment.spec_from_dict(data)  # in the names before the rename: they combine with Ray's placement
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
     try:
         killed = []
@@ -650,7 +657,7 @@ def test_a_run_without_its_generalist_set_is_damaged_everywhere_and_resume_rebui
     assert len(morphgen.load_run(run).generalists) >= 1
 
 
-def test_a_failing_grid_stops_its_own_run_processes_and_no_other_process_of_its_caller(tmp_path):
+def test_a_failing_grid_stops_only_its_own_processes_and_goes_on_when_the_kernel_change_is_accepted(tmp_path):
     import json
     import multiprocessing as mp
 
@@ -665,9 +672,13 @@ def test_a_failing_grid_stops_its_own_run_processes_and_no_other_process_of_its_
     ours = mp.get_context("spawn").Process(target=time.sleep, args=(60,))
     ours.start()
     try:
-        with pytest.raises(ReproducibilityError, match="machine = 'elsewhere'"):
+        with pytest.raises(ReproducibilityError, match="machine = 'elsewhere'.*--accept-kernel-change"):
             experiment.run_experiment(spec, tmp_path / "exp", jobs=1, progress=False)
         assert ours.is_alive(), "the experiment stopped a process that is not its own"
+        experiment.run_experiment(spec, tmp_path / "exp", jobs=1, progress=False, accept_kernel_change=True)
+        loaded = morphgen.load_run(path)
+        assert len(loaded.generations) == 3 and loaded.mixes_kernels
+        assert experiment.status(tmp_path / "exp")["mixed_kernels"].tolist() == [1]
     finally:
         ours.kill()
         ours.join()

@@ -127,14 +127,13 @@ def _cli(*args: object, **env: str) -> subprocess.CompletedProcess:
 
 def test_a_resume_where_the_c_library_rounds_otherwise_is_refused_in_one_line(tmp_path):
     run = tmp_path / "run"
-    args = ("--task", "walker2d", "--popsize", "4", "--max-steps", "30", "--backend", "serial", "--quiet")
-    assert _cli("train", *args, "--generations", "2", "--out", run).returncode == 0
+    morphgen.train(tiny_run(task="walker2d", generations=2), out=run, progress=False)
     refused = _cli("train", "--resume", run, "--generations", "3", GLIBC_TUNABLES=NO_FMA)
     assert refused.returncode == 2
     assert refused.stderr.count("\n") == 1 and "libm_fingerprint" in refused.stderr, refused.stderr
     assert "its numbers would differ" in refused.stderr and "--accept-kernel-change" in refused.stderr
     assert len(morphgen.load_run(run).generations) == 2
-    assert _cli("train", "--resume", run, "--generations", "3").returncode == 0
+    morphgen.train(resume=run, generations=3, progress=False)  # here, where it was made
     assert len(morphgen.load_run(run).generations) == 3
 
 
@@ -238,8 +237,7 @@ def test_box2d_episodes_do_not_depend_on_the_c_librarys_fma_variants(tmp_path):
 
 def test_a_run_scored_where_the_c_library_rounds_otherwise_is_refused_unless_the_change_is_accepted(tmp_path):
     run = tmp_path / "run"
-    args = ("--task", "walker2d", "--popsize", "4", "--max-steps", "30", "--backend", "serial", "--quiet")
-    assert _cli("train", *args, "--generations", "1", "--out", run).returncode == 0
+    morphgen.train(tiny_run(task="walker2d", generations=1), out=run, progress=False)
     refused = _cli("score", run, "--backend", "serial", "--quiet", GLIBC_TUNABLES=NO_FMA)
     assert refused.returncode == 2 and refused.stderr.count("\n") == 1, refused.stderr
     assert f"cannot score {run} here" in refused.stderr and "--accept-kernel-change" in refused.stderr
@@ -251,33 +249,22 @@ def test_a_run_scored_where_the_c_library_rounds_otherwise_is_refused_unless_the
     assert len(pd.read_csv(run / "scores.csv")) > 0
 
 
-def test_a_run_recorded_with_other_kernels_continues_when_the_change_is_accepted_and_says_so_everywhere(tmp_path):
-    from configs import tiny_spec
-
-    from morphgen import experiment
-    from morphgen.analysis import report
-
-    spec = experiment.spec_from_dict(tiny_spec(seeds=[0], variants={"random": {"schedule": "random"}}))
-    exp = tmp_path / "exp"
-    run = spec.runs()[0]
-    path = exp / run.rel
-    morphgen.train({**run.config, "generations": 2}, out=path, progress=False)
-    cfg = json.loads((path / "config.json").read_text())
+def test_a_run_recorded_with_other_kernels_continues_when_the_change_is_accepted_and_records_it(tmp_path):
+    run = tmp_path / "run"
+    morphgen.train(tiny_run(generations=2), out=run, progress=False)
+    cfg = json.loads((run / "config.json").read_text())
     other = {**cfg["kernels"], "torch_cpu_capability": "AVX512"}
-    (path / "config.json").write_text(json.dumps({**cfg, "kernels": other}))
+    (run / "config.json").write_text(json.dumps({**cfg, "kernels": other}))
     with pytest.raises(ReproducibilityError, match="torch_cpu_capability = 'AVX512'.*--accept-kernel-change"):
-        experiment.run_experiment(spec, exp, jobs=1, progress=False)
-    assert len(morphgen.load_run(path).generations) == 2
-    experiment.run_experiment(spec, exp, jobs=1, progress=False, accept_kernel_change=True)
-    loaded = morphgen.load_run(path)
+        morphgen.train(resume=run, generations=3, progress=False)
+    morphgen.train(resume=run, generations=3, progress=False, accept_kernel_change=True)
+    loaded = morphgen.load_run(run)
     assert len(loaded.generations) == 3 and loaded.mixes_kernels
     assert loaded.config["kernel_history"] == [
         {"from_generation": 0, "kernels": other},
         {"from_generation": 2, "kernels": kernels.record()},
     ]
-    assert experiment.status(exp).iloc[0]["mixed_kernels"] == 1
-    assert f"{run.rel}: its numbers mix math kernels" in report.build(exp).read_text()
-    morphgen.train(resume=path, generations=4, progress=False)  # this machine's record is the run's now
-    assert morphgen.load_run(path).config["kernel_history"][-1]["from_generation"] == 2
+    morphgen.train(resume=run, generations=4, progress=False)  # this machine's record is the run's now
+    assert morphgen.load_run(run).config["kernel_history"][-1]["from_generation"] == 2
     with pytest.raises(morphgen.errors.ConfigError, match="applies to a resumed run only"):
-        morphgen.train(run.config, out=tmp_path / "new", accept_kernel_change=True)
+        morphgen.train(tiny_run(), out=tmp_path / "new", accept_kernel_change=True)

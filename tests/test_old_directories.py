@@ -158,8 +158,8 @@ def _table(run) -> pd.DataFrame:
     return pd.read_csv(Path(run) / "generations.csv").drop(columns="wall_s")
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_a_spec_in_old_names_runs_and_resumes_on_every_placement_the_launcher_picks(tmp_path, jobs):
+def test_a_spec_in_old_names_runs_and_resumes_on_the_placement_the_launcher_picks(tmp_path):
+    jobs = 2  # one run on two cores: processes with two workers (serial: the Ray test, a spec in old names too)
     spec = {
         "name": "old",
         "seeds": [0],
@@ -173,7 +173,7 @@ def test_a_spec_in_old_names_runs_and_resumes_on_every_placement_the_launcher_pi
     experiment.run_experiment(experiment.spec_from_dict(spec), exp, jobs=jobs, progress=False)
     rollout = morphgen.load_run(exp / run.rel).config["rollout"]
     assert (rollout["max_steps"], rollout["episode_seeds"]) == (20, "shared")
-    assert rollout["backend"] == ("serial" if jobs == 1 else "processes")
+    assert (rollout["backend"], rollout["workers"]) == ("processes", 2)
     straight = morphgen.train(run.config, out=tmp_path / "straight", progress=False)
     assert straight.generations == 2
     pd.testing.assert_frame_equal(_table(exp / run.rel), _table(tmp_path / "straight"), check_exact=True)

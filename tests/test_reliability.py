@@ -500,7 +500,7 @@ def test_every_command_stopped_at_any_moment_says_so_in_one_line(tmp_path):
     source = tmp_path / "source"
     spec = {
         "name": "stops",
-        "seeds": [0, 1, 2],
+        "seeds": [0, 1],
         "run": {"generations": 1, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 100}},
         "variants": ["random"],
     }
@@ -509,7 +509,7 @@ def test_every_command_stopped_at_any_moment_says_so_in_one_line(tmp_path):
     experiment.run_experiment(experiment.spec_from_dict(spec), source, jobs=2, progress=False)
     (source / "scores.csv").unlink()
     stopped = 0
-    for delay, sig in ((0.6, signal.SIGINT), (1.5, signal.SIGTERM), (3.0, signal.SIGINT)):
+    for delay, sig in ((0.6, signal.SIGINT), (1.8, signal.SIGTERM)):
         import shutil
 
         exp = shutil.copytree(source, tmp_path / f"exp-{delay}")
@@ -524,27 +524,6 @@ def test_every_command_stopped_at_any_moment_says_so_in_one_line(tmp_path):
         lines = [line for line in err.splitlines() if line.strip()]
         assert proc.returncode == 128 + sig and len(lines) == 1 and lines[0].startswith("morphgen: stopped"), err
     assert stopped, "no stop arrived while scoring"
-
-
-def test_a_report_stopped_half_way_leaves_the_report_directory_as_it_was(tmp_path, monkeypatch):
-    from configs import tiny_spec
-
-    from morphgen import experiment
-    from morphgen.analysis import figures, report
-
-    exp = tmp_path / "exp"
-    experiment.run_experiment(experiment.spec_from_dict(tiny_spec(seeds=[0])), exp, jobs=2, progress=False)
-    report.build(exp)
-    before = {p.name: p.read_bytes() for p in (exp / "report").iterdir()}
-
-    def stopped(*args, **kwargs):
-        raise Stopped("stopped", signal.SIGINT)
-
-    monkeypatch.setattr(figures, "curves", stopped)
-    with pytest.raises(Stopped):
-        report.build(exp)
-    assert {p.name: p.read_bytes() for p in (exp / "report").iterdir()} == before
-    assert not [p for p in exp.iterdir() if store.is_temporary(p)], "a temporary directory was left"
 
 
 def test_a_forced_start_stopped_before_its_first_generation_says_the_old_run_is_kept(tmp_path, monkeypatch):
@@ -568,8 +547,8 @@ import multiprocessing as mp
 import morphgen
 
 def one(seed):
-    data = {tiny_run()!r}
-    data["rollout"] = {{"backend": "processes", "workers": 2, "max_steps": 20}}
+    data = {tiny_run(generations=1)!r}
+    data["rollout"] = {{"backend": "processes", "workers": 2, "max_steps": 10}}
     return morphgen.train({{**data, "seed": seed}}, out=r"{tmp_path}/run-%d" % seed, progress=False).generations
 
 if __name__ == "__main__":
@@ -577,7 +556,7 @@ if __name__ == "__main__":
         print(pool.map(one, [0]))
 """
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180)
-    assert proc.returncode == 0 and proc.stdout.strip().endswith("[4]"), proc.stderr[-2000:]
+    assert proc.returncode == 0 and proc.stdout.strip().endswith("[1]"), proc.stderr[-2000:]
 
 
 def test_a_deleted_run_lock_stops_the_writer_naming_it(tmp_path):

@@ -1,5 +1,6 @@
 """Statistics against known values; a report from a tiny real experiment, partial ones, and bad directories."""
 
+import json
 import re
 import shutil
 
@@ -120,10 +121,37 @@ def test_a_partial_experiment_with_one_variant_still_reports_and_says_so(tiny, t
     store.write_spec(exp, spec)
     scores = pd.read_csv(exp / "scores.csv")
     scores[scores["variant"] == "random"].to_csv(exp / "scores.csv", index=False)
+    run = exp / "runs/bipedal/random/seed-1"  # continued elsewhere with --accept-kernel-change
+    config = json.loads((run / "config.json").read_text())
+    other = {**config["kernels"], "libm_fingerprint": "0" * 16}
+    history = [{"from_generation": 0, "kernels": other}, {"from_generation": 2, "kernels": config["kernels"]}]
+    (run / "config.json").write_text(json.dumps({**config, "kernel_history": history}))
+    assert experiment.status(exp)["mixed_kernels"].tolist() == [1]
     page = report.build(exp).read_text()
     assert "3 of 4 runs scored (the experiment is not finished)" in page
     assert "one variant, nothing to compare" in page
+    assert "runs/bipedal/random/seed-1: its numbers mix math kernels" in page
     _check_pngs(exp / "report")
+
+
+def test_a_report_stopped_half_way_leaves_the_report_directory_as_it_was(tiny, tmp_path, monkeypatch):
+    from morphgen.analysis import figures
+    from morphgen.errors import Stopped
+
+    exp = shutil.copytree(tiny, tmp_path / "exp")
+    shutil.rmtree(exp / "report", ignore_errors=True)
+    (exp / "report").mkdir()
+    (exp / "report" / "summary.md").write_text("the report before")
+
+    def stopped(*args, **kwargs):
+        raise Stopped("stopped", 2)
+
+    monkeypatch.setattr(figures, "heatmaps", stopped)
+    with pytest.raises(Stopped):
+        report.build(exp)
+    assert [p.name for p in (exp / "report").iterdir()] == ["summary.md"]
+    assert (exp / "report" / "summary.md").read_text() == "the report before"
+    assert not [p for p in exp.iterdir() if store.is_temporary(p)], "a temporary directory was left"
 
 
 def test_the_paper_table_appears_for_a_paper_preset(tiny, tmp_path):
