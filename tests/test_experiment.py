@@ -710,3 +710,21 @@ def test_an_old_experiment_rerun_gives_its_scores_their_checks_before_its_spec(s
     experiment.run_experiment(spec, exp, jobs=1, progress=False)
     assert not store.scores.is_unchecked(exp / "scores.csv")
     pd.testing.assert_frame_equal(store.read_scores(exp / "scores.csv"), before, check_exact=True, check_dtype=False)
+
+
+def test_every_command_stopped_at_any_moment_says_so_in_one_line(scored_once, tmp_path):
+    stopped = 0
+    for delay, sig in ((1.0, signal.SIGINT), (2.5, signal.SIGTERM)):
+        exp = _copy(scored_once, tmp_path / f"exp-{delay}")
+        (exp / "scores.csv").unlink()
+        cmd = [sys.executable, "-m", "morphgen.cli", "score", str(exp), "--quiet"]
+        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(sig)
+        err = proc.communicate(timeout=120)[1]
+        if proc.returncode == 0:
+            continue  # finished before the signal came
+        stopped += 1
+        lines = [line for line in err.splitlines() if line.strip()]
+        assert proc.returncode == 128 + sig and len(lines) == 1 and lines[0].startswith("morphgen: stopped"), err
+    assert stopped, "no stop arrived while scoring"

@@ -496,36 +496,6 @@ def test_train_takes_a_toml_path_and_refuses_an_out_that_is_no_path(tmp_path):
         morphgen.train(42, out=tmp_path / "x")
 
 
-def test_every_command_stopped_at_any_moment_says_so_in_one_line(tmp_path):
-    source = tmp_path / "source"
-    spec = {
-        "name": "stops",
-        "seeds": [0, 1],
-        "run": {"generations": 1, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 100}},
-        "variants": ["random"],
-    }
-    from morphgen import experiment
-
-    experiment.run_experiment(experiment.spec_from_dict(spec), source, jobs=2, progress=False)
-    (source / "scores.csv").unlink()
-    stopped = 0
-    for delay, sig in ((0.6, signal.SIGINT), (1.8, signal.SIGTERM)):
-        import shutil
-
-        exp = shutil.copytree(source, tmp_path / f"exp-{delay}")
-        cmd = [sys.executable, "-m", "morphgen.cli", "score", str(exp), "--quiet"]
-        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
-        time.sleep(delay)
-        proc.send_signal(sig)
-        err = proc.communicate(timeout=120)[1]
-        if proc.returncode == 0:
-            continue  # finished before the signal came
-        stopped += 1
-        lines = [line for line in err.splitlines() if line.strip()]
-        assert proc.returncode == 128 + sig and len(lines) == 1 and lines[0].startswith("morphgen: stopped"), err
-    assert stopped, "no stop arrived while scoring"
-
-
 def test_a_forced_start_stopped_before_its_first_generation_says_the_old_run_is_kept(tmp_path, monkeypatch):
     from morphgen import training
 
