@@ -275,3 +275,21 @@ def test_starting_workers_changes_nothing_another_thread_can_see():
         watcher.join()
         sys.setswitchinterval(interval)
     assert seen and all(seen), f"__main__ was replaced in {seen.count(False)} of {len(seen)} looks"
+
+
+def test_the_ray_backend_without_ray_installed_is_one_line_naming_the_extra(tmp_path, monkeypatch, capsys):
+    import importlib.util
+
+    from morphgen.cli import main as cli_main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "ray" else real(name, *a))
+    needs = "rollout.backend = 'ray' needs ray, which is not installed: pip install 'morphgen[ray]'"
+    for argv in (
+        ["train", "--backend", "ray", "--generations", "1", "--out", str(tmp_path / "run")],
+        ["experiment", "run", "--preset", "quick", "--backend", "ray", "--out", str(tmp_path / "exp")],
+    ):
+        assert cli_main(argv) == 2
+        err = capsys.readouterr().err
+        assert err == f"morphgen: error: {needs}\n", err
+    assert not (tmp_path / "run").exists() and not (tmp_path / "exp").exists()

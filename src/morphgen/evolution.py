@@ -92,7 +92,7 @@ class Trainer:
             observe_validation(i, val_scores)
         self.schedule.observe(i, morphology, f, float(scores.min()))
         self.generation += 1
-        row = self._row(i, morphology, scores, val_scores, grew, steps + val_steps, time.perf_counter() - start)
+        row = self._row(i, morphology, scores, val_scores, f, grew, steps + val_steps, time.perf_counter() - start)
         self.store.append_row(row)
         return row
 
@@ -118,6 +118,7 @@ class Trainer:
         morphology: np.ndarray,
         scores: np.ndarray,
         val_scores: np.ndarray,
+        f: float,
         grew: bool,
         steps: int,
         wall: float,
@@ -129,7 +130,7 @@ class Trainer:
             {
                 "pop_best": float(scores.min()),
                 "pop_median": float(np.median(scores)),
-                "f": float(val_scores.mean()),
+                "f": f,
                 "best_f": float(self.generalists.best_f),
                 "g_grew": bool(grew),
                 "env_steps": steps,

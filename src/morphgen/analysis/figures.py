@@ -1,7 +1,7 @@
 """The paper's figures from an experiment, as PNG and PDF sized for one column of a paper.
 
-Each function takes tidy frames (see ``analysis.data``) and writes ``<out>/<name>.png`` and
-``.pdf``, returning the PNG's path.
+Each function takes tidy frames (per-run values and scores, as ``analysis.stats`` and ``report`` make
+them) and writes ``<out>/<name>.png`` and ``.pdf``, returning the PNG's path.
 """
 
 from __future__ import annotations

@@ -32,6 +32,9 @@ class Page:
     versions: dict[str, str]
 
 
+SCORES_ARE = "Scores are minus episode returns: lower is better."
+
+
 def write(page: Page, out: Path) -> Path:
     """Write ``summary.md`` and ``index.html`` into ``out``; returns index.html's path."""
     write_atomic(out / "summary.md", markdown(page).encode())
@@ -45,7 +48,7 @@ def _versions_line(page: Page) -> str:
 
 def markdown(page: Page) -> str:
     esc = st.markdown_text
-    lines = [f"# {esc(page.name)}: report", "", esc(page.status), ""]
+    lines = [f"# {esc(page.name)}: report", "", f"{esc(page.status)}. {SCORES_ARE}", ""]
     if page.problems:
         lines += ["What this report could not use:", "", *[f"- {esc(p)}" for p in page.problems], ""]
     lines += [f"- {esc(a)}" for a in page.answers] + [""]
@@ -71,7 +74,7 @@ def html_page(page: Page) -> str:
         _STYLE,
         "</head><body>",
         f"<h1>{esc(page.name)}</h1>",
-        f"<p>{esc(page.status)}. Scores are minus episode returns: lower is better.</p>",
+        f"<p>{esc(page.status)}. {SCORES_ARE}</p>",
     ]
     if page.problems:
         parts += ["<p>What this report could not use:</p><ul class='problems'>"]

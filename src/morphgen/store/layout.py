@@ -28,6 +28,13 @@ SCHEDULE = "schedule.json"
 
 CHECKPOINTS = "checkpoints"
 
+CHECKPOINT_GLOB = "gen-*.npz"
+
+
+def checkpoint_file(generation: int) -> str:
+    """The name of checkpoint ``generation`` in ``checkpoints/``."""
+    return f"gen-{generation:06d}.npz"
+
 
 LOCK = "run.lock"
 

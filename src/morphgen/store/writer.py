@@ -17,6 +17,7 @@ import numpy as np
 from morphgen.errors import RunDirError
 from morphgen.generalists import GeneralistSet
 from morphgen.store.layout import (
+    CHECKPOINT_GLOB,
     CHECKPOINTS,
     CONFIG,
     GENERALISTS,
@@ -27,6 +28,7 @@ from morphgen.store.layout import (
     SCORES_LOCK,
     TABLE,
     TMP_GLOB,
+    checkpoint_file,
     is_temporary,
     json_bytes,
     npz_bytes,
@@ -189,14 +191,14 @@ class RunStore:
 
     def save_checkpoint(self, generation: int, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
         """Write checkpoint ``generation`` (arrays + JSON-able meta), then point the manifest at it."""
-        name = f"{CHECKPOINTS}/gen-{generation:06d}.npz"
+        name = f"{CHECKPOINTS}/{checkpoint_file(generation)}"
         data = npz_bytes({**arrays, "meta": np.frombuffer(json_bytes(meta), dtype=np.uint8)})
         write_atomic(self.path / name, data)
         manifest = {"generation": generation, "file": name, "sha256": hashlib.sha256(data).hexdigest()}
         write_atomic(self.path / MANIFEST, json_bytes(manifest))
         if "schedule" in meta:
             write_atomic(self.path / SCHEDULE, json_bytes(meta["schedule"]))
-        for old in (self.path / CHECKPOINTS).glob("gen-*.npz"):
+        for old in (self.path / CHECKPOINTS).glob(CHECKPOINT_GLOB):
             if old.name != Path(name).name:
                 old.unlink(missing_ok=True)
 
@@ -230,7 +232,7 @@ class RunStore:
             meta = json.loads(arrays.pop("meta").tobytes())
         except (KeyError, ValueError) as exc:
             raise RunDirError(f"checkpoint {file} has no readable metadata ({exc}); it was not used") from None
-        if meta.get("generation") != generation or file.name != f"gen-{generation:06d}.npz":
+        if meta.get("generation") != generation or file.name != checkpoint_file(generation):
             raise RunDirError(
                 f"{manifest_path} names generation {generation} and {manifest['file']}, but the checkpoint holds "
                 f"generation {meta.get('generation')}; it was altered and was not used"

@@ -9,6 +9,7 @@ theirs through the ``morphgen.backends`` entry-point group.
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
 import os
 from typing import Any, Protocol
@@ -56,6 +57,9 @@ class Backend(Protocol):
     """
 
     workers: int
+    needs: tuple[str, str]
+    """Optional: (a module the backend imports, the pip requirement that installs it), e.g.
+    ``("ray", "morphgen[ray]")``; asking for the backend without it is a one-line error naming it."""
 
     def run(self, batch: EpisodeBatch) -> EpisodeResults:
         """Returns and lengths of every episode of ``batch``, in its row order."""
@@ -83,9 +87,12 @@ def check(name: str, workers: int | None, ray_address: str | None = None) -> Non
     thrash (a cluster's size comes from the cluster, not from this setting).
     """
     try:
-        REGISTRY.canonical(name)
+        name = REGISTRY.canonical(name)
     except ConfigError as exc:
         raise ConfigError(f"rollout.backend: {exc}") from None
+    module, install = getattr(REGISTRY.load(name), "needs", (None, None))
+    if module is not None and importlib.util.find_spec(module) is None:
+        raise ConfigError(f"rollout.backend = {name!r} needs {module}, which is not installed: pip install '{install}'")
     if workers is not None:
         int_at_least("rollout.workers", workers, 1)
         cores = default_workers()

@@ -53,6 +53,8 @@ def check_reachable(address: str) -> None:
 
 
 class RayBackend:
+    needs = ("ray", "morphgen[ray]")
+
     def __init__(self, workers: int, address: str | None = None):
         import ray
 
