@@ -82,6 +82,8 @@ def run_cfg(backend, **ev):
     }
 
 
+@pytest.mark.slow
+@pytest.mark.ray
 def test_serial_processes_and_ray_give_identical_tables(tmp_path):
     for name in ("serial", "processes", "ray"):
         morphgen.train(run_cfg(name), out=tmp_path / name, progress=False)
@@ -107,6 +109,7 @@ class KillOneWorker(ProcessBackend):
         return result
 
 
+@pytest.mark.slow
 def test_killing_a_worker_mid_generation_changes_nothing(tmp_path, monkeypatch):
     cfg = run_cfg("processes", max_steps=300)
     morphgen.train(cfg, out=tmp_path / "clean", progress=False)
@@ -214,6 +217,8 @@ class KillOneRayWorker(RayBackend):
         return result
 
 
+@pytest.mark.slow
+@pytest.mark.ray
 def test_a_ray_worker_lost_mid_generation_changes_nothing(tmp_path, monkeypatch):
     cfg = run_cfg("ray", max_steps=300)
     morphgen.train(run_cfg("serial", max_steps=300), out=tmp_path / "clean", progress=False)
@@ -223,6 +228,7 @@ def test_a_ray_worker_lost_mid_generation_changes_nothing(tmp_path, monkeypatch)
     pd.testing.assert_frame_equal(table(tmp_path / "clean"), table(tmp_path / "faulty"), check_exact=True)
 
 
+@pytest.mark.slow
 def test_a_live_worker_carries_the_simulators_not_torch(tmp_path):
     script = tmp_path / "like_the_console_script.py"
     script.write_text(

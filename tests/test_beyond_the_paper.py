@@ -109,6 +109,7 @@ def test_variance_decomposition_recovers_known_main_effects_and_sums_to_the_tota
         decomposition.as_grid(GRID[:-1], flat[:-1])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "schedule",
     [{"name": "feature-curriculum", "decide_after": 2, "horizon": 6}, {"name": "betawalk", "samples_per_cycle": 3}],

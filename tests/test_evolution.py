@@ -58,6 +58,7 @@ def test_short_run_writes_every_file(tmp_path, task):
     assert df["f"].min() == pytest.approx(summary.final_f)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", ["bipedal", "walker2d", "ant"])
 def test_same_seed_gives_identical_table(tmp_path, task):
     morphgen.train(small(task, "uniform"), out=tmp_path / "a", progress=False)
@@ -67,6 +68,7 @@ def test_same_seed_gives_identical_table(tmp_path, task):
     assert not table(tmp_path / "a").equals(table(tmp_path / "c"))
 
 
+@pytest.mark.slow
 def test_extending_a_run_equals_running_it_straight(tmp_path):
     morphgen.train(small(schedule="bandit", generations=5), out=tmp_path / "straight", progress=False)
     morphgen.train(small(schedule="bandit", generations=3), out=tmp_path / "ext", progress=False)
@@ -90,6 +92,7 @@ def _cli(*args):
     return [sys.executable, "-m", "morphgen.cli", *map(str, args)]
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_equals_uninterrupted_run(tmp_path):
     args = [
         "--task",
@@ -239,6 +242,7 @@ def test_readme_toml_example_is_a_valid_config_that_trains(tmp_path):
     assert summary.generations == 1
 
 
+@pytest.mark.slow
 def test_resume_may_move_to_another_backend_but_not_change_results(tmp_path, capsys):
     morphgen.train(small(schedule="bandit", generations=4), out=tmp_path / "straight", progress=False)
     morphgen.train(small(schedule="bandit", generations=2), out=tmp_path / "moved", progress=False)

@@ -128,6 +128,7 @@ def test_a_run_process_stopped_between_runs_leaves_nothing_for_the_resource_trac
     assert "leaked semaphore" not in done.stderr, done.stderr
 
 
+@pytest.mark.slow
 def test_ctrl_c_sigterm_and_sigkill_mid_grid_then_rerun_equal_straight_runs_scoring_every_episode_once(tmp_path):
     spec_path = write_spec(tmp_path / "tiny.toml", {**TINY, "run": {**TINY["run"], "generations": 5}})
     exp = tmp_path / "exp"
@@ -163,6 +164,7 @@ def test_ctrl_c_sigterm_and_sigkill_mid_grid_then_rerun_equal_straight_runs_scor
     assert loaded.run("bipedal", "random", 1).config["seed"] == 1
 
 
+@pytest.mark.slow
 def test_extending_with_a_seed_trains_and_scores_only_that_seed(tmp_path):
     exp = tmp_path / "exp"
     one = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
@@ -179,6 +181,8 @@ def test_extending_with_a_seed_trains_and_scores_only_that_seed(tmp_path):
         experiment.run_experiment(changed, exp, progress=False)
 
 
+@pytest.mark.slow
+@pytest.mark.ray
 def test_scores_are_the_same_on_processes_and_ray_and_use_scoring_seeds(tmp_path):
     exp = tmp_path / "exp"
     spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
@@ -192,6 +196,8 @@ def test_scores_are_the_same_on_processes_and_ray_and_use_scoring_seeds(tmp_path
     assert len(train) == 36 and not (train["score"].to_numpy() == val).all()
 
 
+@pytest.mark.slow
+@pytest.mark.ray
 def test_a_killed_ray_worker_still_finishes_the_grid_with_the_same_results(tmp_path):
     import ray
 
@@ -234,6 +240,7 @@ def test_a_killed_ray_worker_still_finishes_the_grid_with_the_same_results(tmp_p
         pd.testing.assert_frame_equal(run_table(exp, r), straight(r, tmp_path), check_exact=True)
 
 
+@pytest.mark.slow
 def test_status_and_presets(tmp_path, capsys):
     exp = tmp_path / "exp"
     spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
@@ -263,6 +270,7 @@ def test_readme_spec_example_is_a_valid_experiment():
     assert len(spec.runs()) == 3 * 2 * 30
 
 
+@pytest.mark.slow
 def test_scoring_a_partly_finished_experiment_scores_what_is_done(tmp_path, capsys):
     exp = tmp_path / "exp"
     spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
@@ -299,6 +307,7 @@ def test_scoring_settings_are_checked_naming_the_key(scoring, match):
         experiment.spec_from_dict({**TINY, "scoring": scoring})
 
 
+@pytest.mark.slow
 def test_a_run_directory_holding_another_run_than_the_spec_asks_for_is_refused(tmp_path, capsys):
     exp = tmp_path / "exp"
     spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
@@ -318,6 +327,8 @@ def test_a_run_directory_holding_another_run_than_the_spec_asks_for_is_refused(t
     assert not (exp / "scores.csv").exists(), "nothing scored under the wrong label"
 
 
+@pytest.mark.slow
+@pytest.mark.ray
 def test_more_jobs_than_cores_still_scores_and_an_unanswered_ray_address_fails_before_any_run(tmp_path):
     spec = experiment.spec_from_dict({**TINY, "seeds": [0], "variants": {"random": {"schedule": "random"}}})
     many = 4 * os.cpu_count() + 1  # more than scoring could run as episode workers on this machine
@@ -363,6 +374,7 @@ def _copy(src, dst):
     return dst
 
 
+@pytest.mark.slow
 def test_a_cut_or_edited_scores_file_is_rescored_to_the_same_scores(scored_once, tmp_path):
     original = (scored_once / "scores.csv").read_text()
     lines = original.splitlines(keepends=True)
@@ -497,6 +509,7 @@ def test_a_full_disk_hint_says_what_applies_to_the_command(monkeypatch, capsys, 
     assert capsys.readouterr().err.strip().endswith(f"free some space, then {after}")
 
 
+@pytest.mark.slow
 def test_without_a_terminal_progress_is_one_line_per_finished_run(tmp_path, capsys):
     spec = experiment.spec_from_dict(TINY)
     experiment.run_experiment(spec, tmp_path / "exp", jobs=2, progress=True)
@@ -578,6 +591,7 @@ def test_a_dry_run_with_out_checks_the_stored_spec_and_lists_the_grown_grid(scor
     assert (exp / "experiment.json").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_status_and_report_say_which_runs_they_could_not_use(scored_once, tmp_path):
     from morphgen.analysis import report
 
@@ -657,6 +671,7 @@ def test_a_run_without_its_generalist_set_is_damaged_everywhere_and_resume_rebui
     assert len(morphgen.load_run(run).generalists) >= 1
 
 
+@pytest.mark.slow
 def test_a_failing_grid_stops_only_its_own_processes_and_goes_on_when_the_kernel_change_is_accepted(tmp_path):
     import json
     import multiprocessing as mp
@@ -712,6 +727,7 @@ def test_an_old_experiment_rerun_gives_its_scores_their_checks_before_its_spec(s
     pd.testing.assert_frame_equal(store.read_scores(exp / "scores.csv"), before, check_exact=True, check_dtype=False)
 
 
+@pytest.mark.slow
 def test_every_command_stopped_at_any_moment_says_so_in_one_line(scored_once, tmp_path):
     stopped = 0
     for delay, sig in ((1.0, signal.SIGINT), (2.5, signal.SIGTERM)):

@@ -69,6 +69,7 @@ def _damage(path, rng):
     return kind
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("trial", range(2))
 def test_killed_and_damaged_at_random_then_rerun_gives_the_straight_experiment_or_one_line(straight, tmp_path, trial):
     exp_straight, wall = straight

@@ -78,6 +78,7 @@ def small(**extra):
     return tiny_run(**{"seed": 1, **extra})
 
 
+@pytest.mark.slow
 def test_user_schedule_task_and_backend_work_beside_the_builtins(user_module, tmp_path):
     schedules.register("corners", "my_morphgen_plugins:Corners")
     tasks.register("narrow-bipedal", "my_morphgen_plugins:TASK")
@@ -153,6 +154,8 @@ def test_every_optimizer_resumes_equal_to_a_straight_run(tmp_path, name):
     pd.testing.assert_frame_equal(a, b, check_exact=True)
 
 
+@pytest.mark.slow
+@pytest.mark.ray
 @pytest.mark.parametrize("name", backends.names())
 def test_every_backend_returns_what_serial_returns(name):
     check_backend(name)
@@ -189,6 +192,7 @@ def test_alp_gmm_concentrates_where_scores_change():
     assert np.mean(corner[-120:]) > 0.5, "ALP-GMM must sample mostly where the scores change"
 
 
+@pytest.mark.slow
 def test_evolution_learns(tmp_path):
     """The one test that fails if evolution stops evolving: a short run clearly beats its first generation."""
     data = {

@@ -38,6 +38,8 @@ KERNEL_VARIABLES = {key for env in KERNEL_CHOICES.values() for key in env} | {"G
 
 TRAIN_ALL_TASKS = """
 import sys, morphgen
+
+pytestmark = pytest.mark.kernels  # runs in subprocesses under other math kernels
 for task in ("bipedal", "walker2d", "ant"):
     morphgen.train(
         task=task, seed=5, generations=2, checkpoint_every=1, out=f"{sys.argv[1]}/{task}", progress=False,
@@ -82,6 +84,7 @@ def runs_under_each_kernel_choice(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", ["bipedal", "walker2d", "ant"])
 @pytest.mark.parametrize("choice", [c for c in KERNEL_CHOICES if c != "default"])
 def test_a_run_is_byte_identical_whichever_kernels_the_cpu_would_pick(runs_under_each_kernel_choice, choice, task):
@@ -94,6 +97,8 @@ def _small(backend: str) -> dict:
     return tiny_run(task="walker2d", seed=4, generations=2, schedule={"name": "beta"}, rollout=rollout)
 
 
+@pytest.mark.slow
+@pytest.mark.ray
 def test_workers_started_under_other_kernels_give_the_serial_table(tmp_path, monkeypatch):
     morphgen.train(_small("serial"), out=tmp_path / "serial", progress=False)
     # Workers inherit the environment as they start; this process's numpy and BLAS are already chosen.
@@ -108,6 +113,8 @@ NO_FMA = "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX512F"
 """glibc's non-FMA sin, exp, pow, ..., as on a CPU without FMA."""
 
 
+@pytest.mark.slow
+@pytest.mark.ray
 def test_a_ray_node_whose_c_library_rounds_otherwise_refuses_its_episodes(tmp_path, monkeypatch):
     monkeypatch.setenv("GLIBC_TUNABLES", NO_FMA)  # the local Ray's worker processes start with it
     with pytest.raises(ReproducibilityError, match=r"^Ray node .* rounds sin, exp, pow, .* otherwise than the driver"):
@@ -125,6 +132,7 @@ def _cli(*args: object, **env: str) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 def test_a_resume_where_the_c_library_rounds_otherwise_is_refused_in_one_line(tmp_path):
     run = tmp_path / "run"
     morphgen.train(tiny_run(task="walker2d", generations=2), out=run, progress=False)
@@ -164,6 +172,7 @@ def _train_code(out: Path) -> str:
     )
 
 
+@pytest.mark.slow
 def test_torch_used_before_morphgen_is_refused_and_torch_merely_imported_is_pinned(tmp_path):
     used = f"import torch; torch.ones(3).sum(); import morphgen; {_train_code(tmp_path / 'used')}"
     proc = subprocess.run([sys.executable, "-c", used], env=_environment(), capture_output=True, text=True)
@@ -219,6 +228,7 @@ def test_a_policy_row_acts_the_same_in_any_batch():
         assert alone.act(1)[0].tobytes() == together[k].tobytes()
 
 
+@pytest.mark.slow
 def test_box2d_episodes_do_not_depend_on_the_c_librarys_fma_variants(tmp_path):
     # Box2D is scalar SSE float32 without FMA; numpy's uniform draws call no libm: the whole bipedal run matches.
     code = (
@@ -235,6 +245,7 @@ def test_box2d_episodes_do_not_depend_on_the_c_librarys_fma_variants(tmp_path):
     assert len(fingerprints) == 2, "the record still tells the two C libraries apart"
 
 
+@pytest.mark.slow
 def test_a_run_scored_where_the_c_library_rounds_otherwise_is_refused_unless_the_change_is_accepted(tmp_path):
     run = tmp_path / "run"
     morphgen.train(tiny_run(task="walker2d", generations=1), out=run, progress=False)
@@ -249,6 +260,7 @@ def test_a_run_scored_where_the_c_library_rounds_otherwise_is_refused_unless_the
     assert len(pd.read_csv(run / "scores.csv")) > 0
 
 
+@pytest.mark.slow
 def test_a_run_recorded_with_other_kernels_continues_when_the_change_is_accepted_and_records_it(tmp_path):
     run = tmp_path / "run"
     morphgen.train(tiny_run(generations=2), out=run, progress=False)

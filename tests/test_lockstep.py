@@ -129,6 +129,7 @@ def test_run_batch_with_the_lockstep_equals_one_env_at_a_time(one_by_one, env_kw
     assert len(set(ours.lengths.tolist())) > 3
 
 
+@pytest.mark.slow
 def test_training_run_is_unchanged_by_the_lockstep(tmp_path, one_by_one):
     config = {
         "seed": 11,

@@ -133,6 +133,7 @@ def test_one_source_giving_both_names_is_refused_naming_the_source(tmp_path, cap
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_runs_started_with_old_names_train_resume_with_placement_flags_and_equal_a_straight_run(tmp_path):
     (tmp_path / "old.toml").write_text(OLD_FILE + "[optimizer]\npopsize = 4\n")
     start = ["train", "--task", "bipedal", "--seed", "1", "--generations", "1", "--quiet"]
@@ -158,6 +159,7 @@ def _table(run) -> pd.DataFrame:
     return pd.read_csv(Path(run) / "generations.csv").drop(columns="wall_s")
 
 
+@pytest.mark.slow
 def test_a_spec_in_old_names_runs_and_resumes_on_the_placement_the_launcher_picks(tmp_path):
     jobs = 2  # one run on two cores: processes with two workers (serial: the Ray test, a spec in old names too)
     spec = {

@@ -107,6 +107,7 @@ def test_a_forced_start_that_fails_puts_the_old_run_back(tmp_path, monkeypatch):
 # 2. One writer per run directory.
 
 
+@pytest.mark.slow
 def test_a_run_directory_is_locked_while_a_process_writes_it(tmp_path, capsys):
     out = tmp_path / "busy"
     proc = spawn_train(out)
@@ -240,6 +241,7 @@ def test_resume_removes_temporaries_a_kill_left(tmp_path):
 # 7-8. No hangs, no tracebacks.
 
 
+@pytest.mark.slow
 def test_a_script_without_the_main_guard_runs_on_the_processes_backend(tmp_path):
     script = tmp_path / "study.py"
     script.write_text(
@@ -285,6 +287,7 @@ def test_workers_that_die_at_start_up_stop_the_run(monkeypatch):
     backend.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_ctrl_c_and_sigterm_stop_cleanly_with_one_line(tmp_path, sig, code):
     out = tmp_path / "stopped"
@@ -319,6 +322,7 @@ def test_bad_out_places_get_one_line(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "ro").exists()
 
 
+@pytest.mark.slow
 def test_disk_full_is_one_line_and_loses_nothing(tmp_path, capsys, monkeypatch):
     out = run_dir(tmp_path, generations=4)
     real = store.write_atomic
@@ -443,6 +447,7 @@ def test_labels_that_make_no_directory_are_refused_before_anything_is_stored(lab
             experiment.spec_from_dict({"variants": variants})
 
 
+@pytest.mark.slow
 def test_a_force_start_killed_outright_puts_the_old_run_back(tmp_path):
     old = run_dir(tmp_path, "run", generations=2)
     before = (old / "generations.csv").read_bytes()
@@ -511,6 +516,7 @@ def test_a_forced_start_stopped_before_its_first_generation_says_the_old_run_is_
     assert (old / "generations.csv").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_the_processes_backend_runs_inside_a_multiprocessing_pool_worker(tmp_path):
     script = f"""
 import multiprocessing as mp

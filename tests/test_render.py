@@ -12,6 +12,8 @@ from morphgen import render, tasks
 from morphgen.cli import main as cli_main
 from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
 
+pytestmark = pytest.mark.render  # videos and filmstrips through the simulators' renderers
+
 try:
     render.choose_gl()
     GL = True
@@ -26,6 +28,7 @@ def short_run(tmp_path, task, generations=2, max_steps=40):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task", tasks.names())
 def test_a_clip_shows_the_episode_the_run_scored(tmp_path, task):
     if task != "bipedal" and not GL:
@@ -71,6 +74,7 @@ def test_cli_render_and_mp4(tmp_path, capsys):
     assert (tmp_path / "c.mp4").read_bytes()[4:8] == b"ftyp"
 
 
+@pytest.mark.slow
 def test_episode_replays_a_row_of_scores_csv(tmp_path):
     from morphgen import experiment
 
@@ -130,6 +134,7 @@ def test_render_arguments_are_checked_not_defaulted(tmp_path, capsys, args, matc
     assert not (tmp_path / "x.gif").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not GL, reason="no offscreen OpenGL (apt-get install libosmesa6)")
 def test_an_unusable_mujoco_gl_is_one_line_and_the_report_notes_the_missing_filmstrip(tmp_path):
     import os

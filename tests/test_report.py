@@ -69,6 +69,7 @@ def _check_pngs(folder):
     return {p.name for p in pngs}
 
 
+@pytest.mark.slow
 def test_a_report_holds_every_table_and_figure(tiny, capsys):
     assert cli_main(["report", str(tiny)]) == 0
     out = tiny / "report"
