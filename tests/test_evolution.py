@@ -231,9 +231,9 @@ def test_cli_config_file_flags_and_set(tmp_path, capsys):
     assert len(morphgen.load_run(out).generations) == 3
 
 
-def test_readme_toml_example_is_a_valid_config_that_trains(tmp_path):
-    readme = (Path(__file__).parent.parent / "README.md").read_text()
-    block = readme.split("```toml\n", 1)[1].split("```", 1)[0]
+def test_the_docs_toml_example_is_a_valid_config_that_trains(tmp_path):
+    page = (Path(__file__).parent.parent / "docs" / "training.md").read_text()
+    block = page.split("```toml\n", 1)[1].split("```", 1)[0]
     data = tomllib.loads(block)
     cfg = cfgmod.from_dict(data)
     assert cfg.task == "ant" and cfg.schedule.name == "gaussian" and cfg.env["healthy_z_range"] == [0.2, 5.0]

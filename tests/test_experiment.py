@@ -259,11 +259,11 @@ def test_status_and_presets(tmp_path, capsys):
     assert "150 runs; ≈" in capsys.readouterr().out
 
 
-def test_readme_spec_example_is_a_valid_experiment():
+def test_the_docs_spec_example_is_a_valid_experiment():
     import tomllib
 
-    readme = (Path(__file__).parent.parent / "README.md").read_text()
-    block = next(b.split("```", 1)[0] for b in readme.split("```toml\n")[1:] if "[variants." in b)
+    page = (Path(__file__).parent.parent / "docs" / "experiments.md").read_text()
+    block = next(b.split("```", 1)[0] for b in page.split("```toml\n")[1:] if "[variants." in b)
     spec = experiment.spec_from_dict(tomllib.loads(block))
     assert spec.tasks == ["bipedal", "walker2d", "ant"] and len(spec.seeds) == 30
     assert spec.variants["bandit-stationary"]["schedule"] == {"name": "bandit", "gamma": 0.0}
