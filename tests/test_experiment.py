@@ -723,7 +723,7 @@ def test_an_old_experiment_rerun_gives_its_scores_their_checks_before_its_spec(s
     before = pd.read_csv(exp / "scores.csv")
     spec = experiment.spec_from_dict({**TINY, "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}})
     experiment.run_experiment(spec, exp, jobs=1, progress=False)
-    assert not store.scores.is_unchecked(exp / "scores.csv")
+    assert not store.scores_file.is_unchecked(exp / "scores.csv")
     pd.testing.assert_frame_equal(store.read_scores(exp / "scores.csv"), before, check_exact=True, check_dtype=False)
 
 

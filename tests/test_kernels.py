@@ -16,6 +16,8 @@ import morphgen
 from morphgen import fixedmath, kernels
 from morphgen.errors import ReproducibilityError
 
+pytestmark = pytest.mark.kernels  # most run in subprocesses under other math kernels
+
 # Each the way a machine with other CPU features would choose its kernels (numpy's SIMD level,
 # OpenBLAS's core, torch's ATen capability, MKL's instruction set). Each value of each variable is in
 # one of the two: were any to change a number, that run would differ from the default's.
@@ -38,8 +40,6 @@ KERNEL_VARIABLES = {key for env in KERNEL_CHOICES.values() for key in env} | {"G
 
 TRAIN_ALL_TASKS = """
 import sys, morphgen
-
-pytestmark = pytest.mark.kernels  # runs in subprocesses under other math kernels
 for task in ("bipedal", "walker2d", "ant"):
     morphgen.train(
         task=task, seed=5, generations=2, checkpoint_every=1, out=f"{sys.argv[1]}/{task}", progress=False,

@@ -67,7 +67,9 @@ def test_an_old_experiment_rerun_with_its_spec_in_todays_names_trains_and_scores
     experiment.run_experiment(experiment.spec_from_dict(today), exp, jobs=1, progress=False)
     assert {p: p.stat().st_mtime_ns for p in kept} == stamps, "a run was trained again"
     # Its spec is stored anew with a checksum, so its scores got their row checks: the same scores.
-    assert not store.scores.is_unchecked(exp / "scores.csv"), "an old scores.csv kept no checks beside a checked spec"
+    assert not store.scores_file.is_unchecked(exp / "scores.csv"), (
+        "an old scores.csv kept no checks beside a checked spec"
+    )
     pd.testing.assert_frame_equal(store.read_scores(exp / "scores.csv"), scores, check_exact=True)
     assert experiment.stored_spec(exp) == experiment.spec_from_dict(today)
 
@@ -179,3 +181,24 @@ def test_a_spec_in_old_names_runs_and_resumes_on_the_placement_the_launcher_pick
     straight = morphgen.train(run.config, out=tmp_path / "straight", progress=False)
     assert straight.generations == 2
     pd.testing.assert_frame_equal(_table(exp / run.rel), _table(tmp_path / "straight"), check_exact=True)
+
+
+@pytest.mark.parametrize(
+    ("module", "old", "new"),
+    [
+        ("morphgen.store", "settings_of", "run_settings"),
+        ("morphgen.store", "MANIFEST", "CHECKPOINT"),
+        ("morphgen.schedules", "settings_of", "default_settings"),
+        ("morphgen.searcher", "Optimizer", "Searcher"),
+        ("morphgen.experiment", "estimate", "measure_cost"),
+        ("morphgen.scoring", "SCORINGS", "MODES"),
+    ],
+)
+def test_public_names_renamed_still_work_for_a_release_with_a_warning(module, old, new):
+    import importlib
+
+    mod = importlib.import_module(module)
+    with pytest.warns(DeprecationWarning, match=f"{module}.{old} is now {module}.{new}"):
+        assert getattr(mod, old) is getattr(mod, new)
+    with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
+        mod.nothing  # noqa: B018

@@ -50,7 +50,7 @@ def test_validation_scoring_replays_the_episodes_that_selected_the_final_general
     validation = [row[f"val_{k:02d}"] for k in range(36)]
     grid = tasks.get("bipedal").validation_grid()
     backend = SerialBackend()
-    paper = score_run(run, backend, episodes=3, scoring="validation")
+    paper = score_run(run, backend, episodes=3, mode="validation")
     train = paper[paper["set"] == "train"]
     assert len(train) == 36 and set(train["episode"]) == {0}, "one episode: the validation one"
     for k, morphology in enumerate(grid):

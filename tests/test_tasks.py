@@ -244,3 +244,28 @@ def test_bad_morphologies_weights_and_grids_are_morphgen_errors_naming_what_is_w
         BatchPolicy(controller, np.zeros((2, 3)))
     with pytest.raises(ConfigError, match="the morphologies must form a full grid"):
         decomposition.as_grid(np.array([[1.0, 2.0], [1.0, 2.0]]), np.array([0.0, 1.0]))
+
+
+def test_tasks_declare_their_renderer_and_two_parameter_tools_refuse_other_counts():
+    import dataclasses
+
+    from morphgen import decomposition, schedules
+    from morphgen.errors import ConfigError, PluginError
+
+    assert {name: tasks.get(name).renderer for name in ("bipedal", "walker2d", "ant")} == {
+        "bipedal": "pygame",
+        "walker2d": "opengl",
+        "ant": "opengl",
+    }
+    odd = dataclasses.replace(tasks.get("bipedal"), renderer="vulkan")
+    with pytest.raises(PluginError, match="declares renderer 'vulkan'; allowed: opengl, pygame"):
+        tasks._check_task("bipedal", odd)
+    low, high = np.zeros(3), np.ones(3)
+    grid = np.array(list(itertools.product([0.0, 1.0], repeat=3)))
+    with pytest.raises(ConfigError, match="takes morphologies of two parameters, got 3"):
+        decomposition.as_grid(grid, np.zeros(len(grid)))
+    with pytest.raises(ConfigError, match="'feature-curriculum' orders two parameters; this task has 3"):
+        schedules.make("feature-curriculum", low, high, grid)
+    with pytest.raises(ConfigError, match="'param2-fastest' names two parameters; this task has 3"):
+        schedules.make("incremental", low, high, grid, order="param2-fastest")
+    assert schedules.make("incremental", low, high, grid).propose(1, None).tolist() == [1.0, 0.0, 0.0]

@@ -119,7 +119,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
             print(f"{run.rel}")
         for line in experiment.describe(spec):
             print(line)
-        hours, rates = experiment.estimate(spec)
+        hours, rates = experiment.measure_cost(spec)
         speeds = ", ".join(f"{task} {rate:,.0f} steps/s" for task, rate in rates.items())
         print(f"{len(runs)} runs; ≈ {hours:,.1f} core-hours at most on this machine ({speeds} per core)")
         return 0
@@ -259,13 +259,13 @@ def build_parser() -> argparse.ArgumentParser:
     es.set_defaults(func=_experiment_status)
     ex.add_parser("presets", help="the shipped specs").set_defaults(func=_experiment_presets)
 
-    ev = sub.add_parser("score", aliases=["evaluate"], help="score final generalists on the training grid and test set")
-    ev.add_argument("target", help="an experiment or run directory")
-    ev.add_argument("--backend", default="processes", choices=backends.names())
-    ev.add_argument("--ray-address", dest="ray_address")
-    ev.add_argument("--quiet", action="store_true")
-    _accept_kernel_change(ev, "score runs trained under other math kernels, recording it")
-    ev.set_defaults(func=_score)
+    sc = sub.add_parser("score", aliases=["evaluate"], help="score final generalists on the training grid and test set")
+    sc.add_argument("target", help="an experiment or run directory")
+    sc.add_argument("--backend", default="processes", choices=backends.names())
+    sc.add_argument("--ray-address", dest="ray_address")
+    sc.add_argument("--quiet", action="store_true")
+    _accept_kernel_change(sc, "score runs trained under other math kernels, recording it")
+    sc.set_defaults(func=_score)
 
     rp = sub.add_parser("report", help="statistics, figures and one HTML report of an experiment")
     rp.add_argument("exp", help="an experiment directory")

@@ -247,11 +247,11 @@ def check(cfg: RunConfig) -> None:
             )
     n_weights = controller_of(cfg).n_weights
     check_size(opt.name, n_weights, opt.popsize or default_popsize(n_weights))
-    ev = cfg.rollout
-    int_at_least("rollout.max_steps", ev.max_steps, 1)
-    one_of("rollout.episode_seeds", ev.episode_seeds, EPISODE_SEEDS)
-    one_of("rollout.validation_seeds", ev.validation_seeds, VALIDATION_SEEDS)
-    if ev.ray_address is not None and ev.backend != "ray":
+    rollout = cfg.rollout
+    int_at_least("rollout.max_steps", rollout.max_steps, 1)
+    one_of("rollout.episode_seeds", rollout.episode_seeds, EPISODE_SEEDS)
+    one_of("rollout.validation_seeds", rollout.validation_seeds, VALIDATION_SEEDS)
+    if rollout.ray_address is not None and rollout.backend != "ray":
         raise ConfigError("rollout.ray_address is only used with rollout.backend = 'ray'")
     if not isinstance(cfg.env, dict):
         raise ConfigError(f"[env] must be a table of environment keyword arguments, got {cfg.env!r}")
@@ -299,7 +299,7 @@ def resolve(cfg: RunConfig) -> RunConfig:
     task = tasks.get(cfg.task)
     out = dataclasses.replace(cfg)
     out.schedule = dataclasses.replace(cfg.schedule, name=schedules.canonical(cfg.schedule.name))
-    out.schedule.settings = {**schedules.settings_of(cfg.schedule.name), **cfg.schedule.settings}
+    out.schedule.settings = {**schedules.default_settings(cfg.schedule.name), **cfg.schedule.settings}
     if out.generations is None:
         out.generations = task.generations
     if out.schedule.settings.get("horizon", 0) is None:

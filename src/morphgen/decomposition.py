@@ -22,6 +22,9 @@ def as_grid(morphologies: np.ndarray, values: np.ndarray) -> np.ndarray:
     Every combination of the two parameters' values must appear exactly once.
     """
     morphologies = np.asarray(morphologies, dtype=float)
+    if morphologies.ndim != 2 or morphologies.shape[1] != 2:
+        shape = morphologies.shape[1] if morphologies.ndim == 2 else morphologies.ndim
+        raise ConfigError(f"the two-way variance decomposition takes morphologies of two parameters, got {shape}")
     firsts, i = np.unique(morphologies[:, 0], return_inverse=True)
     seconds, j = np.unique(morphologies[:, 1], return_inverse=True)
     grid = np.full((len(firsts), len(seconds)), np.nan)

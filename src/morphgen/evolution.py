@@ -20,8 +20,8 @@ from morphgen import seeds as seedmod
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.generalists import GeneralistSet
 from morphgen.rollout import EpisodeBatch, backends
-from morphgen.searcher import Optimizer
-from morphgen.store import MANIFEST, TABLE, RunStore, tail_of
+from morphgen.searcher import Searcher
+from morphgen.store import CHECKPOINT, TABLE, RunStore, tail_of
 
 
 def fingerprint(cfg: cfgmod.RunConfig) -> str:
@@ -51,7 +51,7 @@ class Trainer:
         )
         opt = cfg.optimizer
         opt_seed = int(seedmod.stream(cfg.seed, seedmod.OPTIMIZER).generate_state(1)[0])
-        self.optimizer = Optimizer(
+        self.optimizer = Searcher(
             opt.name,
             self.controller.n_weights,
             popsize=opt.popsize,
@@ -64,14 +64,16 @@ class Trainer:
         self.generalists = GeneralistSet()
 
     def _batch(self, morphologies: np.ndarray, weights: np.ndarray, seeds: np.ndarray) -> EpisodeBatch:
-        ev = self.cfg.rollout
-        return EpisodeBatch(self.cfg.task, self.controller, morphologies, weights, seeds, ev.max_steps, self.cfg.env)
+        rollout = self.cfg.rollout
+        return EpisodeBatch(
+            self.cfg.task, self.controller, morphologies, weights, seeds, rollout.max_steps, self.cfg.env
+        )
 
     def validate(self, weights: np.ndarray, generation: int) -> tuple[np.ndarray, int]:
         """Scores of ``weights`` on every validation morphology at ``generation``, and the env-steps taken."""
-        ev, v = self.cfg.rollout, len(self.validation)
-        shared = ev.episode_seeds == "shared"
-        seeds = seedmod.validation_seeds(ev.validation_seeds, self.cfg.seed, generation, v, shared)
+        rollout, v = self.cfg.rollout, len(self.validation)
+        shared = rollout.episode_seeds == "shared"
+        seeds = seedmod.validation_seeds(rollout.validation_seeds, self.cfg.seed, generation, v, shared)
         res = self.backend.run(self._batch(self.validation, np.tile(weights, (v, 1)), seeds))
         return -res.returns, int(res.lengths.sum())
 
@@ -98,7 +100,7 @@ class Trainer:
 
     def _optimise(self, generation: int, morphology: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """One optimiser step with the population scored on ``morphology``: the population, its scores
-        and the env-steps taken. EvoTorch calls ``rollouts`` from inside ``Optimizer.step``."""
+        and the env-steps taken. EvoTorch calls ``rollouts`` from inside ``Searcher.step``."""
         shared = self.cfg.rollout.episode_seeds == "shared"
         steps = 0
 
@@ -162,7 +164,7 @@ class Trainer:
             rows = tail_of(self.store.path / TABLE).rows
             if rows > self.cfg.checkpoint_every:  # a checkpoint was made, and its manifest is gone
                 raise RunDirError(
-                    f"{self.store.path / MANIFEST} is missing, though {TABLE} holds {rows} generations and a "
+                    f"{self.store.path / CHECKPOINT} is missing, though {TABLE} holds {rows} generations and a "
                     f"checkpoint is made every {self.cfg.checkpoint_every}; the run cannot be resumed exactly "
                     "(restore the file, or start the run again with --force)"
                 )

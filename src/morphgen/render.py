@@ -27,7 +27,7 @@ from morphgen import seeds as seedmod
 from morphgen import tasks
 from morphgen.controller import Controller
 from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
-from morphgen.store import SCORES, SPEC, load_run, read_scores, read_spec, run_path, settings_of, write_atomic
+from morphgen.store import SCORES, SPEC, load_run, read_scores, read_spec, run_path, run_settings, write_atomic
 
 FORMATS = (".gif", ".mp4")
 TILE = (320, 240)  # width, height of one morphology's picture
@@ -64,13 +64,13 @@ def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode:
     """The reset seed the run used for ``morphology``: its validation seed at ``generation`` if it is a
     validation morphology, else its scoring seed (training grid first, then test set), else 0."""
     task = tasks.get(config["task"]).with_train_box(config.get("train_box", {}))
-    ev = config["rollout"]
+    rollout = config["rollout"]
     played = seedmod.validation_seed_of(
-        ev.get("validation_seeds", "fixed"),
+        rollout.get("validation_seeds", "fixed"),
         config["seed"],
         generation,
         task.validation_grid(),
-        ev.get("episode_seeds") == "shared",
+        rollout.get("episode_seeds") == "shared",
         morphology,
     )
     if played is not None:
@@ -137,7 +137,7 @@ def filming_env(task: tasks.Task, morphology: np.ndarray, size: tuple[int, int],
     """The task's environment at ``morphology`` (with the run's ``settings``), rendering ``size`` pictures
     through the task's camera, which its model places for that body."""
     extra: dict[str, Any] = {}
-    if task.name != "bipedal":
+    if task.renderer == "opengl":
         choose_gl()
         extra = {"width": size[0], "height": size[1]}
     if task.camera is not None:
@@ -274,7 +274,7 @@ def _checked_weights(weights: np.ndarray, config: dict) -> np.ndarray:
     """The controller's weights as one finite vector of the run's network size; ConfigError otherwise."""
     from morphgen import config as cfgmod
 
-    n = cfgmod.controller_of(cfgmod.from_dict(settings_of(config))).n_weights
+    n = cfgmod.controller_of(cfgmod.from_dict(run_settings(config))).n_weights
     weights = np.asarray(weights, dtype=float)
     if weights.shape != (n,) or not np.isfinite(weights).all():
         raise ConfigError(

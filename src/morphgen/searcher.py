@@ -18,13 +18,14 @@ from evotorch.distributions import Distribution
 
 from morphgen import kernels
 from morphgen.optimizer import ALGORITHMS, check_name, searcher_class
+from morphgen.store.renames import renamed_attribute
 
 logging.getLogger("evotorch").setLevel(logging.WARNING)
 
 Rollouts = Callable[[np.ndarray], np.ndarray]
 
 
-class Optimizer:
+class Searcher:
     """An EvoTorch searcher minimising scores that the caller computes, one generation per step."""
 
     def __init__(
@@ -139,3 +140,7 @@ def _owner(obj: Any, dotted: str) -> tuple[Any, str]:
     for part in path:
         obj = getattr(obj, part)
     return obj, attr
+
+
+def __getattr__(name: str) -> Any:
+    return globals()[renamed_attribute(__name__, name)]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import platform
+from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -18,7 +19,7 @@ from morphgen.errors import ConfigError, RunDirError, Stopped
 from morphgen.evolution import Trainer
 from morphgen.rollout import backends
 from morphgen.stopping import stop_on_signals
-from morphgen.store import RunLock, RunStore, current_names, read_config, settings_of
+from morphgen.store import RunLock, RunStore, current_names, read_config, run_settings
 
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
 
@@ -71,9 +72,6 @@ def train(
     ``config.json`` records from which generation which kernels applied (``kernels.HISTORY``).
     """
     overrides = current_names(overrides)
-    previous: dict[str, Any] = {}  # a resumed run's config.json, with its records
-    if accept_kernel_change and resume is None:
-        raise ConfigError("accept_kernel_change (--accept-kernel-change) applies to a resumed run only")
     for name, value in (("out", out), ("resume", resume)):
         if value is not None and not isinstance(value, str | os.PathLike):
             raise ConfigError(f"{name} must be a directory path (str or Path), got {value!r}")
@@ -81,68 +79,103 @@ def train(
         config = cfgmod.load_toml(config)
     elif config is not None and not isinstance(config, cfgmod.RunConfig | dict):
         raise ConfigError(f"config must be a RunConfig, a dict of settings or a TOML file's path, got {config!r}")
-    if resume is not None or out is not None:
-        RunStore(resume if resume is not None else out).recover_replaced()
-    if resume is not None:
-        placement = overrides.pop("rollout", {})
-        if config is not None or overrides or out is not None:
-            raise ConfigError("resume takes only the run directory, generations and where episodes run")
-        for key in placement:
-            if key not in cfgmod.PLACEMENT:
-                raise ConfigError(f"rollout.{key} cannot change on resume; allowed: {', '.join(cfgmod.PLACEMENT)}")
-        path = Path(resume)
-        try:
-            data = read_config(path)
-        except RunDirError as exc:
-            raise RunDirError(f"cannot resume: {exc}") from None
-        previous = data
-        data = settings_of(data)
-        data["rollout"] = {**data.get("rollout", {}), **placement}
-        if "backend" in placement and placement["backend"] != "ray" and "ray_address" not in placement:
-            data["rollout"]["ray_address"] = None
-        if generations is not None:
-            data["generations"] = generations
-        cfg = cfgmod.from_dict(data)
-    else:
+    if resume is None:
+        if accept_kernel_change:
+            raise ConfigError("accept_kernel_change (--accept-kernel-change) applies to a resumed run only")
         if out is None:
             raise ConfigError("out: a run directory is required (or resume=DIR)")
-        cfg = _build(config, overrides, generations)
-        path = Path(out)
-    cfg = cfgmod.resolve(cfg)
+        return _train_new(config, overrides, Path(out), generations, force, progress)
+    if config is not None or out is not None or set(overrides) - {"rollout"}:
+        raise ConfigError("resume takes only the run directory, generations and where episodes run")
+    return _train_resumed(Path(resume), overrides.get("rollout", {}), generations, accept_kernel_change, progress)
+
+
+def _train_new(
+    config: Any, overrides: dict[str, Any], path: Path, generations: int | None, force: bool, progress: bool
+) -> Summary:
+    """A new run in ``path`` (replacing the run there with ``force``)."""
     store = RunStore(path)
-    if resume is None:
-        store.refuse_existing(force)
-    kernels.pinned_torch()
-    here = kernels.record()
-    if resume is not None and not accept_kernel_change:
+    store.recover_replaced()
+    cfg = cfgmod.resolve(_build(config, overrides, generations))
+    store.refuse_existing(force)
+    here = _pinned_record()
+
+    def start(trainer: Trainer, lock: RunLock) -> None:
+        store.create(_stored(cfg, here), force=force)
+        lock.acquire()
+
+    return _run(cfg, store, start, progress, new=True)
+
+
+def _train_resumed(
+    path: Path, placement: dict[str, Any], generations: int | None, accept_kernel_change: bool, progress: bool
+) -> Summary:
+    """The run in ``path`` continued from its newest checkpoint (to ``generations``, where episodes
+    run as ``placement`` says), under this machine's kernels only if they are the run's or accepted."""
+    for key in placement:
+        if key not in cfgmod.PLACEMENT:
+            raise ConfigError(f"rollout.{key} cannot change on resume; allowed: {', '.join(cfgmod.PLACEMENT)}")
+    store = RunStore(path)
+    store.recover_replaced()
+    try:
+        previous = read_config(path)  # with its records
+    except RunDirError as exc:
+        raise RunDirError(f"cannot resume: {exc}") from None
+    data = run_settings(previous)
+    data["rollout"] = {**data.get("rollout", {}), **placement}
+    if "backend" in placement and placement["backend"] != "ray" and "ray_address" not in placement:
+        data["rollout"]["ray_address"] = None
+    if generations is not None:
+        data["generations"] = generations
+    cfg = cfgmod.resolve(cfgmod.from_dict(data))
+    here = _pinned_record()
+    if not accept_kernel_change:
         kernels.check_same(path, previous.get("kernels"), here)
-    ev = cfg.rollout
-    backend = backends.make(ev.backend, ev.workers, ev.ray_address)
-    stored = {**cfg.to_dict(), "versions": _versions(), "kernels": here}
-    lock = RunLock(path)
+
+    def start(trainer: Trainer, lock: RunLock) -> None:
+        lock.acquire()
+        store.remove_temporaries()
+        trainer.restore()
+        history = kernels.history_after(previous, trainer.generation, here)
+        records = {kernels.HISTORY: history} if len(history) > 1 else {}
+        if kernels.SCORED_WITH in previous:
+            records[kernels.SCORED_WITH] = previous[kernels.SCORED_WITH]
+        store.write_config({**_stored(cfg, here), **records})
+
+    return _run(cfg, store, start, progress, new=False)
+
+
+def _pinned_record() -> dict[str, Any]:
+    """Pin torch's kernels (before any work) and return what decides this machine's arithmetic."""
+    kernels.pinned_torch()
+    return kernels.record()
+
+
+def _stored(cfg: cfgmod.RunConfig, here: dict[str, Any]) -> dict[str, Any]:
+    """What ``config.json`` holds: the resolved settings, the package versions, the kernel record."""
+    return {**cfg.to_dict(), "versions": _versions(), "kernels": here}
+
+
+def _run(
+    cfg: cfgmod.RunConfig, store: RunStore, start: Callable[[Trainer, RunLock], None], progress: bool, new: bool
+) -> Summary:
+    """Train ``cfg`` in ``store`` once ``start`` has made (or restored) the run under its lock; a stop
+    or failure puts back what the start replaced and ends the workers."""
+    rollout = cfg.rollout
+    backend = backends.make(rollout.backend, rollout.workers, rollout.ray_address)
+    lock = RunLock(store.path)
     trainer: Trainer | None = None
     aborted = False
     try:
         with stop_on_signals():
             trainer = Trainer(cfg, store, backend)
-            if resume is None:
-                store.create(stored, force=force)
-                lock.acquire()
-            else:
-                lock.acquire()
-                store.remove_temporaries()
-                trainer.restore()
-                history = kernels.history_after(previous, trainer.generation, here)
-                records = {kernels.HISTORY: history} if len(history) > 1 else {}
-                if kernels.SCORED_WITH in previous:
-                    records[kernels.SCORED_WITH] = previous[kernels.SCORED_WITH]
-                store.write_config({**stored, **records})
+            start(trainer, lock)
             return _loop(trainer, progress, lock)
     except BaseException as exc:
         aborted = True
         store.abandon()
         if isinstance(exc, Stopped):
-            raise Stopped(_stopped_message(trainer, store, resume is None), exc.signal) from None
+            raise Stopped(_stopped_message(trainer, store, new), exc.signal) from None
         raise
     finally:
         lock.release()
@@ -187,7 +220,7 @@ def _loop(trainer: Trainer, progress: bool, lock: RunLock) -> Summary:
     with bar:
         while trainer.generation < total:
             row = trainer.step()
-            trainer.store.drop_replaced()
+            trainer.store.confirm_start()
             lock.heartbeat()
             steps += row["env_steps"]
             wall += row["wall_s"]

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Rectangle
 
+from morphgen.errors import ConfigError
 from morphgen.tasks import Task
 
 COLUMN = 3.4  # inches: one column of a two-column paper
@@ -78,6 +79,8 @@ def heatmaps(scores: pd.DataFrame, task: Task, out: Path) -> Path:
     scale; the training box outlined in red."""
     cell = scores[scores["task"] == task.name]
     variants = list(dict.fromkeys(cell["variant"]))
+    if len(task.param_names) != 2:
+        raise ConfigError(f"heat maps show two parameters; task {task.name!r} has {len(task.param_names)}")
     p1, p2 = task.param_names
     means = {v: cell[cell["variant"] == v].groupby([p1, p2])["score"].mean() for v in variants}
     lo = min(float(m.min()) for m in means.values())

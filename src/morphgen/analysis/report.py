@@ -14,13 +14,14 @@ from pathlib import Path
 
 import pandas as pd
 
-from morphgen import decomposition, score_table, tasks
+from morphgen import decomposition, tasks
 from morphgen.analysis import figures, paper
 from morphgen.analysis import stats as st
 from morphgen.analysis.page import Page
 from morphgen.analysis.page import write as write_page
 from morphgen.errors import RenderUnavailable, RunDirError
 from morphgen.experiment.spec import Spec, stored_spec
+from morphgen.scoring.blocks import ScoredRun, complete_blocks
 from morphgen.store import (
     CONFIG,
     REPORT,
@@ -41,10 +42,10 @@ def _load(exp: Path) -> tuple[Spec, pd.DataFrame, pd.DataFrame, pd.DataFrame, li
     spec = stored_spec(exp)
     box = spec.run.get("train_box", {})
     runs = [
-        (task, variant, seed, {**box, **spec.variants[variant].get("train_box", {})})
-        for task, variant, seed, _ in _run_dirs(exp, spec)
+        ScoredRun(task, variant, seed, path, {**box, **spec.variants[variant].get("train_box", {})})
+        for task, variant, seed, path in _run_dirs(exp, spec)
     ]
-    scores = score_table.complete_blocks(
+    scores = complete_blocks(
         read_scores(exp / SCORES), runs, spec.scoring["split"], spec.scoring["episodes"]
     )  # only the spec's runs, and only those scored completely
     if scores.empty:
@@ -167,7 +168,7 @@ def _variance_table(scores: pd.DataFrame, exp: Path, spec: Spec) -> pd.DataFrame
     return pd.DataFrame(rows, columns=["task", "variant", "part", "share"])
 
 
-def _primary(spec: Spec, runs: pd.DataFrame) -> str:
+def _shown_mode(spec: Spec, runs: pd.DataFrame) -> str:
     """The scoring mode the page and figures show: the paper's own for paper presets, else fresh."""
     scored = set(runs["scoring"])
     if spec.name.startswith("paper-") and "validation" in scored:
@@ -175,12 +176,12 @@ def _primary(spec: Spec, runs: pd.DataFrame) -> str:
     return "fresh" if "fresh" in scored else min(scored)
 
 
-def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, primary: str, criterion: str) -> list[str]:
+def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str) -> list[str]:
     """What a reader needs to read the numbers right: scoring, aggregate, criterion, small samples."""
     scoring = (
         "the paper's: the validation episodes themselves, so on the training set they are the episodes that "
         "selected each generalist"
-        if primary == "validation"
+        if mode == "validation"
         else "fresh episodes, never the ones that selected a generalist"
     )
     median_note = (
@@ -242,11 +243,11 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     summary = st.summary(means, seed)
     pairs = st.pairwise(means)
     is_paper = spec.name.startswith("paper-")
-    primary = _primary(spec, means)
+    mode = _shown_mode(spec, means)
     criterion = "paper" if is_paper else "holm"
     reported = paper.median_table(spec.name, means, medians, generations, seed)
-    variance = _variance_table(scores[scores["scoring"] == primary], exp, spec)
-    claims = paper.claims_table(spec.name, pairs[pairs["scoring"] == primary])
+    variance = _variance_table(scores[scores["scoring"] == mode], exp, spec)
+    claims = paper.claims_table(spec.name, pairs[pairs["scoring"] == mode])
     tables = {"per-run": means, "summary": summary, "pairwise": pairs, "variance": variance}
     if not reported.empty:
         tables["paper-vs-this"] = reported
@@ -257,10 +258,10 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
         if name != "per-run":
             write_atomic(out / f"{name}.tex", st.latex(frame).encode())
 
-    runs = means[means["scoring"] == primary]
-    shown_pairs = pairs[pairs["scoring"] == primary]
-    shown_summary = summary[summary["scoring"] == primary]
-    shown_scores = scores[scores["scoring"] == primary]
+    runs = means[means["scoring"] == mode]
+    shown_pairs = pairs[pairs["scoring"] == mode]
+    shown_summary = summary[summary["scoring"] == mode]
+    shown_scores = scores[scores["scoring"] == mode]
     paper_by_cell = paper.reported_medians(spec.name)
     star_column = "stars_paper" if criterion == "paper" else "stars"
     images: list[tuple[str, Path]] = []
@@ -296,7 +297,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     expected = len(spec.runs())
     n_scored = scores.groupby(["task", "variant", "seed"]).ngroups
     versions = _first_config(exp, spec).get("versions", {})
-    answers = _answers(shown_summary, shown_pairs, criterion) + _notes(runs, shown_pairs, primary, criterion)
+    answers = _answers(shown_summary, shown_pairs, criterion) + _notes(runs, shown_pairs, mode, criterion)
     unfinished = "" if n_scored == expected else " (the experiment is not finished)"
     status = f"{n_scored} of {expected} runs scored{unfinished}"
     sections = [("Summary per task, variant and set", summary), ("Pairwise tests (within a task and set)", pairs)]

@@ -10,6 +10,8 @@ what is not scored yet; a spec may grow (seeds, variants, tasks) but not change.
 import importlib
 from typing import Any
 
+from morphgen.store.renames import renamed_attribute
+
 # name: the module of this package that defines it (loaded on first use, so that reading a spec or
 # a scored experiment never loads the launcher)
 _HOMES = {
@@ -17,7 +19,7 @@ _HOMES = {
     "run_experiment": "launch",
     "Experiment": "readback",
     "describe": "readback",
-    "estimate": "readback",
+    "measure_cost": "readback",
     "load_experiment": "readback",
     "status": "readback",
     "check_run_matches": "runs",
@@ -36,5 +38,5 @@ __all__ = sorted(_HOMES)
 
 def __getattr__(name: str) -> Any:
     if name not in _HOMES:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+        name = renamed_attribute(__name__, name)
     return getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)

@@ -27,8 +27,8 @@ from morphgen.experiment.spec import RunSpec, Spec, stored_spec
 from morphgen.rollout import backends
 from morphgen.stopping import raise_outside_finalisers, stop_on_signals
 from morphgen.store import (
+    CHECKPOINT,
     CONFIG,
-    MANIFEST,
     REPORT,
     RUNS,
     SCORES,
@@ -40,7 +40,7 @@ from morphgen.store import (
     write_scores,
     write_spec,
 )
-from morphgen.store.scores import is_unchecked
+from morphgen.store.scores_file import is_unchecked
 
 # What an experiment directory holds beside its spec: a directory holding only these lost its spec.
 _EXPERIMENT_ENTRIES = (RUNS, SCORES, SCORES_LOCK, REPORT)
@@ -132,7 +132,7 @@ def _train_one(
 
     registry.adopt(plugins)
     path = Path(exp) / run.rel
-    if (path / MANIFEST).exists():
+    if (path / CHECKPOINT).exists():
         train(
             resume=path,
             generations=generations_of(run),

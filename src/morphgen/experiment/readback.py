@@ -125,7 +125,7 @@ def describe(spec: Spec) -> list[str]:
     return list(lines.values())
 
 
-def estimate(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, float]]:
+def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, float]]:
     """Core-hours the grid takes at most (every episode to its step cap), from a short calibration
     of each task's steps per second on this machine; also returns the calibrated rates."""
     from morphgen.controller import Controller

@@ -12,7 +12,7 @@ from morphgen.store import (
     progress_of,
     read_config,
     run_path,
-    settings_of,
+    run_settings,
 )
 
 # Settings a run of an experiment may hold otherwise than its spec: its length grows with the spec,
@@ -25,7 +25,7 @@ def check_run_matches(path: Path, run: RunSpec) -> None:
     if not (path / CONFIG).exists():
         return
     try:
-        stored = cfgmod.resolve(cfgmod.from_dict(settings_of(read_config(path))))
+        stored = cfgmod.resolve(cfgmod.from_dict(run_settings(read_config(path))))
     except ConfigError as exc:
         raise RunDirError(f"{path / CONFIG} is not a run config this experiment can use ({exc})") from None
     wanted = cfgmod.resolve(cfgmod.from_dict(run.config))

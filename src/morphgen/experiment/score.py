@@ -8,12 +8,13 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
-from morphgen import kernels, score_table
+from morphgen import kernels
 from morphgen.errors import ReproducibilityError, RunDirError
 from morphgen.experiment.runs import check_run_matches, run_state
 from morphgen.experiment.spec import stored_spec
 from morphgen.rollout import backends
-from morphgen.scoring import score_run
+from morphgen.scoring.blocks import ScoredRun, complete_blocks
+from morphgen.scoring.episodes import score_run
 from morphgen.store import (
     CONFIG,
     SCORE_KEYS,
@@ -54,29 +55,30 @@ def score_experiment(
         grid = spec.runs()
         for r in grid:
             check_run_matches(target / r.rel, r)
-        runs = [(r.task, r.variant, r.seed, target / r.rel, r.config.get("train_box", {})) for r in grid]
+        runs = [ScoredRun(r.task, r.variant, r.seed, target / r.rel, r.config.get("train_box", {})) for r in grid]
     elif (target / CONFIG).exists():
         config = read_config(target)
-        runs = [(config["task"], config["schedule"]["name"], config["seed"], target, config.get("train_box", {}))]
+        runs = [
+            ScoredRun(config["task"], config["schedule"]["name"], config["seed"], target, config.get("train_box", {}))
+        ]
         episodes, modes, split = episodes or 1, ["fresh"], "box"
     else:
         raise RunDirError(f"{target} is neither an experiment ({SPEC}) nor a run directory ({CONFIG})")
     scores_path = target / SCORES
     with scores_lock(target):
         stored = read_scores(scores_path)
-        ours = {(task, variant, seed) for task, variant, seed, *_ in runs}
-        boxes = [(task, variant, seed, box) for task, variant, seed, _, box in runs]
-        scores = score_table.complete_blocks(stored, boxes, split, episodes)  # cut or edited blocks: rescored
+        ours = {run.key for run in runs}
+        scores = complete_blocks(stored, runs, split, episodes)  # cut or edited blocks: rescored
         keys = zip(stored.get("task", []), stored.get("variant", []), stored.get("seed", []), strict=True)
         foreign = stored[[key not in ours for key in keys]]  # other runs' rows: kept, not ours to judge
         scored = set() if scores.empty else set(zip(*(scores[c] for c in SCORE_KEYS), strict=True))
         todo = [
-            (task, variant, seed, path, mode)
-            for task, variant, seed, path, _ in runs
+            (run, mode)
+            for run in runs
             for mode in modes
-            if (task, variant, seed, mode) not in scored
-            and (path / CONFIG).exists()
-            and run_state(path, read_config(path)["generations"])[0] == "done"
+            if (*run.key, mode) not in scored
+            and (run.path / CONFIG).exists()
+            and run_state(run.path, read_config(run.path)["generations"])[0] == "done"
         ]
         if not todo:
             if (target / CONFIG).exists() and not scores.size:
@@ -87,20 +89,23 @@ def score_experiment(
                     f"score yet; finish it with `morphgen train --resume {target}`"
                 )
             return scores
-        for path in dict.fromkeys(path for *_, path, _ in todo):
+        for path in dict.fromkeys(run.path for run, _ in todo):
             _check_kernels(path, accept_kernel_change)
         engine = backends.make(backend, workers, ray_address)
         try:
             terminal = progress and sys.stderr.isatty()
-            for task, variant, seed, path, mode in tqdm(todo, disable=not terminal, desc="scoring", unit="run"):
-                frame = score_run(path, engine, episodes, mode, split)
+            for run, mode in tqdm(todo, disable=not terminal, desc="scoring", unit="run"):
+                frame = score_run(run.path, engine, episodes, mode, split)
                 if progress and not terminal:
-                    print(f"scoring: {task}/{variant}/seed-{seed} ({mode}) done", file=sys.stderr, flush=True)
-                config = load_run(path).config
+                    print(
+                        f"scoring: {run.task}/{run.variant}/seed-{run.seed} ({mode}) done", file=sys.stderr, flush=True
+                    )
+                config = load_run(run.path).config
                 head = pd.DataFrame(
-                    {"task": task, "variant": variant, "schedule": config["schedule"]["name"]}, index=frame.index
+                    {"task": run.task, "variant": run.variant, "schedule": config["schedule"]["name"]},
+                    index=frame.index,
                 )
-                head["seed"] = seed
+                head["seed"] = run.seed
                 head["scoring"] = mode
                 frame = pd.concat([head, frame], axis=1)
                 scores = frame if scores.empty else pd.concat([scores, frame], ignore_index=True)

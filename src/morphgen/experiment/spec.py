@@ -13,7 +13,7 @@ from morphgen import config as cfgmod
 from morphgen import tasks
 from morphgen.checks import int_at_least, one_of
 from morphgen.errors import ConfigError, PluginError
-from morphgen.scoring import SCORINGS
+from morphgen.scoring.episodes import MODES
 from morphgen.store import (
     current_names,
     damaged_spec,
@@ -155,9 +155,9 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
     modes = scoring.get("modes", ["fresh"])
     modes = [modes] if isinstance(modes, str) else modes
     if not isinstance(modes, list) or not modes or len(set(map(str, modes))) != len(modes):
-        raise ConfigError(f"scoring.modes must be a list of distinct {' and '.join(SCORINGS)}, got {modes!r}")
+        raise ConfigError(f"scoring.modes must be a list of distinct {' and '.join(MODES)}, got {modes!r}")
     for mode in modes:
-        one_of("scoring.modes", mode, SCORINGS)
+        one_of("scoring.modes", mode, MODES)
     scoring = {
         "episodes": int_at_least("scoring.episodes", scoring.get("episodes", 1), 1),
         "modes": modes,

@@ -16,6 +16,7 @@ import numpy as np
 
 from morphgen.errors import ConfigError, PluginError
 from morphgen.registry import Registry, check_methods
+from morphgen.store.renames import renamed_attribute
 
 
 class Schedule(Protocol):
@@ -107,7 +108,7 @@ def canonical(name: str) -> str:
         raise ConfigError(f"schedule.name: {exc}") from None
 
 
-def settings_of(name: str) -> dict[str, Any]:
+def default_settings(name: str) -> dict[str, Any]:
     """The settings a schedule takes, with their defaults."""
     cls = REGISTRY.load(canonical(name))
     return {f.name: f.default for f in dataclasses.fields(cls) if f.init and f.name not in _GIVEN}
@@ -118,7 +119,7 @@ def make(name: str, low: np.ndarray, high: np.ndarray, grid: np.ndarray, **setti
 
     Unknown or invalid settings raise ValueError naming ``schedule.<setting>``.
     """
-    allowed = settings_of(name)
+    allowed = default_settings(name)
     for key in settings:
         if key not in allowed:
             raise ConfigError(
@@ -176,3 +177,7 @@ def checked_record(name: str, record: Any, own: set[str], generation: int) -> di
             "generations.csv; the schedule must name its columns otherwise"
         )
     return record
+
+
+def __getattr__(name: str) -> Any:
+    return globals()[renamed_attribute(__name__, name)]

@@ -30,6 +30,7 @@ import numpy as np
 
 from morphgen import decomposition
 from morphgen.checks import int_at_least, one_of, unit_interval
+from morphgen.errors import ConfigError
 from morphgen.schedules import make
 from morphgen.schedules.state import FieldState
 
@@ -53,6 +54,8 @@ class FeatureCurriculum(FieldState):
     sums: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
+        if len(self.low) != 2:
+            raise ConfigError(f"schedule 'feature-curriculum' orders two parameters; this task has {len(self.low)}")
         one_of("schedule.order", self.order, ORDERS)
         self.phase_fraction = unit_interval("schedule.phase_fraction", self.phase_fraction)
         if self.horizon is not None:

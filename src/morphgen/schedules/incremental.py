@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from morphgen.checks import one_of
+from morphgen.errors import ConfigError
 from morphgen.schedules.state import Stateless
 
 ORDERS = ("param1-fastest", "param2-fastest")
@@ -25,6 +26,10 @@ class Incremental(Stateless):
 
     def __post_init__(self) -> None:
         one_of("schedule.order", self.order, ORDERS)
+        if self.order == "param2-fastest" and self.grid.shape[1] != 2:
+            raise ConfigError(
+                f"schedule.order 'param2-fastest' names two parameters; this task has {self.grid.shape[1]}"
+            )
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
         keys = self.grid.T if self.order == "param1-fastest" else self.grid.T[::-1]

@@ -18,12 +18,14 @@ hold exactly the generations before the checkpoint; the checkpoint's SHA-256 cov
 and a fingerprint of the config).
 """
 
+from typing import Any
+
 from morphgen.store.layout import (
+    CHECKPOINT,
     CHECKPOINTS,
     CONFIG,
     GENERALISTS,
     LOCK,
-    MANIFEST,
     REPORT,
     RUNS,
     SCHEDULE,
@@ -45,21 +47,21 @@ from morphgen.store.reader import (
     progress_of,
     read_config,
     read_generalists,
-    settings_of,
+    run_settings,
 )
-from morphgen.store.renames import current_keys, current_names
-from morphgen.store.scores import SCORE_COLUMNS, SCORE_KEYS, read_scores, write_scores
+from morphgen.store.renames import current_keys, current_names, renamed_attribute
+from morphgen.store.scores_file import SCORE_COLUMNS, SCORE_KEYS, read_scores, write_scores
 from morphgen.store.spec_file import damaged_spec, read_spec, write_spec
 from morphgen.store.table import Tail, complete_lines, tail_of
 from morphgen.store.writer import RunStore, is_run_dir
 
 __all__ = [
+    "CHECKPOINT",
     "CHECKPOINTS",
     "CONFIG",
     "GENERALISTS",
     "LOCK",
     "LOCK_STALE_S",
-    "MANIFEST",
     "RECORDS",
     "REPORT",
     "RUNS",
@@ -88,11 +90,15 @@ __all__ = [
     "read_scores",
     "read_spec",
     "run_path",
+    "run_settings",
     "scores_lock",
-    "settings_of",
     "tail_of",
     "temporary_dir",
     "write_atomic",
     "write_scores",
     "write_spec",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    return globals()[renamed_attribute(__name__, name)]

@@ -20,7 +20,7 @@ TABLE = "generations.csv"
 GENERALISTS = "generalists.npz"
 
 
-MANIFEST = "checkpoint.json"
+CHECKPOINT = "checkpoint.json"
 
 
 SCHEDULE = "schedule.json"

@@ -15,7 +15,7 @@ import pandas as pd
 from morphgen import kernels
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.generalists import GeneralistSet
-from morphgen.store.layout import CONFIG, GENERALISTS, MANIFEST, TABLE
+from morphgen.store.layout import CHECKPOINT, CONFIG, GENERALISTS, TABLE
 from morphgen.store.renames import current_names
 from morphgen.store.table import check_table, complete_lines, tail_of
 
@@ -26,7 +26,7 @@ RECORDS = ("versions", "kernels", kernels.HISTORY, kernels.SCORED_WITH)
 """Keys of ``config.json`` that record where a run was computed, beside its settings."""
 
 
-def settings_of(config: dict[str, Any]) -> dict[str, Any]:
+def run_settings(config: dict[str, Any]) -> dict[str, Any]:
     """A stored ``config.json`` without its records: the run's settings alone."""
     return {k: v for k, v in config.items() if k not in RECORDS}
 
@@ -131,7 +131,7 @@ def progress_of(path: str | Path) -> Progress | None:
         return None
     tail = tail_of(path / TABLE)
     try:
-        checkpoint = int(json.loads((path / MANIFEST).read_bytes())["generation"])
+        checkpoint = int(json.loads((path / CHECKPOINT).read_bytes())["generation"])
     except (OSError, ValueError, KeyError, TypeError):
         checkpoint = 0
     lost_g = tail.rows > 0 and not (path / GENERALISTS).exists()

@@ -3,6 +3,7 @@ and experiment written before it still loads, resumes and reports."""
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 from morphgen.errors import ConfigError
@@ -37,3 +38,24 @@ def current_keys(dotted: list[str], renamed: dict[str, str] = RUN_SETTINGS, wher
         head, dot, rest = key.partition(".")
         out.append(f"{renamed.get(head, head)}{dot}{rest}")
     return out
+
+
+API_RENAMES = {
+    "morphgen.store": {"settings_of": "run_settings", "MANIFEST": "CHECKPOINT"},
+    "morphgen.schedules": {"settings_of": "default_settings"},
+    "morphgen.searcher": {"Optimizer": "Searcher"},
+    "morphgen.experiment": {"estimate": "measure_cost"},
+    "morphgen.scoring": {"SCORINGS": "MODES"},
+}
+"""Public names renamed in 0.2, module: {old: new}; the old ones still work, with a DeprecationWarning,
+for one release (CHANGELOG.md)."""
+
+
+def renamed_attribute(module: str, name: str) -> str:
+    """Today's name of ``module``'s old attribute ``name``, warning that it is deprecated;
+    AttributeError if ``name`` was never one of its names."""
+    new = API_RENAMES.get(module, {}).get(name)
+    if new is None:
+        raise AttributeError(f"module {module!r} has no attribute {name!r}")
+    warnings.warn(f"{module}.{name} is now {module}.{new}", DeprecationWarning, stacklevel=3)
+    return new

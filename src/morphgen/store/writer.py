@@ -17,12 +17,12 @@ import numpy as np
 from morphgen.errors import RunDirError
 from morphgen.generalists import GeneralistSet
 from morphgen.store.layout import (
+    CHECKPOINT,
     CHECKPOINT_GLOB,
     CHECKPOINTS,
     CONFIG,
     GENERALISTS,
     LOCK,
-    MANIFEST,
     SCHEDULE,
     SCORES,
     SCORES_LOCK,
@@ -37,7 +37,7 @@ from morphgen.store.layout import (
 from morphgen.store.lock import RunLock, alive
 from morphgen.store.table import check_table, complete_lines, header_of
 
-RUN_ENTRIES = (CONFIG, TABLE, GENERALISTS, MANIFEST, SCHEDULE, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK)
+RUN_ENTRIES = (CONFIG, TABLE, GENERALISTS, CHECKPOINT, SCHEDULE, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK)
 """What a run directory holds (its own scores when scored alone)."""
 
 
@@ -102,7 +102,7 @@ class RunStore:
 
     def create(self, config: dict[str, Any], force: bool = False) -> None:
         """Start a new run directory. With ``force`` an existing run is moved aside, not deleted:
-        ``drop_replaced()`` deletes it once the new run has its first generation, ``abandon()`` restores it."""
+        ``confirm_start()`` deletes it once the new run has its first generation, ``abandon()`` restores it."""
         self.refuse_existing(force)
         if self.path.exists() and any(self.path.iterdir()):
             self._replaced = self.path.with_name(f".{self.path.name}.replaced-{os.getpid()}")
@@ -125,8 +125,9 @@ class RunStore:
                 shutil.rmtree(self.path, ignore_errors=True)
                 os.replace(old, self.path)
 
-    def drop_replaced(self) -> None:
-        """The new run has started for real: delete the run it replaced."""
+    def confirm_start(self) -> None:
+        """The new run has started for real: it is kept from now on (a later failure no longer removes it),
+        and the run it replaced is deleted."""
         self.created = False
         if self._replaced is not None:
             shutil.rmtree(self._replaced, ignore_errors=True)
@@ -195,7 +196,7 @@ class RunStore:
         data = npz_bytes({**arrays, "meta": np.frombuffer(json_bytes(meta), dtype=np.uint8)})
         write_atomic(self.path / name, data)
         manifest = {"generation": generation, "file": name, "sha256": hashlib.sha256(data).hexdigest()}
-        write_atomic(self.path / MANIFEST, json_bytes(manifest))
+        write_atomic(self.path / CHECKPOINT, json_bytes(manifest))
         if "schedule" in meta:
             write_atomic(self.path / SCHEDULE, json_bytes(meta["schedule"]))
         for old in (self.path / CHECKPOINTS).glob(CHECKPOINT_GLOB):
@@ -207,7 +208,7 @@ class RunStore:
 
         A manifest or checkpoint that is unreadable, truncated or altered raises RunDirError.
         """
-        manifest_path = self.path / MANIFEST
+        manifest_path = self.path / CHECKPOINT
         if not manifest_path.exists():
             return None
         try:

@@ -14,7 +14,7 @@ import gymnasium as gym
 
 from morphgen.errors import PluginError
 from morphgen.registry import Registry, check_call, load_entry
-from morphgen.tasks.base import Morphology, Param, Task
+from morphgen.tasks.base import RENDERERS, Morphology, Param, Task
 from morphgen.tasks.stepping import check_stepper
 
 MAX_EPISODE_STEPS = 1000
@@ -39,6 +39,8 @@ def _check_task(name: str, task: Any) -> None:
         raise PluginError(f"{what} is a {type(task).__name__}, not a morphgen.tasks.Task")
     if task.name != name:
         raise PluginError(f"{what} is registered as {name!r} but calls itself {task.name!r}")
+    if task.renderer not in RENDERERS:
+        raise PluginError(f"{what} declares renderer {task.renderer!r}; allowed: {', '.join(RENDERERS)}")
     check_call(what, task.env_factory, "env_factory(morphology=m, **env)", kwargs={"morphology": None})
     if task.lockstep is not None:
         check_stepper(what, load_entry(task.lockstep) if isinstance(task.lockstep, str) else task.lockstep)

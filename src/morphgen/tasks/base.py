@@ -68,6 +68,9 @@ class Task:
     """Environment settings the env class reads from its keyword arguments (checked by the env itself)."""
     camera: str | None = None
     """The model's camera videos film through, placed by the task for each body (None: the env's own view)."""
+    renderer: str = "opengl"
+    """How its environment draws ``rgb_array`` pictures: ``"opengl"`` (MuJoCo's renderer: needs OpenGL,
+    takes ``width`` and ``height``) or ``"pygame"`` (gymnasium's Box2D drawing, no display needed)."""
     lockstep: str | Callable[[list[Any]], Stepper] | None = field(default=None, repr=False, compare=False)
     """Builds what steps a batch of this task's environments together (``tasks.lockstep``), or its
     ``"module:attr"``; None: they are stepped one by one."""
@@ -245,6 +248,9 @@ class Task:
 MAX_ENV_NUMBER = 1e6
 """The largest size of a numeric environment setting (a weight, a scale, a count): beyond it the
 rewards overflow or the episode never ends."""
+
+
+RENDERERS = ("opengl", "pygame")
 
 
 def _is_number(value: object) -> bool:

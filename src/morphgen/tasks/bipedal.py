@@ -299,4 +299,5 @@ TASK = Task(
     generations=3000,
     profiles={"authors": {"hip_offset": "authors"}},
     lockstep="morphgen.tasks.bipedal_lockstep:BipedalLockstep",
+    renderer="pygame",
 )

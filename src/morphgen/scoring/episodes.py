@@ -1,6 +1,7 @@
-"""Scores of finished generalists on a task's training and test sets: what the paper reports.
+"""The episodes of one run's scoring: its final generalist on the task's training and test sets, as
+the paper reports them.
 
-Two ways to pick the episodes (``SCORINGS``):
+Two modes pick the episodes (``MODES``; the ``scoring`` column of ``scores.csv``):
 
 - ``"fresh"`` (the default, the honest number): reset seeds fixed per (set, morphology, episode),
   the same for every run and apart from every validation seed (``seeds.scoring_seeds``), so a
@@ -22,30 +23,31 @@ import numpy as np
 import pandas as pd
 
 from morphgen import config as cfgmod
-from morphgen import score_table, seeds, tasks
+from morphgen import seeds, tasks
 from morphgen.checks import one_of
 from morphgen.rollout import EpisodeBatch, backends
-from morphgen.store import load_run, settings_of
+from morphgen.scoring import blocks
+from morphgen.store import load_run, run_settings
 
-SCORINGS = ("fresh", "validation")
+MODES = ("fresh", "validation")
 
 
 def score_run(
-    run_dir: str | Path, backend: backends.Backend, episodes: int = 1, scoring: str = "fresh", split: str = "box"
+    run_dir: str | Path, backend: backends.Backend, episodes: int = 1, mode: str = "fresh", split: str = "box"
 ) -> pd.DataFrame:
     """One row per (set, morphology, episode) for the run's final generalist: ``set, morph_index,
     <parameter columns>, episode, reset_seed, score, steps`` (score = minus the episode return)."""
-    one_of("scoring", scoring, SCORINGS)
+    one_of("scoring mode", mode, MODES)
     run = load_run(run_dir)
-    cfg = cfgmod.from_dict(settings_of(run.config))
+    cfg = cfgmod.from_dict(run_settings(run.config))
     task = tasks.get(cfg.task).with_train_box(cfg.train_box)
     controller = cfgmod.controller_of(cfg)
-    rows = score_table.expected(cfg.task, cfg.train_box, split, 1 if scoring == "validation" else episodes)
+    rows = blocks.expected(cfg.task, cfg.train_box, split, 1 if mode == "validation" else episodes)
     frames = []
     for set_name, frame in rows.groupby("set", sort=False):
         morphologies = frame[list(task.param_names)].to_numpy()
         reset = seeds.scoring_seeds(set_name, frame["morph_index"].to_numpy(), frame["episode"].to_numpy())
-        if scoring == "validation":
+        if mode == "validation":
             reset = _validation_seeds(cfg, task, run.generalists[-1].generation, morphologies, reset)
         batch = EpisodeBatch(
             cfg.task,
@@ -66,13 +68,15 @@ def _validation_seeds(
 ) -> np.ndarray:
     """Each morphology's reset seed in the validation of ``generation`` (seed 0 for all under "zero";
     ``fresh`` where validation never played the morphology)."""
-    ev = cfg.rollout
-    if ev.validation_seeds == "zero":
+    rollout = cfg.rollout
+    if rollout.validation_seeds == "zero":
         return np.zeros(len(morphologies), dtype=np.int64)
-    validation, shared = task.validation_grid(), ev.episode_seeds == "shared"
+    validation, shared = task.validation_grid(), rollout.episode_seeds == "shared"
     out = fresh.copy()
     for i, morphology in enumerate(morphologies):
-        played = seeds.validation_seed_of(ev.validation_seeds, cfg.seed, generation, validation, shared, morphology)
+        played = seeds.validation_seed_of(
+            rollout.validation_seeds, cfg.seed, generation, validation, shared, morphology
+        )
         if played is not None:
             out[i] = played
     return out

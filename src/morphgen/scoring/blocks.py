@@ -1,4 +1,4 @@
-"""An experiment's ``scores.csv`` as a whole: which runs it holds completely, and only the spec's.
+"""The blocks of an experiment's ``scores.csv``: which runs it holds completely, and only the spec's.
 
 A run's block (task, variant, seed, scoring) is complete when it has exactly one row per (set,
 morphology, episode) of the split it was scored on, each with that morphology's parameters; a
@@ -7,6 +7,8 @@ block cut short by a kill, or edited, is not. Torch-free, for the experiment lay
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,9 +18,24 @@ from morphgen import tasks
 from morphgen.store import SCORE_KEYS
 
 
+@dataclass(frozen=True)
+class ScoredRun:
+    """One run as scoring sees it: its key in ``scores.csv``, its directory, its training box."""
+
+    task: str
+    variant: str
+    seed: int
+    path: Path
+    train_box: dict[str, Any] = field(default_factory=dict, hash=False)
+
+    @property
+    def key(self) -> tuple[str, str, int]:
+        return self.task, self.variant, self.seed
+
+
 def expected(task: str, train_box: dict[str, Any], split: str, episodes: int) -> pd.DataFrame:
     """The (set, morph_index, <parameters>, episode) rows a complete block of ``task`` has: what
-    ``scoring.score_run`` scores, and what a block is checked against."""
+    ``episodes.score_run`` scores, and what a block is checked against."""
     t = tasks.get(task).with_train_box(train_box)
     frames = []
     for set_name, grid in t.split(split).items():
@@ -31,20 +48,18 @@ def expected(task: str, train_box: dict[str, Any], split: str, episodes: int) ->
     return pd.concat(frames, ignore_index=True)
 
 
-def complete_blocks(
-    scores: pd.DataFrame, runs: list[tuple[str, str, int, dict]], split: str, episodes: int
-) -> pd.DataFrame:
-    """The rows of ``scores`` that belong to one of ``runs`` ((task, variant, seed, train_box)) and to a
-    complete block of it; every other row (other runs, cut or edited blocks) is left out."""
+def complete_blocks(scores: pd.DataFrame, runs: list[ScoredRun], split: str, episodes: int) -> pd.DataFrame:
+    """The rows of ``scores`` that belong to one of ``runs`` and to a complete block of it; every other
+    row (other runs, cut or edited blocks) is left out."""
     if scores.empty:
         return scores
-    wanted = {(task, variant, seed): box for task, variant, seed, box in runs}
+    wanted = {run.key: run.train_box for run in runs}
     keep = []
     for key, block in scores.groupby(list(SCORE_KEYS), sort=False):
-        task, variant, seed, scoring = key
+        task, variant, seed, mode = key
         if (task, variant, seed) not in wanted:
             continue
-        want = expected(task, wanted[task, variant, seed], split, 1 if scoring == "validation" else episodes)
+        want = expected(task, wanted[task, variant, seed], split, 1 if mode == "validation" else episodes)
         columns = list(want.columns)
         have = block[columns].sort_values(["set", "morph_index", "episode"], kind="stable").reset_index(drop=True)
         want = want.sort_values(["set", "morph_index", "episode"], kind="stable").reset_index(drop=True)
