@@ -7,10 +7,7 @@ the same spec again skips finished runs, resumes the others from their checkpoin
 what is not scored yet; a spec may grow (seeds, variants, tasks) but not change.
 """
 
-import importlib
-from typing import Any
-
-from morphgen.store.renames import renamed_attribute
+from morphgen import lazy
 
 # name: the module of this package that defines it (loaded on first use, so that reading a spec or
 # a scored experiment never loads the launcher)
@@ -36,7 +33,4 @@ _HOMES = {
 __all__ = sorted(_HOMES)
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _HOMES:
-        name = renamed_attribute(__name__, name)
-    return getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)
+__getattr__ = lazy.attributes(__name__, _HOMES)

@@ -6,10 +6,7 @@ simulator-free, for the report). The experiment layer (``experiment.score``) dec
 score and writes the file (``store.scores_file``).
 """
 
-import importlib
-from typing import Any
-
-from morphgen.store.renames import renamed_attribute
+from morphgen import lazy
 
 # name: the module of this package that defines it (loaded on first use, so that the report, which
 # needs only ``blocks``, never loads the simulators)
@@ -23,7 +20,4 @@ _HOMES = {
 __all__ = sorted(_HOMES)
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _HOMES:
-        name = renamed_attribute(__name__, name)
-    return getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)
+__getattr__ = lazy.attributes(__name__, _HOMES)
