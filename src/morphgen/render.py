@@ -27,7 +27,7 @@ from morphgen import seeds as seedmod
 from morphgen import tasks
 from morphgen.controller import Controller
 from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
-from morphgen.store import SCORES, SPEC, load_run, read_scores, read_spec, run_path, run_settings, write_atomic
+from morphgen.store import SCORES, SPEC, load_run, read_scores, read_spec, run_path, write_atomic
 
 FORMATS = (".gif", ".mp4")
 TILE = (320, 240)  # width, height of one morphology's picture
@@ -96,7 +96,7 @@ def rollout_frames(
     name = config["task"]
     task = tasks.get(name)
     cap = min(steps or config["rollout"]["max_steps"], config["rollout"]["max_steps"])
-    controller = Controller(task.obs_dim, task.act_dim, **config["controller"])  # the config's [controller] section
+    controller = _controller(config)
     policy = controller.policy(np.asarray(weights, dtype=np.float64)[None, :])
     envs = [filming_env(task, m, size, config.get("env", {})) for m in morphologies]
     try:
@@ -270,11 +270,15 @@ def render(
     return clip
 
 
+def _controller(config: dict) -> Controller:
+    """The network of a resolved config (its [controller] section)."""
+    task = tasks.get(config["task"])
+    return Controller(task.obs_dim, task.act_dim, **config["controller"])
+
+
 def _checked_weights(weights: np.ndarray, config: dict) -> np.ndarray:
     """The controller's weights as one finite vector of the run's network size; ConfigError otherwise."""
-    from morphgen import config as cfgmod
-
-    n = cfgmod.controller_of(cfgmod.from_dict(run_settings(config))).n_weights
+    n = _controller(config).n_weights
     weights = np.asarray(weights, dtype=float)
     if weights.shape != (n,) or not np.isfinite(weights).all():
         raise ConfigError(

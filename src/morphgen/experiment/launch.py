@@ -21,7 +21,7 @@ from tqdm import tqdm
 from morphgen import config as cfgmod
 from morphgen import registry
 from morphgen.errors import ConfigError, RunDirError, Stopped
-from morphgen.experiment.runs import check_run_matches, generations_of, lengths_of, run_state
+from morphgen.experiment.runs import check_run_matches, lengths_of, run_state
 from morphgen.experiment.score import score_experiment
 from morphgen.experiment.spec import RunSpec, Spec, stored_spec
 from morphgen.rollout import backends
@@ -122,9 +122,14 @@ def _exit(signum: int, frame: FrameType | None) -> None:
 
 
 def _train_one(
-    exp: str, run: RunSpec, placement: dict[str, Any], plugins: dict[str, dict[str, str]], accept_kernel_change: bool
+    exp: str,
+    run: RunSpec,
+    length: int,
+    placement: dict[str, Any],
+    plugins: dict[str, dict[str, str]],
+    accept_kernel_change: bool,
 ) -> str:
-    """Train (or resume) one run of the grid to its full length; returns its relative path.
+    """Train (or resume) one run of the grid to its full ``length``; returns its relative path.
 
     ``plugins``: the schedules, tasks and backends the experiment's process registered, by entry point.
     """
@@ -135,7 +140,7 @@ def _train_one(
     if (path / CHECKPOINT).exists():
         train(
             resume=path,
-            generations=generations_of(run),
+            generations=length,
             rollout=placement,
             progress=False,
             accept_kernel_change=accept_kernel_change,
@@ -181,9 +186,10 @@ def run_experiment(
         with stop_on_signals():
             with bar:
                 if backend == "ray":
-                    _train_on_ray(exp, todo, ray_address, tick, accept_kernel_change)
+                    _train_on_ray(exp, todo, lengths, ray_address, tick, accept_kernel_change)
                 else:
-                    _train_locally(exp, todo, jobs or backends.default_workers(), tick, accept_kernel_change)
+                    cores = jobs or backends.default_workers()
+                    _train_locally(exp, todo, lengths, cores, tick, accept_kernel_change)
                 tick()
             return score_experiment(  # on every core
                 exp,
@@ -240,14 +246,16 @@ class Watch:
         bar.refresh()
 
 
-def _train_locally(exp: Path, todo: list[RunSpec], jobs: int, tick: Callable[[], None], accept: bool) -> None:
+def _train_locally(
+    exp: Path, todo: list[RunSpec], lengths: dict[str, int], jobs: int, tick: Callable[[], None], accept: bool
+) -> None:
     """Up to ``jobs`` runs at once, one core each; the last runs get the idle cores as episode workers."""
     ctx = mp.get_context("spawn")
     pending = list(todo)
     running: dict[Future, RunSpec] = {}
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_run_process) as pool:
         try:
-            _keep_busy(pool, pending, running, jobs, exp, tick, accept)
+            _keep_busy(pool, pending, running, jobs, exp, lengths, tick, accept)
         except BaseException:
             # The pool's own run processes only (the caller may have processes of its own); each
             # stops at its next safe point, as `train` does.
@@ -263,6 +271,7 @@ def _keep_busy(
     running: dict[Future, RunSpec],
     jobs: int,
     exp: Path,
+    lengths: dict[str, int],
     tick: Callable[[], None],
     accept: bool,
 ) -> None:
@@ -273,7 +282,8 @@ def _keep_busy(
             cores = max(1, free // len(pending))
             placement = {"backend": "serial"} if cores == 1 else {"backend": "processes", "workers": cores}
             run = pending.pop(0)
-            running[pool.submit(_train_one, str(exp), run, placement, registry.snapshot(), accept)] = run
+            length = lengths[run.rel]
+            running[pool.submit(_train_one, str(exp), run, length, placement, registry.snapshot(), accept)] = run
         finished, _ = wait(list(running), timeout=1.0, return_when=FIRST_COMPLETED)
         for future in finished:
             running.pop(future)
@@ -281,7 +291,14 @@ def _keep_busy(
         tick()
 
 
-def _train_on_ray(exp: Path, todo: list[RunSpec], address: str | None, tick: Callable[[], None], accept: bool) -> None:
+def _train_on_ray(
+    exp: Path,
+    todo: list[RunSpec],
+    lengths: dict[str, int],
+    address: str | None,
+    tick: Callable[[], None],
+    accept: bool,
+) -> None:
     """Each run as a Ray task of one CPU; a task lost with its worker or node is retried and resumes."""
     import ray
 
@@ -291,7 +308,10 @@ def _train_on_ray(exp: Path, todo: list[RunSpec], address: str | None, tick: Cal
     try:
         remote = ray.remote(num_cpus=1, max_retries=-1, retry_exceptions=False)(_train_one)
         plugins = registry.snapshot()
-        refs = [remote.remote(str(exp.resolve()), run, {"backend": "serial"}, plugins, accept) for run in todo]
+        refs = [
+            remote.remote(str(exp.resolve()), run, lengths[run.rel], {"backend": "serial"}, plugins, accept)
+            for run in todo
+        ]
         while refs:
             done, refs = ray.wait(refs, num_returns=len(refs), timeout=1.0)
             ray.get(done)

@@ -48,6 +48,7 @@ def score_experiment(
     scores were computed with (``kernels.SCORED_WITH``).
     """
     target = Path(target)
+    alone: dict | None = None  # the config of a run directory scored on its own
     if (target / SPEC).exists():
         spec = stored_spec(target)
         episodes = episodes or spec.scoring["episodes"]
@@ -57,10 +58,8 @@ def score_experiment(
             check_run_matches(target / r.rel, r)
         runs = [ScoredRun(r.task, r.variant, r.seed, target / r.rel, r.config.get("train_box", {})) for r in grid]
     elif (target / CONFIG).exists():
-        config = read_config(target)
-        runs = [
-            ScoredRun(config["task"], config["schedule"]["name"], config["seed"], target, config.get("train_box", {}))
-        ]
+        alone = read_config(target)
+        runs = [ScoredRun(alone["task"], alone["schedule"]["name"], alone["seed"], target, alone.get("train_box", {}))]
         episodes, modes, split = episodes or 1, ["fresh"], "box"
     else:
         raise RunDirError(f"{target} is neither an experiment ({SPEC}) nor a run directory ({CONFIG})")
@@ -81,8 +80,8 @@ def score_experiment(
             and run_state(run.path, read_config(run.path)["generations"])[0] == "done"
         ]
         if not todo:
-            if (target / CONFIG).exists() and not scores.size:
-                length = read_config(target)["generations"]
+            if alone is not None and not scores.size:
+                length = alone["generations"]
                 state, done = run_state(target, length)
                 raise RunDirError(
                     f"{target} is {state} ({done} of {length} generations), so it has no final generalist to "

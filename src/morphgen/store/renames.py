@@ -47,8 +47,8 @@ API_RENAMES = {
     "morphgen.experiment": {"estimate": "measure_cost"},
     "morphgen.scoring": {"SCORINGS": "MODES"},
 }
-"""Public names renamed in 0.2, module: {old: new}; the old ones still work, with a DeprecationWarning,
-for one release (CHANGELOG.md)."""
+"""Public names renamed since 0.1.0, module: {old: new}; the old ones still work, with a
+DeprecationWarning, for one release (CHANGELOG.md)."""
 
 
 def renamed_attribute(module: str, name: str) -> str:

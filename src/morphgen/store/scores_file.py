@@ -34,7 +34,7 @@ def _digest(line: bytes) -> bytes:
 
 
 def is_unchecked(path: str | Path) -> bool:
-    """Whether a ``scores.csv`` was written before rows had checks (``upgrade`` gives it them)."""
+    """Whether a ``scores.csv`` was written before rows had checks (``write_scores`` gives it them)."""
     with open(path, "rb") as fh:
         return fh.readline().rstrip(b"\r\n").rpartition(b",")[2] == _OLD_LAST
 
