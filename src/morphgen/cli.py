@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import errno
 import re
+import signal
 import sys
 import tomllib
 from typing import Any
@@ -341,5 +342,14 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
-if __name__ == "__main__":
+def run() -> None:
+    """The ``morphgen`` command. Only the command itself takes Ctrl-C and SIGTERM: one that comes while
+    Python starts or, once the command has finished, shuts down has nothing left to stop and is
+    ignored, so the exit status is always the command's (``main`` restores this on its way out)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
     sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()
