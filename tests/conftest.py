@@ -1,13 +1,70 @@
 """The test tiers. ``pytest`` runs the whole suite (CI's command); ``pytest -m "not slow"`` is the quick
-tier, which still loads every module of the package. Markers: ``slow`` (whole runs, grids, subprocesses
-under faults), ``ray`` (starts a Ray cluster), ``render`` (simulator renderers), ``kernels`` (math-kernel
-checks, most in subprocesses). After the whole suite, the quick tier's share of its time is printed."""
+tier, which still runs code of every module of the package. Markers: ``slow`` (whole runs, grids,
+subprocesses under faults), ``ray`` (starts a Ray cluster), ``render`` (simulator renderers), ``kernels``
+(math-kernel checks, most in subprocesses). After the suite, the quick tests' time is printed.
+
+``pytest -m "not slow" --touched`` checks the quick tier's reach: it traces which modules' functions
+the quick tests call and fails naming any module none of them ran. It is an option, not the default,
+because tracing slows every test it watches (by a sixth or so here)."""
 
 from __future__ import annotations
 
+import ast
+import sys
+import threading
+from pathlib import Path
+
 import pytest
 
+import morphgen
+
 _QUICK_S: list[float] = []
+_PACKAGE = Path(morphgen.__file__).parent
+
+
+def _modules_with_code() -> set[str]:
+    """Every module of the package that defines a function (one with nothing to run is touched by
+    its import)."""
+    out = set()
+    for path in _PACKAGE.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        if any(isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) for node in ast.walk(tree)):
+            out.add(str(path))
+    return out
+
+
+_UNTOUCHED = _modules_with_code()
+
+
+def _trace(frame, event, arg):  # sys.settrace's signature
+    _UNTOUCHED.discard(frame.f_code.co_filename)
+    if not _UNTOUCHED:
+        sys.settrace(None)
+        threading.settrace(None)  # type: ignore[arg-type]
+    return None
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--touched",
+        action="store_true",
+        help="fail naming each module of the package whose code no quick (not slow) test runs",
+    )
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_call(item: pytest.Item):
+    """With ``--touched``, record which modules' functions a quick test calls, until each has run."""
+    quick = item.config.getoption("touched") and "slow" not in item.keywords and _UNTOUCHED
+    if quick:
+        sys.settrace(_trace)
+        threading.settrace(_trace)
+    try:
+        yield
+    finally:
+        if quick:
+            sys.settrace(None)
+            threading.settrace(None)  # type: ignore[arg-type]
 
 
 def pytest_runtest_logreport(report: pytest.TestReport) -> None:
@@ -15,8 +72,37 @@ def pytest_runtest_logreport(report: pytest.TestReport) -> None:
         _QUICK_S.append(report.duration)
 
 
-def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+def _whole_quick_tier(config: pytest.Config) -> bool:
+    """Whether every quick test of the suite runs (the whole suite or ``-m "not slow"``, no selection)."""
+    tests = (config.rootpath / "tests").resolve()
+    option = config.option
+    return (
+        all(Path(a).resolve() == tests for a in config.args)
+        and not option.keyword
+        and option.markexpr in ("", "not slow")
+        and not option.maxfail
+    )
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if config.getoption("touched") and not _whole_quick_tier(config):
+        raise pytest.UsageError("--touched judges the whole quick tier: run it without paths, -k or -x")
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    if session.config.getoption("touched") and _UNTOUCHED:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter, config: pytest.Config) -> None:
     tests = sum(1 for r in terminalreporter.stats.get("passed", []) if "slow" not in r.keywords and r.when == "call")
     terminalreporter.write_line(
         f"quick tier (pytest -m 'not slow'): {tests} tests, {sum(_QUICK_S):.0f} s of this run's test time"
     )
+    if config.getoption("touched"):
+        missed = sorted(str(Path(p).relative_to(_PACKAGE.parent)) for p in _UNTOUCHED)
+        terminalreporter.write_line(
+            "the quick tier ran code of every module"
+            if not missed
+            else f"FAILED: no quick test runs code of {', '.join(missed)}"
+        )

@@ -277,3 +277,32 @@ def test_naming_another_schedule_drops_the_previous_ones_settings():
     assert data["schedule"] == {"name": "beta"}
     cfg = cfgmod.from_dict(data)
     assert cfg.schedule.name == "beta" and cfg.schedule.settings == {}
+
+
+def test_a_checked_config_trains_as_it_is_and_a_changed_one_is_checked_again(tmp_path, monkeypatch):
+    cfg = cfgmod.resolved(small())
+    checks = []
+    real_check = cfgmod.check
+    monkeypatch.setattr(cfgmod, "check", lambda c: (checks.append(c.task), real_check(c)))
+    morphgen.train(cfg, out=tmp_path / "a", progress=False)
+    assert checks == []  # the CLI's and the launcher's configs are not validated a second time
+    cfg.optimizer.popsize = 1
+    with pytest.raises(ConfigError, match="optimizer.popsize must be an integer >= 2"):
+        morphgen.train(cfg, out=tmp_path / "b", progress=False)
+    assert checks == ["bipedal"] and not (tmp_path / "b").exists()
+    with pytest.raises(ConfigError, match="rollout.workers = 1000000 is more than"):
+        cfgmod.derived(cfgmod.resolved(small()), placement={"backend": "processes", "workers": 10**6})
+
+
+def test_settings_checked_again_build_their_environment_once(monkeypatch):
+    from morphgen.tasks.base import Task
+
+    built = []
+    real = Task.make_env
+    monkeypatch.setattr(Task, "make_env", lambda self, *a, **kw: (built.append(kw), real(self, *a, **kw))[1])
+    for _ in range(3):
+        cfgmod.from_dict(small(env={"hardcore": False}))
+    cfgmod.from_dict(small(env={"hardcore": True}))
+    assert built == [{"hardcore": False}, {"hardcore": True}]
+    with pytest.raises(ConfigError, match="env.hardcore"):
+        cfgmod.from_dict(small(env={"hardcore": 3}))

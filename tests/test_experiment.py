@@ -744,3 +744,17 @@ def test_every_command_stopped_at_any_moment_says_so_in_one_line(scored_once, tm
         lines = [line for line in err.splitlines() if line.strip()]
         assert proc.returncode == 128 + sig and len(lines) == 1 and lines[0].startswith("morphgen: stopped"), err
     assert stopped, "no stop arrived while scoring"
+
+
+def test_a_dry_run_validates_each_task_and_variant_once_whatever_the_seeds(tmp_path, monkeypatch, capsys):
+    from morphgen import config as cfgmod
+
+    checked = []
+    real_check = cfgmod.check
+    monkeypatch.setattr(cfgmod, "check", lambda c: (checked.append((c.task, c.schedule.name)), real_check(c)))
+    spec = write_spec(tmp_path / "spec.toml", tiny_spec(seeds=list(range(6)), tasks=["bipedal", "walker2d"]))
+    assert cli_main(["experiment", "run", str(spec), "--dry-run"]) == 0
+    assert "24 runs" in capsys.readouterr().out
+    assert sorted(checked) == sorted(
+        (task, schedule) for task in ("bipedal", "walker2d") for schedule in ("random", "bandit")
+    )

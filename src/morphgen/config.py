@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -120,7 +121,46 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
             kwargs[key] = value
     cfg = RunConfig(**kwargs)
     check(cfg)
+    return _stamped(cfg)
+
+
+def resolved(data: dict[str, Any]) -> RunConfig:
+    """The settings ``data`` validated once and resolved: the config the trainer, scoring and the
+    launcher take as it is (``is_checked``) instead of validating it again."""
+    return resolve(from_dict(data))
+
+
+def is_checked(cfg: RunConfig) -> bool:
+    """Whether ``cfg`` is, to the last setting, a config that passed ``check`` in this process (changed
+    since, it is not)."""
+    return getattr(cfg, "_checked_as", None) == _settings_key(cfg)
+
+
+def derived(cfg: RunConfig, *, seed: int | None = None, placement: dict[str, Any] | None = None) -> RunConfig:
+    """A copy of ``cfg`` with another seed and/or placement (``rollout.backend``, ...), checked: only
+    what changed if ``cfg`` is checked, all of it otherwise."""
+    out = copy.deepcopy(cfg)
+    if seed is not None:
+        out.seed = seed
+    for key, value in (placement or {}).items():
+        if key not in PLACEMENT:
+            raise ConfigError(f"rollout.{key} is not a placement setting; allowed: {', '.join(PLACEMENT)}")
+        setattr(out.rollout, key, value)
+    if is_checked(cfg):
+        _check_seed(out.seed)
+        _check_placement(out.rollout)
+    else:
+        check(out)
+    return _stamped(out)
+
+
+def _stamped(cfg: RunConfig) -> RunConfig:
+    cfg._checked_as = _settings_key(cfg)  # type: ignore[attr-defined]  # not a field: never stored
     return cfg
+
+
+def _settings_key(cfg: RunConfig) -> str:
+    return json.dumps(cfg.to_dict(), sort_keys=True, default=repr)
 
 
 def controller_of(cfg: RunConfig) -> Controller:
@@ -209,10 +249,7 @@ def check(cfg: RunConfig) -> None:
         raise
     except ValueError as exc:
         raise ConfigError(f"task: {exc}") from None
-    if int_at_least("seed", cfg.seed, 0) > MAX_SEED:
-        raise ConfigError(
-            f"seed must be at most {MAX_SEED} (2**63 - 1: it is stored as a 64-bit integer), got {cfg.seed}"
-        )
+    _check_seed(cfg.seed)
     if cfg.generations is not None:
         int_at_least("generations", cfg.generations, 1)
     int_at_least("checkpoint_every", cfg.checkpoint_every, 1)
@@ -226,7 +263,7 @@ def check(cfg: RunConfig) -> None:
         schedules.make(
             cfg.schedule.name, task.train_low, task.train_high, task.validation_grid(), **cfg.schedule.settings
         )
-        backends.check(cfg.rollout.backend, cfg.rollout.workers, cfg.rollout.ray_address)
+        _check_placement(cfg.rollout)
     except PluginError:
         raise
     except ValueError as exc:
@@ -251,23 +288,52 @@ def check(cfg: RunConfig) -> None:
     int_at_least("rollout.max_steps", rollout.max_steps, 1)
     one_of("rollout.episode_seeds", rollout.episode_seeds, EPISODE_SEEDS)
     one_of("rollout.validation_seeds", rollout.validation_seeds, VALIDATION_SEEDS)
-    if rollout.ray_address is not None and rollout.backend != "ray":
-        raise ConfigError("rollout.ray_address is only used with rollout.backend = 'ray'")
     if not isinstance(cfg.env, dict):
         raise ConfigError(f"[env] must be a table of environment keyword arguments, got {cfg.env!r}")
     try:
         task.check_env_settings(cfg.env)
-        env = task.make_env(**cfg.env)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"env: {exc}") from None
+    _check_built(cfg.task, cfg.env)
+
+
+_BUILT: set[tuple[str, int, str]] = set()
+"""The (task, its object, env settings) whose environment was built and checked in this process."""
+
+
+def _check_built(name: str, env_settings: dict[str, Any]) -> None:
+    """Build task ``name``'s environment with ``env_settings`` and check its spaces, once per
+    process: a grid's runs share a few of them, and each build costs milliseconds."""
+    task = tasks.get(name)
+    key = (name, id(task), json.dumps(env_settings, sort_keys=True, default=repr))
+    if key in _BUILT:
+        return
+    try:
+        env = task.make_env(**env_settings)
     except ConfigError:
         raise
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"env: {exc}") from None
     except OSError as exc:  # a plugin task's own files (models, assets), not a disk full of runs
-        raise PluginError(f"{tasks.REGISTRY.describe(cfg.task)}: its environment cannot be built ({exc})") from None
+        raise PluginError(f"{tasks.REGISTRY.describe(name)}: its environment cannot be built ({exc})") from None
     try:
-        tasks.check_spaces(cfg.task, env)
+        tasks.check_spaces(name, env)
     finally:
         env.close()
+    _BUILT.add(key)
+
+
+def _check_seed(seed: Any) -> None:
+    if int_at_least("seed", seed, 0) > MAX_SEED:
+        raise ConfigError(f"seed must be at most {MAX_SEED} (2**63 - 1: it is stored as a 64-bit integer), got {seed}")
+
+
+def _check_placement(rollout: RolloutConfig) -> None:
+    backends.check(rollout.backend, rollout.workers, rollout.ray_address)
+    if rollout.ray_address is not None and rollout.backend != "ray":
+        raise ConfigError("rollout.ray_address is only used with rollout.backend = 'ray'")
 
 
 def differences(a: RunConfig, b: RunConfig, ignore: tuple[str, ...] = ()) -> list[tuple[str, Any, Any]]:
@@ -311,4 +377,4 @@ def resolve(cfg: RunConfig) -> RunConfig:
         stdev_init=cfg.optimizer.stdev_init or task.stdev_init,
     )
     out.train_box = {p.name: list(p.train) for p in task.with_train_box(cfg.train_box).params}
-    return out
+    return _stamped(out) if is_checked(cfg) else out

@@ -193,7 +193,10 @@ def _stopped_message(trainer: Trainer | None, store: RunStore, new: bool) -> str
 
 def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> cfgmod.RunConfig:
     """The config ``train`` was given, with its keyword overrides laid over it table by table; each of
-    the two is under today's names on its own (an old name in one and the new in the other is fine)."""
+    the two is under today's names on its own (an old name in one and the new in the other is fine).
+    A checked config with nothing laid over it is taken as it is."""
+    if isinstance(config, cfgmod.RunConfig) and cfgmod.is_checked(config) and not overrides and generations is None:
+        return config
     data = config.to_dict() if isinstance(config, cfgmod.RunConfig) else current_names(dict(config or {}))
     for key, value in overrides.items():
         if key == "schedule" and isinstance(value, str):

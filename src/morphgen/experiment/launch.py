@@ -23,7 +23,7 @@ from morphgen import registry
 from morphgen.errors import ConfigError, RunDirError, Stopped
 from morphgen.experiment.runs import check_run_matches, lengths_of, run_state
 from morphgen.experiment.score import score_experiment
-from morphgen.experiment.spec import RunSpec, Spec, stored_spec
+from morphgen.experiment.spec import Spec, stored_spec
 from morphgen.rollout import backends
 from morphgen.stopping import raise_outside_finalisers, stop_on_signals
 from morphgen.store import (
@@ -79,7 +79,7 @@ def plan(spec: Spec, out: str | Path) -> Spec:
     elif exp.exists() and any(p.name not in _EXPERIMENT_ENTRIES and not is_temporary(p) for p in exp.iterdir()):
         raise RunDirError(f"{exp} exists and is not an experiment directory (no {SPEC})")
     for r in spec.runs():
-        check_run_matches(exp / r.rel, r)
+        check_run_matches(exp / r.rel, r, spec.config_of(r))
     return spec
 
 
@@ -123,32 +123,32 @@ def _exit(signum: int, frame: FrameType | None) -> None:
 
 def _train_one(
     exp: str,
-    run: RunSpec,
-    length: int,
+    rel: str,
+    config: cfgmod.RunConfig,
     placement: dict[str, Any],
     plugins: dict[str, dict[str, str]],
     accept_kernel_change: bool,
 ) -> str:
-    """Train (or resume) one run of the grid to its full ``length``; returns its relative path.
+    """Train (or resume) the run ``rel`` of the grid to the full length of its resolved ``config``
+    (checked by the launcher: a new run starts from it as it is); returns ``rel``.
 
     ``plugins``: the schedules, tasks and backends the experiment's process registered, by entry point.
     """
     from morphgen.training import train
 
     registry.adopt(plugins)
-    path = Path(exp) / run.rel
+    path = Path(exp) / rel
     if (path / CHECKPOINT).exists():
         train(
             resume=path,
-            generations=length,
+            generations=config.generations,
             rollout=placement,
             progress=False,
             accept_kernel_change=accept_kernel_change,
         )
     else:
-        data = cfgmod.merge(copy.deepcopy(run.config), {"rollout": placement})
-        train(data, out=path, force=(path / CONFIG).exists(), progress=False)
-    return run.rel
+        train(cfgmod.derived(config, placement=placement), out=path, force=(path / CONFIG).exists(), progress=False)
+    return rel
 
 
 def run_experiment(
@@ -174,7 +174,7 @@ def run_experiment(
     spec = _open(exp, spec)
     lengths = lengths_of(spec)
     states = {rel: run_state(exp / rel, length)[0] for rel, length in lengths.items()}
-    todo = [r for r in spec.runs() if states[r.rel] != "done"]
+    todo = {r.rel: spec.config_of(r) for r in spec.runs() if states[r.rel] != "done"}
     terminal = progress and sys.stderr.isatty()
     bar = tqdm(
         total=sum(lengths.values()), disable=not terminal, unit="gen", dynamic_ncols=True, desc=f"{spec.name}: runs"
@@ -186,10 +186,10 @@ def run_experiment(
         with stop_on_signals():
             with bar:
                 if backend == "ray":
-                    _train_on_ray(exp, todo, lengths, ray_address, tick, accept_kernel_change)
+                    _train_on_ray(exp, todo, ray_address, tick, accept_kernel_change)
                 else:
                     cores = jobs or backends.default_workers()
-                    _train_locally(exp, todo, lengths, cores, tick, accept_kernel_change)
+                    _train_locally(exp, todo, cores, tick, accept_kernel_change)
                 tick()
             return score_experiment(  # on every core
                 exp,
@@ -247,15 +247,16 @@ class Watch:
 
 
 def _train_locally(
-    exp: Path, todo: list[RunSpec], lengths: dict[str, int], jobs: int, tick: Callable[[], None], accept: bool
+    exp: Path, todo: dict[str, cfgmod.RunConfig], jobs: int, tick: Callable[[], None], accept: bool
 ) -> None:
-    """Up to ``jobs`` runs at once, one core each; the last runs get the idle cores as episode workers."""
+    """Up to ``jobs`` runs at once (``todo``: their resolved configs by relative path), one core each;
+    the last runs get the idle cores as episode workers."""
     ctx = mp.get_context("spawn")
-    pending = list(todo)
-    running: dict[Future, RunSpec] = {}
+    pending = list(todo.items())
+    running: dict[Future, str] = {}
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_run_process) as pool:
         try:
-            _keep_busy(pool, pending, running, jobs, exp, lengths, tick, accept)
+            _keep_busy(pool, pending, running, jobs, exp, tick, accept)
         except BaseException:
             # The pool's own run processes only (the caller may have processes of its own); each
             # stops at its next safe point, as `train` does.
@@ -267,11 +268,10 @@ def _train_locally(
 
 def _keep_busy(
     pool: ProcessPoolExecutor,
-    pending: list[RunSpec],
-    running: dict[Future, RunSpec],
+    pending: list[tuple[str, cfgmod.RunConfig]],
+    running: dict[Future, str],
     jobs: int,
     exp: Path,
-    lengths: dict[str, int],
     tick: Callable[[], None],
     accept: bool,
 ) -> None:
@@ -281,9 +281,8 @@ def _keep_busy(
             free = min(jobs, backends.default_workers()) - len(running)  # the cores no run holds
             cores = max(1, free // len(pending))
             placement = {"backend": "serial"} if cores == 1 else {"backend": "processes", "workers": cores}
-            run = pending.pop(0)
-            length = lengths[run.rel]
-            running[pool.submit(_train_one, str(exp), run, length, placement, registry.snapshot(), accept)] = run
+            rel, config = pending.pop(0)
+            running[pool.submit(_train_one, str(exp), rel, config, placement, registry.snapshot(), accept)] = rel
         finished, _ = wait(list(running), timeout=1.0, return_when=FIRST_COMPLETED)
         for future in finished:
             running.pop(future)
@@ -293,8 +292,7 @@ def _keep_busy(
 
 def _train_on_ray(
     exp: Path,
-    todo: list[RunSpec],
-    lengths: dict[str, int],
+    todo: dict[str, cfgmod.RunConfig],
     address: str | None,
     tick: Callable[[], None],
     accept: bool,
@@ -309,8 +307,8 @@ def _train_on_ray(
         remote = ray.remote(num_cpus=1, max_retries=-1, retry_exceptions=False)(_train_one)
         plugins = registry.snapshot()
         refs = [
-            remote.remote(str(exp.resolve()), run, lengths[run.rel], {"backend": "serial"}, plugins, accept)
-            for run in todo
+            remote.remote(str(exp.resolve()), rel, config, {"backend": "serial"}, plugins, accept)
+            for rel, config in todo.items()
         ]
         while refs:
             done, refs = ray.wait(refs, num_returns=len(refs), timeout=1.0)

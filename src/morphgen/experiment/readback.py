@@ -113,7 +113,7 @@ def describe(spec: Spec) -> list[str]:
     for r in spec.runs():
         if (r.task, r.variant) in lines:
             continue
-        cfg = cfgmod.resolve(cfgmod.from_dict(r.config))
+        cfg = spec.config_of(r)
         net = cfgmod.controller_of(cfg)
         settings = ", ".join(f"{k} = {v!r}" for k, v in cfg.schedule.settings.items())
         lines[r.task, r.variant] = (
@@ -144,10 +144,12 @@ def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, flo
         rates[name] = steps / (time.perf_counter() - start)
         pool.close()
     total = 0.0
-    for r in spec.runs():
-        cfg = cfgmod.resolve(cfgmod.from_dict(r.config))
-        task = tasks.get(cfg.task)
-        per_generation = (cfg.optimizer.popsize + len(task.validation_grid())) * cfg.rollout.max_steps
-        scoring = (len(task.train_grid()) + len(task.test_set())) * spec.scoring["episodes"]
-        total += (cfg.generations * per_generation + scoring * cfg.rollout.max_steps) / rates[cfg.task]
+    for name in spec.tasks:
+        task = tasks.get(name)
+        for label in spec.variants:
+            cfg = spec.config_of(spec.run_of(name, label, spec.seeds[0]))  # every seed's costs the same
+            per_generation = (cfg.optimizer.popsize + len(task.validation_grid())) * cfg.rollout.max_steps
+            scoring = (len(task.train_grid()) + len(task.test_set())) * spec.scoring["episodes"]
+            seconds = (cfg.generations * per_generation + scoring * cfg.rollout.max_steps) / rates[name]
+            total += seconds * len(spec.seeds)
     return total / 3600, rates

@@ -20,15 +20,15 @@ from morphgen.store import (
 _RUN_MAY_DIFFER = ("generations", *(f"rollout.{key}" for key in cfgmod.PLACEMENT))
 
 
-def check_run_matches(path: Path, run: RunSpec) -> None:
-    """RunDirError naming the setting if the run directory ``path`` holds another run than ``run``."""
+def check_run_matches(path: Path, run: RunSpec, wanted: cfgmod.RunConfig) -> None:
+    """RunDirError naming the setting if the run directory ``path`` holds another run than ``run``
+    (whose resolved config is ``wanted``)."""
     if not (path / CONFIG).exists():
         return
     try:
-        stored = cfgmod.resolve(cfgmod.from_dict(run_settings(read_config(path))))
+        stored = cfgmod.resolved(run_settings(read_config(path)))
     except ConfigError as exc:
         raise RunDirError(f"{path / CONFIG} is not a run config this experiment can use ({exc})") from None
-    wanted = cfgmod.resolve(cfgmod.from_dict(run.config))
     for key, have, want in cfgmod.differences(stored, wanted, _RUN_MAY_DIFFER)[:1]:
         raise RunDirError(
             f"{path} holds another run than the experiment asks for there ({run.task}, {run.variant}, seed "
@@ -55,11 +55,6 @@ def lengths_of(spec: Spec) -> dict[str, int]:
     out = {}
     for task in spec.tasks:
         for label in spec.variants:
-            length = generations_of(spec.run_of(task, label, spec.seeds[0]))
+            length = spec.config_of(spec.run_of(task, label, spec.seeds[0])).generations
             out.update({run_path(task, label, seed): length for seed in spec.seeds})
     return out
-
-
-def generations_of(run: RunSpec) -> int:
-    """The length ``run`` trains to (the task's default where the spec sets none)."""
-    return cfgmod.resolve(cfgmod.from_dict(run.config)).generations

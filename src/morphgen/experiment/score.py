@@ -55,7 +55,7 @@ def score_experiment(
         modes, split = spec.scoring["modes"], spec.scoring["split"]
         grid = spec.runs()
         for r in grid:
-            check_run_matches(target / r.rel, r)
+            check_run_matches(target / r.rel, r, spec.config_of(r))
         runs = [ScoredRun(r.task, r.variant, r.seed, target / r.rel, r.config.get("train_box", {})) for r in grid]
     elif (target / CONFIG).exists():
         alone = read_config(target)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -63,9 +64,21 @@ class Spec:
     run: dict[str, Any]
     variants: dict[str, dict[str, Any]]
     scoring: dict[str, Any]
+    _resolved: dict[str, cfgmod.RunConfig] = dataclasses.field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+    """Resolved configs by their settings less the seed: one validation per task and variant."""
 
     def to_dict(self) -> dict[str, Any]:
-        return {"format": _FORMAT, **dataclasses.asdict(self)}
+        return {"format": _FORMAT, **{key: copy.deepcopy(getattr(self, key)) for key in SPEC_KEYS}}
+
+    def config_of(self, run: RunSpec) -> cfgmod.RunConfig:
+        """The resolved, checked config of ``run``: validated once for all the seeds of its task and
+        variant, so the launcher, status and scoring never validate it again."""
+        key = json.dumps({**run.config, "seed": None}, sort_keys=True, default=repr)
+        if key not in self._resolved:
+            self._resolved[key] = cfgmod.resolved(run.config)
+        return cfgmod.derived(self._resolved[key], seed=run.seed)
 
     def runs(self) -> list[RunSpec]:
         """Every run of the grid, task by task, variant by variant, seed by seed."""
@@ -170,7 +183,7 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
     for task in spec.tasks:
         for label in spec.variants:
             try:
-                cfgmod.from_dict(spec.run_of(task, label, spec.seeds[0]).config)
+                spec.config_of(spec.run_of(task, label, spec.seeds[0]))
             except PluginError:
                 raise
             except ConfigError as exc:
