@@ -255,6 +255,7 @@ def test_status_and_presets(tmp_path, capsys):
         preset = experiment.load_spec(preset=name)
         if name.startswith("paper"):
             assert len(preset.seeds) == 30 and preset.run["profile"] == "authors"
+            assert preset.report == {"compare": name.replace("paper-", "paper:"), "aggregate": "mean"}
     assert cli_main(["experiment", "run", "--preset", "paper-heterogeneity", "--dry-run"]) == 0
     assert "150 runs; ≈" in capsys.readouterr().out
 
@@ -569,6 +570,13 @@ def test_a_damaged_experiment_json_is_one_line_in_every_command_and_a_rerun_rest
             {"variants": {"r": {"schedule": "random", "rollout": {"workers": 3}}}},
             "variants.r.rollout.workers: where an experiment's episodes run",
         ),
+        (
+            {"report": {"compare": "paper:robots"}},
+            "report.compare must be one of paper:heterogeneity, paper:scheduling, paper:mab, got 'paper:robots'",
+        ),
+        ({"report": {"aggregate": "max"}}, "report.aggregate must be one of mean, median, got 'max'"),
+        ({"report": {"stars": "authors"}}, "unknown key 'stars' in \\[report\\]; allowed: compare, aggregate"),
+        ({"report": "paper"}, "\\[report\\] must be a table, got 'paper'"),
     ],
 )
 def test_more_bad_specs_are_refused_at_once_and_create_nothing(tmp_path, change, match):

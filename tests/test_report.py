@@ -12,7 +12,7 @@ from PIL import Image
 from scipy import stats as sps
 
 from morphgen import experiment, store
-from morphgen.analysis import report
+from morphgen.analysis import paper, report
 from morphgen.analysis import stats as st
 from morphgen.cli import main as cli_main
 from morphgen.errors import RunDirError
@@ -33,7 +33,7 @@ def test_mann_whitney_p_is_scipys_and_a12_holm_iqm_match_hand_worked_values():
     )
     row = st.pairwise(runs).iloc[0]
     assert row["p"] == sps.mannwhitneyu(a, b, alternative="two-sided").pvalue
-    assert row["stars_paper"] == st.stars(row["p"]) and row["min_p"] == pytest.approx(2 / 2704156)
+    assert row["stars_paper"] == st.stars(row["p"]) and row["min_p"] == st.min_p(12, 12) and row["test"] == "normal"
     assert st.a12([1, 2, 3], [2, 3, 4]) == pytest.approx(7 / 9)  # 6 wins, 2 ties of 9 pairs
     assert st.a12([2, 3, 4], [1, 2, 3]) == pytest.approx(2 / 9)
     assert np.allclose(st.holm(np.array([0.01, 0.04, 0.03, 0.005])), [0.03, 0.06, 0.06, 0.02])
@@ -94,7 +94,7 @@ def test_a_report_holds_every_table_and_figure(tiny, capsys):
     answers = re.findall(r"<li>(.*?)</li>", page)
     assert [a.split(":")[0] for a in answers[:3]] == ["bipedal, train", "bipedal, test", "bipedal, all"]
     assert all("median" in a and "A12 =" in a and "Holm p =" in a for a in answers[:3])
-    assert "the smallest two-sided Mann-Whitney p the design can reach is 0.1: no difference here can be" in page
+    assert "the smallest two-sided Mann-Whitney p the design can reach is 0.100: no difference here can be" in page
     assert "50,000 resamples" in page and "only 3 runs" in page
     variance = pd.read_csv(out / "variance.csv")
     assert set(variance["part"]) == {"leg_width", "leg_height", "interaction"}
@@ -155,12 +155,20 @@ def test_a_report_stopped_half_way_leaves_the_report_directory_as_it_was(tiny, t
     assert not [p for p in exp.iterdir() if store.is_temporary(p)], "a temporary directory was left"
 
 
-def test_the_paper_table_appears_for_a_paper_preset(tiny, tmp_path):
-    exp = tmp_path / "paper"
-    shutil.copytree(tiny, exp)
-    spec = store.read_spec(exp)
-    spec["name"] = "paper-mab"
-    store.write_spec(exp, spec)
+def _as(tiny, path, name, report_table=None):
+    """A copy of the tiny experiment under another name and ``[report]`` table."""
+    shutil.copytree(tiny, path)
+    spec = store.read_spec(path)
+    spec["name"] = name
+    spec.pop("report", None)
+    if report_table is not None:
+        spec["report"] = report_table
+    store.write_spec(path, spec)
+    return path
+
+
+def test_the_paper_tables_come_from_report_compare_never_from_the_name(tiny, tmp_path):
+    exp = _as(tiny, tmp_path / "mine", "my-bandit-replication", {"compare": "paper:mab"})
     report.build(exp)
     table = pd.read_csv(exp / "report" / "paper-vs-this.csv")
     assert set(table["schedule"]) == {"random", "bandit"} and set(table["set"]) == {"train", "test"}
@@ -170,20 +178,116 @@ def test_the_paper_table_appears_for_a_paper_preset(tiny, tmp_path):
     for scoring, column in (("validation", "median_as_paper"), ("fresh", "median_fresh")):
         cell = runs[(runs["scoring"] == scoring) & (runs["variant"] == "random") & (runs["set"] == "test")]
         assert random_test[column] == pytest.approx(cell["score"].median())
-    assert random_test["selection_gap"] == pytest.approx(random_test["median_as_paper"] - random_test["median_fresh"])
+    assert pd.isna(random_test["selection_gap"]), "no selection on test morphologies: no selection gap"
+    random_train = table[(table["schedule"] == "random") & (table["set"] == "train")].iloc[0]
+    assert random_train["selection_gap"] == pytest.approx(
+        random_train["median_as_paper"] - random_train["median_fresh"]
+    )
+    assert set(table["interval_scoring"]) == {"validation"}
     medians = st.per_run(pd.read_csv(exp / "scores.csv"), "median")
     cell = medians[(medians["scoring"] == "validation") & (medians["variant"] == "random") & (medians["set"] == "test")]
     assert random_test["median_as_paper_of_run_medians"] == pytest.approx(cell["score"].median())
     assert pd.isna(random_test["interval_lo"]) and pd.isna(random_test["paper_inside"]), "3 runs: no interval"
-    bandit_test = table[(table["schedule"] == "bandit") & (table["set"] == "test")].iloc[0]
-    assert bandit_test["paper_note"] == "not significant vs random"
+    assert table[(table["schedule"] == "bandit") & (table["set"] == "test")].iloc[0]["paper_note"] == (
+        "not significant vs random"
+    )
     claims = pd.read_csv(exp / "report" / "paper-claims.csv")
     assert set(claims["pair"]) == {"bandit vs random"} and set(claims["paper"]) <= {"significant", "not significant"}
-    assert set(claims["verdict"]) <= {"agree", "disagree"} and len(claims) == 2  # bipedal train and test
+    assert list(claims["aggregate"]) == ["mean", "mean", "median", "median"]  # bipedal train and test, both ways
+    assert set(claims["verdict"]) == {"undecidable (n = 3 vs 3)"}, "3 vs 3 runs cannot reach p < 0.05"
     page = (exp / "report" / "index.html").read_text()
     assert "The paper vs this experiment" in page and "the paper&#x27;s criterion" in page
-    assert "uncorrected, * p &lt; 0.05, ** p &lt; 0.01 (the paper" in page
+    assert "uncorrected, * p &lt; 0.05, ** p &lt; 0.01 (the paper&#x27;s captions; the authors&#x27; plotting" in page
     assert (exp / "report" / "paper-vs-this.tex").read_text().startswith("\\begin{tabular}")
+    preset = _as(tiny, tmp_path / "preset", "paper-mab", {"compare": "paper:mab"})
+    report.build(preset)
+    for name in ("paper-vs-this.csv", "paper-claims.csv", "pairwise.csv"):
+        assert (preset / "report" / name).read_bytes() == (exp / "report" / name).read_bytes(), name
+    named, plain = _as(tiny, tmp_path / "named", "paper-mab"), _as(tiny, tmp_path / "plain", "plain")
+    report.build(named)
+    report.build(plain)
+    assert not {"paper-vs-this.csv", "paper-claims.csv"} & {p.name for p in (named / "report").iterdir()}
+    for name in ("summary.csv", "pairwise.csv"):
+        assert (named / "report" / name).read_bytes() == (plain / "report" / name).read_bytes(), name
+
+
+def test_without_validation_scores_the_paper_table_says_it_used_fresh_ones(tiny, tmp_path):
+    exp = _as(tiny, tmp_path / "fresh-only", "fresh-only", {"compare": "paper:mab"})
+    scores = pd.read_csv(exp / "scores.csv")
+    scores[scores["scoring"] == "fresh"].to_csv(exp / "scores.csv", index=False)
+    page = report.build(exp).read_text()
+    table = pd.read_csv(exp / "report" / "paper-vs-this.csv")
+    assert set(table["interval_scoring"]) == {"fresh"} and table["median_as_paper"].isna().all()
+    assert "there the replication interval and paper_inside use fresh scores" in page
+
+
+def test_a_claim_is_judged_by_direction_and_by_what_the_design_can_reach():
+    def pairs(a_scores, b_scores):
+        runs = pd.DataFrame(
+            {
+                "scoring": "validation",
+                "task": "walker2d",
+                "set": "test",
+                "variant": ["bandit"] * len(a_scores) + ["random"] * len(b_scores),
+                "seed": range(len(a_scores) + len(b_scores)),
+                "score": [*a_scores, *b_scores],
+            }
+        )
+        return {"mean": st.pairwise(runs)}
+
+    low, high = np.arange(10.0), np.arange(10.0) + 100  # the paper: bandit better (lower), significant
+    claim = lambda p: paper.claims_table("paper:mab", p)  # noqa: E731
+    mask = lambda t: t[(t["task"] == "walker2d") & (t["set"] == "test")].iloc[0]  # noqa: E731
+    assert mask(claim(pairs(low, high)))["verdict"] == "agree"
+    reversed_ = mask(claim(pairs(high, low)))
+    assert reversed_["verdict"] == "opposite" and reversed_["ours"] == "significant, random better"
+    assert mask(claim(pairs(low, low + 0.5)))["verdict"] == "disagree"
+    assert mask(claim(pairs(low[:3], high[:3])))["verdict"] == "undecidable (n = 3 vs 3)"
+
+
+def test_one_formatter_writes_the_same_digits_in_markdown_html_and_latex():
+    frame = pd.DataFrame(
+        {"variant": ["a<b|c", "d"], "median": [-756.756, 1432.5], "p": [4.1e-5, 0.0412], "n": [3, 30], "x": [None, 1.0]}
+    )
+    md, tex = st.markdown(frame), st.latex(frame)
+    html_table = st.text_frame(frame).to_html(index=False)
+    for digits in ("-756.76", "1432.50", "4.1e-05", "0.041"):
+        assert digits in md and digits in tex and digits in html_table, digits
+    assert "None" not in md + tex + html_table and "nan" not in md + tex + html_table
+    assert "a&lt;b\\|c" in md and r"a\textless{}b\textbar{}c" in tex and "a&lt;b|c" in html_table
+
+
+def test_the_replication_interval_covers_as_often_as_the_page_says_at_10_runs():
+    rng = np.random.default_rng(2024)
+    trials, hits = 1500, 0
+    for _ in range(trials):
+        ours, theirs = rng.normal(0, 1, 10), rng.normal(0, 1, 30)
+        lo, hi = st.median_interval(ours, 30, seed=int(rng.integers(1 << 31)), resamples=2000)
+        hits += lo <= np.median(theirs) <= hi
+    assert abs(hits / trials - paper.interval_coverage(10)) <= 0.02, (hits / trials, paper.interval_coverage(10))
+
+
+def test_min_p_is_the_smallest_p_the_papers_scipy_call_returns_at_9_vs_9_and_30_vs_30():
+    import itertools
+
+    ranks = np.arange(18.0)
+    firsts = np.array(list(itertools.combinations(range(18), 9)))  # every way 9 vs 9 distinct scores can fall
+    mask = np.zeros((len(firsts), 18), dtype=bool)
+    mask[np.arange(len(firsts))[:, None], firsts] = True
+    x, y = ranks[np.nonzero(mask)[1]].reshape(-1, 9), ranks[np.nonzero(~mask)[1]].reshape(-1, 9)
+    every = sps.mannwhitneyu(x, y, alternative="two-sided", axis=1).pvalue
+    assert st.min_p(9, 9) == every.min() == pytest.approx(4.1e-4, rel=0.01)
+    assert st.mann_whitney_method(x[0], y[0]) == "normal" and st.mann_whitney_method(x[0][:8], y[0]) == "exact"
+    separated = sps.mannwhitneyu(np.arange(30.0), np.arange(30.0, 60.0), alternative="two-sided").pvalue
+    one_swap = sps.mannwhitneyu(np.r_[np.arange(29.0), 30.0], np.r_[29.0, np.arange(31.0, 60.0)]).pvalue
+    assert st.min_p(30, 30) == separated == pytest.approx(3.0e-11, rel=0.01) and one_swap > separated
+    for n in (3, 8, 9, 30):
+        a, b = np.arange(n) + 0.5, np.arange(n, 2 * n) + 0.5
+        method = st.mann_whitney_method(a, b)
+        assert (
+            st.mann_whitney(a, b)
+            == sps.mannwhitneyu(a, b, method="exact" if method == "exact" else "asymptotic").pvalue
+        )
 
 
 def test_median_interval_holds_an_independent_replications_median_at_its_level():
@@ -246,3 +350,14 @@ def test_labels_that_look_like_formulas_or_html_stay_text_in_the_reports_files()
     assert "\n'=HYPERLINK(1),-1.5\n" in text and "\n'-x,3.0\n" in text and "\nok,2.0\n" in text
     md = page.markdown(page.Page("<i>exp</i>", "1 of 1 runs scored", [], ["<b> beats ok"], [("t", frame)], [], {}, {}))
     assert "<b>" not in md and "<i>" not in md and "&lt;b&gt;" in md
+
+
+def test_the_report_aggregates_each_run_as_its_spec_says(tiny, tmp_path):
+    exp = _as(tiny, tmp_path / "medians", "medians", {"aggregate": "median"})
+    page = report.build(exp).read_text()
+    per_run = pd.read_csv(exp / "report" / "per-run.csv")
+    expected = st.per_run(pd.read_csv(exp / "scores.csv"), "median")
+    assert np.allclose(per_run["score"], expected["score"]) and not np.allclose(
+        per_run["score"], st.per_run(pd.read_csv(exp / "scores.csv"), "mean")["score"]
+    )
+    assert "is its median over the set&#x27;s morphologies" in page and "aggregate = &#x27;median&#x27;" in page

@@ -44,21 +44,23 @@ def boxplot(
     out: Path,
     paper: dict[str, float] | None = None,
     stars: str = "stars",
+    aggregate: str = "mean",
 ) -> Path:
-    """One box per variant of one task and set; bars with stars join significantly different pairs
-    (``stars``: the column of ``pairs`` to mark, Holm's or the paper's); a red diamond marks the
-    paper's reported median where there is one."""
+    """One box per variant of one task and set, of each run's ``aggregate`` score over the set's
+    morphologies; bars with stars join significantly different pairs (``stars``: the column of
+    ``pairs`` to mark, Holm's or the paper's); a red diamond marks the paper's reported median where
+    there is one, labelled with the statistic it is (by the paper's text, a median of per-run means)."""
     cell = runs[(runs["task"] == task) & (runs["set"] == set_name)]
     variants = list(dict.fromkeys(cell["variant"]))
     data = [cell.loc[cell["variant"] == v, "score"].to_numpy() for v in variants]
     fig, ax = plt.subplots(figsize=(COLUMN, 2.4))
     ax.boxplot(data, tick_labels=variants, showmeans=True, meanprops={"marker": "^", "markersize": 3})
-    if paper:
-        for i, v in enumerate(variants, start=1):
-            if v in paper:
-                ax.plot(i, paper[v], "D", color="red", markersize=4, label="paper's median" if i == 1 else None)
-        if any(v in paper for v in variants):
-            ax.legend(loc="best", frameon=False)
+    marked = [(i, v) for i, v in enumerate(variants, start=1) if v in (paper or {})]
+    for k, (i, v) in enumerate(marked):
+        label = "paper's median of per-run means" if k == 0 else None
+        ax.plot(i, paper[v], "D", color="red", markersize=4, label=label)
+    if marked:
+        ax.legend(loc="best", frameon=False)
     sig = pairs[(pairs["task"] == task) & (pairs["set"] == set_name) & (pairs[stars] != "")]
     top = max((float(np.max(d)) for d in data if len(d)), default=0.0)
     span = (top - min((float(np.min(d)) for d in data if len(d)), default=0.0)) or 1.0
@@ -67,7 +69,7 @@ def boxplot(
         y = top + 0.08 * span * level
         ax.plot([i, i, j, j], [y - 0.02 * span, y, y, y - 0.02 * span], color="red", linewidth=0.8)
         ax.text((i + j) / 2, y, getattr(row, stars), ha="center", va="bottom", color="red")
-    ax.set_ylabel(f"score on {set_name} (lower is better)")
+    ax.set_ylabel(f"run's {aggregate} score on {set_name}\n(lower is better)")
     counts = sorted({len(d) for d in data})
     ax.set_title(f"{task}, {set_name}: {'-'.join(map(str, counts[:: max(1, len(counts) - 1)]))} runs per variant")
     ax.tick_params(axis="x", labelrotation=20)

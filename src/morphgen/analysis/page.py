@@ -82,7 +82,7 @@ def html_page(page: Page) -> str:
     parts.append("<ul>" + "".join(f"<li>{esc(a)}</li>" for a in page.answers) + "</ul>")
     for title, frame in page.sections:
         parts.append(f"<h2>{esc(title)}</h2>")
-        parts.append(frame.to_html(index=False, float_format=lambda x: f"{x:.4g}", na_rep="", border=0))
+        parts.append(st.text_frame(frame).to_html(index=False, border=0))
     parts.append("<h2>Figures</h2>")
     for title, path in page.images:
         data = base64.b64encode(path.read_bytes()).decode()

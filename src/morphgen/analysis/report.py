@@ -2,7 +2,8 @@
 
 Reads ``experiment.json``, ``scores.csv`` and the run directories (never the training code), and
 writes ``report/``: ``index.html`` (images embedded), ``summary.md``, the tables as CSV and every
-figure as PNG and PDF. For the paper's presets it sets the paper's reported medians beside ours.
+figure as PNG and PDF. Where the spec's ``[report] compare`` names a study of the paper, it sets the
+paper's reported medians and claims beside ours, scored and starred as the paper did.
 """
 
 from __future__ import annotations
@@ -120,13 +121,14 @@ def _task(exp: Path, spec: Spec, name: str) -> tasks.Task:
 def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list[str]:
     """One sentence per task and set: the best median against the runner-up, with effect size and test."""
     p_col, star_col, p_name = ("p", "stars_paper", "p") if criterion == "paper" else ("p_holm", "stars", "Holm p")
+    text = st.cell_text
     lines = []
     for (task, set_name), cell in summary.groupby(["task", "set"], sort=False, observed=True):
         ranked = cell.sort_values("median")
         best = ranked.iloc[0]
         if len(ranked) == 1:
             lines.append(
-                f"{task}, {set_name}: {best.variant} median {best['median']:.2f} ({best.n} runs); "
+                f"{task}, {set_name}: {best.variant} median {text(best['median'])} ({best.n} runs); "
                 "one variant, nothing to compare"
             )
             continue
@@ -141,8 +143,9 @@ def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list
         ].iloc[0]
         effect = pair["a12"] if pair["a"] == best.variant else 1 - pair["a12"]
         lines.append(
-            f"{task}, {set_name}: {best.variant} median {best['median']:.2f} vs {second.variant} "
-            f"{second['median']:.2f}, A12 = {effect:.2f}, {p_name} = {pair[p_col]:.3g} {pair[star_col]}".rstrip()
+            f"{task}, {set_name}: {best.variant} median {text(best['median'])} vs {second.variant} "
+            f"{text(second['median'])}, A12 = {text(effect)}, {p_name} = {text(pair[p_col], 'p')} "
+            f"{pair[star_col]}".rstrip()
             + f" (runs: {best.n} and {second.n})"
         )
     return lines
@@ -168,15 +171,28 @@ def _variance_table(scores: pd.DataFrame, exp: Path, spec: Spec) -> pd.DataFrame
     return pd.DataFrame(rows, columns=["task", "variant", "part", "share"])
 
 
+def _in_sample(exp: Path, spec: Spec, names: list[str]) -> set[tuple[str, str]]:
+    """The (task, set) cells whose every scored morphology was in the validation set: where scoring
+    on the validation episodes is in-sample, so that minus fresh scoring is a selection bias."""
+    out = set()
+    for name in names:
+        task = _task(exp, spec, name)
+        for set_name, points in task.split(spec.scoring["split"]).items():
+            if paper.in_validation(points, task.validation_grid()):
+                out.add((name, set_name))
+    return out
+
+
 def _shown_mode(spec: Spec, runs: pd.DataFrame) -> str:
-    """The scoring mode the page and figures show: the paper's own for paper presets, else fresh."""
+    """The scoring mode the page and figures show: the paper's own where the spec compares with the
+    paper, else fresh."""
     scored = set(runs["scoring"])
-    if spec.name.startswith("paper-") and "validation" in scored:
+    if spec.report["compare"] is not None and "validation" in scored:
         return "validation"
     return "fresh" if "fresh" in scored else min(scored)
 
 
-def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str) -> list[str]:
+def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str, aggregate: str) -> list[str]:
     """What a reader needs to read the numbers right: scoring, aggregate, criterion, small samples."""
     scoring = (
         "the paper's: the validation episodes themselves, so on the training set they are the episodes that "
@@ -184,19 +200,19 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str) -
         if mode == "validation"
         else "fresh episodes, never the ones that selected a generalist"
     )
-    median_note = (
-        " (the authors' code takes the median from 2024-01-22 on: the paper-vs-this table shows both)"
-        if criterion == "paper"
-        else ""
+    of = (
+        "mean over the set's morphologies, as the paper's text says"
+        if aggregate == "mean"
+        else "median over the set's morphologies, as the authors' box plots and tests from 2024-01-22 on"
     )
+    both = " (the paper's claims are judged under both, labelled)" if criterion == "paper" else ""
     notes = [
         f"Scores on this page are {scoring}; the tables hold every scoring mode scored. A run's score on a set "
-        f"is its mean over the set's morphologies, as the paper's text says{median_note}.",
-        "Stars: two-sided Mann-Whitney U, uncorrected, * p < 0.05, ** p < 0.01 (the paper's criterion); "
-        "Holm-corrected p beside it."
+        f"is its {of} ([report] aggregate = {aggregate!r}){both}.",
+        f"Stars: {st.TEST_METHOD}, uncorrected, * p < 0.05, ** p < 0.01 (the paper's captions; "
+        f"{st.AUTHORS_FIGURE_STARS}); Holm-corrected p beside it."
         if criterion == "paper"
-        else "Stars: Holm-corrected two-sided Mann-Whitney U over the pairs of a task and set, * p < 0.05, "
-        "** p < 0.01.",
+        else f"Stars: Holm-corrected {st.TEST_METHOD} over the pairs of a task and set, * p < 0.05, ** p < 0.01.",
         f"Intervals: percentile bootstrap, {st.RESAMPLES:,} resamples; none below {st.MIN_RUNS_FOR_INTERVAL} runs.",
     ]
     fewest = int(runs.groupby(["task", "variant"], observed=True)["seed"].nunique().min()) if len(runs) else 0
@@ -209,11 +225,47 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str) -
         floor = float(pairs["min_p"].min())
         if floor >= 0.05:
             notes.append(
-                f"With this many runs the smallest two-sided Mann-Whitney p the design can reach is {floor:.3g}: "
+                f"With this many runs the smallest two-sided Mann-Whitney p the design can reach is "
+                f"{st.cell_text(floor, 'p')}: "
                 "no difference here can be significant at 0.05."
             )
         else:
-            notes.append(f"The smallest two-sided Mann-Whitney p this design can reach is {floor:.3g}.")
+            notes.append(
+                f"The smallest two-sided Mann-Whitney p this design can reach is {st.cell_text(floor, 'p')} (min_p)."
+            )
+    return notes
+
+
+def _paper_notes(reported: pd.DataFrame) -> list[str]:
+    """What the paper-vs-this table's numbers rest on: the scoring behind each interval, the interval's
+    measured coverage below 30 runs, where the selection gap is left empty."""
+    if reported.empty:
+        return []
+    notes = []
+    fresh = reported[reported["interval_scoring"] == "fresh"]
+    if not fresh.empty:
+        cells = ", ".join(f"{r.task} {r.schedule} {r.set}" for r in fresh.itertuples(index=False))
+        notes.append(
+            f"No validation-mode scores for {cells}: there the replication interval and paper_inside use fresh "
+            "scores (interval_scoring says so per row)."
+        )
+    small = reported[(reported["n"] < paper.PAPER_RUNS) & reported["interval_coverage"].notna()]
+    if not small.empty:
+        covered = ", ".join(
+            f"{st.cell_text(c)} at {n} runs"
+            for n, c in sorted(set(zip(small["n"], small["interval_coverage"], strict=True)))
+        )
+        notes.append(
+            "Below 30 runs the replication interval is approximate: in seeded simulations of normal scores it "
+            f"held an independent 30-run median {covered}, not 95% (interval_coverage; lognormal scores a "
+            "little less often)."
+        )
+    if reported["selection_gap"].isna().any():
+        notes.append(
+            "selection_gap (validation-mode minus fresh median) is a selection bias only where every morphology "
+            "of the set was in the validation set; it is left empty elsewhere (test sets, and training "
+            "morphologies outside the validation set)."
+        )
     return notes
 
 
@@ -239,16 +291,22 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
 def _build(exp: Path, out: Path, seed: int) -> Path:
     spec, scores, generations, arm_counts, problems = _load(exp)
     out.mkdir(parents=True)
-    means, medians = st.per_run(scores, "mean"), st.per_run(scores, "median")
-    summary = st.summary(means, seed)
-    pairs = st.pairwise(means)
-    is_paper = spec.name.startswith("paper-")
-    mode = _shown_mode(spec, means)
-    criterion = "paper" if is_paper else "holm"
-    reported = paper.median_table(spec.name, means, medians, generations, seed)
+    compare, aggregate = spec.report["compare"], spec.report["aggregate"]
+    by_aggregate = {name: st.per_run(scores, name) for name in st.AGGREGATES}
+    means, medians, chosen = by_aggregate["mean"], by_aggregate["median"], by_aggregate[aggregate]
+    summary = st.summary(chosen, seed)
+    pairs = st.pairwise(chosen)
+    mode = _shown_mode(spec, chosen)
+    criterion = "paper" if compare is not None else "holm"
+    task_names = list(dict.fromkeys(scores["task"]))
+    reported = paper.median_table(compare, means, medians, generations, seed, _in_sample(exp, spec, task_names))
     variance = _variance_table(scores[scores["scoring"] == mode], exp, spec)
-    claims = paper.claims_table(spec.name, pairs[pairs["scoring"] == mode])
-    tables = {"per-run": means, "summary": summary, "pairwise": pairs, "variance": variance}
+    judged = {}  # the paper's claims under both aggregates, the chosen one first
+    for name, runs in sorted(by_aggregate.items(), key=lambda item: item[0] != aggregate):
+        table = pairs if name == aggregate or compare is None else st.pairwise(runs)
+        judged[name] = table[table["scoring"] == mode]
+    claims = paper.claims_table(compare, judged)
+    tables = {"per-run": chosen, "summary": summary, "pairwise": pairs, "variance": variance}
     if not reported.empty:
         tables["paper-vs-this"] = reported
     if not claims.empty:
@@ -258,14 +316,14 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
         if name != "per-run":
             write_atomic(out / f"{name}.tex", st.latex(frame).encode())
 
-    runs = means[means["scoring"] == mode]
+    runs = chosen[chosen["scoring"] == mode]
     shown_pairs = pairs[pairs["scoring"] == mode]
     shown_summary = summary[summary["scoring"] == mode]
     shown_scores = scores[scores["scoring"] == mode]
-    paper_by_cell = paper.reported_medians(spec.name)
+    paper_by_cell = paper.reported_medians(compare)
     star_column = "stars_paper" if criterion == "paper" else "stars"
     images: list[tuple[str, Path]] = []
-    for task_name in dict.fromkeys(scores["task"]):
+    for task_name in task_names:
         task = _task(exp, spec, task_name)
         for set_name in st.REPORTED_SETS:
             marks = paper_by_cell[(paper_by_cell["task"] == task_name) & (paper_by_cell["set"] == set_name)]
@@ -277,6 +335,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
                 out,
                 dict(zip(marks["schedule"], marks["median_score"], strict=True)),
                 star_column,
+                aggregate,
             )
             images.append((f"{task_name}, {set_name}: scores per run", box))
         heat = figures.heatmaps(shown_scores, task, out)
@@ -297,7 +356,8 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     expected = len(spec.runs())
     n_scored = scores.groupby(["task", "variant", "seed"]).ngroups
     versions = _first_config(exp, spec).get("versions", {})
-    answers = _answers(shown_summary, shown_pairs, criterion) + _notes(runs, shown_pairs, mode, criterion)
+    answers = _answers(shown_summary, shown_pairs, criterion) + _notes(runs, shown_pairs, mode, criterion, aggregate)
+    answers += _paper_notes(reported)
     unfinished = "" if n_scored == expected else " (the experiment is not finished)"
     status = f"{n_scored} of {expected} runs scored{unfinished}"
     sections = [("Summary per task, variant and set", summary), ("Pairwise tests (within a task and set)", pairs)]
@@ -306,7 +366,9 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     if not reported.empty:
         sections.append(("The paper vs this experiment", reported))
     if not claims.empty:
-        sections.append(("The paper's significance claims vs this experiment (the paper's criterion)", claims))
+        sections.append(
+            ("The paper's significance claims vs this experiment (the paper's criterion, per aggregate)", claims)
+        )
     return write_page(Page(spec.name, status, problems, answers, sections, images, spec.to_dict(), versions), out)
 
 

@@ -9,19 +9,16 @@ from __future__ import annotations
 
 import html
 import itertools
-import math
 
 import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
 from morphgen.errors import ConfigError
+from morphgen.experiment.spec import AGGREGATES
 
 REPORTED_SETS = ("train", "test", "all")
 """robustness (training set), generalization (test set), and both together."""
-AGGREGATES = ("mean", "median")
-"""A run's score over a set's morphologies: the mean (the paper's text) or the median (the authors'
-boxplots and tests from 2024-01-22 on)."""
 RESAMPLES = 50_000
 """Bootstrap resamples, rliable's number."""
 MIN_RUNS_FOR_INTERVAL = 5
@@ -95,10 +92,38 @@ def median_interval(
     return centre + float(lo), centre + float(hi)
 
 
+EXACT_UP_TO = 8
+"""scipy's ``mannwhitneyu`` (method "auto", the paper's call) runs the exact test when one side has at
+most this many runs and no score ties, the normal approximation with continuity correction otherwise."""
+
+TEST_METHOD = (
+    "two-sided Mann-Whitney U (scipy's mannwhitneyu, method 'auto': the exact test where one side has at "
+    f"most {EXACT_UP_TO} runs and no scores tie, else the normal approximation with continuity correction)"
+)
+
+
+def mann_whitney_method(x: np.ndarray, y: np.ndarray) -> str:
+    """ "exact" or "normal": the method scipy's ``mannwhitneyu`` uses on ``x`` against ``y``."""
+    pooled = np.concatenate([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
+    exact = min(len(x), len(y)) <= EXACT_UP_TO and len(np.unique(pooled)) == len(pooled)
+    return "exact" if exact else "normal"
+
+
+def mann_whitney(x: np.ndarray, y: np.ndarray) -> float:
+    """The two-sided Mann-Whitney U p of ``x`` against ``y``, as the paper computed it."""
+    if not len(x) or not len(y):
+        return float("nan")
+    return float(sps.mannwhitneyu(x, y, alternative="two-sided").pvalue)
+
+
 def min_p(n_a: int, n_b: int) -> float:
-    """The smallest two-sided Mann-Whitney U p that ``n_a`` against ``n_b`` runs can give (exact test,
-    complete separation): 2 / C(n_a + n_b, n_a); 3 vs 3 runs: 0.1."""
-    return min(1.0, 2 / math.comb(n_a + n_b, n_a)) if n_a and n_b else float("nan")
+    """The smallest p ``mann_whitney`` can give ``n_a`` against ``n_b`` runs of distinct scores: its
+    value on complete separation, by the method scipy uses at that size (3 vs 3: the exact 0.1; 9 vs
+    9: the normal approximation's 4.1e-4, not the exact test's 4.1e-5). Tied scores can lower the
+    normal approximation's p below it."""
+    if not n_a or not n_b:
+        return float("nan")
+    return mann_whitney(np.arange(n_a), np.arange(n_a, n_a + n_b))
 
 
 def arm_frequencies(arms: pd.DataFrame, n_arms: int) -> pd.DataFrame:
@@ -163,15 +188,20 @@ def holm(p: np.ndarray) -> np.ndarray:
 
 
 def stars(p: float) -> str:
-    """The paper's marks: ** p < 0.01, * p < 0.05."""
+    """The paper's marks, as its captions define them: ** p < 0.01, * p < 0.05."""
     return "**" if p < 0.01 else "*" if p < 0.05 else ""
+
+
+AUTHORS_FIGURE_STARS = (
+    "the authors' plotting code draws ** only at p < 0.001 and * at p <= 0.05, not at the captions' p < 0.01"
+)
 
 
 def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
     """Every pair of variants within a scoring mode, task and set: two-sided Mann-Whitney U p and its
     stars (the paper's criterion: uncorrected, * p < 0.05, ** p < 0.01), A12 of the first over the
-    second, Holm-corrected p over the pairs of that task and set with its stars, and the smallest p
-    the design can reach."""
+    second, Holm-corrected p over the pairs of that task and set with its stars, the smallest p the
+    design can reach and the test's method (``mann_whitney_method``)."""
     rows = []
     cells = _with_scoring(runs).groupby(["scoring", "task", "set"], sort=False, observed=True)
     for (scoring, task, set_name), group in cells:
@@ -179,7 +209,7 @@ def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
         family = []
         for a, b in itertools.combinations(values, 2):
             x, y = values[a], values[b]
-            p = float(sps.mannwhitneyu(x, y, alternative="two-sided").pvalue) if len(x) and len(y) else float("nan")
+            p = mann_whitney(x, y)
             family.append(
                 {
                     "scoring": scoring,
@@ -195,6 +225,7 @@ def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
                     "stars_paper": stars(p),
                     "a12": a12(x, y),
                     "min_p": min_p(len(x), len(y)),
+                    "test": mann_whitney_method(x, y),
                 }
             )
         if family:
@@ -205,9 +236,40 @@ def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
             rows.extend(family)
     columns = [
         "scoring", "task", "set", "a", "b", "n_a", "n_b", "median_a", "median_b",
-        "p", "stars_paper", "a12", "p_holm", "stars", "min_p",
+        "p", "stars_paper", "a12", "p_holm", "stars", "min_p", "test",
     ]  # fmt: skip
     return pd.DataFrame(rows, columns=columns)
+
+
+P_COLUMNS = ("p", "p_holm", "min_p", "paper_p")
+"""The columns holding p-values; every other number is a score, a share or a count."""
+
+
+def format_p(p: float) -> str:
+    """A p-value: scientific notation below 1e-3 (``4.1e-05``), three decimals above (``0.004``)."""
+    return f"{p:.1e}" if p < 1e-3 else f"{p:.3f}"
+
+
+def cell_text(value: object, column: str = "") -> str:
+    """How every output (Markdown, HTML, LaTeX, sentences) writes one value of column ``column``:
+    p-values by ``format_p``, other numbers fixed-point with the paper's two decimals, integers as
+    they are, a missing value as an empty cell."""
+    if value is None or (isinstance(value, float | np.floating) and np.isnan(value)):
+        return ""
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        return format_p(float(value)) if column in P_COLUMNS else f"{float(value):.2f}"
+    return str(value)
+
+
+def text_frame(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with every cell as ``cell_text`` writes it."""
+    return pd.DataFrame(
+        {column: [cell_text(v, str(column)) for v in frame[column]] for column in frame.columns}, dtype=object
+    )
 
 
 _LATEX_SPECIALS = str.maketrans(
@@ -222,17 +284,18 @@ _LATEX_SPECIALS = str.maketrans(
         "}": r"\}",
         "~": r"\textasciitilde{}",
         "^": r"\textasciicircum{}",
+        "<": r"\textless{}",
+        ">": r"\textgreater{}",
+        "|": r"\textbar{}",
     }
 )
 
 
-def latex(frame: pd.DataFrame, floatfmt: str = ".3g") -> str:
+def latex(frame: pd.DataFrame) -> str:
     """A booktabs LaTeX table of ``frame`` (needs ``\\usepackage{booktabs}``), to paste into a paper."""
 
-    def cell(value: object) -> str:
-        if isinstance(value, float):
-            return "" if np.isnan(value) else format(value, floatfmt)
-        return str(value).translate(_LATEX_SPECIALS)
+    def cell(value: object, column: str = "") -> str:
+        return cell_text(value, column).translate(_LATEX_SPECIALS)
 
     numeric = [pd.api.types.is_numeric_dtype(frame[c]) and not pd.api.types.is_bool_dtype(frame[c]) for c in frame]
     lines = [
@@ -240,24 +303,28 @@ def latex(frame: pd.DataFrame, floatfmt: str = ".3g") -> str:
         r"\toprule",
         " & ".join(cell(c) for c in frame.columns) + r" \\",
         r"\midrule",
-        *(" & ".join(cell(v) for v in row) + r" \\" for row in frame.itertuples(index=False)),
+        *(
+            " & ".join(cell(v, str(c)) for v, c in zip(row, frame.columns, strict=True)) + r" \\"
+            for row in frame.itertuples(index=False)
+        ),
         r"\bottomrule",
         r"\end{tabular}",
     ]
     return "\n".join(lines) + "\n"
 
 
-def markdown(frame: pd.DataFrame, floatfmt: str = ".3g") -> str:
+def markdown(frame: pd.DataFrame) -> str:
     """A GitHub-flavoured Markdown table of ``frame``."""
 
-    def cell(value: object) -> str:
-        if isinstance(value, float):
-            return "" if np.isnan(value) else format(value, floatfmt)
-        return markdown_text(str(value)).replace("|", "\\|")
+    def cell(value: object, column: str = "") -> str:
+        return markdown_text(cell_text(value, column)).replace("|", "\\|")
 
     head = "| " + " | ".join(map(cell, frame.columns)) + " |"
     rule = "|" + "|".join("---" for _ in frame.columns) + "|"
-    body = ["| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)]
+    body = [
+        "| " + " | ".join(cell(v, str(c)) for v, c in zip(row, frame.columns, strict=True)) + " |"
+        for row in frame.itertuples(index=False)
+    ]
     return "\n".join([head, rule, *body])
 
 

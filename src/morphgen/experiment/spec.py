@@ -14,6 +14,7 @@ from morphgen import config as cfgmod
 from morphgen import tasks
 from morphgen.checks import int_at_least, one_of
 from morphgen.errors import ConfigError, PluginError
+from morphgen.presets import paper_comparisons
 from morphgen.scoring.episodes import MODES
 from morphgen.store import (
     current_names,
@@ -24,10 +25,16 @@ from morphgen.store import (
 from morphgen.store.renames import SCORING_SETTINGS, SPEC_TABLES
 from morphgen.tasks.base import SPLITS
 
-SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "scoring")
+SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "scoring", "report")
 
 
 SCORING_KEYS = ("episodes", "modes", "split")
+
+REPORT_KEYS = ("compare", "aggregate")
+
+AGGREGATES = ("mean", "median")
+"""A run's score over a set's morphologies: the mean (the paper's text) or the median (the authors'
+box plots and tests from 2024-01-22 on)."""
 
 
 _FORMAT = 1
@@ -64,6 +71,9 @@ class Spec:
     run: dict[str, Any]
     variants: dict[str, dict[str, Any]]
     scoring: dict[str, Any]
+    report: dict[str, Any] = dataclasses.field(default_factory=lambda: {"compare": None, "aggregate": "mean"})
+    """What the report compares with (``compare``: a study of the paper, or None) and how it
+    aggregates a run over morphologies (``aggregate``); never what a run computes, so it may change."""
     _resolved: dict[str, cfgmod.RunConfig] = dataclasses.field(
         default_factory=dict, init=False, repr=False, compare=False
     )
@@ -176,7 +186,7 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
         "modes": modes,
         "split": one_of("scoring.split", scoring.get("split", "box"), SPLITS),
     }
-    spec = Spec(name, list(task_names), [int(s) for s in seeds], run, variants, scoring)
+    spec = Spec(name, list(task_names), [int(s) for s in seeds], run, variants, scoring, _report(data.get("report")))
     size = len(spec.tasks) * len(spec.variants) * len(spec.seeds)
     if size > MAX_RUNS:
         raise ConfigError(f"the grid has {size:,} runs (tasks x variants x seeds); at most {MAX_RUNS:,}")
@@ -193,6 +203,21 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
                     raise ConfigError(f"run on {task}: {of_run}") from None
                 raise ConfigError(f"variants.{label} on {task}: {exc}") from None
     return spec
+
+
+def _report(raw: Any) -> dict[str, Any]:
+    """The ``[report]`` table: ``compare`` (one of ``presets.paper_comparisons()``; absent: none) and
+    ``aggregate`` (``AGGREGATES``)."""
+    raw = {} if raw is None else raw
+    if not isinstance(raw, dict):
+        raise ConfigError(f"[report] must be a table, got {raw!r}")
+    for key in raw:
+        if key not in REPORT_KEYS:
+            raise ConfigError(f"unknown key {key!r} in [report]; allowed: {', '.join(REPORT_KEYS)}")
+    compare = raw.get("compare")
+    if compare is not None:
+        one_of("report.compare", compare, paper_comparisons())
+    return {"compare": compare, "aggregate": one_of("report.aggregate", raw.get("aggregate", "mean"), AGGREGATES)}
 
 
 def _variants(raw: Any) -> dict[str, dict[str, Any]]:

@@ -1,0 +1,51 @@
+"""How often the report's replication interval holds an independent replication's median.
+
+For each number of runs n, draws n runs ("ours") and an independent replication of 30 runs from
+the same distribution, builds ``stats.median_interval(ours, 30)`` (95%) and counts how often it
+holds the replication's median, in seeded simulations on normal and lognormal scores. The figures
+printed are ``analysis.paper.REPLICATION_COVERAGE``, which the report quotes beside each interval
+below 30 runs (the interval is approximate there: liberal, 0.84-0.94).
+
+    python benchmarks/replication_interval.py [--trials 2000] [--resamples 2000]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from morphgen.analysis import stats as st
+
+DISTRIBUTIONS = {
+    "normal": lambda rng, k: rng.normal(0.0, 1.0, k),
+    "lognormal": lambda rng, k: rng.lognormal(0.0, 1.0, k),
+}
+
+
+def coverage(n: int, draw, trials: int, resamples: int, seed: int, replication: int = 30) -> float:
+    """The share of ``trials`` seeded simulations in which the interval from ``n`` runs held the median
+    of an independent ``replication``-run sample."""
+    rng = np.random.default_rng(seed)
+    hits = 0
+    for _ in range(trials):
+        ours, theirs = draw(rng, n), draw(rng, replication)
+        lo, hi = st.median_interval(ours, replication, seed=int(rng.integers(1 << 31)), resamples=resamples)
+        hits += lo <= np.median(theirs) <= hi
+    return hits / trials
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=2000)
+    parser.add_argument("--resamples", type=int, default=2000)
+    parser.add_argument("--runs", type=int, nargs="*", default=list(range(st.MIN_RUNS_FOR_INTERVAL, 31)))
+    args = parser.parse_args()
+    print("runs  " + "  ".join(f"{name:>9}" for name in DISTRIBUTIONS))
+    for n in args.runs:
+        covered = [coverage(n, draw, args.trials, args.resamples, seed=n) for draw in DISTRIBUTIONS.values()]
+        print(f"{n:>4}  " + "  ".join(f"{c:>9.3f}" for c in covered), flush=True)
+
+
+if __name__ == "__main__":
+    main()
