@@ -5,8 +5,11 @@ Per task, at the default morphology (the population phase of (d) at the training
                                 Walker2d-v5, Ant-v5, as at morphgen's default morphology) with random
                                 actions, one core
   (b) batched_steps_per_s       morphgen's batched rollout on one worker (a population per core, lock-step);
-                                batched_over_raw = b / a
-  (c) parallel_over_batched     the processes backend on every core running the same batches, relative to (b)
+                                batched_over_raw = b / a; for the MuJoCo tasks also floor_over_raw, the
+                                floor (b) can reach: a bare Python loop of mj_step(nstep=frame_skip) with
+                                the same random actions as (a), no gymnasium, over (a)
+  (c) parallel_over_batched     the processes backend on every core running the same batches, relative to (b);
+                                threads_over_batched: the threads backend (one process, a thread per core)
   (d) generation_speedup_vs_naive  env-steps per second over a full generation (population + 36
       validations) of morphgen (processes backend) over a naive reference written here in the style of the
       paper's authors' code (a fresh env per episode, an unbatched network call per step, a serial
@@ -47,6 +50,7 @@ from morphgen.optimizer import default_popsize
 from morphgen.rollout import EnvPool, EpisodeBatch, run_batch
 from morphgen.rollout.backends import default_workers
 from morphgen.rollout.backends.processes import ProcessBackend
+from morphgen.rollout.backends.threads import ThreadBackend
 
 GYMNASIUM = {
     "bipedal": ("BipedalWalker-v3", {}),
@@ -66,6 +70,29 @@ def raw_steps_per_s(task: tasks.Task, steps: int, cap: int, seed: int) -> float:
     for i in range(steps):
         _, _, terminated, truncated, _ = env.step(env.action_space.sample())
         if terminated or truncated:
+            env.reset(seed=seed + i)
+    elapsed = time.perf_counter() - start
+    env.close()
+    return steps / elapsed
+
+
+def mj_step_floor_per_s(task: tasks.Task, steps: int, cap: int, seed: int) -> float:
+    """The bare physics of (a): ``data.ctrl[:] = action`` and ``mj_step(nstep=frame_skip)``, episodes
+    of ``cap`` steps at the default body; NaN for a task that is not MuJoCo."""
+    import mujoco
+
+    env_id, kwargs = GYMNASIUM.get(task.name, (task.env_id, {}))
+    env = gym.make(env_id, **kwargs).unwrapped
+    if not hasattr(env, "frame_skip"):
+        return float("nan")
+    model, data, skip = env.model, env.data, env.frame_skip
+    actions = np.random.default_rng(seed).uniform(-1, 1, (steps, model.nu))
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for i in range(steps):
+        data.ctrl[:] = actions[i]
+        mujoco.mj_step(model, data, nstep=skip)
+        if (i + 1) % cap == 0:
             env.reset(seed=seed + i)
     elapsed = time.perf_counter() - start
     env.close()
@@ -140,19 +167,22 @@ def morphgen_generation(task, controller, centre, weights, seeds, val_seeds, cap
     return int(pop.lengths.sum() + val.lengths.sum())
 
 
-def bench_task(name: str, reps: int, cap: int, raw_steps: int, batches: int, backend, pool) -> dict[str, float]:
+def bench_task(
+    name: str, reps: int, cap: int, raw_steps: int, batches: int, backend, threads, pool
+) -> dict[str, float]:
     task = tasks.get(name)
     controller = Controller(task.obs_dim, task.act_dim)
     k = default_popsize(controller.n_weights)
     default = task.defaults[None, :]
 
     raw = [raw_steps_per_s(task, raw_steps, cap, seed=r) for r in range(reps)]
+    floor = [mj_step_floor_per_s(task, raw_steps, cap, seed=r) for r in range(reps)]
 
     # (b) and (c) run the very same batches: a population per core, as xNES samples them early in a run;
     # each repetition runs several batches so that it is long enough to time.
     pool_envs = EnvPool()
     wide = backend.workers * k
-    batched, parallel = [], []
+    batched, parallel, threaded = [], [], []
     for r in range(reps + 1):
         group = [
             batch_for(
@@ -167,9 +197,11 @@ def bench_task(name: str, reps: int, cap: int, raw_steps: int, batches: int, bac
         ]
         dt_b, res_b = timed(lambda group=group: [run_batch(b, pool_envs) for b in group])
         dt_c, res_c = timed(lambda group=group: [backend.run(b) for b in group])
+        dt_t, res_t = timed(lambda group=group: [threads.run(b) for b in group])
         if r:  # the first repetition builds the environments, as a run's first generation does
             batched.append(sum(res.lengths.sum() for res in res_b) / dt_b)
             parallel.append(sum(res.lengths.sum() for res in res_c) / dt_c)
+            threaded.append(sum(res.lengths.sum() for res in res_t) / dt_t)
 
     centre = (task.train_low + task.train_high) / 2
     ours, naive = [], []
@@ -188,8 +220,10 @@ def bench_task(name: str, reps: int, cap: int, raw_steps: int, batches: int, bac
         "raw_steps_per_s": med(raw),
         "batched_steps_per_s": med(batched),
         "batched_over_raw": med(batched) / med(raw),
+        "floor_over_raw": med(floor) / med(raw),
         "parallel_steps_per_s": med(parallel),
         "parallel_over_batched": med(parallel) / med(batched),
+        "threads_over_batched": med(threaded) / med(batched),
         "generation_s_morphgen": med([t for t, _ in ours]),
         "generation_s_naive": med([t for t, _ in naive]),
         "generation_speedup_vs_naive": med(
@@ -274,13 +308,14 @@ def main() -> None:
     args = parser.parse_args()
     reps, cap, raw_steps, batches = (3, 200, 3000, 2) if args.quick else (5, 1000, 20000, 2)
     cores = default_workers()
-    backend = ProcessBackend(cores)
+    backend, threads = ProcessBackend(cores), ThreadBackend(cores)
     results: dict[str, object] = {"cores": cores, "episode_cap": cap, "repetitions": reps}
     with mp.get_context("spawn").Pool(cores) as pool:
         warm_up(args.tasks.split(","), backend, pool)
         for name in args.tasks.split(","):
-            results[name] = bench_task(name, reps, cap, raw_steps, batches, backend, pool)
+            results[name] = bench_task(name, reps, cap, raw_steps, batches, backend, threads, pool)
     backend.close()
+    threads.close()
     for name in args.tasks.split(","):
         r = results[name]
         r.update(worker_footprint(name, cap, cores))
@@ -295,7 +330,8 @@ def main() -> None:
         return
     print(f"cores: {cores}   episode cap: {cap} steps   median of {reps} repetitions")
     header = (
-        f"{'task':9} {'(a) raw/s':>10} {'(b) batched/s':>14} {'b/a':>6} {'(c) procs/s':>12} {'c/b':>6} "
+        f"{'task':9} {'(a) raw/s':>10} {'(b) batched/s':>14} {'b/a':>6} {'floor/a':>8} "
+        f"{'(c) procs/s':>12} {'c/b':>6} {'thr/b':>6} "
         f"{'(d) naive s':>12} {'ours s':>8} {'speedup':>8} {'(e) MB':>7} {'start s':>8} "
         f"{'(f) opt s':>9} {'share':>6} {'pinned/free':>11}"
     )
@@ -304,7 +340,8 @@ def main() -> None:
         r = results[name]
         print(
             f"{name:9} {r['raw_steps_per_s']:>10,.0f} {r['batched_steps_per_s']:>14,.0f} "
-            f"{r['batched_over_raw']:>6.2f} {r['parallel_steps_per_s']:>12,.0f} {r['parallel_over_batched']:>6.2f} "
+            f"{r['batched_over_raw']:>6.2f} {r['floor_over_raw']:>8.2f} {r['parallel_steps_per_s']:>12,.0f} "
+            f"{r['parallel_over_batched']:>6.2f} {r['threads_over_batched']:>6.2f} "
             f"{r['generation_s_naive']:>12.2f} {r['generation_s_morphgen']:>8.2f} "
             f"{r['generation_speedup_vs_naive']:>7.2f}x {r['worker_rss_mb']:>7.0f} {r['worker_start_s']:>8.2f} "
             f"{r['optimizer_s']:>9.3f} {r['optimizer_share']:>6.1%} {r['optimizer_pinned_over_free']:>11.2f}"

@@ -92,6 +92,17 @@ def test_serial_processes_and_ray_give_identical_tables(tmp_path):
     pd.testing.assert_frame_equal(serial, table(tmp_path / "ray"), check_exact=True)
 
 
+@pytest.mark.parametrize("task", ["walker2d", pytest.param("bipedal", marks=pytest.mark.slow)])
+def test_threads_processes_and_serial_give_the_same_generations_and_generalists(tmp_path, task):
+    for name in ("serial", "threads", "processes"):
+        morphgen.train({**run_cfg(name), "task": task, "generations": 2}, out=tmp_path / name, progress=False)
+    serial = table(tmp_path / "serial")
+    for name in ("threads", "processes"):
+        pd.testing.assert_frame_equal(serial, table(tmp_path / name), check_exact=True)
+        generalists = (tmp_path / name / "generalists.npz").read_bytes()
+        assert generalists == (tmp_path / "serial" / "generalists.npz").read_bytes()
+
+
 class KillOneWorker(ProcessBackend):
     """Kills a worker while the first large batch is running."""
 
@@ -166,7 +177,7 @@ def test_unanswered_ray_address_fails_fast_before_any_generation(tmp_path):
 @pytest.mark.parametrize(
     ("ev", "match"),
     [
-        ({"backend": "threads"}, "rollout.backend: unknown backend 'threads'; allowed: serial, processes, ray"),
+        ({"backend": "fibres"}, "rollout.backend: unknown backend 'fibres'; allowed: serial, threads, processes, ray"),
         ({"workers": 0}, "rollout.workers must be an integer >= 1, got 0"),
         ({"backend": "processes", "ray_address": "auto"}, "ray_address is only used with rollout.backend = 'ray'"),
     ],

@@ -176,7 +176,7 @@ def test_existing_run_directory_needs_force(tmp_path, capsys):
         ({"colour": "red"}, "unknown key 'colour' in the top level"),
         (
             {"rollout": {"backend": "gpu"}},
-            "rollout.backend: unknown backend 'gpu'; allowed: serial, processes, ray",
+            "rollout.backend: unknown backend 'gpu'; allowed: serial, threads, processes, ray",
         ),
         ({"rollout": {"workers": 0}}, "rollout.workers must be an integer >= 1"),
         ({"optimizer": {"name": "adam"}}, "optimizer.name: unknown optimizer 'adam'; allowed: xnes"),

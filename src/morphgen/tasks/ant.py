@@ -115,6 +115,7 @@ TASK = Task(
     act_dim=8,
     own_settings=("start_height", "height_obs"),
     env_factory=MorphAnt,
+    lockstep="morphgen.tasks.mujoco_lockstep:MujocoLockstep",
     camera="track",
     stdev_init=0.01,
     # Ants.zip: torso at z = 2 in every model file; ant_v4_modified.py: no contact cost without contact

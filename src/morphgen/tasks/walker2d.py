@@ -77,6 +77,7 @@ TASK = Task(
     act_dim=6,
     own_settings=("foot_friction",),
     env_factory=MorphWalker2d,
+    lockstep="morphgen.tasks.mujoco_lockstep:MujocoLockstep",
     camera="track",
     stdev_init=0.1,
     profiles={"authors": {"foot_friction": 0.9}},  # Walkers.zip: friction="0.9 0.1 0.1" on every geom

@@ -1,5 +1,6 @@
-"""Backends run an EpisodeBatch somewhere: ``serial`` (this process), ``processes`` (the default:
-persistent workers on every core) or ``ray`` (a local or existing Ray cluster).
+"""Backends run an EpisodeBatch somewhere: ``serial`` (this process), ``threads`` (threads of this
+process, for the MuJoCo tasks), ``processes`` (the default: persistent workers on every core) or
+``ray`` (a local or existing Ray cluster).
 
 Every backend returns the same results for the same batch: an episode is fixed by its row.
 Adding a backend is one module defining a class ``(workers, address)`` with ``run``/``close``
@@ -40,6 +41,7 @@ REGISTRY = Registry(
     "morphgen.backends",
     {
         "serial": "morphgen.rollout.backends.serial:SerialBackend",
+        "threads": "morphgen.rollout.backends.threads:ThreadBackend",
         "processes": "morphgen.rollout.backends.processes:ProcessBackend",
         "ray": "morphgen.rollout.backends.ray_cluster:RayBackend",
     },
