@@ -147,7 +147,9 @@ def test_every_schedule_keeps_the_protocol_and_continues_identically_from_its_st
     check_schedule(name, **({"fit_rate": 10} if name == "alp-gmm" else {}))
 
 
-@pytest.mark.parametrize("name", list(ALGORITHMS))
+@pytest.mark.parametrize(
+    "name", [name if name == "xnes" else pytest.param(name, marks=pytest.mark.slow) for name in ALGORITHMS]
+)
 def test_every_optimizer_resumes_equal_to_a_straight_run(tmp_path, name):
     data = small(task="bipedal", optimizer={"name": name, "popsize": 6})
     a, b = straight_and_resumed(tmp_path, data, 2)

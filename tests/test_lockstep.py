@@ -333,7 +333,7 @@ def test_rays_the_pass_cannot_settle_are_cast_by_box2d():
             env.box2d_lidar()
 
 
-def test_lock_stepped_batches_go_one_slice_per_worker():
+def test_lock_stepped_batches_go_one_slice_per_worker(one_by_one):
     """Large lock-step batches are cheapest; batches stepped one env at a time keep shrinking slices."""
 
     def batch(name):
@@ -343,7 +343,8 @@ def test_lock_stepped_batches_go_one_slice_per_worker():
             name, controller, np.tile(task.defaults, (23, 1)), np.zeros((23, controller.n_weights)), np.arange(23), 5
         )
 
-    assert backends.split_batch(batch("bipedal"), 2) == [(0, 11), (11, 23)]
+    for name in ("bipedal", "walker2d", "ant"):
+        assert backends.split_batch(batch(name), 2) == [(0, 11), (11, 23)]
     assert backends.split_batch(batch("bipedal").rows(0, 1), 4) == [(0, 1)]
-    cuts = backends.split_batch(batch("walker2d"), 2)
+    cuts = backends.split_batch(batch(one_by_one), 2)
     assert cuts[0] == (0, 6) and cuts[-1] == (22, 23) and all(a[1] == b[0] for a, b in itertools.pairwise(cuts))

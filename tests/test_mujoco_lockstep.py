@@ -148,3 +148,22 @@ def test_run_batch_takes_the_lockstep_and_returns_what_one_env_at_a_time_returns
     pool.close()
     assert bits(results[0].returns) == bits(results[1].returns) == bits(results[2].returns)
     assert bits(results[0].lengths) == bits(results[1].lengths)
+
+
+def test_a_simulation_mujoco_fails_in_is_named_by_its_morphology(monkeypatch):
+    from mujoco import batch as mjbatch
+
+    task = tasks.get("ant")
+    morphs = task.train_grid()[[0, 5, 9]]
+    lockstep = MujocoLockstep([task.make_env(morphology=m) for m in morphs])
+    obs = np.zeros((3, task.obs_dim))
+    lockstep.reset([0, 1, 2], obs)
+    lockstep.swap(0, 2)  # slot 0 now runs simulation 2, the body of morphs[2]
+
+    def fails(self, ids=None, nstep=1, stage=0):
+        raise mjbatch.SimulationError(np.array([2]), "mj_stackAlloc: out of memory")
+
+    monkeypatch.setattr(mjbatch.Batch, "step", fails)
+    body = ", ".join(f"{v:g}" for v in morphs[2])
+    with pytest.raises(RuntimeError, match=rf"failed stepping the bodies at morphologies \({body}\): .*out of memory"):
+        lockstep.step(np.zeros((3, task.act_dim)), obs)

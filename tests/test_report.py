@@ -167,6 +167,7 @@ def _as(tiny, path, name, report_table=None):
     return path
 
 
+@pytest.mark.slow
 def test_the_paper_tables_come_from_report_compare_never_from_the_name(tiny, tmp_path):
     exp = _as(tiny, tmp_path / "mine", "my-bandit-replication", {"compare": "paper:mab"})
     report.build(exp)
@@ -211,6 +212,7 @@ def test_the_paper_tables_come_from_report_compare_never_from_the_name(tiny, tmp
         assert (named / "report" / name).read_bytes() == (plain / "report" / name).read_bytes(), name
 
 
+@pytest.mark.slow
 def test_without_validation_scores_the_paper_table_says_it_used_fresh_ones(tiny, tmp_path):
     exp = _as(tiny, tmp_path / "fresh-only", "fresh-only", {"compare": "paper:mab"})
     scores = pd.read_csv(exp / "scores.csv")
@@ -257,6 +259,7 @@ def test_one_formatter_writes_the_same_digits_in_markdown_html_and_latex():
     assert "a&lt;b\\|c" in md and r"a\textless{}b\textbar{}c" in tex and "a&lt;b|c" in html_table
 
 
+@pytest.mark.slow
 def test_the_replication_interval_covers_as_often_as_the_page_says_at_10_runs():
     rng = np.random.default_rng(2024)
     trials, hits = 1500, 0
@@ -290,6 +293,7 @@ def test_min_p_is_the_smallest_p_the_papers_scipy_call_returns_at_9_vs_9_and_30_
         )
 
 
+@pytest.mark.slow
 def test_median_interval_holds_an_independent_replications_median_at_its_level():
     rng = np.random.default_rng(11)
     hits, iqm_hits, trials = 0, 0, 400
@@ -352,6 +356,7 @@ def test_labels_that_look_like_formulas_or_html_stay_text_in_the_reports_files()
     assert "<b>" not in md and "<i>" not in md and "&lt;b&gt;" in md
 
 
+@pytest.mark.slow
 def test_the_report_aggregates_each_run_as_its_spec_says(tiny, tmp_path):
     exp = _as(tiny, tmp_path / "medians", "medians", {"aggregate": "median"})
     page = report.build(exp).read_text()

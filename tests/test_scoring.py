@@ -32,7 +32,7 @@ def test_the_authors_split_moves_twenty_walker2d_outer_morphologies_into_train()
         t.split("round")
 
 
-@pytest.mark.parametrize("validation_seeds", ["fixed", "zero"])
+@pytest.mark.parametrize("validation_seeds", ["fixed", pytest.param("zero", marks=pytest.mark.slow)])
 def test_validation_scoring_replays_the_episodes_that_selected_the_final_generalist(tmp_path, validation_seeds):
     run = tmp_path / "run"
     morphgen.train(

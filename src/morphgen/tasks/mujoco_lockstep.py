@@ -84,12 +84,10 @@ class MujocoLockstep:
         before = self._before[sims] if self._ant else self._qpos[sims, 0]
         try:
             self._batch.step(np.sort(sims), nstep=s.frame_skip)  # the batch takes its ids in order
-        except mjbatch.SimulationError as exc:
-            slot = int(np.flatnonzero(sims == exc.ids[0])[0])
-            body = ", ".join(f"{v:g}" for v in self.envs[slot].morphology)
-            raise RuntimeError(
-                f"MuJoCo failed stepping the body at morphology ({body}) in a batch: {self._batch.error(exc.ids[0])}"
-            ) from None
+        except mjbatch.SimulationError as exc:  # MuJoCo raised in some simulations; the others ran on
+            bodies = [self.envs[int(np.flatnonzero(sims == sim)[0])].morphology for sim in exc.ids.tolist()]
+            named = "; ".join("(" + ", ".join(f"{v:g}" for v in body) + ")" for body in bodies)
+            raise RuntimeError(f"MuJoCo failed stepping the bodies at morphologies {named}: {exc}") from None
         qpos, qvel = self._qpos[sims], self._qvel[sims]
         if self._ant:
             after = self._xpos[sims, s.main_body]
