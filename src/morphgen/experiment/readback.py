@@ -109,20 +109,19 @@ def status(path: str | Path) -> pd.DataFrame:
 
 def describe(spec: Spec) -> list[str]:
     """One line per (task, variant): the network, population, length and schedule its runs resolve to."""
-    lines = {}
-    for r in spec.runs():
-        if (r.task, r.variant) in lines:
-            continue
-        cfg = spec.config_of(r)
-        net = cfgmod.controller_of(cfg)
-        settings = ", ".join(f"{k} = {v!r}" for k, v in cfg.schedule.settings.items())
-        lines[r.task, r.variant] = (
-            f"{r.task}/{r.variant}: network {net.obs_dim}-{net.hidden}-{net.act_dim} ({net.n_weights} weights, "
-            f"hidden {net.hidden_activation}), population {cfg.optimizer.popsize}, {cfg.generations} generations, "
-            f"episodes of at most {cfg.rollout.max_steps} steps, profile {cfg.profile}, "
-            f"schedule {cfg.schedule.name}" + (f" ({settings})" if settings else "")
-        )
-    return list(lines.values())
+    lines = []
+    for task in spec.tasks:
+        for label in spec.variants:
+            cfg = spec.variant_config(task, label)
+            net = cfgmod.controller_of(cfg)
+            settings = ", ".join(f"{k} = {v!r}" for k, v in cfg.schedule.settings.items())
+            lines.append(
+                f"{task}/{label}: network {net.obs_dim}-{net.hidden}-{net.act_dim} ({net.n_weights} weights, "
+                f"hidden {net.hidden_activation}), population {cfg.optimizer.popsize}, {cfg.generations} "
+                f"generations, episodes of at most {cfg.rollout.max_steps} steps, profile {cfg.profile}, "
+                f"schedule {cfg.schedule.name}" + (f" ({settings})" if settings else "")
+            )
+    return lines
 
 
 def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, float]]:
@@ -147,7 +146,7 @@ def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, flo
     for name in spec.tasks:
         task = tasks.get(name)
         for label in spec.variants:
-            cfg = spec.config_of(spec.run_of(name, label, spec.seeds[0]))  # every seed's costs the same
+            cfg = spec.variant_config(name, label)
             per_generation = (cfg.optimizer.popsize + len(task.validation_grid())) * cfg.rollout.max_steps
             scoring = (len(task.train_grid()) + len(task.test_set())) * spec.scoring["episodes"]
             seconds = (cfg.generations * per_generation + scoring * cfg.rollout.max_steps) / rates[name]

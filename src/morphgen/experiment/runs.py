@@ -55,6 +55,6 @@ def lengths_of(spec: Spec) -> dict[str, int]:
     out = {}
     for task in spec.tasks:
         for label in spec.variants:
-            length = spec.config_of(spec.run_of(task, label, spec.seeds[0])).generations
+            length = spec.variant_config(task, label).generations
             out.update({run_path(task, label, seed): length for seed in spec.seeds})
     return out

@@ -90,6 +90,11 @@ class Spec:
             self._resolved[key] = cfgmod.resolved(run.config)
         return cfgmod.derived(self._resolved[key], seed=run.seed)
 
+    def variant_config(self, task: str, label: str) -> cfgmod.RunConfig:
+        """The resolved config every run of ``task`` and variant ``label`` shares but for its seed
+        (the first seed's): their length, network and costs."""
+        return self.config_of(self.run_of(task, label, self.seeds[0]))
+
     def runs(self) -> list[RunSpec]:
         """Every run of the grid, task by task, variant by variant, seed by seed."""
         return [self.run_of(task, label, seed) for task in self.tasks for label in self.variants for seed in self.seeds]
@@ -193,7 +198,7 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
     for task in spec.tasks:
         for label in spec.variants:
             try:
-                spec.config_of(spec.run_of(task, label, spec.seeds[0]))
+                spec.variant_config(task, label)
             except PluginError:
                 raise
             except ConfigError as exc:
