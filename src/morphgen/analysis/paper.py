@@ -109,12 +109,13 @@ def median_table(
     return pd.DataFrame(rows)
 
 
-def verdict(significant: bool, better: str, p: float, ours_better: str, n_a: int, n_b: int) -> str:
-    """The paper's claim against ours: "agree", "disagree", "opposite" (both significant, the other
-    variant better) or "undecidable (n = 3 vs 3)" where no p of this design can reach the paper's level."""
-    if st.min_p(n_a, n_b) >= SIGNIFICANT:
-        return f"undecidable (n = {n_a} vs {n_b})"
-    ours = p < SIGNIFICANT
+def verdict(significant: bool, better: str, pair: pd.Series, ours_better: str) -> str:
+    """The paper's claim against ours (``pair``, a row of ``stats.pairwise``): "agree", "disagree",
+    "opposite" (both significant, the other variant better) or "undecidable (n = 3 vs 3)" where no p
+    of this design (its ``min_p``) can reach the paper's level."""
+    if pair["min_p"] >= SIGNIFICANT:
+        return f"undecidable (n = {int(pair['n_a'])} vs {int(pair['n_b'])})"
+    ours = pair["p"] < SIGNIFICANT
     if not significant:
         return "disagree" if ours else "agree"
     if not ours:
@@ -153,7 +154,7 @@ def claims_table(compare: str | None, pairs: dict[str, pd.DataFrame]) -> pd.Data
                     "min_p": pair["min_p"],
                     "a12": a12,
                     "ours": f"significant, {ours_better} better" if pair["p"] < SIGNIFICANT else "not significant",
-                    "verdict": verdict(significant, better, pair["p"], ours_better, int(pair["n_a"]), int(pair["n_b"])),
+                    "verdict": verdict(significant, better, pair, ours_better),
                 }
             )
     return pd.DataFrame(rows)
