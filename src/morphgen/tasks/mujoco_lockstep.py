@@ -50,7 +50,7 @@ class MujocoLockstep:
         self._ctrl = self._batch.bind("ctrl")
         if self._ant:
             self._xpos = self._batch.bind("xpos")
-            self._before = np.zeros((len(self.envs), 2))  # the torso's xy before the step, as the env reads it
+            self._before = np.zeros(len(self.envs))  # the torso's x before the step, as the env reads it
 
     def reset(self, seeds: Sequence[int], obs: np.ndarray) -> None:
         self._loop.reset(seeds, obs)
@@ -60,25 +60,23 @@ class MujocoLockstep:
         self._batch.set_models(self._models)
         self._data = [mujoco.MjData(model) for model in self._models] if self._contact else []
         self._sim = np.arange(len(self.envs))  # the batch simulation each slot's episode runs in
-        self._settings = _Settings(self.envs)
+        self._settings = _Settings(self.envs)  # by simulation
         self._batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         for i, env in enumerate(self.envs):
             self._qpos[i] = env.data.qpos
             self._qvel[i] = env.data.qvel
             if self._ant:
-                self._before[i] = env.data.body(env._main_body).xpos[:2]
+                self._before[i] = env.data.body(env._main_body).xpos[0]
 
     def swap(self, a: int, b: int) -> None:
         self._loop.swap(a, b)
         if not self._exact_only:
             self._sim[[a, b]] = self._sim[[b, a]]
-            self._settings.swap(a, b)
 
     def step(self, actions: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self._exact_only:
             return self._loop.step(actions, obs)
-        n = len(actions)
-        sims = self._sim[:n]
+        sims = self._sim[: len(actions)]
         s = self._settings
         self._ctrl[sims] = actions
         before = self._before[sims] if self._ant else self._qpos[sims, 0]
@@ -89,30 +87,31 @@ class MujocoLockstep:
             named = "; ".join("(" + ", ".join(f"{v:g}" for v in body) + ")" for body in bodies)
             raise RuntimeError(f"MuJoCo failed stepping the bodies at morphologies {named}: {exc}") from None
         qpos, qvel = self._qpos[sims], self._qvel[sims]
+        n = len(sims)
         if self._ant:
-            after = self._xpos[sims, s.main_body]
-            self._before[sims] = after[:, :2]
-            x_velocity = ((after[:, :2] - before) / s.dt[:n, None])[:, 0]
+            after = self._xpos[sims, s.main_body, 0]
+            self._before[sims] = after
+            x_velocity = (after - before) / s.dt[sims]
         else:
-            x_velocity = (qpos[:, 0] - before) / s.dt[:n]
-        ctrl_cost = s.ctrl_weight[:n] * np.sum(np.square(actions), axis=1)
+            x_velocity = (qpos[:, 0] - before) / s.dt[sims]
+        ctrl_cost = s.ctrl_weight[sims] * np.sum(np.square(actions), axis=1)
         if self._ant:
-            healthy = _ant_healthy(qpos, qvel, s.z_range[:n], s.height_offset[:n])
-            costs = ctrl_cost + s.contact_cost(self._contact_forces(sims), n) if self._data else ctrl_cost
-            forward = x_velocity * s.forward_weight[:n]
+            healthy = _ant_healthy(qpos, qvel, s.z_range[sims], s.height_offset[sims])
+            costs = ctrl_cost + s.contact_cost(self._contact_forces(sims), sims) if self._contact else ctrl_cost
+            forward = x_velocity * s.forward_weight[sims]
             obs[:n, : qpos.shape[1] - 2] = qpos[:, 2:]
             obs[:n, qpos.shape[1] - 2 :] = qvel
-            obs[:n, 0] -= s.height_offset[:n]
+            obs[:n, 0] -= s.height_offset[sims]
         else:
             z, angle = qpos[:, 1], qpos[:, 2]
-            healthy = (s.z_range[:n, 0] < z) & (z < s.z_range[:n, 1])
-            healthy &= (s.angle_range[:n, 0] < angle) & (angle < s.angle_range[:n, 1])
+            healthy = (s.z_range[sims, 0] < z) & (z < s.z_range[sims, 1])
+            healthy &= (s.angle_range[sims, 0] < angle) & (angle < s.angle_range[sims, 1])
             costs = ctrl_cost
-            forward = s.forward_weight[:n] * x_velocity
+            forward = s.forward_weight[sims] * x_velocity
             obs[:n, : qpos.shape[1] - 1] = qpos[:, 1:]
             obs[:n, qpos.shape[1] - 1 :] = np.clip(qvel, -10, 10)
-        rewards = forward + healthy * s.healthy_reward[:n] - costs
-        return rewards, ~healthy & s.terminate[:n]
+        rewards = forward + healthy * s.healthy_reward[sims] - costs
+        return rewards, ~healthy & s.terminate[sims]
 
     def _contact_forces(self, sims: np.ndarray) -> np.ndarray:
         """cfrc_ext of each simulation as the env computes it after its step (mj_rnePostConstraint)."""
@@ -131,7 +130,7 @@ def _ant_healthy(qpos: np.ndarray, qvel: np.ndarray, z_range: np.ndarray, offset
 
 
 class _Settings:
-    """Each slot's reward and termination settings, read from its environment, swapped with it."""
+    """Each simulation's reward and termination settings, read from its environment at reset."""
 
     def __init__(self, envs: list[Any]):
         first = envs[0]
@@ -147,13 +146,8 @@ class _Settings:
         self.height_offset = np.array([getattr(env, "height_offset", 0.0) for env in envs])
         self.contact_weight = np.array([getattr(env, "_contact_cost_weight", 0.0) for env in envs])
         self.contact_range = np.array([getattr(env, "_contact_force_range", (-1.0, 1.0)) for env in envs], dtype=float)
-        self._rows = [v for v in vars(self).values() if isinstance(v, np.ndarray)]
 
-    def swap(self, a: int, b: int) -> None:
-        for row in self._rows:
-            row[[a, b]] = row[[b, a]]
-
-    def contact_cost(self, cfrc: np.ndarray, n: int) -> np.ndarray:
-        lo, hi = self.contact_range[:n, 0], self.contact_range[:n, 1]
+    def contact_cost(self, cfrc: np.ndarray, sims: np.ndarray) -> np.ndarray:
+        lo, hi = self.contact_range[sims, 0], self.contact_range[sims, 1]
         forces = np.clip(cfrc, lo[:, None, None], hi[:, None, None])
-        return self.contact_weight[:n] * np.sum(np.square(forces).reshape(n, -1), axis=1)
+        return self.contact_weight[sims] * np.sum(np.square(forces).reshape(len(sims), -1), axis=1)
