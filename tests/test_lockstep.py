@@ -28,7 +28,7 @@ def bits(a) -> bytes:
 
 
 def outer_corners() -> list[tuple[float, float]]:
-    (lo1, hi1), (lo2, hi2) = (p.outer for p in TASK.params)
+    (lo1, hi1), (lo2, hi2) = (p.outer for p in TASK.varied)
     return [(lo1, lo2), (hi1, lo2), (lo1, hi2), (hi1, hi2)]
 
 
@@ -89,7 +89,7 @@ def lockstep_against(reference, morphs) -> list[int]:
 
 
 def test_lockstep_equals_single_envs_over_full_episodes_at_the_outer_corners():
-    morphs = outer_corners() * 3 + [tuple(TASK.defaults)] * 3
+    morphs = outer_corners() * 3 + [tuple(TASK.defaults[:2])] * 3
     ends = lockstep_against(OneByOne([TASK.make_env(m) for m in morphs]), morphs)
     assert len(set(ends)) >= 8, f"episodes should end at different steps, got {sorted(ends)}"
     assert max(ends) == 1000

@@ -33,9 +33,10 @@ def bits(a) -> bytes:
 
 def morphologies(task) -> np.ndarray:
     """The outer grid's corners, the default body and the training box's centre."""
-    (lo1, hi1), (lo2, hi2) = (p.outer for p in task.params)
+    (lo1, hi1), (lo2, hi2) = (p.outer for p in task.varied)
     corners = [(lo1, lo2), (hi1, lo2), (lo1, hi2), (hi1, hi2)]
-    return np.array([*corners, tuple(task.defaults), tuple((task.train_low + task.train_high) / 2)])
+    centre = (task.train_low + task.train_high) / 2
+    return task.full(np.array([*corners, task.defaults[:2], centre]))
 
 
 def trace(stepper, task, morphs, env_kwargs, weights, seeds, cap):
@@ -164,6 +165,6 @@ def test_a_simulation_mujoco_fails_in_is_named_by_its_morphology(monkeypatch):
         raise mjbatch.SimulationError(np.array([2]), "mj_stackAlloc: out of memory")
 
     monkeypatch.setattr(mjbatch.Batch, "step", fails)
-    body = ", ".join(f"{v:g}" for v in morphs[2])
+    body = ", ".join(f"{name} {v:g}" for name, v in zip(task.param_names, morphs[2], strict=True))
     with pytest.raises(RuntimeError, match=rf"failed stepping the bodies at morphologies \({body}\): .*out of memory"):
         lockstep.step(np.zeros((3, task.act_dim)), obs)

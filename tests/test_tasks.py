@@ -25,7 +25,7 @@ REFERENCE = {
 
 
 def corners(task):
-    (lo1, hi1), (lo2, hi2) = (p.outer for p in task.params)
+    (lo1, hi1), (lo2, hi2) = (p.outer for p in task.varied)
     return [(lo1, lo2), (hi1, lo2), (lo1, hi2), (hi1, hi2)]
 
 
@@ -40,8 +40,9 @@ def test_default_morphology_reproduces_gymnasium(name, dtype):
     ref_id, ref_kwargs = REFERENCE[name]
     rng = np.random.default_rng(123)
     compared, episode = 0, 0
+    every = {p.name: p.default for p in task.params}  # every parameter named, at its default
     while compared < 400:
-        ours = gym.make(task.env_id)
+        ours = gym.make(task.env_id, morphology=every if episode % 2 else None)
         ref = gym.make(ref_id, max_episode_steps=tasks.MAX_EPISODE_STEPS, **ref_kwargs)
         seed = 1000 + episode
         o1, _ = ours.reset(seed=seed)
@@ -61,12 +62,17 @@ def test_default_morphology_reproduces_gymnasium(name, dtype):
     assert compared >= 300
 
 
+MODEL_ARRAYS = ("body_pos", "geom_size", "geom_pos", "jnt_pos", "qpos0", "body_mass", "body_inertia", "geom_friction")
+
+
 def test_default_mujoco_models_are_bitwise_gymnasiums():
     for name in ("walker2d", "ant"):
-        ours = tasks.get(name).make_env().model
+        task = tasks.get(name)
         ref = gym.make(REFERENCE[name][0]).unwrapped.model
-        for attr in ("body_pos", "geom_size", "geom_pos", "jnt_pos", "qpos0", "body_mass", "body_inertia"):
-            assert np.array_equal(getattr(ours, attr), getattr(ref, attr)), (name, attr)
+        for ours in (task.make_env().model, task.make_env({p.name: p.default for p in task.params}).model):
+            for attr in MODEL_ARRAYS:
+                assert np.array_equal(getattr(ours, attr), getattr(ref, attr)), (name, attr)
+            assert np.array_equal(ours.opt.gravity, ref.opt.gravity)
 
 
 @pytest.mark.parametrize("name", tasks.names())
@@ -174,7 +180,7 @@ def test_grid_sizes_and_contents(name):
     assert {tuple(r) for r in test} | {tuple(r) for r in train} == {tuple(r) for r in outer}
     for grid in (train, val, outer):
         assert np.all(np.diff(grid[: len(np.unique(grid[:, 0])), 0]) > 0), "parameter 1 varies fastest"
-    for i, p in enumerate(task.params):
+    for i, p in enumerate(task.varied):
         assert np.isclose(val[:, i].min(), p.train[0]) and np.isclose(val[:, i].max(), p.train[1])
 
 
@@ -192,7 +198,7 @@ def test_validation_grid_values():
         ({"leg_width": float("nan")}, "'leg_width' must be finite.*\\[1.0, 40.0\\]"),
         ({"leg_height": -4}, "'leg_height' must be finite, positive"),
         ((8, 500), "'leg_height'.*\\[4.0, 100.0\\]"),
-        ((8, 34, 1), "at most 2 morphology values"),
+        ((8, 34, 8, 34, 8, 34, 1, 1), "at most 7 morphology values"),
         ({"leg_width": "wide"}, "'leg_width' must be a number"),
     ],
 )
@@ -264,8 +270,8 @@ def test_tasks_declare_their_renderer_and_two_parameter_tools_refuse_other_count
     grid = np.array(list(itertools.product([0.0, 1.0], repeat=3)))
     with pytest.raises(ConfigError, match="takes morphologies of two parameters, got 3"):
         decomposition.as_grid(grid, np.zeros(len(grid)))
-    with pytest.raises(ConfigError, match="'feature-curriculum' orders two parameters; this task has 3"):
-        schedules.make("feature-curriculum", low, high, grid)
+    with pytest.raises(ConfigError, match="'feature-curriculum' orders two or more parameters; this space has 1"):
+        schedules.make("feature-curriculum", low[:1], high[:1], grid[:2, :1])
     with pytest.raises(ConfigError, match="'param2-fastest' names two parameters; this task has 3"):
         schedules.make("incremental", low, high, grid, order="param2-fastest")
     assert schedules.make("incremental", low, high, grid).propose(1, None).tolist() == [1.0, 0.0, 0.0]

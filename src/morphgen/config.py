@@ -86,13 +86,21 @@ class RunConfig:
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
+    space: str | dict[str, Any] = "paper"
+    """The parameters that vary: "paper" (the task's two), or a table of parameter tables
+    ({"thigh_left": {"train": [lo, hi], "outer": [lo, hi], "step": s}, ...}; ``Task.with_space``)."""
     train_box: dict[str, list[float]] = field(default_factory=dict)
     """Training ranges to replace, e.g. {"leg_width": [8, 16]}."""
     env: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments for the environments (episode settings)."""
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The settings as nested dicts; the paper's space is left implicit, so a paper run's
+        ``config.json`` and fingerprint are those it had before spaces existed."""
+        out = dataclasses.asdict(self)
+        if out["space"] == "paper":
+            del out["space"]
+        return out
 
 
 _SECTIONS = {
@@ -161,6 +169,11 @@ def _stamped(cfg: RunConfig) -> RunConfig:
 
 def _settings_key(cfg: RunConfig) -> str:
     return json.dumps(cfg.to_dict(), sort_keys=True, default=repr)
+
+
+def task_of(cfg: RunConfig) -> tasks.Task:
+    """The task a run's config describes, varying its space over its training box."""
+    return tasks.spaced(cfg.task, cfg.space, cfg.train_box)
 
 
 def controller_of(cfg: RunConfig) -> Controller:
@@ -259,7 +272,7 @@ def check(cfg: RunConfig) -> None:
         if not isinstance(bounds, list | tuple) or len(bounds) != 2:
             raise ConfigError(f"train_box.{key} must be [low, high], got {bounds!r}")
     try:
-        task = task.with_train_box(cfg.train_box)
+        task = task.with_space(cfg.space).with_train_box(cfg.train_box)
         schedules.make(
             cfg.schedule.name, task.train_low, task.train_high, task.validation_grid(), **cfg.schedule.settings
         )
@@ -376,5 +389,8 @@ def resolve(cfg: RunConfig) -> RunConfig:
         popsize=cfg.optimizer.popsize or default_popsize(n),
         stdev_init=cfg.optimizer.stdev_init or task.stdev_init,
     )
-    out.train_box = {p.name: list(p.train) for p in task.with_train_box(cfg.train_box).params}
+    spaced = task_of(cfg)
+    if cfg.space != "paper":
+        out.space = spaced.space_table()
+    out.train_box = {p.name: list(p.train) for p in spaced.varied}
     return _stamped(out) if is_checked(cfg) else out

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from morphgen import config as cfgmod
-from morphgen import schedules, tasks
+from morphgen import schedules
 from morphgen import seeds as seedmod
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.generalists import GeneralistSet
@@ -39,9 +39,10 @@ class Trainer:
 
     def __init__(self, cfg: cfgmod.RunConfig, store: RunStore, backend: backends.Backend):
         self.cfg, self.store, self.backend = cfg, store, backend
-        self.task = tasks.get(cfg.task).with_train_box(cfg.train_box)
+        self.task = cfgmod.task_of(cfg)
         self.controller = cfgmod.controller_of(cfg)
         self.validation = self.task.validation_grid()
+        self._validation_bodies = self.task.full(self.validation)
         self.schedule = schedules.make(
             cfg.schedule.name,
             self.task.train_low,
@@ -74,7 +75,7 @@ class Trainer:
         rollout, v = self.cfg.rollout, len(self.validation)
         shared = rollout.episode_seeds == "shared"
         seeds = seedmod.validation_seeds(rollout.validation_seeds, self.cfg.seed, generation, v, shared)
-        res = self.backend.run(self._batch(self.validation, np.tile(weights, (v, 1)), seeds))
+        res = self.backend.run(self._batch(self._validation_bodies, np.tile(weights, (v, 1)), seeds))
         return -res.returns, int(res.lengths.sum())
 
     def step(self) -> dict[str, Any]:
@@ -107,7 +108,8 @@ class Trainer:
         def rollouts(weights: np.ndarray) -> np.ndarray:
             nonlocal steps
             seeds = seedmod.episode_seeds(self.cfg.seed, seedmod.POPULATION, generation, len(weights), shared)
-            res = self.backend.run(self._batch(np.tile(morphology, (len(weights), 1)), weights, seeds))
+            body = self.task.full(morphology)
+            res = self.backend.run(self._batch(np.tile(body, (len(weights), 1)), weights, seeds))
             steps += int(res.lengths.sum())
             return -res.returns
 

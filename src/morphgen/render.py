@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes.util
 import io
+import itertools
 import os
 import sys
 import types
@@ -63,7 +64,7 @@ class Clip:
 def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode: int = 0) -> int:
     """The reset seed the run used for ``morphology``: its validation seed at ``generation`` if it is a
     validation morphology, else its scoring seed (training grid first, then test set), else 0."""
-    task = tasks.get(config["task"]).with_train_box(config.get("train_box", {}))
+    task = _spaced(config)
     rollout = config["rollout"]
     played = seedmod.validation_seed_of(
         rollout.get("validation_seeds", "fixed"),
@@ -82,6 +83,11 @@ def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode:
     return 0
 
 
+def _spaced(config: dict) -> tasks.Task:
+    """The task of a run's config, varying its space over its training box."""
+    return tasks.spaced(config["task"], config.get("space", "paper"), config.get("train_box", {}))
+
+
 def rollout_frames(
     config: dict,
     weights: np.ndarray,
@@ -90,15 +96,16 @@ def rollout_frames(
     steps: int | None = None,
     size: tuple[int, int] = TILE,
 ) -> Clip:
-    """Run one episode per morphology exactly as the run did, keeping a tiled, labelled frame per step."""
+    """Run one episode per morphology (a point of the run's space) exactly as the run did, keeping a
+    tiled, labelled frame per step."""
     from PIL import Image, ImageDraw
 
-    name = config["task"]
-    task = tasks.get(name)
+    task = _spaced(config)
+    bodies = [task.full(m) for m in morphologies]
     cap = min(steps or config["rollout"]["max_steps"], config["rollout"]["max_steps"])
     controller = _controller(config)
     policy = controller.policy(np.asarray(weights, dtype=np.float64)[None, :])
-    envs = [filming_env(task, m, size, config.get("env", {})) for m in morphologies]
+    envs = [filming_env(task, body, size, config.get("env", {})) for body in bodies]
     try:
         obs = [env.reset(seed=int(s))[0] for env, s in zip(envs, seeds, strict=True)]
         _check_renders(envs[0])
@@ -118,7 +125,7 @@ def rollout_frames(
                 if terminated or truncated or t == cap:
                     lengths[k] = t
                 picture = Image.fromarray(np.ascontiguousarray(env.render())).convert("RGB").resize(size)
-                label = ", ".join(f"{p} {v:g}" for p, v in zip(task.param_names, morphologies[k], strict=True))
+                label = task.describe(bodies[k])
                 draw = ImageDraw.Draw(picture)
                 draw.rectangle((0, 0, size[0], 26), fill=(255, 255, 255))
                 draw.text((4, 2), f"{label}\nreturn {returns[k]:.2f} (step {t})", fill=(0, 0, 0))
@@ -195,21 +202,24 @@ def _morphologies(task: tasks.Task, morphologies: object) -> list[np.ndarray]:
             raise ConfigError(f"--grid must be one of {', '.join(grids)}, got {morphologies!r}")
         return list(grids[morphologies])
     out = []
+    names = task.param_names
     for m in morphologies:  # type: ignore[union-attr]
-        if m is not None and not isinstance(m, dict) and len(m) != len(task.params):
-            raise ConfigError(
-                f"--morphology takes {len(task.params)} values ({', '.join(task.param_names)}), got {m!r}"
-            )
+        if m is not None and not isinstance(m, dict) and len(m) != len(task.varied):
+            raise ConfigError(f"--morphology takes {len(task.varied)} values ({', '.join(names)}), got {m!r}")
+        for key in m if isinstance(m, dict) else ():
+            if key in task.all_names and key not in names:
+                raise ConfigError(f"morphology: {key!r} does not vary in the run's space; allowed: {', '.join(names)}")
         try:
-            out.append(task.morphology(m))
+            body = task.morphology(m if m is None or isinstance(m, dict) else dict(zip(names, m, strict=True)))
         except ValueError as exc:
             raise ConfigError(f"morphology: {exc}") from None
+        out.append(np.array([body[task.all_names.index(n)] for n in names]))
     return out
 
 
 def _corners(task: tasks.Task) -> np.ndarray:
-    (lo1, hi1), (lo2, hi2) = (p.outer for p in task.params)
-    return np.array([[lo1, lo2], [hi1, lo2], [lo1, hi2], [hi1, hi2]])
+    """The outer box's corners, parameter 1 changing fastest."""
+    return np.array([c[::-1] for c in itertools.product(*(p.outer for p in reversed(task.varied)))])
 
 
 def render(
@@ -258,7 +268,7 @@ def render(
                     f"--generation {generation} added nothing to G; members: {', '.join(map(str, members))}"
                 )
             weights = members[generation]
-    task_obj = tasks.get(config["task"])
+    task_obj = _spaced(config)
     weights = _checked_weights(weights, config)
     if episode is not None:
         morphs, seeds = _score_row(Path(run_or_weights), config, task_obj, episode)

@@ -97,8 +97,11 @@ def check_task(name: str, steps: int = 60) -> None:
     environments return one at a time."""
     task = tasks.get(name)
     entry = f"task {name!r} ({tasks.REGISTRY.entry(name)})"
-    corners = [np.array(c, dtype=float) for c in itertools.product(*(p.outer for p in task.params))]
-    bodies = [task.defaults, task.train_low, task.train_high, *corners]
+    corners = [np.array(c, dtype=float) for c in itertools.product(*(p.outer for p in task.varied))]
+    bodies = [task.defaults, *task.full(np.array([task.train_low, task.train_high, *corners]))]
+    for p in task.params:  # every other parameter at the ends of its outer range, one at a time
+        if p.name not in task.param_names:
+            bodies += [task.morphology({p.name: end}) for end in p.outer]
     from gymnasium.utils.env_checker import check_env
 
     for body in bodies:
@@ -132,7 +135,7 @@ def check_backend(name: str, task: str = "walker2d", workers: int = 2) -> None:
     batch = EpisodeBatch(
         task,
         controller,
-        grid[rng.integers(len(grid), size=7)],
+        the_task.full(grid[rng.integers(len(grid), size=7)]),
         rng.normal(0, 0.8, (7, controller.n_weights)),
         rng.integers(0, 2**31, size=7),
         60,

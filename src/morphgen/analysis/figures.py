@@ -32,7 +32,7 @@ def _save(fig: plt.Figure, out: Path, name: str) -> Path:
 
 
 def _label(task: Task, k: int) -> str:
-    p = task.params[k]
+    p = task.varied[k]
     return f"{p.name} ({p.unit})"
 
 
@@ -88,7 +88,7 @@ def heatmaps(scores: pd.DataFrame, task: Task, out: Path) -> Path:
     lo = min(float(m.min()) for m in means.values())
     hi = max(float(m.max()) for m in means.values())
     fig, axes = plt.subplots(1, len(variants), figsize=(COLUMN * min(len(variants), 3) / 1.5, 2.2), squeeze=False)
-    step1, step2 = (p.step for p in task.params)
+    step1, step2 = (p.step for p in task.varied)
     image = None
     for ax, v in zip(axes[0], variants, strict=True):
         grid = means[v].unstack(p1)
@@ -100,7 +100,7 @@ def heatmaps(scores: pd.DataFrame, task: Task, out: Path) -> Path:
             vmax=hi,
             cmap="viridis_r",
         )
-        (x0, x1), (y0, y1) = (p.train for p in task.params)
+        (x0, x1), (y0, y1) = (p.train for p in task.varied)
         ax.add_patch(
             Rectangle((x0 - step1 / 2, y0 - step2 / 2), x1 - x0 + step1, y1 - y0 + step2, fill=False, color="red", lw=1)
         )
@@ -141,6 +141,8 @@ def bandit_arms(frequencies: pd.DataFrame, task: Task, out: Path) -> Path | None
         return None
     variants = list(dict.fromkeys(cell["variant"]))
     grid = task.validation_grid()
+    if not (grid.shape[1] == 2 and task.is_full_grid("validation")):
+        return _arm_bars(cell, variants, len(grid), task, out)
     n1 = len(np.unique(grid[:, 0]))
     fig, axes = plt.subplots(1, len(variants), figsize=(COLUMN * min(len(variants), 2) / 1.3, 2.2), squeeze=False)
     for ax, v in zip(axes[0], variants, strict=True):
@@ -156,19 +158,36 @@ def bandit_arms(frequencies: pd.DataFrame, task: Task, out: Path) -> Path | None
     return _save(fig, out, f"arms-{task.name}")
 
 
-def sampled(generations: pd.DataFrame, task: Task, out: Path) -> Path:
-    """The morphologies each variant trained on (2-D histogram over all its runs' generations)."""
+def _arm_bars(cell: pd.DataFrame, variants: list[str], n: int, task: Task, out: Path) -> Path:
+    """The bandit's choices per arm as bars: its arms are the points of a design, not a grid."""
+    fig, axes = plt.subplots(len(variants), 1, figsize=(COLUMN, 1.2 * len(variants) + 0.4), squeeze=False)
+    for ax, v in zip(axes[:, 0], variants, strict=True):
+        counts = cell[cell["variant"] == v].set_index("arm")["mean"].reindex(range(n), fill_value=0)
+        ax.bar(range(n), counts.to_numpy(), color="tab:purple")
+        ax.set_title(f"{v}: mean choices per arm (validation morphology; sets.csv lists them)")
+    axes[-1][0].set_xlabel("arm")
+    return _save(fig, out, f"arms-{task.name}")
+
+
+def sampled(generations: pd.DataFrame, task: Task, out: Path, pair: tuple[int, int] = (0, 1)) -> Path:
+    """The morphologies each variant trained on, over all its runs' generations: a 2-D histogram of
+    the pair of parameters ``pair`` (a 1-D one in a one-parameter space)."""
     cell = generations[generations["task"] == task.name]
     variants = list(dict.fromkeys(cell["variant"]))
-    c1, c2 = (f"m_{name}" for name in task.param_names)
-    (x0, x1), (y0, y1) = (p.train for p in task.params)
     fig, axes = plt.subplots(1, len(variants), figsize=(COLUMN * min(len(variants), 3) / 1.5, 2.0), squeeze=False)
+    one = len(task.varied) == 1
+    i, j = (0, 0) if one else pair
+    c1, c2 = f"m_{task.param_names[i]}", f"m_{task.param_names[j]}"
+    (x0, x1), (y0, y1) = task.varied[i].train, task.varied[j].train
     for ax, v in zip(axes[0], variants, strict=True):
         rows = cell[cell["variant"] == v]
-        ax.hist2d(rows[c1], rows[c2], bins=12, range=[[x0, x1], [y0, y1]], cmap="Blues")
+        if one:
+            ax.hist(rows[c1], bins=12, range=(x0, x1), color="tab:blue")
+        else:
+            ax.hist2d(rows[c1], rows[c2], bins=12, range=[[x0, x1], [y0, y1]], cmap="Blues")
         ax.set_title(v)
-        ax.set_xlabel(_label(task, 0))
-    axes[0][0].set_ylabel(_label(task, 1))
+        ax.set_xlabel(_label(task, i))
+    axes[0][0].set_ylabel("generations" if one else _label(task, j))
     return _save(fig, out, f"sampled-{task.name}")
 
 
@@ -185,3 +204,105 @@ def curves(generations: pd.DataFrame, task: str, out: Path) -> Path:
     ax.set_title(task)
     ax.legend(frameon=False)
     return _save(fig, out, f"curves-{task}")
+
+
+MAX_LEVELS = 12
+"""A parameter taking at most this many values (a grid axis) is shown per value; beyond, in bins."""
+BINS = 6
+
+
+def _levels(values: np.ndarray, bounds: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Each value's level and the levels' centres: the values themselves on a grid axis, else
+    ``BINS`` equal bins over ``bounds``."""
+    unique = np.unique(values)
+    if len(unique) <= MAX_LEVELS:
+        return np.searchsorted(unique, values), unique
+    edges = np.linspace(bounds[0], bounds[1], BINS + 1)
+    return np.clip(np.searchsorted(edges, values, side="right") - 1, 0, BINS - 1), (edges[:-1] + edges[1:]) / 2
+
+
+def _morphology_means(scores: pd.DataFrame, task: Task) -> dict[str, pd.DataFrame]:
+    """Per variant: the mean score per scored morphology (rows: the space's parameters and ``score``)."""
+    cell = scores[scores["task"] == task.name]
+    names = list(task.param_names)
+    return {v: rows.groupby(names)["score"].mean().reset_index() for v, rows in cell.groupby("variant", sort=False)}
+
+
+def main_effects(scores: pd.DataFrame, task: Task, out: Path) -> Path:
+    """One panel per parameter: the mean score per morphology, averaged over the others within each of
+    the parameter's values (bins on a design), one line per variant: how the score moves with it."""
+    means = _morphology_means(scores, task)
+    d = len(task.varied)
+    cols = min(d, 4)
+    rows = -(-d // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(COLUMN * cols / 2, 1.5 * rows + 0.4), squeeze=False, sharey=True)
+    for k, p in enumerate(task.varied):
+        ax = axes[k // cols][k % cols]
+        for v, frame in means.items():
+            level, centres = _levels(frame[p.name].to_numpy(), p.outer)
+            mean = pd.Series(frame["score"].to_numpy()).groupby(level).mean()
+            ax.plot(centres[mean.index], mean.to_numpy(), marker=".", linewidth=1, label=v)
+        ax.axvspan(*p.train, color="red", alpha=0.08)
+        ax.set_xlabel(_label(task, k))
+    for k in range(d, rows * cols):
+        axes[k // cols][k % cols].axis("off")
+    for r in range(rows):
+        axes[r][0].set_ylabel("mean score")
+    axes[0][0].legend(frameon=False)
+    fig.suptitle(f"{task.name}: main effect of each parameter (training range shaded)", fontsize=7)
+    return _save(fig, out, f"main-effects-{task.name}")
+
+
+def partial_dependence(scores: pd.DataFrame, task: Task, pair: tuple[int, int], out: Path) -> Path:
+    """Heat maps of one pair of parameters, one panel per variant, one colour scale: the mean score per
+    morphology averaged over the other parameters in each cell (bins on a design), training box in red."""
+    means = _morphology_means(scores, task)
+    (i, j), (pi, pj) = pair, (task.varied[pair[0]], task.varied[pair[1]])
+    tables = {}
+    for v, frame in means.items():
+        li, ci = _levels(frame[pi.name].to_numpy(), pi.outer)
+        lj, cj = _levels(frame[pj.name].to_numpy(), pj.outer)
+        cells = pd.Series(frame["score"].to_numpy()).groupby([lj, li]).mean().unstack()
+        tables[v] = (cells.reindex(index=range(len(cj)), columns=range(len(ci))).to_numpy(), ci, cj)
+    lo = min(float(np.nanmin(t[0])) for t in tables.values())
+    hi = max(float(np.nanmax(t[0])) for t in tables.values())
+    fig, axes = plt.subplots(1, len(tables), figsize=(COLUMN * min(len(tables), 3) / 1.5, 2.2), squeeze=False)
+    image = None
+    for ax, (v, (grid, ci, cj)) in zip(axes[0], tables.items(), strict=True):
+        xe, ye = _centre_edges(ci), _centre_edges(cj)
+        image = ax.pcolormesh(xe, ye, grid, vmin=lo, vmax=hi, cmap="viridis_r")
+        (x0, x1), (y0, y1) = pi.train, pj.train
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color="red", lw=1))
+        ax.set_title(v)
+        ax.set_xlabel(_label(task, i))
+    axes[0][0].set_ylabel(_label(task, j))
+    fig.colorbar(image, ax=axes[0].tolist(), label="mean score (lower is better)")
+    return _save(fig, out, f"pd-{task.name}-{pi.name}-{pj.name}")
+
+
+def _centre_edges(centres: np.ndarray) -> np.ndarray:
+    if len(centres) == 1:
+        return np.array([centres[0] - 0.5, centres[0] + 0.5])
+    mids = (centres[:-1] + centres[1:]) / 2
+    return np.concatenate([[2 * centres[0] - mids[0]], mids, [2 * centres[-1] - mids[-1]]])
+
+
+def effects(table: pd.DataFrame, task: Task, out: Path) -> Path:
+    """Per variant, per parameter: its total effect (light) with its main effect (dark) inside it,
+    as shares of the variance of the mean score per morphology."""
+    cell = table[table["task"] == task.name]
+    variants = list(dict.fromkeys(cell["variant"]))
+    names = list(task.param_names)
+    cols = min(len(variants), 3)
+    fig, axes = plt.subplots(1, cols, figsize=(COLUMN * cols / 1.5, 0.6 + 0.2 * len(names)), squeeze=False, sharey=True)
+    for n, v in enumerate(variants):
+        ax = axes[0][n % cols]
+        rows = cell[cell["variant"] == v].set_index("parameter").reindex(names)
+        ax.barh(names, rows["total"], color="tab:blue", alpha=0.35, label="total")
+        ax.barh(names, rows["main"], color="tab:blue", label="main")
+        ax.set_xlim(0, 1)
+        ax.set_title(v)
+        ax.set_xlabel("share of the variance")
+    axes[0][0].invert_yaxis()
+    axes[0][0].legend(frameon=False, loc="lower right")
+    return _save(fig, out, f"effects-{task.name}")

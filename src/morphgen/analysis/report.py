@@ -13,6 +13,7 @@ import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from morphgen import decomposition, tasks
@@ -41,9 +42,8 @@ def _load(exp: Path) -> tuple[Spec, pd.DataFrame, pd.DataFrame, pd.DataFrame, li
     """The spec, the scores, every run's generations table, the bandit's arm counts, and a line for
     each run left out of the tables for a reason the reader should know."""
     spec = stored_spec(exp)
-    box = spec.run.get("train_box", {})
     runs = [
-        ScoredRun(task, variant, seed, path, {**box, **spec.variants[variant].get("train_box", {})})
+        ScoredRun.of(spec.run_of(task, variant, seed).config, variant, path)
         for task, variant, seed, path in _run_dirs(exp, spec)
     ]
     scores = complete_blocks(
@@ -114,8 +114,9 @@ def _first_config(exp: Path, spec: Spec, task: str | None = None) -> dict:
 
 
 def _task(exp: Path, spec: Spec, name: str) -> tasks.Task:
-    """The task with the training box its runs used."""
-    return tasks.get(name).with_train_box(_first_config(exp, spec, name).get("train_box", {}))
+    """The task with the space and training box its runs used."""
+    config = _first_config(exp, spec, name)
+    return tasks.spaced(name, config.get("space", "paper"), config.get("train_box", {}))
 
 
 def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list[str]:
@@ -169,6 +170,52 @@ def _variance_table(scores: pd.DataFrame, exp: Path, spec: Spec) -> pd.DataFrame
             for part, share in shares.items()
         )
     return pd.DataFrame(rows, columns=["task", "variant", "part", "share"])
+
+
+def _is_paper_shaped(task: tasks.Task) -> bool:
+    """Whether ``task`` varies two parameters over full grids: the paper's heat maps and shares apply."""
+    return len(task.varied) == 2 and task.is_full_grid("train") and task.is_full_grid("test")
+
+
+def _effects_table(scores: pd.DataFrame, exp: Path, spec: Spec) -> pd.DataFrame:
+    """Per task whose space is not the paper's shape, per variant and parameter: its main and total
+    effect on the mean score per scored morphology (train and test sets together), and the estimator."""
+    rows = []
+    for (task_name, variant), cell in scores.groupby(["task", "variant"], sort=False):
+        task = _task(exp, spec, task_name)
+        if _is_paper_shaped(task):
+            continue
+        means = cell.groupby(list(task.param_names))["score"].mean()
+        points = means.index.to_frame().to_numpy()
+        low, high = (np.array([p.outer[k] for p in task.varied]) for k in (0, 1))
+        found = decomposition.effects(points, means.to_numpy(), low, high)
+        rows.extend(
+            {
+                "task": task_name,
+                "variant": variant,
+                "parameter": name,
+                "main": main,
+                "total": total,
+                "estimator": found["estimator"],
+            }
+            for name, main, total in zip(task.param_names, found["main"], found["total"], strict=True)
+        )
+    return pd.DataFrame(rows, columns=["task", "variant", "parameter", "main", "total", "estimator"])
+
+
+def _heat_pairs(effects: pd.DataFrame, task: tasks.Task, asked: list[list[str]]) -> list[tuple[int, int]]:
+    """The pair of parameters that matters most (the two largest total effects, over the variants) and
+    every pair ``[report] pairs`` asks for that varies in ``task``'s space."""
+    names = list(task.param_names)
+    if len(names) < 2:
+        return []
+    totals = effects[effects["task"] == task.name].groupby("parameter")["total"].mean().reindex(names).fillna(0)
+    first, second = sorted(np.argsort(-totals.to_numpy(), kind="stable")[:2].tolist())
+    pairs = [(first, second)]
+    for a, b in asked:
+        if a in names and b in names and {names.index(a), names.index(b)} not in map(set, pairs):
+            pairs.append((names.index(a), names.index(b)))
+    return pairs
 
 
 def _in_sample(exp: Path, spec: Spec, names: list[str]) -> set[tuple[str, str]]:
@@ -301,12 +348,15 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     task_names = list(dict.fromkeys(scores["task"]))
     reported = paper.median_table(compare, means, medians, generations, seed, _in_sample(exp, spec, task_names))
     variance = _variance_table(scores[scores["scoring"] == mode], exp, spec)
+    effects = _effects_table(scores[scores["scoring"] == mode], exp, spec)
     judged = {}  # the paper's claims under both aggregates, the chosen one first
     for name, runs in sorted(by_aggregate.items(), key=lambda item: item[0] != aggregate):
         table = pairs if name == aggregate or compare is None else st.pairwise(runs)
         judged[name] = table[table["scoring"] == mode]
     claims = paper.claims_table(compare, judged)
     tables = {"per-run": chosen, "summary": summary, "pairwise": pairs, "variance": variance}
+    if not effects.empty:
+        tables["effects"] = effects
     if not reported.empty:
         tables["paper-vs-this"] = reported
     if not claims.empty:
@@ -338,11 +388,26 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
                 aggregate,
             )
             images.append((f"{task_name}, {set_name}: scores per run", box))
-        heat = figures.heatmaps(shown_scores, task, out)
-        images.append((f"{task_name}: mean score per morphology (training box in red)", heat))
-        if not variance[variance["task"] == task_name].empty:
-            shares = figures.variance_shares(variance, task, out)
-            images.append((f"{task_name}: which parameter matters (share of the heat map's variance)", shares))
+        pair = (0, 1)
+        if _is_paper_shaped(task):
+            heat = figures.heatmaps(shown_scores, task, out)
+            images.append((f"{task_name}: mean score per morphology (training box in red)", heat))
+            if not variance[variance["task"] == task_name].empty:
+                shares = figures.variance_shares(variance, task, out)
+                images.append((f"{task_name}: which parameter matters (share of the heat map's variance)", shares))
+        else:
+            images.append(
+                (f"{task_name}: which parameter matters (main and total effects)", figures.effects(effects, task, out))
+            )
+            images.append((f"{task_name}: main effects", figures.main_effects(shown_scores, task, out)))
+            heat_pairs = _heat_pairs(effects, task, spec.report.get("pairs", []))
+            for i, j in heat_pairs:
+                names = f"{task.param_names[i]} and {task.param_names[j]}"
+                heat = figures.partial_dependence(shown_scores, task, (i, j), out)
+                images.append(
+                    (f"{task_name}: mean score over {names}, the others averaged (training box in red)", heat)
+                )
+            pair = heat_pairs[0] if heat_pairs else pair
         arms = figures.bandit_arms(st.arm_frequencies(arm_counts, len(task.validation_grid())), task, out)
         if arms is not None:
             images.append((f"{task_name}: how often the bandit chose each morphology", arms))
@@ -350,7 +415,8 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
         if film is not None:
             images.append(film)
         if not generations.empty:
-            images.append((f"{task_name}: morphologies sampled in training", figures.sampled(generations, task, out)))
+            sampled = figures.sampled(generations, task, out, pair)
+            images.append((f"{task_name}: morphologies sampled in training", sampled))
             images.append((f"{task_name}: validation f over generations", figures.curves(generations, task_name, out)))
 
     expected = len(spec.runs())
@@ -363,6 +429,10 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     sections = [("Summary per task, variant and set", summary), ("Pairwise tests (within a task and set)", pairs)]
     if not variance.empty:
         sections.append(("Which parameter matters: shares of the variance over the outer grid", variance))
+    if not effects.empty:
+        sections.append(
+            ("Which parameter matters: main and total effects (Sobol indices) over the scored sets", effects)
+        )
     if not reported.empty:
         sections.append(("The paper vs this experiment", reported))
     if not claims.empty:
@@ -391,5 +461,5 @@ def _filmstrip(
     except (RenderUnavailable, RunDirError) as exc:
         notes.append(f"No filmstrip of {task.name} ({best.variant}, seed {seed}): {exc}")
         return None
-    label = ", ".join(f"({', '.join(f'{v:g}' for v in m)})" for m in morphs)
+    label = ", ".join(f"({task.describe(task.full(m))})" for m in morphs)
     return f"{task.name}: {best.variant}, seed {seed}, on a training and a test morphology {label}", path

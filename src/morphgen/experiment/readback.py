@@ -108,9 +108,11 @@ def status(path: str | Path) -> pd.DataFrame:
 
 
 def describe(spec: Spec) -> list[str]:
-    """One line per (task, variant): the network, population, length and schedule its runs resolve to."""
+    """One line per (task, variant): the network, population, length and schedule its runs resolve to;
+    per task, the space its runs vary and how each of its sets is made (a design's validation points listed)."""
     lines = []
     for task in spec.tasks:
+        lines.extend(describe_space(spec.space_of(task)))
         for label in spec.variants:
             cfg = spec.variant_config(task, label)
             net = cfgmod.controller_of(cfg)
@@ -124,6 +126,21 @@ def describe(spec: Spec) -> list[str]:
     return lines
 
 
+def describe_space(task: tasks.Task) -> list[str]:
+    """The space ``task`` varies (each parameter's training and outer range) and its sets: full grids,
+    or designs, whose validation points are listed (every run of the experiment uses them)."""
+    ranges = "; ".join(f"{p.name} {list(p.train)} of {list(p.outer)} {p.unit}" for p in task.varied)
+    kinds = []
+    for name, points in task.sets().items():
+        kind = "grid" if task.is_full_grid(name) else f"{task.design} design (seed {task.design_seed})"
+        kinds.append(f"{name} {len(points)} ({kind})")
+    lines = [f"{task.name}: varies {ranges}", f"{task.name}: sets {', '.join(kinds)}; each run keeps them in sets.csv"]
+    if not task.is_full_grid("validation"):
+        lines.append(f"{task.name}: validation design ({', '.join(task.param_names)}):")
+        lines.extend("  " + ", ".join(f"{v:.4g}" for v in row) for row in task.validation_grid())
+    return lines
+
+
 def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, float]]:
     """Core-hours the grid takes at most (every episode to its step cap), from a short calibration
     of each task's steps per second on this machine; also returns the calibrated rates."""
@@ -132,7 +149,7 @@ def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, flo
 
     rates: dict[str, float] = {}
     for name in spec.tasks:
-        task = tasks.get(name)
+        task = spec.space_of(name)
         controller = Controller(task.obs_dim, task.act_dim)
         pool, steps, start = EnvPool(), 0, time.perf_counter()
         rng = np.random.default_rng(0)
@@ -144,9 +161,9 @@ def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, flo
         pool.close()
     total = 0.0
     for name in spec.tasks:
-        task = tasks.get(name)
         for label in spec.variants:
             cfg = spec.variant_config(name, label)
+            task = cfgmod.task_of(cfg)
             per_generation = (cfg.optimizer.popsize + len(task.validation_grid())) * cfg.rollout.max_steps
             scoring = (len(task.train_grid()) + len(task.test_set())) * spec.scoring["episodes"]
             seconds = (cfg.generations * per_generation + scoring * cfg.rollout.max_steps) / rates[name]

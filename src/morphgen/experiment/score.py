@@ -56,10 +56,10 @@ def score_experiment(
         grid = spec.runs()
         for r in grid:
             check_run_matches(target / r.rel, r, spec.config_of(r))
-        runs = [ScoredRun(r.task, r.variant, r.seed, target / r.rel, r.config.get("train_box", {})) for r in grid]
+        runs = [ScoredRun.of(r.config, r.variant, target / r.rel) for r in grid]
     elif (target / CONFIG).exists():
         alone = read_config(target)
-        runs = [ScoredRun(alone["task"], alone["schedule"]["name"], alone["seed"], target, alone.get("train_box", {}))]
+        runs = [ScoredRun.of(alone, alone["schedule"]["name"], target)]
         episodes, modes, split = episodes or 1, ["fresh"], "box"
     else:
         raise RunDirError(f"{target} is neither an experiment ({SPEC}) nor a run directory ({CONFIG})")

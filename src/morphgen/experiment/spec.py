@@ -30,7 +30,7 @@ SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "scoring", "report")
 
 SCORING_KEYS = ("episodes", "modes", "split")
 
-REPORT_KEYS = ("compare", "aggregate")
+REPORT_KEYS = ("compare", "aggregate", "pairs")
 
 AGGREGATES = ("mean", "median")
 """A run's score over a set's morphologies: the mean (the paper's text) or the median (the authors'
@@ -94,6 +94,10 @@ class Spec:
         """The resolved config every run of ``task`` and variant ``label`` shares but for its seed
         (the first seed's): their length, network and costs."""
         return self.config_of(self.run_of(task, label, self.seeds[0]))
+
+    def space_of(self, task: str) -> tasks.Task:
+        """``task`` varying the space its variants share (``spec_from_dict`` checks they share one)."""
+        return cfgmod.task_of(self.variant_config(task, next(iter(self.variants))))
 
     def runs(self) -> list[RunSpec]:
         """Every run of the grid, task by task, variant by variant, seed by seed."""
@@ -207,12 +211,34 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
                 except ConfigError as of_run:
                     raise ConfigError(f"run on {task}: {of_run}") from None
                 raise ConfigError(f"variants.{label} on {task}: {exc}") from None
+        _check_one_space(spec, task)
+    varied = sorted({n for task in spec.tasks for n in spec.space_of(task).param_names})
+    for pair in spec.report.get("pairs", []):
+        for name in pair:
+            if name not in varied:
+                raise ConfigError(f"report.pairs: {name!r} varies in no task's space; allowed: {', '.join(varied)}")
     return spec
 
 
+def _check_one_space(spec: Spec, task: str) -> None:
+    """ConfigError naming the variants if the variants of ``task`` vary different spaces: their runs are
+    compared on one validation, train and test set, and each space has its own."""
+    spaces = {label: spec.variant_config(task, label) for label in spec.variants}
+    first, *others = spaces
+    wanted = cfgmod.task_of(spaces[first]).sets_csv()
+    for label in others:
+        if cfgmod.task_of(spaces[label]).sets_csv() != wanted:
+            raise ConfigError(
+                f"variants.{label} on {task}: its space or training box gives other sets than variants.{first}'s; "
+                "the variants of a task are compared on the same morphologies (give them one [run.space] "
+                "and train_box, or make two experiments)"
+            )
+
+
 def _report(raw: Any) -> dict[str, Any]:
-    """The ``[report]`` table: ``compare`` (one of ``presets.paper_comparisons()``; absent: none) and
-    ``aggregate`` (``AGGREGATES``)."""
+    """The ``[report]`` table: ``compare`` (one of ``presets.paper_comparisons()``; absent: none),
+    ``aggregate`` (``AGGREGATES``) and ``pairs``: pairs of parameters to draw heat maps of, beside the
+    pair that matters most (``[["thigh_left", "foot"]]``; kept only when given)."""
     raw = {} if raw is None else raw
     if not isinstance(raw, dict):
         raise ConfigError(f"[report] must be a table, got {raw!r}")
@@ -222,7 +248,16 @@ def _report(raw: Any) -> dict[str, Any]:
     compare = raw.get("compare")
     if compare is not None:
         one_of("report.compare", compare, paper_comparisons())
-    return {"compare": compare, "aggregate": one_of("report.aggregate", raw.get("aggregate", "mean"), AGGREGATES)}
+    out = {"compare": compare, "aggregate": one_of("report.aggregate", raw.get("aggregate", "mean"), AGGREGATES)}
+    if "pairs" in raw:
+        pairs = raw["pairs"]
+        shaped = isinstance(pairs, list) and all(
+            isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) for n in p) and p[0] != p[1] for p in pairs
+        )
+        if not shaped:
+            raise ConfigError(f"report.pairs must be a list of pairs of two parameter names, got {pairs!r}")
+        out["pairs"] = pairs
+    return out
 
 
 def _variants(raw: Any) -> dict[str, dict[str, Any]]:

@@ -138,14 +138,14 @@ def checked_proposal(name: str, task: Any, proposal: Any, generation: int) -> np
         morphology = np.asarray(proposal, dtype=float)
     except (TypeError, ValueError):
         morphology = None
-    if morphology is None or morphology.shape != (len(task.params),) or not np.isfinite(morphology).all():
+    if morphology is None or morphology.shape != (len(task.varied),) or not np.isfinite(morphology).all():
         raise PluginError(
             f"schedule {name!r} proposed {proposal!r} at generation {generation}: "
-            f"a morphology is {len(task.params)} finite numbers ({', '.join(task.param_names)})"
+            f"a morphology is {len(task.varied)} finite numbers ({', '.join(task.param_names)})"
         )
     slack = 1e-9 * np.maximum(1.0, np.abs(task.train_high))
     if np.any(morphology < task.train_low - slack) or np.any(morphology > task.train_high + slack):
-        box = ", ".join(f"{p.name} {list(p.train)}" for p in task.params)
+        box = ", ".join(f"{p.name} {list(p.train)}" for p in task.varied)
         raise PluginError(
             f"schedule {name!r} proposed {morphology.tolist()} at generation {generation}, outside the "
             f"training box ({box}): the run would train on test-set morphologies"

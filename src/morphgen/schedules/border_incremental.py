@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from morphgen.errors import ConfigError
 from morphgen.schedules.state import Stateless
 
 
@@ -31,6 +32,11 @@ class BorderIncremental(Stateless):
     grid: np.ndarray
 
     def __post_init__(self) -> None:
+        if self.grid.shape[1] != 2:
+            raise ConfigError(
+                f"schedule 'border-incremental' walks the border of a two-parameter grid; this space has "
+                f"{self.grid.shape[1]} parameters (the incremental schedule walks any space)"
+            )
         self._walk = border_walk(self.grid)  # derived from the grid, so no state
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:

@@ -1,25 +1,27 @@
-"""feature-curriculum: variability on the non-discriminative parameter first, then on both.
+"""feature-curriculum: variability on the non-discriminative parameters first, then on the rest.
 
 The paper's first future direction, after Raviv et al. (2022, in the paper's references): learners
 generalise better when variability comes first on the features that do not decide the outcome.
 Morphologies come from ``within`` (one of the paper's distributions over the training box), in
-phases:
+phases, the parameters taken in ``order``:
 
-1. until generation ``phase_fraction x horizon``: only the first parameter varies; the other, the
-   discriminative one, stays at the box's centre;
-2. from then on: both vary.
+1. until generation ``phase_fraction x horizon``: only the first parameter varies; the others stay
+   at the box's centre;
+2. ... N. with N parameters, one more varies at each of N - 1 evenly spaced boundaries up to
+   ``phase_fraction x horizon``; from the last, all vary (with two: the paper's two phases).
 
-``order`` says which parameter goes first: ``"param1-first"``, ``"param2-first"``, or ``"auto"``,
-which decides from the run's own validation scores and needs no prior study: the first
-``decide_after`` generations (phase 0) train at the box's centre; once generation
-``decide_after - 1`` is validated, each validation morphology's scores over those generations are
-averaged, laid out on the validation grid and split into main effects and interaction
-(``decomposition.variance_shares``, as the report's "which parameter matters"); the parameter whose
-main effect explains more is the discriminative one, and the other goes first.
+``order`` is ``"param1-first"``, ``"param2-first"`` (two parameters), a list of the parameters'
+numbers in the space's order (``[3, 1, 2]``: the third first), or ``"auto"``, which decides from the
+run's own validation scores and needs no prior study: the first ``decide_after`` generations (phase
+0) train at the box's centre; once generation ``decide_after - 1`` is validated, each validation
+morphology's scores over those generations are averaged and each parameter's main effect on them
+measured (``decomposition``, as the report's "which parameter matters"); the parameters go in
+order of rising main effect, the most discriminative last (ties: the later parameter first).
 
 ``horizon`` is the number of generations the fraction is of: by default the run's own, filled in
 when the run starts and kept when it is extended (an extended run keeps its phase boundary).
-``generations.csv`` records each generation's ``phase`` and ``first_param`` (1 or 2; 0 until decided).
+``generations.csv`` records each generation's ``phase`` and ``first_param`` (its number; 0 until
+decided), and with more than two parameters the whole ``order`` (``"3-1-2"``).
 """
 
 from __future__ import annotations
@@ -49,29 +51,53 @@ class FeatureCurriculum(FieldState):
     within: str = "uniform"
     decide_after: int = 10
     first: int = field(init=False, default=-1)
+    ranking: list[int] = field(init=False, default_factory=list)
     phase: int = field(init=False, default=0)
     seen: int = field(init=False, default=0)
     sums: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        if len(self.low) != 2:
-            raise ConfigError(f"schedule 'feature-curriculum' orders two parameters; this task has {len(self.low)}")
-        one_of("schedule.order", self.order, ORDERS)
+        n = len(self.low)
+        if n < 2:
+            raise ConfigError(f"schedule 'feature-curriculum' orders two or more parameters; this space has {n}")
+        if isinstance(self.order, list):
+            if sorted(self.order) != list(range(1, n + 1)):
+                raise ConfigError(f"schedule.order must list each of the parameters 1..{n} once, got {self.order!r}")
+            self.ranking = [k - 1 for k in self.order]
+            self.first = self.ranking[0]
+        else:
+            one_of("schedule.order", self.order, ORDERS)
+            if self.order != "auto" and n != 2:
+                raise ConfigError(
+                    f"schedule.order {self.order!r} names one of two parameters; this space has {n}: "
+                    'give the order as a list of parameter numbers, or "auto"'
+                )
         self.phase_fraction = unit_interval("schedule.phase_fraction", self.phase_fraction)
         if self.horizon is not None:
             int_at_least("schedule.horizon", self.horizon, 1)
         one_of("schedule.within", self.within, WITHIN)
         int_at_least("schedule.decide_after", self.decide_after, 1)
-        if self.order != "auto":
+        if self.order in ORDERS[1:]:
             self.first = ORDERS.index(self.order) - 1
+            self.ranking = [self.first, 1 - self.first]
         self.sums = np.zeros(len(self.grid))
         self._within = make(self.within, self.low, self.high, self.grid)
+
+    def _order(self) -> list[int]:
+        """The parameters (0-based) in the order they start varying; empty until decided."""
+        if not self.ranking and self.first >= 0:  # a state checkpointed before rankings were kept
+            self.ranking = [self.first, 1 - self.first]
+        return self.ranking
 
     def _phase_of(self, generation: int) -> int:
         if self.first < 0:
             return 0
-        boundary = None if self.horizon is None else round(self.phase_fraction * self.horizon)
-        return 1 if boundary is None or generation < boundary else 2
+        n = len(self.low)
+        if self.horizon is None:
+            return 1
+        end = self.phase_fraction * self.horizon
+        passed = sum(generation >= round(end * j / (n - 1)) for j in range(1, n))
+        return 1 + passed
 
     def propose(self, generation: int, rng: np.random.Generator) -> np.ndarray:
         self.phase = self._phase_of(generation)
@@ -79,8 +105,7 @@ class FeatureCurriculum(FieldState):
         if self.phase == 0:
             return centre
         morphology = np.asarray(self._within.propose(generation, rng), dtype=float).copy()
-        if self.phase == 1:
-            held = 1 - self.first
+        for held in self._order()[self.phase :]:
             morphology[held] = centre[held]
         return morphology
 
@@ -91,11 +116,20 @@ class FeatureCurriculum(FieldState):
         self.sums = self.sums + np.asarray(scores, dtype=float)
         self.seen += 1
         if self.seen >= self.decide_after:
-            grid = decomposition.as_grid(self.grid, self.sums / self.seen)
-            self.first = 1 - decomposition.discriminative(grid)
+            means = self.sums / self.seen
+            if len(self.low) == 2 and decomposition.is_full_grid(self.grid):
+                first = 1 - decomposition.discriminative(decomposition.as_grid(self.grid, means))
+                self.ranking = [first, 1 - first]
+            else:
+                mains = decomposition.effects(self.grid, means, self.low, self.high)["main"]
+                self.ranking = sorted(range(len(self.low)), key=lambda k: (mains[k], -k))
+            self.first = self.ranking[0]
 
     def observe(self, generation: int, morphology: np.ndarray, f: float, pop_best: float | None = None) -> None:
         return None
 
-    def record(self) -> dict[str, float]:
-        return {"phase": self.phase, "first_param": self.first + 1}
+    def record(self) -> dict[str, float | str]:
+        row: dict[str, float | str] = {"phase": self.phase, "first_param": self.first + 1}
+        if len(self.low) > 2:
+            row["order"] = "-".join(str(k + 1) for k in self._order()) or "undecided"
+        return row

@@ -20,23 +20,33 @@ from morphgen.store import SCORE_KEYS
 
 @dataclass(frozen=True)
 class ScoredRun:
-    """One run as scoring sees it: its key in ``scores.csv``, its directory, its training box."""
+    """One run as scoring sees it: its key in ``scores.csv``, its directory, its space and training box."""
 
     task: str
     variant: str
     seed: int
     path: Path
     train_box: dict[str, Any] = field(default_factory=dict, hash=False)
+    space: Any = field(default="paper", hash=False)
+
+    @classmethod
+    def of(cls, config: dict[str, Any], variant: str, path: Path) -> ScoredRun:
+        """The run whose settings (``config.json``'s or a spec's) are ``config``, under ``variant``."""
+        box, space = config.get("train_box", {}), config.get("space", "paper")
+        return cls(config["task"], variant, config["seed"], path, box, space)
+
+    @property
+    def task_obj(self) -> tasks.Task:
+        return tasks.spaced(self.task, self.space, self.train_box)
 
     @property
     def key(self) -> tuple[str, str, int]:
         return self.task, self.variant, self.seed
 
 
-def expected(task: str, train_box: dict[str, Any], split: str, episodes: int) -> pd.DataFrame:
-    """The (set, morph_index, <parameters>, episode) rows a complete block of ``task`` has: what
-    ``episodes.score_run`` scores, and what a block is checked against."""
-    t = tasks.get(task).with_train_box(train_box)
+def expected(t: tasks.Task, split: str, episodes: int) -> pd.DataFrame:
+    """The (set, morph_index, <parameters>, episode) rows a complete block of task ``t`` (varying
+    its run's space) has: what ``episodes.score_run`` scores, and what a block is checked against."""
     frames = []
     for set_name, grid in t.split(split).items():
         index = np.repeat(np.arange(len(grid)), episodes)
@@ -53,13 +63,13 @@ def complete_blocks(scores: pd.DataFrame, runs: list[ScoredRun], split: str, epi
     row (other runs, cut or edited blocks) is left out."""
     if scores.empty:
         return scores
-    wanted = {run.key: run.train_box for run in runs}
+    wanted = {run.key: run for run in runs}
     keep = []
     for key, block in scores.groupby(list(SCORE_KEYS), sort=False):
         task, variant, seed, mode = key
         if (task, variant, seed) not in wanted:
             continue
-        want = expected(task, wanted[task, variant, seed], split, 1 if mode == "validation" else episodes)
+        want = expected(wanted[task, variant, seed].task_obj, split, 1 if mode == "validation" else episodes)
         columns = list(want.columns)
         have = block[columns].sort_values(["set", "morph_index", "episode"], kind="stable").reset_index(drop=True)
         want = want.sort_values(["set", "morph_index", "episode"], kind="stable").reset_index(drop=True)

@@ -40,9 +40,9 @@ def score_run(
     one_of("scoring mode", mode, MODES)
     run = load_run(run_dir)
     cfg = cfgmod.from_dict(run_settings(run.config))
-    task = tasks.get(cfg.task).with_train_box(cfg.train_box)
+    task = cfgmod.task_of(cfg)
     controller = cfgmod.controller_of(cfg)
-    rows = blocks.expected(cfg.task, cfg.train_box, split, 1 if mode == "validation" else episodes)
+    rows = blocks.expected(task, split, 1 if mode == "validation" else episodes)
     frames = []
     for set_name, frame in rows.groupby("set", sort=False):
         morphologies = frame[list(task.param_names)].to_numpy()
@@ -52,7 +52,7 @@ def score_run(
         batch = EpisodeBatch(
             cfg.task,
             controller,
-            morphologies,
+            task.full(morphologies),
             np.tile(run.final, (len(frame), 1)),
             reset,
             cfg.rollout.max_steps,

@@ -10,6 +10,7 @@ ever grows by whole lines and is rewritten atomically when a resume cuts it back
 - ``generalists.npz``  the generalist set G: ``generation``, ``f``, ``weights`` (one row per member)
 - ``checkpoint.json``  points at the newest ``checkpoints/gen-XXXXXX.npz`` with its SHA-256
 - ``schedule.json``    the schedule's state at the last checkpoint (the bandit: alpha, beta, counts)
+- ``sets.csv``         the validation, train and test morphologies of the run's space (designs included)
 - ``run.lock``         while a process writes the run: its host, pid and start time
 
 A run directory is written by one process at a time (``RunLock``), checked when it is read back
@@ -31,6 +32,7 @@ from morphgen.store.layout import (
     SCHEDULE,
     SCORES,
     SCORES_LOCK,
+    SETS,
     SPEC,
     TABLE,
     is_temporary,
@@ -70,6 +72,7 @@ __all__ = [
     "SCORES_LOCK",
     "SCORE_COLUMNS",
     "SCORE_KEYS",
+    "SETS",
     "SPEC",
     "TABLE",
     "Progress",

@@ -23,6 +23,10 @@ GENERALISTS = "generalists.npz"
 CHECKPOINT = "checkpoint.json"
 
 
+SETS = "sets.csv"
+"""The run's validation, scored-train and test morphologies: one row each (``set``, ``index``, parameters)."""
+
+
 SCHEDULE = "schedule.json"
 
 

@@ -26,6 +26,7 @@ from morphgen.store.layout import (
     SCHEDULE,
     SCORES,
     SCORES_LOCK,
+    SETS,
     TABLE,
     TMP_GLOB,
     checkpoint_file,
@@ -37,7 +38,7 @@ from morphgen.store.layout import (
 from morphgen.store.lock import RunLock, alive
 from morphgen.store.table import check_table, complete_lines, header_of
 
-RUN_ENTRIES = (CONFIG, TABLE, GENERALISTS, CHECKPOINT, SCHEDULE, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK)
+RUN_ENTRIES = (CONFIG, TABLE, GENERALISTS, CHECKPOINT, SCHEDULE, SETS, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK)
 """What a run directory holds (its own scores when scored alone)."""
 
 
@@ -151,6 +152,18 @@ class RunStore:
 
     def write_config(self, config: dict[str, Any]) -> None:
         write_atomic(self.path / CONFIG, json_bytes(config))
+
+    def record_sets(self, sets: bytes) -> None:
+        """Write the run's ``sets.csv``, or, if it has one, refuse to go on with other sets: the run's
+        numbers were made on the stored ones (another scipy may draw a design differently)."""
+        path = self.path / SETS
+        if not path.exists():
+            write_atomic(path, sets)
+        elif path.read_bytes() != sets:
+            raise RunDirError(
+                f"{path} holds other morphologies than this machine draws from the run's space "
+                "(another scipy draws another design?); the run cannot continue on other sets"
+            )
 
     def append_row(self, row: dict[str, Any]) -> None:
         """Add one generation's row to the table as a single whole-line write."""

@@ -76,8 +76,14 @@ def get(name: str) -> Task:
     return REGISTRY.load(name)
 
 
+def spaced(name: str, space: Any = "paper", train_box: dict[str, Any] | None = None) -> Task:
+    """Task ``name`` varying ``space`` (a run's ``[space]``), ``train_box`` laid over its training
+    ranges: the task every set, schedule and table of a run is built from."""
+    return get(name).with_space(space).with_train_box(train_box or {})
+
+
 for _env_id, _entry in _GYM_IDS.items():
     if _env_id not in gym.registry:
         gym.register(id=_env_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS)
 
-__all__ = ["MAX_EPISODE_STEPS", "Morphology", "Param", "Task", "get", "names", "register"]
+__all__ = ["MAX_EPISODE_STEPS", "Morphology", "Param", "Task", "get", "names", "register", "spaced"]

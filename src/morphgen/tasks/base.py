@@ -1,12 +1,17 @@
-"""What a task is: two morphology parameters, their ranges, and the grids built from them.
+"""What a task is: its body and world parameters, the space of them a run varies, and the sets built from it.
 
-Grid rows are morphologies, columns are parameters in the task's order. Every grid lists
-parameter 1 varying fastest, then parameter 2 (the order of the discrete incremental schedule).
+A task offers parameters (``Task.params``); its *space* (``Task.space``, the paper's two by default)
+names those that vary. Set rows are morphologies, columns the space's parameters in the task's
+order; the environment takes the *full* vector (``Task.full``), the others at their defaults. Every
+grid lists parameter 1 varying fastest, then parameter 2, ... (the incremental schedule's order).
+A set whose grid would exceed its budget (36 validation morphologies, ``set_size`` scored ones) is
+a seeded low-discrepancy design instead (``designs``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import inspect
 import itertools
 import math
@@ -16,8 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from morphgen.checks import one_of
+from morphgen.checks import int_at_least, one_of
 from morphgen.errors import ConfigError
+from morphgen.tasks import designs
 from morphgen.tasks.stepping import Stepper
 
 Morphology = Mapping[str, float] | Sequence[float] | np.ndarray | None
@@ -42,6 +48,11 @@ class Param:
     step: float
     limits: tuple[float, float]
     """Physically possible values; anything outside is rejected."""
+    follows: str | None = None
+    """The parameter whose value this one takes unless the space varies it (``thigh_left`` follows
+    ``thigh``, the paper's both-legs parameter)."""
+    role: str = "body"
+    """``body`` (the robot's geometry and mass) or ``world`` (terrain, friction, gravity)."""
 
 
 @dataclass(frozen=True)
@@ -74,50 +85,171 @@ class Task:
     lockstep: str | Callable[[list[Any]], Stepper] | None = field(default=None, repr=False, compare=False)
     """Builds what steps a batch of this task's environments together (``tasks.lockstep``), or its
     ``"module:attr"``; None: they are stepped one by one."""
+    space: tuple[str, ...] = ()
+    """The parameters a run varies, by default (the paper's); empty: all of ``params``."""
+    design: str = "sobol"
+    """How a set too large for its budget is drawn: ``designs.DESIGNS``."""
+    design_seed: int = 0
+    """Seeds the designs: the same for every run of an experiment, whatever the run's seed."""
+    set_size: int = 256
+    """The most morphologies scored as ``train`` and as ``test`` (a grid larger than this is a design)."""
+
+    @property
+    def varied(self) -> tuple[Param, ...]:
+        """The space's parameters, in the task's order."""
+        return tuple(p for p in self.params if not self.space or p.name in self.space)
 
     @property
     def param_names(self) -> tuple[str, ...]:
+        """The space's parameter names: the columns of every set."""
+        return tuple(p.name for p in self.varied)
+
+    @property
+    def all_names(self) -> tuple[str, ...]:
+        """Every parameter the task offers: the entries of a full morphology vector."""
         return tuple(p.name for p in self.params)
 
     @property
     def defaults(self) -> np.ndarray:
+        """The full morphology vector at every parameter's default."""
         return np.array([p.default for p in self.params], dtype=np.float64)
 
     @property
     def train_low(self) -> np.ndarray:
-        return np.array([p.train[0] for p in self.params], dtype=np.float64)
+        return np.array([p.train[0] for p in self.varied], dtype=np.float64)
 
     @property
     def train_high(self) -> np.ndarray:
-        return np.array([p.train[1] for p in self.params], dtype=np.float64)
+        return np.array([p.train[1] for p in self.varied], dtype=np.float64)
 
     def morphology(self, morphology: Morphology = None) -> np.ndarray:
-        """Validate a morphology (mapping, sequence or None) and return it as a vector.
+        """Validate a morphology (mapping, sequence or None) and return it as a full vector.
 
-        Omitted parameters take their default. Raises ValueError naming the parameter and the
-        allowed range for unknown names, non-finite, non-positive or impossible values.
+        Omitted parameters take their default, or the value of the parameter they follow. A
+        sequence gives the first parameters in the task's order. Raises ConfigError naming the
+        parameter and the allowed range for unknown names, non-finite, non-positive or impossible values.
         """
         values = self.defaults.copy()
-        if morphology is None:
-            return values
+        given: set[int] = set()
+        names = self.all_names
         if isinstance(morphology, Mapping):
             for key, value in morphology.items():
-                if key not in self.param_names:
+                if key not in names:
                     raise ConfigError(
-                        f"unknown morphology parameter {key!r} for task {self.name!r}; "
-                        f"allowed: {', '.join(self.param_names)}"
+                        f"unknown morphology parameter {key!r} for task {self.name!r}; allowed: {', '.join(names)}"
                     )
-                values[self.param_names.index(key)] = self._check(self.param_names.index(key), value)
-            return values
-        seq = list(np.asarray(morphology, dtype=object).ravel())
-        if len(seq) > len(self.params):
-            raise ConfigError(
-                f"task {self.name!r} takes at most {len(self.params)} morphology values "
-                f"({', '.join(self.param_names)}), got {len(seq)}"
-            )
-        for i, value in enumerate(seq):
-            values[i] = self._check(i, value)
+                values[names.index(key)] = self._check(names.index(key), value)
+                given.add(names.index(key))
+        elif morphology is not None:
+            seq = list(np.asarray(morphology, dtype=object).ravel())
+            if len(seq) > len(self.params):
+                raise ConfigError(
+                    f"task {self.name!r} takes at most {len(self.params)} morphology values "
+                    f"({', '.join(names)}), got {len(seq)}"
+                )
+            for i, value in enumerate(seq):
+                values[i] = self._check(i, value)
+            given.update(range(len(seq)))
+        for i, p in enumerate(self.params):
+            if p.follows is not None and i not in given:
+                values[i] = values[names.index(p.follows)]
         return values
+
+    def describe(self, morphology: Morphology) -> str:
+        """A full morphology in words: the space's parameters, then every other one not at the value
+        it takes by default (``"upper_leg 1.4, lower_leg 0.7, torso 0.3"``)."""
+        values = self.morphology(morphology)
+        plain = self.morphology({name: values[self.all_names.index(name)] for name in self.param_names})
+        return ", ".join(
+            f"{p.name} {v:g}"
+            for p, v, d in zip(self.params, values, plain, strict=True)
+            if p.name in self.space or v != d
+        )
+
+    def full(self, points: np.ndarray) -> np.ndarray:
+        """Points of the space (rows, or one vector) as full morphology vectors for the environment."""
+        points = np.asarray(points, dtype=np.float64)
+        rows = np.atleast_2d(points)
+        out = np.empty((len(rows), len(self.params)))
+        for k, row in enumerate(rows):
+            out[k] = self.morphology(dict(zip(self.param_names, row.tolist(), strict=True)))
+        return out if points.ndim == 2 else out[0]
+
+    def with_space(self, space: str | Mapping[str, Any]) -> Task:
+        """This task varying ``space``: ``"paper"`` (its own), or a table of parameter name to
+        ``{train, outer, step}`` (each omitted one takes the parameter's default) plus, optionally,
+        ``design``, ``design_seed`` and ``set_size``. ConfigError naming ``space.<key>`` otherwise."""
+        if isinstance(space, str):
+            one_of("space", space, ("paper",))
+            return self
+        if not isinstance(space, Mapping):
+            raise ConfigError(f'space must be "paper" or a table of parameter tables, got {space!r}')
+        names = self.all_names
+        settings = {k: space[k] for k in SPACE_SETTINGS if k in space}
+        varied = [k for k in space if k not in SPACE_SETTINGS]
+        if not varied:
+            raise ConfigError(f"space names no parameter; allowed: {', '.join(names)}")
+        params = list(self.params)
+        for key in varied:
+            if key not in names:
+                raise ConfigError(
+                    f"space.{key}: unknown parameter for task {self.name!r}; allowed: {', '.join(names)}"
+                    + _did_you_mean(key, names)
+                )
+            params[names.index(key)] = self._space_param(key, space[key])
+        for p in self.params:
+            followers = [q.name for q in self.params if q.follows == p.name]
+            if p.name in varied and followers and all(f in varied for f in followers):
+                raise ConfigError(
+                    f"space.{p.name} varies nothing while {', '.join(followers)} vary too: "
+                    f"{p.name} only sets the {'/'.join(followers)} left out; drop one"
+                )
+        if "design" in settings:
+            one_of("space.design", settings["design"], designs.DESIGNS)
+        if "design_seed" in settings:
+            int_at_least("space.design_seed", settings["design_seed"], 0)
+        if "set_size" in settings:
+            int_at_least("space.set_size", settings["set_size"], 1)
+        ordered = tuple(n for n in names if n in varied)
+        return dataclasses.replace(self, params=tuple(params), space=ordered, **settings)
+
+    def _space_param(self, key: str, table: Any) -> Param:
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"[space.{key}] must be a table of train, outer and step, got {table!r}")
+        for field_name in table:
+            if field_name not in ("train", "outer", "step"):
+                raise ConfigError(f"space.{key}.{field_name}: unknown key; allowed: train, outer, step")
+        i = self.all_names.index(key)
+        p = self.params[i]
+        bounds = {}
+        for which in ("train", "outer"):
+            pair = table.get(which, getattr(p, which))
+            if not isinstance(pair, list | tuple) or len(pair) != 2:
+                raise ConfigError(f"space.{key}.{which} must be [low, high], got {pair!r}")
+            try:
+                lo, hi = self._check(i, pair[0]), self._check(i, pair[1])
+            except ConfigError as exc:
+                raise ConfigError(f"space.{key}.{which}: {exc}") from None
+            if lo >= hi:
+                raise ConfigError(f"space.{key}.{which}: low ({lo}) must be below high ({hi})")
+            bounds[which] = (lo, hi)
+        (tlo, thi), (olo, ohi) = bounds["train"], bounds["outer"]
+        if tlo < olo or thi > ohi:
+            raise ConfigError(
+                f"space.{key}: the training range {list(bounds['train'])} must lie inside the outer range "
+                f"{list(bounds['outer'])} (the test set is the outer range minus the training box)"
+            )
+        step = table.get("step", p.step)
+        if not _is_number(step) or not 0 < step <= thi - tlo:
+            raise ConfigError(f"space.{key}.step must be a number in (0, {thi - tlo:g}], got {step!r}")
+        return dataclasses.replace(p, train=bounds["train"], outer=bounds["outer"], step=float(step))
+
+    def space_table(self) -> dict[str, Any]:
+        """This task's space resolved as a ``[space]`` table (every range and design setting written out)."""
+        out: dict[str, Any] = {"design": self.design, "design_seed": self.design_seed, "set_size": self.set_size}
+        for p in self.varied:
+            out[p.name] = {"train": list(p.train), "outer": list(p.outer), "step": p.step}
+        return out
 
     def _check(self, index: int, value: object) -> float:
         p = self.params[index]
@@ -141,9 +273,9 @@ class Task:
             if key not in self.param_names:
                 raise ConfigError(
                     f"train_box: unknown parameter {key!r} for task {self.name!r}; "
-                    f"allowed: {', '.join(self.param_names)}"
+                    f"allowed (the space's): {', '.join(self.param_names)}"
                 )
-            i = self.param_names.index(key)
+            i = self.all_names.index(key)
             if len(bounds) != 2:
                 raise ConfigError(f"train_box.{key} must be [low, high], got {list(bounds)!r}")
             try:
@@ -155,20 +287,42 @@ class Task:
             params[i] = dataclasses.replace(params[i], train=(lo, hi))
         return dataclasses.replace(self, params=tuple(params))
 
+    def is_full_grid(self, which: str) -> bool:
+        """Whether set ``which`` (``validation``, ``train`` or ``test``) is a full grid, not a design."""
+        if which == "validation":
+            return self.validation_points ** len(self.varied) <= VALIDATION_BUDGET
+        if which == "train":
+            return _grid_size([_stepped(p.train, p.step) for p in self.varied]) <= self.set_size
+        outer = _grid_size([_stepped(p.outer, p.step) for p in self.varied])
+        return outer <= self.set_size + _grid_size([_stepped(p.train, p.step) for p in self.varied])
+
     def train_grid(self) -> np.ndarray:
-        """Every step-spaced point of the training box (robustness, in-distribution)."""
-        return _grid([_stepped(p.train, p.step) for p in self.params])
+        """The scored training set (robustness, in-distribution): every step-spaced point of the
+        training box, or a design of ``set_size`` points over it where that grid is larger."""
+        if not self.is_full_grid("train"):
+            return self._design("train", self.set_size, self.train_low, self.train_high)
+        return _grid([_stepped(p.train, p.step) for p in self.varied])
 
     def outer_grid(self) -> np.ndarray:
         """Every step-spaced point of the outer ranges."""
-        return _grid([_stepped(p.outer, p.step) for p in self.params])
+        return _grid([_stepped(p.outer, p.step) for p in self.varied])
 
     def test_set(self) -> np.ndarray:
-        """The outer grid minus every point inside the training box (generalization)."""
+        """The scored test set (generalization): the outer grid minus every point inside the training
+        box, or a design of ``set_size`` points over that region where it holds more."""
+        if not self.is_full_grid("test"):
+            outer = (np.array([p.outer[k] for p in self.varied]) for k in (0, 1))
+            return self._design("test", self.set_size, *outer, exclude=(self.train_low, self.train_high))
         grid = self.outer_grid()
+        return grid[~self._inside(grid)]
+
+    def _inside(self, points: np.ndarray) -> np.ndarray:
         eps = 1e-9
-        inside = np.all((grid >= self.train_low - eps) & (grid <= self.train_high + eps), axis=1)
-        return grid[~inside]
+        return np.all((points >= self.train_low - eps) & (points <= self.train_high + eps), axis=1)
+
+    def _design(self, which: str, n: int, low: np.ndarray, high: np.ndarray, exclude: Any = None) -> np.ndarray:
+        points = designs.draw(self.design, n, low, high, (self.design_seed, designs.STREAMS.index(which)), exclude)
+        return np.round(points, _DECIMALS)
 
     def split(self, name: str = "box") -> dict[str, np.ndarray]:
         """The morphologies scored as ``train`` and as ``test`` under the named split (``SPLITS``).
@@ -181,6 +335,8 @@ class Task:
         box split; on walker2d it moves 20 outer morphologies into train: 56 train, 88 test.
         """
         one_of("split", name, SPLITS)
+        if name == "authors" and not (self.is_full_grid("train") and self.is_full_grid("test")):
+            raise ConfigError("scoring.split 'authors' rounds onto the authors' grids; this space's sets are designs")
         if name == "box":
             return {"train": self.train_grid(), "test": self.test_set()}
         outer = self.outer_grid()
@@ -196,7 +352,7 @@ class Task:
         """
 
         def grid(bounds: str) -> np.ndarray:
-            axes = [np.arange(getattr(p, bounds)[0], getattr(p, bounds)[1] + 0.001, p.step) for p in self.params]
+            axes = [np.arange(getattr(p, bounds)[0], getattr(p, bounds)[1] + 0.001, p.step) for p in self.varied]
             return np.array(list(itertools.product(*axes)))
 
         train = {tuple(np.round(point, 1)) for point in grid("train")}  # numpy's round, as on their arrays
@@ -204,10 +360,25 @@ class Task:
         verdict = np.array([tuple(np.round(point, 1)) in train for point in theirs], dtype=bool)
         return np.array([verdict[np.all(np.isclose(theirs, point), axis=1)].any() for point in outer], dtype=bool)
 
+    def sets(self, split: str = "box") -> dict[str, np.ndarray]:
+        """Every set of this space by name: ``validation``, then the scored ``train`` and ``test``."""
+        return {"validation": self.validation_grid(), **self.split(split)}
+
+    def sets_csv(self) -> bytes:
+        """``sets.csv``: one row per morphology of every set (``set``, ``index``, the space's parameters),
+        each value written so that it reads back to the same float."""
+        lines = [",".join(("set", "index", *self.param_names))]
+        for name, points in self.sets().items():
+            lines += [",".join((name, str(k), *map(repr, row.tolist()))) for k, row in enumerate(points)]
+        return ("\n".join(lines) + "\n").encode()
+
     def validation_grid(self) -> np.ndarray:
-        """``validation_points`` evenly spaced values per parameter across the training box."""
+        """The validation set: ``validation_points`` evenly spaced values per parameter across the
+        training box, or, where that grid would exceed 36 points, a design of 36 over the box."""
+        if not self.is_full_grid("validation"):
+            return self._design("validation", VALIDATION_BUDGET, self.train_low, self.train_high)
         n = self.validation_points
-        return _grid([np.round(np.linspace(p.train[0], p.train[1], n), _DECIMALS) for p in self.params])
+        return _grid([np.round(np.linspace(p.train[0], p.train[1], n), _DECIMALS) for p in self.varied])
 
     def profile_env(self, profile: str) -> dict[str, object]:
         """The environment settings ``profile`` sets for this task; ValueError naming the allowed profiles."""
@@ -243,6 +414,17 @@ class Task:
     def make_env(self, morphology: Morphology = None, **env_kwargs: object) -> object:
         """The unwrapped environment at this morphology (no time limit, no checker wrappers)."""
         return self.env_factory(morphology=morphology, **env_kwargs)
+
+
+VALIDATION_BUDGET = 36
+"""Validation morphologies per generation, whatever the space's dimension (the paper's 6 x 6)."""
+SPACE_SETTINGS = ("design", "design_seed", "set_size")
+"""The keys of a ``[space]`` table that are not parameters."""
+
+
+def _did_you_mean(key: str, names: Sequence[str]) -> str:
+    close = difflib.get_close_matches(key, names, n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 MAX_ENV_NUMBER = 1e6
@@ -283,6 +465,10 @@ def _stepped(bounds: tuple[float, float], step: float) -> np.ndarray:
     lo, hi = bounds
     n = round((hi - lo) / step) + 1
     return np.round(lo + step * np.arange(n), _DECIMALS)
+
+
+def _grid_size(axes: list[np.ndarray]) -> int:
+    return math.prod(len(a) for a in axes)
 
 
 def _grid(axes: list[np.ndarray]) -> np.ndarray:

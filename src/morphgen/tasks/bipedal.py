@@ -1,5 +1,12 @@
 """bipedal: gymnasium's BipedalWalker (Box2D) with leg width and leg height as parameters.
 
+The paper's ``leg_width`` and ``leg_height`` set both legs; ``leg_width_1`` / ``leg_height_1`` (the
+leg gymnasium observes first, obs[4:9]) and ``leg_width_2`` / ``leg_height_2`` (obs[9:14]) set one
+leg each, for asymmetric walkers. Each leg is an upper box ``width x height`` and a lower box
+``0.8 width x height`` (gymnasium's shapes, pixels before /SCALE), density 1, so its mass follows its
+area; the hull starts ``2 height`` above the ground, the taller leg's. ``terrain_roughness`` scales the
+random slope kicks of gymnasium's grass terrain (1: gymnasium's; 0.5: half as bumpy; the same draws).
+
 gymnasium builds the legs from module constants; here each instance owns its leg fixtures, so
 walkers of many morphologies can live in one process. Hull, motors, terrain, lidar and reward
 are gymnasium's own; so is the hip offset (LEG_DOWN = -8/30) unless ``hip_offset = "authors"``,
@@ -19,6 +26,7 @@ from gymnasium.envs.box2d import bipedal_walker as gbw
 from gymnasium.utils import EzPickle
 
 from morphgen.checks import one_of
+from morphgen.errors import ConfigError
 from morphgen.tasks.base import Morphology, Param, Task
 
 HIP_OFFSETS = ("gymnasium", "authors")
@@ -42,6 +50,16 @@ _SPEEDS = (gbw.SPEED_HIP, gbw.SPEED_KNEE, gbw.SPEED_HIP, gbw.SPEED_KNEE)
 
 def _sign(a: float) -> float:
     return float((a > 0) - (a < 0)) if a == a else a
+
+
+def _leg_fixture(width: float, height: float) -> fixtureDef:
+    return fixtureDef(
+        shape=polygonShape(box=(width / 2, height / 2)),
+        density=1.0,
+        restitution=0.0,
+        categoryBits=0x0020,
+        maskBits=0x001,
+    )
 
 
 def _unit_clip(a: float) -> float:
@@ -70,23 +88,15 @@ class MorphBipedalWalker(gbw.BipedalWalker):
         one_of("env.hip_offset", hip_offset, HIP_OFFSETS)
         super().__init__(render_mode=render_mode, hardcore=hardcore)
         EzPickle.__init__(self, self.morphology.tolist(), profile, render_mode, hardcore, hip_offset)
-        width, height = self.morphology
-        self.leg_w, self.leg_h = width / gbw.SCALE, height / gbw.SCALE
-        self.leg_down = gbw.LEG_DOWN if hip_offset == "gymnasium" else -self.leg_w / gbw.SCALE
-        self._leg_fd = fixtureDef(
-            shape=polygonShape(box=(self.leg_w / 2, self.leg_h / 2)),
-            density=1.0,
-            restitution=0.0,
-            categoryBits=0x0020,
-            maskBits=0x001,
-        )
-        self._lower_fd = fixtureDef(
-            shape=polygonShape(box=(0.8 * self.leg_w / 2, self.leg_h / 2)),
-            density=1.0,
-            restitution=0.0,
-            categoryBits=0x0020,
-            maskBits=0x001,
-        )
+        m = dict(zip(TASK.all_names, self.morphology.tolist(), strict=True))
+        self.roughness = m["terrain_roughness"]
+        if hardcore and self.roughness != 1.0:
+            raise ConfigError("terrain_roughness scales the grass terrain; with env.hardcore = true it must stay 1")
+        # (width, height) per leg, in gymnasium's order: legs[0:2] is leg 1, legs[2:4] leg 2
+        self.leg_sizes = [(m[f"leg_width_{k}"] / gbw.SCALE, m[f"leg_height_{k}"] / gbw.SCALE) for k in (1, 2)]
+        self.leg_downs = [gbw.LEG_DOWN if hip_offset == "gymnasium" else -w / gbw.SCALE for w, _ in self.leg_sizes]
+        self.leg_down = self.leg_downs[0]  # the hip offset of leg 1 (both, but under the authors' offset)
+        self._leg_fds = [(_leg_fixture(w, h), _leg_fixture(0.8 * w, h)) for w, h in self.leg_sizes]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super(gbw.BipedalWalker, self).reset(seed=seed)
@@ -104,9 +114,8 @@ class MorphBipedalWalker(gbw.BipedalWalker):
         self._generate_terrain(self.hardcore)
         self._generate_clouds()
 
-        leg_h, leg_down = self.leg_h, self.leg_down
         init_x = gbw.TERRAIN_STEP * gbw.TERRAIN_STARTPAD / 2
-        init_y = gbw.TERRAIN_HEIGHT + 2 * leg_h
+        init_y = gbw.TERRAIN_HEIGHT + 2 * max(h for _, h in self.leg_sizes)
         self.hull = self.world.CreateDynamicBody(position=(init_x, init_y), fixtures=gbw.HULL_FD)
         self.hull.color1 = (127, 51, 229)
         self.hull.color2 = (76, 76, 127)
@@ -114,9 +123,11 @@ class MorphBipedalWalker(gbw.BipedalWalker):
 
         self.legs = []
         self.joints = []
-        for i in [-1, +1]:
+        for i, (_, leg_h), leg_down, (upper_fd, lower_fd) in zip(
+            [-1, +1], self.leg_sizes, self.leg_downs, self._leg_fds, strict=True
+        ):
             leg = self.world.CreateDynamicBody(
-                position=(init_x, init_y - leg_h / 2 - leg_down), angle=(i * 0.05), fixtures=self._leg_fd
+                position=(init_x, init_y - leg_h / 2 - leg_down), angle=(i * 0.05), fixtures=upper_fd
             )
             leg.color1 = (153 - i * 25, 76 - i * 25, 127 - i * 25)
             leg.color2 = (102 - i * 25, 51 - i * 25, 76 - i * 25)
@@ -136,7 +147,7 @@ class MorphBipedalWalker(gbw.BipedalWalker):
             self.joints.append(self.world.CreateJoint(hip))
 
             lower = self.world.CreateDynamicBody(
-                position=(init_x, init_y - leg_h * 3 / 2 - leg_down), angle=(i * 0.05), fixtures=self._lower_fd
+                position=(init_x, init_y - leg_h * 3 / 2 - leg_down), angle=(i * 0.05), fixtures=lower_fd
             )
             lower.color1 = (153 - i * 25, 76 - i * 25, 127 - i * 25)
             lower.color2 = (102 - i * 25, 51 - i * 25, 76 - i * 25)
@@ -183,7 +194,8 @@ class MorphBipedalWalker(gbw.BipedalWalker):
                 velocity = 0.8 * velocity + 0.01 * _sign(gbw.TERRAIN_HEIGHT - y)
                 if i > gbw.TERRAIN_STARTPAD:
                     if not kicks:  # the rest of this stretch: `counter` points, or up to the end
-                        kicks = (rng.uniform(-1, 1, size=min(counter, length - i)) / gbw.SCALE).tolist()[::-1]
+                        draws = rng.uniform(-1, 1, size=min(counter, length - i)) / gbw.SCALE
+                        kicks = (draws * self.roughness if self.roughness != 1.0 else draws).tolist()[::-1]
                     velocity += kicks.pop()
                 y += velocity
             oneshot = False
@@ -291,7 +303,17 @@ TASK = Task(
     params=(
         Param("leg_width", 8.0, "px", train=(7.0, 17.0), outer=(3.0, 21.0), step=2.0, limits=(1.0, 40.0)),
         Param("leg_height", 34.0, "px", train=(24.0, 44.0), outer=(16.0, 52.0), step=4.0, limits=(4.0, 100.0)),
+        *(
+            Param(f"{name}_{k}", default, "px", train, outer, step, limits, follows=name)
+            for k in (1, 2)
+            for name, default, train, outer, step, limits in (
+                ("leg_width", 8.0, (7.0, 17.0), (3.0, 21.0), 2.0, (1.0, 40.0)),
+                ("leg_height", 34.0, (24.0, 44.0), (16.0, 52.0), 4.0, (4.0, 100.0)),
+            )
+        ),
+        Param("terrain_roughness", 1.0, "x gymnasium's", (0.5, 1.5), (0.25, 2.0), 0.25, (0.01, 10.0), role="world"),
     ),
+    space=("leg_width", "leg_height"),
     obs_dim=24,
     act_dim=4,
     env_factory=MorphBipedalWalker,

@@ -33,6 +33,19 @@ def compiled_model(xml_file: str, editor: SpecEditor, morphology: np.ndarray, bo
     return copy.copy(_compiled(expand_model_path(xml_file), editor, key, body))
 
 
+def scale_friction(spec: mujoco.MjSpec, scale: float) -> None:
+    """Every geom's sliding friction times ``scale``: MuJoCo takes a contact's friction from its two
+    geoms' (the larger), so every contact's friction scales with it, the ground's included."""
+    if scale != 1.0:
+        for geom in spec.geoms:
+            geom.friction[0] *= scale
+
+
+def set_gravity(spec: mujoco.MjSpec, gravity: float) -> None:
+    """Gravity pulling down with ``gravity`` m/s^2 (gymnasium's models: 9.81)."""
+    spec.option.gravity[2] = -gravity
+
+
 class MorphologyModelMixin:
     """Replaces ``MujocoEnv._initialize_simulation`` so the env simulates an edited model.
 
@@ -41,6 +54,8 @@ class MorphologyModelMixin:
     """
 
     morphology: np.ndarray
+    task: Any
+    """The ``Task`` the class simulates (set on the class once the task exists)."""
     body: Body = ()
     fullpath: str
     width: int

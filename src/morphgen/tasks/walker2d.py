@@ -1,7 +1,13 @@
 """walker2d: gymnasium's Walker2d-v5 (MuJoCo) with thigh and shin capsule half-lengths as parameters.
 
-Both legs change together; each child body moves to its new segment end and the torso starts
-so high that the feet rest just above the floor (torso z = 0.1 + 2 shin + 2 thigh + 0.2). The
+The paper's ``thigh`` and ``shin`` set both legs; ``thigh_right`` / ``shin_right`` (gymnasium's
+``thigh``, ``leg``, ``foot`` bodies) and ``thigh_left`` / ``shin_left`` set one leg each. ``foot`` is
+both feet's capsule half-length (0.1 m): each foot grows forward from the heel under its shin, its
+body (and ankle joint) moving with its tip. Each child body moves to its new segment end and the
+torso starts so high that the longer leg's foot rests just above the floor (torso z = 0.1 + 2 shin
++ 2 thigh + 0.2). Masses follow: MuJoCo computes each body's from its geoms' volume (density 1000).
+World parameters: ``friction`` scales every geom's sliding friction (``foot_friction`` first), and
+``gravity`` is its pull in m/s^2. The
 ``rootz`` reference stays gymnasium's 1.25 at every size, as in the authors' model files, so the
 height reading ``obs[0]`` and the fall check are relative to the body's own standing height: no
 observation tells the controller how long its legs are.
@@ -17,9 +23,11 @@ from gymnasium.utils import EzPickle
 
 from morphgen.checks import positive
 from morphgen.tasks.base import Morphology, Param, Task
-from morphgen.tasks.mujoco_model import MorphologyModelMixin
+from morphgen.tasks.mujoco_model import MorphologyModelMixin, scale_friction, set_gravity
 
-THIGH0, SHIN0 = 0.225, 0.25
+THIGH0, SHIN0, FOOT0 = 0.225, 0.25, 0.1
+SIDES = (("", "right"), ("_left", "left"))
+"""Each leg's suffix in gymnasium's model, and in the parameter names."""
 FEET = ("foot_geom", "foot_left_geom")
 
 
@@ -46,14 +54,17 @@ class MorphWalker2d(MorphologyModelMixin, Walker2dEnv):
 
     @staticmethod
     def _spec_editor(spec: mujoco.MjSpec, morphology: tuple[float, ...], body: dict[str, Any]) -> None:
-        thigh, shin = morphology
-        d_thigh, d_shin = thigh - THIGH0, shin - SHIN0
-        lift = 2 * d_thigh + 2 * d_shin
+        m = dict(zip(TASK.all_names, morphology, strict=True))
+        legs = {side: (m[f"thigh_{name}"], m[f"shin_{name}"]) for side, name in SIDES}
+        lift = max(2 * (thigh - THIGH0) + 2 * (shin - SHIN0) for thigh, shin in legs.values())
         spec.body("torso").pos[2] += lift
-        spec.camera("track").pos *= standing_height(thigh, shin) / standing_height(THIGH0, SHIN0)  # films it whole
+        tallest = max(standing_height(*leg) for leg in legs.values())
+        spec.camera("track").pos *= tallest / standing_height(THIGH0, SHIN0)  # films it whole
         for root in ("rootx", "rootz"):
             spec.joint(root).pos[2] -= lift
-        for side in ("", "_left"):
+        foot = m["foot"] / FOOT0
+        for side, (thigh, shin) in legs.items():
+            d_thigh, d_shin = thigh - THIGH0, shin - SHIN0
             thigh_geom = spec.geom(f"thigh{side}_geom")
             thigh_geom.pos[2] *= thigh / THIGH0
             thigh_geom.size[1] *= thigh / THIGH0
@@ -61,9 +72,15 @@ class MorphWalker2d(MorphologyModelMixin, Walker2dEnv):
             spec.joint(f"leg{side}_joint").pos[2] *= shin / SHIN0
             spec.geom(f"leg{side}_geom").size[1] *= shin / SHIN0
             spec.body(f"foot{side}").pos[2] -= d_shin
+            if foot != 1.0:
+                spec.body(f"foot{side}").pos[0] *= foot
+                spec.geom(f"foot{side}_geom").pos[0] *= foot
+                spec.geom(f"foot{side}_geom").size[1] *= foot
         if "foot_friction" in body:
-            for foot in FEET:
-                spec.geom(foot).friction[0] = body["foot_friction"]
+            for foot_geom in FEET:
+                spec.geom(foot_geom).friction[0] = body["foot_friction"]
+        scale_friction(spec, m["friction"])
+        set_gravity(spec, m["gravity"])
 
 
 TASK = Task(
@@ -72,7 +89,19 @@ TASK = Task(
     params=(
         Param("thigh", THIGH0, "m", train=(0.3, 0.425), outer=(0.225, 0.5), step=0.025, limits=(0.05, 1.4)),
         Param("shin", SHIN0, "m", train=(0.4, 0.65), outer=(0.25, 0.8), step=0.05, limits=(0.05, 1.4)),
+        *(
+            Param(f"{part}_{name}", default, "m", train, outer, step, (0.05, 1.4), follows=part)
+            for _, name in SIDES
+            for part, default, train, outer, step in (
+                ("thigh", THIGH0, (0.3, 0.425), (0.225, 0.5), 0.025),
+                ("shin", SHIN0, (0.4, 0.65), (0.25, 0.8), 0.05),
+            )
+        ),
+        Param("foot", FOOT0, "m", train=(0.075, 0.15), outer=(0.05, 0.2), step=0.025, limits=(0.02, 0.5)),
+        Param("friction", 1.0, "x gymnasium's", (0.5, 1.5), (0.25, 2.0), 0.25, (0.01, 10.0), role="world"),
+        Param("gravity", 9.81, "m/s^2", (7.0, 12.0), (4.0, 15.0), 1.0, (0.1, 100.0), role="world"),
     ),
+    space=("thigh", "shin"),
     obs_dim=17,
     act_dim=6,
     own_settings=("foot_friction",),
@@ -83,5 +112,7 @@ TASK = Task(
     profiles={"authors": {"foot_friction": 0.9}},  # Walkers.zip: friction="0.9 0.1 0.1" on every geom
     profile_settings={"authors": {"controller.hidden": 10}},  # walker.json: "NN-struc": [17, 10, 6, 1]
 )
+
+MorphWalker2d.task = TASK
 
 ENV_KWARGS: dict[str, object] = {"healthy_reward": 0.0, "healthy_z_range": (0.8, 6.0)}

@@ -1,0 +1,358 @@
+"""N-dimensional spaces: the parameters a run varies, their sets, schedules and analysis in any dimension."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import morphgen
+from morphgen import config as cfgmod
+from morphgen import tasks
+from morphgen.errors import ConfigError
+from morphgen.store import read_config
+
+PAPER = Path(__file__).parent / "fixtures" / "paper-space"
+
+
+def _made_with():
+    spec = importlib.util.spec_from_file_location("paper_space_made_with", PAPER / "made_with.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("name", ["bipedal", "walker2d", "ant", "curriculum"])
+def test_the_paper_spaces_give_the_generations_tables_they_gave_before_spaces(tmp_path, name):
+    made = _made_with()
+    morphgen.train({**made.BASE, **made.RUNS[name]}, out=tmp_path / name, progress=False)
+    kernels = read_config(tmp_path / name)["kernels"]
+    if kernels != json.loads((PAPER / f"{name}.kernels.json").read_text()):
+        pytest.skip(f"the fixture was made with other CPU kernels ({kernels})")
+    ours, before = (
+        pd.read_csv(p).drop(columns="wall_s") for p in (tmp_path / name / "generations.csv", PAPER / f"{name}.csv")
+    )
+    assert (tmp_path / name / "generations.csv").read_bytes().splitlines()[0] == (
+        PAPER / f"{name}.csv"
+    ).read_bytes().splitlines()[0]
+    pd.testing.assert_frame_equal(ours, before, check_exact=True)
+
+
+TINY = {"generations": 3, "optimizer": {"popsize": 4}, "controller": {"hidden": 2}, "rollout": {"max_steps": 15}}
+SPACES = {
+    1: ("bipedal", {"terrain_roughness": {}}, ["uniform", "incremental"]),
+    3: ("walker2d", {"thigh_left": {}, "thigh_right": {}, "foot": {"train": [0.08, 0.12]}}, ["beta", "bandit"]),
+    8: (
+        "ant",
+        {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")},
+        ["feature-curriculum", "alp-gmm"],
+    ),
+}
+
+
+@pytest.mark.parametrize("n", sorted(SPACES))
+def test_a_space_of_n_parameters_trains_scores_and_reports(tmp_path, n):
+    from morphgen import experiment
+    from morphgen.analysis import report
+
+    task, space, schedules = SPACES[n]
+    run = {**TINY, "space": {**space, "set_size": 24}}
+    if n == 8:
+        run["schedule"] = {"settings": {}}
+    spec = experiment.spec_from_dict(
+        {
+            "name": f"space-{n}",
+            "tasks": [task],
+            "seeds": 2,
+            "run": run,
+            "variants": schedules,
+            "scoring": {"episodes": 1},
+            "report": {"pairs": [list(space)[-2:]]} if n > 2 else {},
+        }
+    )
+    exp = tmp_path / "exp"
+    scores = experiment.run_experiment(spec, exp, jobs=2, progress=False)
+    names = list(space)
+    assert set(names) <= set(scores.columns)
+    for set_name, size in (("train", 24), ("test", 24)):
+        per_run = scores[(scores["set"] == set_name)].groupby(["variant", "seed"]).size()
+        assert (per_run == (size if n > 1 else len(tasks.spaced(task, run["space"]).split()[set_name]))).all()
+    run_dir = exp / "runs" / task / schedules[0] / "seed-0"
+    table = pd.read_csv(run_dir / "generations.csv")
+    assert [c for c in table.columns if c.startswith("m_")] == [f"m_{p}" for p in tasks.spaced(task, space).param_names]
+    sets = pd.read_csv(run_dir / "sets.csv")
+    assert (sets["set"] == "validation").sum() == (6 if n == 1 else 36)
+    other = pd.read_csv(exp / "runs" / task / schedules[1] / "seed-1" / "sets.csv")
+    pd.testing.assert_frame_equal(sets, other)  # one design for every run of the experiment
+    page = report.build(exp).read_text()
+    effects = pd.read_csv(exp / "report" / "effects.csv")
+    assert set(effects["parameter"]) == set(names) and (effects["total"] >= effects["main"] - 1e-12).all()
+    assert (exp / "report" / f"main-effects-{task}.png").exists() and f"{task}: main effects" in page
+    heat_maps = sorted(p.name for p in (exp / "report").glob(f"pd-{task}-*.png"))
+    if n > 1:  # the pair that matters most, and the pair asked for (unless it is that pair)
+        varied = list(tasks.spaced(task, space).param_names)
+        top = effects.groupby("parameter")["total"].mean().reindex(varied).to_numpy()
+        first, second = sorted(np.argsort(-top, kind="stable")[:2].tolist())
+        assert f"pd-{task}-{varied[first]}-{varied[second]}.png" in heat_maps
+        a, b = names[-2:]
+        assert f"pd-{task}-{a}-{b}.png" in heat_maps or {a, b} == {varied[first], varied[second]}
+    else:
+        assert not heat_maps
+
+
+def _model_changes(name, value_of):
+    """What of the MuJoCo task ``name``'s model differs from the default body's: the geoms (by name)
+    whose size or place changed, the bodies (by index) whose mass changed and the bodies holding
+    those geoms, whether any friction and whether gravity changed."""
+    import mujoco
+
+    task = tasks.get(name)
+    base, edited = task.make_env().model, task.make_env(value_of).model
+    moved = [
+        g
+        for g in range(base.ngeom)
+        if not (
+            np.array_equal(base.geom_size[g], edited.geom_size[g])
+            and np.array_equal(base.geom_pos[g], edited.geom_pos[g])
+        )
+    ]
+    geoms = {mujoco.mj_id2name(base, mujoco.mjtObj.mjOBJ_GEOM, g) for g in moved}
+    masses = {b for b in range(base.nbody) if base.body_mass[b] != edited.body_mass[b]}
+    holders = {int(base.geom_bodyid[g]) for g in moved}
+    frictions = not np.array_equal(base.geom_friction, edited.geom_friction)
+    gravity = not np.array_equal(base.opt.gravity, edited.opt.gravity)
+    return geoms, masses, holders, frictions, gravity, (base, edited)
+
+
+@pytest.mark.parametrize(
+    ("name", "param", "value", "geoms"),
+    [
+        ("walker2d", "thigh_left", 0.4, {"thigh_left_geom"}),
+        ("walker2d", "shin_right", 0.5, {"leg_geom"}),
+        ("walker2d", "foot", 0.15, {"foot_geom", "foot_left_geom"}),
+        ("ant", "upper_leg_2", 0.6, {"right_leg_geom"}),
+        ("ant", "lower_leg_4", 1.0, {"fourth_ankle_geom"}),
+        ("ant", "torso", 0.35, {"torso_geom", *(f"aux_{k}_geom" for k in range(1, 5))}),
+    ],
+)
+def test_a_body_parameter_changes_its_own_segments_and_masses_and_nothing_else(name, param, value, geoms):
+    changed, masses, holders, frictions, gravity, _ = _model_changes(name, {param: value})
+    assert changed == geoms
+    assert masses and masses <= holders, "masses change only where geometry does (MuJoCo's follow the geoms' volume)"
+    assert not frictions and not gravity
+
+
+@pytest.mark.parametrize("name", ["walker2d", "ant"])
+def test_the_world_parameters_change_friction_or_gravity_alone(name):
+    changed, masses, _, frictions, gravity, (base, edited) = _model_changes(name, {"friction": 0.5})
+    assert not changed and not masses and frictions and not gravity
+    assert np.array_equal(edited.geom_friction[:, 0], base.geom_friction[:, 0] * 0.5)
+    assert np.array_equal(edited.geom_friction[:, 1:], base.geom_friction[:, 1:])
+    changed, masses, _, frictions, gravity, (_, edited) = _model_changes(name, {"gravity": 5.0})
+    assert not changed and not masses and not frictions and edited.opt.gravity[2] == -5.0
+
+
+def test_a_bipedal_leg_parameter_changes_that_leg_and_roughness_only_the_terrain():
+    task = tasks.get("bipedal")
+    envs = {
+        key: task.make_env(m)
+        for key, m in (("base", None), ("leg", {"leg_width_2": 14.0}), ("rough", {"terrain_roughness": 2.0}))
+    }
+    for env in envs.values():
+        env.reset(seed=4)
+
+    def shapes(env):
+        return [tuple(map(tuple, leg.fixtures[0].shape.vertices)) for leg in env.legs]
+
+    base, leg, rough = envs["base"], envs["leg"], envs["rough"]
+    assert shapes(leg)[:2] == shapes(base)[:2] and shapes(leg)[2:] != shapes(base)[2:]
+    assert leg.legs[2].mass > base.legs[2].mass and leg.legs[0].mass == base.legs[0].mass
+    assert leg.terrain_y == base.terrain_y
+    assert shapes(rough) == shapes(base) and rough.terrain_x == base.terrain_x and rough.cloud_poly == base.cloud_poly
+    bumps = [np.ptp(np.diff(e.terrain_y[30:])) for e in (base, rough)]
+    assert bumps[1] > 1.5 * bumps[0]
+    for env in envs.values():
+        env.close()
+
+
+@pytest.mark.parametrize(
+    ("space", "match"),
+    [
+        (
+            {"thihg_left": {}},
+            r"space.thihg_left: unknown parameter for task 'walker2d'; allowed: thigh, .*did you mean 'thigh_left'",
+        ),
+        (
+            {"thigh": {}, "thigh_left": {}, "thigh_right": {}},
+            r"space.thigh varies nothing while thigh_right, thigh_left vary",
+        ),
+        (
+            {"foot": {"train": [0.1, 0.3]}},
+            r"space.foot: the training range \[0.1, 0.3\] must lie inside the outer range",
+        ),
+        ({"foot": {"train": [0.15, 0.1]}}, r"space.foot.train: low \(0.15\) must be below high"),
+        ({"gravity": {"outer": [-1, 12]}}, r"space.gravity.outer: .*'gravity' must be finite, positive"),
+        ({"foot": {"step": 0}}, r"space.foot.step must be a number in \(0, "),
+        ({"foot": {"range": [0.1, 0.2]}}, r"space.foot.range: unknown key; allowed: train, outer, step"),
+        ({"foot": {}, "design": "grid"}, r"space.design must be one of sobol, lhs"),
+        ({"design": "lhs"}, r"space names no parameter; allowed: thigh, shin"),
+        ("wide", r"space must be one of paper"),
+    ],
+)
+def test_a_bad_space_is_refused_naming_the_key_and_the_allowed_values(space, match):
+    with pytest.raises(ConfigError, match=match):
+        cfgmod.resolved({"task": "walker2d", "space": space})
+
+
+@pytest.mark.parametrize(
+    ("schedule", "space", "match"),
+    [
+        (
+            {"name": "border-incremental"},
+            {"thigh_left": {}, "thigh_right": {}, "foot": {}},
+            "two-parameter grid; this space has 3",
+        ),
+        ({"name": "feature-curriculum"}, {"foot": {}}, "orders two or more parameters; this space has 1"),
+        (
+            {"name": "feature-curriculum", "order": "param2-first"},
+            {"thigh_left": {}, "thigh_right": {}, "foot": {}},
+            "as a list of parameter numbers",
+        ),
+        (
+            {"name": "feature-curriculum", "order": [1, 1, 2]},
+            {"thigh_left": {}, "thigh_right": {}, "foot": {}},
+            r"each of the parameters 1..3 once",
+        ),
+        (
+            {"name": "incremental", "order": "param2-fastest"},
+            {"thigh_left": {}, "thigh_right": {}, "foot": {}},
+            "names two parameters; this task has 3",
+        ),
+    ],
+)
+def test_a_schedule_that_cannot_work_in_the_space_says_so_when_the_run_is_configured(schedule, space, match):
+    with pytest.raises(ConfigError, match=match):
+        cfgmod.resolved({"task": "walker2d", "space": space, "schedule": schedule})
+
+
+def test_train_box_still_narrows_the_paper_space_and_a_wider_space_too():
+    paper = cfgmod.task_of(cfgmod.resolved({"task": "bipedal", "train_box": {"leg_width": [9, 15]}}))
+    assert paper.param_names == ("leg_width", "leg_height") and paper.varied[0].train == (9.0, 15.0)
+    cfg = cfgmod.resolved(
+        {"task": "bipedal", "space": {"leg_width_1": {}, "leg_width_2": {}}, "train_box": {"leg_width_2": [9, 11]}}
+    )
+    assert cfg.space["leg_width_2"]["train"] == [9.0, 11.0] and cfg.train_box == {
+        "leg_width_1": [7.0, 17.0],
+        "leg_width_2": [9.0, 11.0],
+    }
+    with pytest.raises(
+        ConfigError,
+        match=r"train_box: unknown parameter 'leg_height' .*allowed \(the space's\): leg_width_1, leg_width_2",
+    ):
+        cfgmod.resolved(
+            {"task": "bipedal", "space": {"leg_width_1": {}, "leg_width_2": {}}, "train_box": {"leg_height": [30, 40]}}
+        )
+    assert cfgmod.resolved(cfg.to_dict()).to_dict() == cfg.to_dict(), "a resolved space resolves to itself"
+
+
+def test_every_parameter_a_task_offers_is_listed_with_its_default_ranges():
+    for name in tasks.names():
+        task = tasks.get(name)
+        assert task.param_names == task.space and len(task.params) > len(task.space)
+        for p in task.params:
+            assert p.limits[0] <= p.outer[0] <= p.train[0] < p.train[1] <= p.outer[1] <= p.limits[1]
+            assert (p.follows is None or p.follows in task.space) and p.role in ("body", "world")
+    assert {"leg_width_1", "leg_height_2", "terrain_roughness"} <= set(tasks.get("bipedal").all_names)
+    assert {"thigh_left", "shin_right", "foot", "friction", "gravity"} <= set(tasks.get("walker2d").all_names)
+    ant = set(tasks.get("ant").all_names)
+    assert {f"{part}_{k}" for part in ("upper_leg", "lower_leg") for k in range(1, 5)} | {
+        "torso",
+        "friction",
+        "gravity",
+    } <= ant
+
+
+def test_validation_holds_36_morphologies_in_any_dimension_and_a_design_is_reproducible_from_its_seed():
+    eight = {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")}
+    for space, size in (({"torso": {}}, 6), ({"upper_leg": {}, "torso": {}}, 36), (eight, 36)):
+        assert len(tasks.spaced("ant", space).validation_grid()) == size
+    for design in ("sobol", "lhs"):
+        a = tasks.spaced("ant", {**eight, "design": design})
+        b = tasks.spaced("ant", {**eight, "design": design})
+        c = tasks.spaced("ant", {**eight, "design": design, "design_seed": 1})
+        assert a.sets_csv() == b.sets_csv() != c.sets_csv()
+        val, train, test = a.validation_grid(), a.train_grid(), a.test_set()
+        assert len(train) == len(test) == a.set_size and len(np.unique(val, axis=0)) == 36
+        assert np.all((val >= a.train_low) & (val <= a.train_high))
+        assert not np.any(np.all((test >= a.train_low) & (test <= a.train_high), axis=1)), "no test point in the box"
+        outer = np.array([p.outer for p in a.varied])
+        assert np.all((test >= outer[:, 0]) & (test <= outer[:, 1]))
+    with pytest.raises(ConfigError, match="scoring.split 'authors' rounds onto the authors' grids"):
+        tasks.spaced("ant", eight).split("authors")
+
+
+def test_on_a_full_grid_the_main_effects_are_the_two_way_decomposition():
+    from morphgen import decomposition
+
+    task = tasks.get("walker2d")
+    points = task.outer_grid()
+    rng = np.random.default_rng(0)
+    values = np.sin(9 * points[:, 0]) + points[:, 1] ** 2 * points[:, 0] * 4 + rng.normal(0, 0.05, len(points))
+    found = decomposition.effects(points, values)
+    shares = decomposition.variance_shares(decomposition.as_grid(points, values))
+    assert found["estimator"].startswith("exact")
+    assert found["main"] == pytest.approx([shares["param1"], shares["param2"]], rel=1e-12)
+    assert found["total"] == pytest.approx(
+        [shares["param1"] + shares["interaction"], shares["param2"] + shares["interaction"]], rel=1e-9
+    )
+
+
+def test_on_an_additive_function_over_an_8d_design_the_main_effects_are_within_0_01_of_the_exact_ones():
+    from morphgen import decomposition
+
+    eight = {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")}
+    task = tasks.spaced("ant", eight)
+    points, low, high = task.train_grid(), task.train_low, task.train_high
+    weights = np.array([0.2, 1.0, 0.5, 2.0, 0.1, 1.5, 0.7, 0.3])
+
+    def part(k, x):
+        return weights[k] * np.exp(1.5 * (x - low[k]) / (high[k] - low[k]))
+
+    values = sum(part(k, points[:, k]) for k in range(8))
+    fine = np.linspace(0, 1, 200_001)
+    variances = np.array([part(k, low[k] + fine * (high[k] - low[k])).var() for k in range(8)])
+    exact = variances / variances.sum()
+    found = decomposition.effects(points, values, low, high)
+    assert found["estimator"].startswith("degree-2 Legendre chaos")
+    assert np.abs(found["main"] - exact).max() < 0.01
+    assert np.abs(found["total"] - found["main"]).max() < 0.01, "an additive function has no interactions"
+
+
+def test_the_feature_curriculum_frees_one_parameter_per_phase_in_its_order_or_the_decided_one():
+    from morphgen import schedules
+
+    task = tasks.spaced("walker2d", {"thigh_left": {}, "thigh_right": {}, "foot": {}})
+    low, high, grid = task.train_low, task.train_high, task.validation_grid()
+    centre = (low + high) / 2
+    given = schedules.make("feature-curriculum", low, high, grid, order=[3, 1, 2], horizon=40, phase_fraction=0.5)
+    rng = np.random.default_rng(0)
+    varies = []
+    for g in range(40):
+        m = given.propose(g, rng)
+        varies.append(tuple(int(v) for v in np.flatnonzero(m != centre)))
+    # boundaries at 10 and 20: foot (the 3rd) alone, then foot and thigh_right (the 1st), then all three
+    assert set(varies[:10]) == {(2,)} and set(varies[10:20]) == {(0, 2)} and set(varies[20:]) == {(0, 1, 2)}
+    assert given.record() == {"phase": 3, "first_param": 3, "order": "3-1-2"}
+    auto = schedules.make("feature-curriculum", low, high, grid, decide_after=2, horizon=40)
+    assert auto.record()["order"] == "undecided" and (auto.propose(0, rng) == centre).all()
+    scores = 10 * (grid[:, 1] - low[1]) / (high[1] - low[1]) + 0.1 * grid[:, 0]  # thigh_left decides the outcome
+    for g in range(2):
+        auto.observe_validation(g, scores)
+    assert auto.record()["order"].endswith("-2") and auto.record()["first_param"] in (1, 3)
+    restored = schedules.make("feature-curriculum", low, high, grid, decide_after=2, horizon=40)
+    restored.load_state(json.loads(json.dumps(auto.state())))
+    assert (
+        restored.propose(25, np.random.default_rng(1)).tolist() == auto.propose(25, np.random.default_rng(1)).tolist()
+    )
