@@ -86,6 +86,10 @@ def test_a_space_of_n_parameters_trains_scores_and_reports(tmp_path, n):
     assert (sets["set"] == "validation").sum() == (6 if n == 1 else 36)
     other = pd.read_csv(exp / "runs" / task / schedules[1] / "seed-1" / "sets.csv")
     pd.testing.assert_frame_equal(sets, other)  # one design for every run of the experiment
+    if n == 3:  # run again: every run is found done and matching its spec, nothing is trained or scored again
+        stamps = {p: p.stat().st_mtime_ns for p in exp.glob("runs/*/*/*/generations.csv")}
+        again = experiment.run_experiment(spec, exp, jobs=2, progress=False)
+        assert {p: p.stat().st_mtime_ns for p in stamps} == stamps and len(again) == len(scores)
     page = report.build(exp).read_text()
     effects = pd.read_csv(exp / "report" / "effects.csv")
     assert set(effects["parameter"]) == set(names) and (effects["total"] >= effects["main"] - 1e-12).all()
@@ -356,3 +360,55 @@ def test_the_feature_curriculum_frees_one_parameter_per_phase_in_its_order_or_th
     assert (
         restored.propose(25, np.random.default_rng(1)).tolist() == auto.propose(25, np.random.default_rng(1)).tolist()
     )
+
+
+def test_a_run_in_a_wider_space_resumes_to_what_a_straight_run_gives_and_keeps_its_sets(tmp_path):
+    from morphgen.errors import RunDirError
+
+    run = {
+        **TINY,
+        "task": "walker2d",
+        "seed": 2,
+        "checkpoint_every": 1,
+        "schedule": "bandit",
+        "rollout": {"backend": "serial", "max_steps": 10},
+        "space": {"thigh_left": {}, "shin_left": {}, "gravity": {}},
+    }
+    morphgen.train({**run, "generations": 2}, out=tmp_path / "cut", progress=False)
+    morphgen.train(resume=tmp_path / "cut", generations=4, progress=False)
+    morphgen.train({**run, "generations": 4}, out=tmp_path / "straight", progress=False)
+    cut, straight = (pd.read_csv(tmp_path / d / "generations.csv").drop(columns="wall_s") for d in ("cut", "straight"))
+    pd.testing.assert_frame_equal(cut, straight, check_exact=True)
+    assert (tmp_path / "cut" / "sets.csv").read_bytes() == (tmp_path / "straight" / "sets.csv").read_bytes()
+    sets = tmp_path / "cut" / "sets.csv"
+    sets.write_bytes(sets.read_bytes().replace(b"validation,0,", b"validation,0,1", 1))
+    before = (tmp_path / "cut" / "generations.csv").read_bytes()
+    with pytest.raises(RunDirError, match="sets.csv holds other morphologies than this machine draws"):
+        morphgen.train(resume=tmp_path / "cut", generations=5, progress=False)
+    assert (tmp_path / "cut" / "generations.csv").read_bytes() == before
+
+
+def test_the_spaces_page_lists_every_parameter_of_every_task():
+    text = (Path(__file__).parent.parent / "docs" / "spaces.md").read_text()
+    for name in tasks.names():
+        for p in tasks.get(name).params:
+            listed = f"`{p.name}`" in text or (
+                p.name[-1].isdigit() and f"`{p.name[:-1]}1` ... `{p.name[:-1]}4`" in text
+            )
+            assert listed, f"docs/spaces.md does not list {name}'s {p.name}"
+
+
+def test_batches_of_bodies_varying_the_new_parameters_step_as_one_env_at_a_time_does():
+    from morphgen import testing
+    from morphgen.tasks.stepping import OneByOne, stepper_for
+
+    bodies = {
+        "walker2d": [{"gravity": 6.0, "foot": 0.15}, {"friction": 0.5, "thigh_left": 0.4, "shin_right": 0.6}, {}],
+        "ant": [{"gravity": 12.0, "torso": 0.35}, {"friction": 1.7, "upper_leg_2": 0.9, "lower_leg_3": 1.5}, {}],
+        "bipedal": [{"leg_width_1": 12.0, "terrain_roughness": 1.7}, {"leg_height_2": 44.0}, {}],
+    }
+    for name, values in bodies.items():
+        task = tasks.get(name)
+        reference = OneByOne([task.make_env(m) for m in values])
+        ours = stepper_for(task.lockstep, [task.make_env(m) for m in values])
+        testing._side_by_side(reference, ours, [5, 6, 7], task, 120)  # PluginError at the first bit that differs
