@@ -163,7 +163,7 @@ class Task:
         return ", ".join(
             f"{p.name} {v:g}"
             for p, v, d in zip(self.params, values, plain, strict=True)
-            if p.name in self.space or v != d
+            if p.name in self.param_names or v != d
         )
 
     def full(self, points: np.ndarray) -> np.ndarray:
@@ -221,18 +221,10 @@ class Task:
                 raise ConfigError(f"space.{key}.{field_name}: unknown key; allowed: train, outer, step")
         i = self.all_names.index(key)
         p = self.params[i]
-        bounds = {}
-        for which in ("train", "outer"):
-            pair = table.get(which, getattr(p, which))
-            if not isinstance(pair, list | tuple) or len(pair) != 2:
-                raise ConfigError(f"space.{key}.{which} must be [low, high], got {pair!r}")
-            try:
-                lo, hi = self._check(i, pair[0]), self._check(i, pair[1])
-            except ConfigError as exc:
-                raise ConfigError(f"space.{key}.{which}: {exc}") from None
-            if lo >= hi:
-                raise ConfigError(f"space.{key}.{which}: low ({lo}) must be below high ({hi})")
-            bounds[which] = (lo, hi)
+        bounds = {
+            which: self._range(i, f"space.{key}.{which}", table.get(which, getattr(p, which)))
+            for which in ("train", "outer")
+        }
         (tlo, thi), (olo, ohi) = bounds["train"], bounds["outer"]
         if tlo < olo or thi > ohi:
             raise ConfigError(
@@ -276,16 +268,20 @@ class Task:
                     f"allowed (the space's): {', '.join(self.param_names)}"
                 )
             i = self.all_names.index(key)
-            if len(bounds) != 2:
-                raise ConfigError(f"train_box.{key} must be [low, high], got {list(bounds)!r}")
-            try:
-                lo, hi = self._check(i, bounds[0]), self._check(i, bounds[1])
-            except ConfigError as exc:
-                raise ConfigError(f"train_box.{key}: {exc}") from None
-            if lo >= hi:
-                raise ConfigError(f"train_box.{key}: low ({lo}) must be below high ({hi})")
-            params[i] = dataclasses.replace(params[i], train=(lo, hi))
+            params[i] = dataclasses.replace(params[i], train=self._range(i, f"train_box.{key}", list(bounds)))
         return dataclasses.replace(self, params=tuple(params))
+
+    def _range(self, index: int, where: str, pair: Any) -> tuple[float, float]:
+        """``pair`` as a range (low, high) of parameter ``index``; ConfigError naming ``where`` otherwise."""
+        if not isinstance(pair, list | tuple) or len(pair) != 2:
+            raise ConfigError(f"{where} must be [low, high], got {pair!r}")
+        try:
+            lo, hi = self._check(index, pair[0]), self._check(index, pair[1])
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        if lo >= hi:
+            raise ConfigError(f"{where}: low ({lo}) must be below high ({hi})")
+        return lo, hi
 
     def is_full_grid(self, which: str) -> bool:
         """Whether set ``which`` (``validation``, ``train`` or ``test``) is a full grid, not a design."""

@@ -84,7 +84,10 @@ class MujocoLockstep:
             self._batch.step(np.sort(sims), nstep=s.frame_skip)  # the batch takes its ids in order
         except mjbatch.SimulationError as exc:  # MuJoCo raised in some simulations; the others ran on
             bodies = [self.envs[int(np.flatnonzero(sims == sim)[0])].morphology for sim in exc.ids.tolist()]
-            named = "; ".join(f"({self.envs[0].task.describe(body)})" for body in bodies)
+            task = getattr(self.envs[0], "task", None)
+            named = "; ".join(
+                f"({task.describe(body) if task else ', '.join(f'{v:g}' for v in body)})" for body in bodies
+            )
             raise RuntimeError(f"MuJoCo failed stepping the bodies at morphologies {named}: {exc}") from None
         qpos, qvel = self._qpos[sims], self._qvel[sims]
         n = len(sims)

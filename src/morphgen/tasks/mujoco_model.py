@@ -54,8 +54,9 @@ class MorphologyModelMixin:
     """
 
     morphology: np.ndarray
-    task: Any
-    """The ``Task`` the class simulates (set on the class once the task exists)."""
+    task: Any = None
+    """The ``Task`` the class simulates (set on the class once the task exists), which names its
+    bodies in errors; None: they are named by their bare morphology vectors."""
     body: Body = ()
     fullpath: str
     width: int
