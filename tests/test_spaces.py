@@ -412,3 +412,12 @@ def test_batches_of_bodies_varying_the_new_parameters_step_as_one_env_at_a_time_
         reference = OneByOne([task.make_env(m) for m in values])
         ours = stepper_for(task.lockstep, [task.make_env(m) for m in values])
         testing._side_by_side(reference, ours, [5, 6, 7], task, 120)  # PluginError at the first bit that differs
+
+
+def test_a_command_starts_without_loading_scipy_stats_which_designs_load_on_first_use():
+    import subprocess
+    import sys
+
+    code = "import sys, morphgen.cli; print(sorted(m for m in sys.modules if m.startswith('scipy.stats')))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", "a stop during a slow start gives a traceback instead of one line"

@@ -13,7 +13,6 @@ import warnings
 from typing import Any
 
 import numpy as np
-from scipy.stats import qmc
 
 from morphgen.errors import ConfigError
 
@@ -22,7 +21,7 @@ STREAMS = ("validation", "train", "test")
 """The sets drawn from designs, each from its own stream of the design seed."""
 
 
-def _sampler(design: str, d: int, seed: tuple[int, int]) -> qmc.QMCEngine:
+def _sampler(qmc: Any, design: str, d: int, seed: tuple[int, int]) -> Any:
     rng = np.random.default_rng(list(seed))
     if design == "sobol":
         return qmc.Sobol(d, scramble=True, seed=rng)
@@ -33,8 +32,10 @@ def draw(
     design: str, n: int, low: np.ndarray, high: np.ndarray, seed: tuple[int, int], exclude: Any = None
 ) -> np.ndarray:
     """``n`` points of ``design`` over the box [low, high], none inside the box ``exclude`` = (lo, hi)."""
+    from scipy.stats import qmc  # on first use: importing scipy.stats would slow every command's start
+
     low, high = np.asarray(low, float), np.asarray(high, float)
-    sampler = _sampler(design, len(low), seed)
+    sampler = _sampler(qmc, design, len(low), seed)
     kept: list[np.ndarray] = []
     count = 0
     batch = n
