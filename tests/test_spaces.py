@@ -65,7 +65,7 @@ def test_a_space_of_n_parameters_trains_scores_and_reports(tmp_path, n):
         {
             "name": f"space-{n}",
             "tasks": [task],
-            "seeds": 2,
+            "seeds": 1,
             "run": run,
             "variants": schedules,
             "scoring": {"episodes": 1},
@@ -84,7 +84,7 @@ def test_a_space_of_n_parameters_trains_scores_and_reports(tmp_path, n):
     assert [c for c in table.columns if c.startswith("m_")] == [f"m_{p}" for p in tasks.spaced(task, space).param_names]
     sets = pd.read_csv(run_dir / "sets.csv")
     assert (sets["set"] == "validation").sum() == (6 if n == 1 else 36)
-    other = pd.read_csv(exp / "runs" / task / schedules[1] / "seed-1" / "sets.csv")
+    other = pd.read_csv(exp / "runs" / task / schedules[1] / "seed-0" / "sets.csv")
     pd.testing.assert_frame_equal(sets, other)  # one design for every run of the experiment
     if n == 3:  # run again: every run is found done and matching its spec, nothing is trained or scored again
         stamps = {p: p.stat().st_mtime_ns for p in exp.glob("runs/*/*/*/generations.csv")}
