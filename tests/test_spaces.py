@@ -421,3 +421,22 @@ def test_a_command_starts_without_loading_scipy_stats_which_designs_load_on_firs
     code = "import sys, morphgen.cli; print(sorted(m for m in sys.modules if m.startswith('scipy.stats')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]", "a stop during a slow start gives a traceback instead of one line"
+
+
+def test_the_variants_of_a_task_vary_the_same_parameters_but_may_train_on_other_boxes():
+    from morphgen import experiment
+
+    base = {"name": "x", "tasks": ["walker2d"], "run": {"space": {"foot": {}, "gravity": {}}}}
+    boxes = {"narrow": {"train_box": {"foot": [0.09, 0.11]}}, "wide": {}}
+    spec = experiment.spec_from_dict({**base, "variants": boxes})
+    assert [cfgmod.task_of(spec.variant_config("walker2d", v)).varied[0].train for v in boxes] == [
+        (0.09, 0.11),
+        (0.075, 0.15),
+    ]
+    lines = experiment.describe(spec)
+    assert any(line.startswith("walker2d (narrow): sets") for line in lines)
+    other = {"wide": {}, "narrow": {"space": {"thigh_left": {}}}}
+    with pytest.raises(
+        ConfigError, match=r"variants.narrow on walker2d: it varies thigh_left, foot, gravity, variants.wide"
+    ):
+        experiment.spec_from_dict({**base, "variants": other})

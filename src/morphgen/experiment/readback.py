@@ -112,7 +112,14 @@ def describe(spec: Spec) -> list[str]:
     per task, the space its runs vary and how each of its sets is made (a design's validation points listed)."""
     lines = []
     for task in spec.tasks:
-        lines.extend(describe_space(spec.space_of(task)))
+        sets: dict[bytes, list[str]] = {}
+        for label in spec.variants:
+            sets.setdefault(cfgmod.task_of(spec.variant_config(task, label)).sets_csv(), []).append(label)
+        for labels in sets.values():
+            shown = describe_space(cfgmod.task_of(spec.variant_config(task, labels[0])))
+            if len(sets) > 1:
+                shown = [line.replace(f"{task}:", f"{task} ({', '.join(labels)}):", 1) for line in shown]
+            lines.extend(shown)
         for label in spec.variants:
             cfg = spec.variant_config(task, label)
             net = cfgmod.controller_of(cfg)

@@ -96,7 +96,8 @@ class Spec:
         return self.config_of(self.run_of(task, label, self.seeds[0]))
 
     def space_of(self, task: str) -> tasks.Task:
-        """``task`` varying the space its variants share (``spec_from_dict`` checks they share one)."""
+        """``task`` varying the parameters its variants share (``spec_from_dict`` checks they do), over
+        the first variant's ranges."""
         return cfgmod.task_of(self.variant_config(task, next(iter(self.variants))))
 
     def runs(self) -> list[RunSpec]:
@@ -221,17 +222,16 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
 
 
 def _check_one_space(spec: Spec, task: str) -> None:
-    """ConfigError naming the variants if the variants of ``task`` vary different spaces: their runs are
-    compared on one validation, train and test set, and each space has its own."""
-    spaces = {label: spec.variant_config(task, label) for label in spec.variants}
-    first, *others = spaces
-    wanted = cfgmod.task_of(spaces[first]).sets_csv()
+    """ConfigError naming the variant if the variants of ``task`` vary different parameters: the report
+    compares them parameter by parameter (their ranges and training boxes may differ, as before spaces)."""
+    varied = {label: cfgmod.task_of(spec.variant_config(task, label)).param_names for label in spec.variants}
+    first, *others = varied
     for label in others:
-        if cfgmod.task_of(spaces[label]).sets_csv() != wanted:
+        if varied[label] != varied[first]:
             raise ConfigError(
-                f"variants.{label} on {task}: its space or training box gives other sets than variants.{first}'s; "
-                "the variants of a task are compared on the same morphologies (give them one [run.space] "
-                "and train_box, or make two experiments)"
+                f"variants.{label} on {task}: it varies {', '.join(varied[label])}, variants.{first} "
+                f"{', '.join(varied[first])}; the variants of a task vary the same parameters (give them one "
+                "[run.space], or make two experiments)"
             )
 
 

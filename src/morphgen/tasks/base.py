@@ -232,8 +232,10 @@ class Task:
                 f"{list(bounds['outer'])} (the test set is the outer range minus the training box)"
             )
         step = table.get("step", p.step)
-        if not _is_number(step) or not 0 < step <= thi - tlo:
-            raise ConfigError(f"space.{key}.step must be a number in (0, {thi - tlo:g}], got {step!r}")
+        if not _is_number(step) or not 0 < step <= ohi - olo:
+            raise ConfigError(
+                f"space.{key}.step must be a number in (0, {ohi - olo:g}] (the outer range), got {step!r}"
+            )
         return dataclasses.replace(p, train=bounds["train"], outer=bounds["outer"], step=float(step))
 
     def space_table(self) -> dict[str, Any]:
