@@ -266,7 +266,9 @@ def partial_dependence(scores: pd.DataFrame, task: Task, pair: tuple[int, int], 
         tables[v] = (cells.reindex(index=range(len(cj)), columns=range(len(ci))).to_numpy(), ci, cj)
     lo = min(float(np.nanmin(t[0])) for t in tables.values())
     hi = max(float(np.nanmax(t[0])) for t in tables.values())
-    fig, axes = plt.subplots(1, len(tables), figsize=(COLUMN * min(len(tables), 3) / 1.5, 2.2), squeeze=False)
+    fig, axes = plt.subplots(
+        1, len(tables), figsize=(COLUMN * min(len(tables), 3) / 1.5, 2.2), squeeze=False, sharey=True
+    )
     image = None
     for ax, (v, (grid, ci, cj)) in zip(axes[0], tables.items(), strict=True):
         xe, ye = _centre_edges(ci), _centre_edges(cj)
