@@ -203,6 +203,7 @@ def test_a_bipedal_leg_parameter_changes_that_leg_and_roughness_only_the_terrain
         ({"foot": {}, "design": "grid"}, r"space.design must be one of sobol, lhs"),
         ({"design": "lhs"}, r"space names no parameter; allowed: thigh, shin"),
         ("wide", r"space must be one of paper"),
+        ({"foot": {}, "set_size": 10**6}, r"space.set_size must be at most 100,000 morphologies"),
     ],
 )
 def test_a_bad_space_is_refused_naming_the_key_and_the_allowed_values(space, match):
@@ -440,3 +441,19 @@ def test_the_variants_of_a_task_vary_the_same_parameters_but_may_train_on_other_
         ConfigError, match=r"variants.narrow on walker2d: it varies thigh_left, foot, gravity, variants.wide"
     ):
         experiment.spec_from_dict({**base, "variants": other})
+
+
+def test_the_authors_split_is_refused_for_a_space_of_designs_before_any_run():
+    from morphgen import experiment
+
+    eight = {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")}
+    spec = {
+        "name": "x",
+        "tasks": ["ant"],
+        "run": {"space": eight},
+        "variants": ["random"],
+        "scoring": {"split": "authors"},
+    }
+    with pytest.raises(ConfigError, match=r"scoring.split on ant: .*authors' grids.*use split = \"box\""):
+        experiment.spec_from_dict(spec)
+    experiment.spec_from_dict({**spec, "run": {}})  # the paper's space takes it

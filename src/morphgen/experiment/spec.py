@@ -213,6 +213,11 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
                     raise ConfigError(f"run on {task}: {of_run}") from None
                 raise ConfigError(f"variants.{label} on {task}: {exc}") from None
         _check_one_space(spec, task)
+        if scoring["split"] == "authors":
+            try:
+                spec.space_of(task).split("authors")
+            except ConfigError as exc:
+                raise ConfigError(f'scoring.split on {task}: {exc}; use split = "box"') from None
     varied = sorted({n for task in spec.tasks for n in spec.space_of(task).param_names})
     for pair in spec.report.get("pairs", []):
         for name in pair:

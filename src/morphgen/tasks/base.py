@@ -208,8 +208,10 @@ class Task:
             one_of("space.design", settings["design"], designs.DESIGNS)
         if "design_seed" in settings:
             int_at_least("space.design_seed", settings["design_seed"], 0)
-        if "set_size" in settings:
-            int_at_least("space.set_size", settings["set_size"], 1)
+        if "set_size" in settings and int_at_least("space.set_size", settings["set_size"], 1) > MAX_SET_SIZE:
+            raise ConfigError(
+                f"space.set_size must be at most {MAX_SET_SIZE:,} morphologies, got {settings['set_size']:,}"
+            )
         ordered = tuple(n for n in names if n in varied)
         return dataclasses.replace(self, params=tuple(params), space=ordered, **settings)
 
@@ -417,6 +419,8 @@ class Task:
 VALIDATION_BUDGET = 36
 """Validation morphologies per generation, whatever the space's dimension (the paper's 6 x 6)."""
 SPACE_SETTINGS = ("design", "design_seed", "set_size")
+MAX_SET_SIZE = 100_000
+"""The most morphologies a scored set may hold (each is an episode per run and per scoring episode)."""
 """The keys of a ``[space]`` table that are not parameters."""
 
 
