@@ -147,6 +147,21 @@ def test_every_schedule_keeps_the_protocol_and_continues_identically_from_its_st
     check_schedule(name, **({"fit_rate": 10} if name == "alp-gmm" else {}))
 
 
+@pytest.mark.parametrize("name", schedules.names())
+def test_every_schedule_works_in_a_three_parameter_space_or_refuses_it_when_configured(name):
+    from morphgen import config as cfgmod
+
+    space = {"leg_width_1": {}, "leg_width_2": {}, "terrain_roughness": {}}
+    settings = {"fit_rate": 10} if name == "alp-gmm" else {}
+    try:
+        cfgmod.resolved({"task": "bipedal", "space": space, "schedule": {"name": name, **settings}})
+    except ConfigError as exc:
+        assert name in ("border-incremental",), f"{name} refuses three parameters: {exc}"
+        assert "this space has 3" in str(exc)
+        return
+    check_schedule(name, space=space, **settings)
+
+
 @pytest.mark.parametrize(
     "name", [name if name == "xnes" else pytest.param(name, marks=pytest.mark.slow) for name in ALGORITHMS]
 )

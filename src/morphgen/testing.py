@@ -40,11 +40,14 @@ def _drive(schedule: Any, name: str, task: tasks.Task, start: int, generations: 
     return rows
 
 
-def check_schedule(name: str, task: str = "bipedal", generations: int = 25, **settings: Any) -> None:
-    """Schedule ``name`` keeps the ``Schedule`` protocol on ``task``'s training box: its methods take
-    the calls morphgen makes, its proposals are morphologies inside the box, and its state survives
-    JSON so that a restored copy continues exactly as the original (what resuming a run needs)."""
-    the_task = tasks.get(task)
+def check_schedule(
+    name: str, task: str = "bipedal", generations: int = 25, space: Any = "paper", **settings: Any
+) -> None:
+    """Schedule ``name`` keeps the ``Schedule`` protocol on ``task``'s training box in ``space`` (a
+    run's ``[space]``): its methods take the calls morphgen makes, its proposals are morphologies
+    inside the box, and its state survives JSON so that a restored copy continues exactly as the
+    original (what resuming a run needs)."""
+    the_task = tasks.spaced(task, space)
     named = f"{schedules.canonical(name)!r} ({schedules.REGISTRY.entry(name)})"
 
     def make() -> Any:
