@@ -103,12 +103,12 @@ class Trainer:
         """One optimiser step with the population scored on ``morphology``: the population, its scores
         and the env-steps taken. EvoTorch calls ``rollouts`` from inside ``Searcher.step``."""
         shared = self.cfg.rollout.episode_seeds == "shared"
+        body = self.task.full(morphology)
         steps = 0
 
         def rollouts(weights: np.ndarray) -> np.ndarray:
             nonlocal steps
             seeds = seedmod.episode_seeds(self.cfg.seed, seedmod.POPULATION, generation, len(weights), shared)
-            body = self.task.full(morphology)
             res = self.backend.run(self._batch(np.tile(body, (len(weights), 1)), weights, seeds))
             steps += int(res.lengths.sum())
             return -res.returns

@@ -75,9 +75,8 @@ def reach(upper_leg: float, lower_leg: float, torso: float = TORSO0) -> float:
     return (0.25 + 0.28) * torso / TORSO0 + math.sqrt(2.0) * (upper_leg + lower_leg)
 
 
-def legs_of(morphology: tuple[float, ...]) -> list[tuple[float, float]]:
-    """(upper, lower) of legs 1..4 of a full morphology vector."""
-    m = dict(zip(TASK.all_names, morphology, strict=True))
+def legs_of(m: dict[str, float]) -> list[tuple[float, float]]:
+    """(upper, lower) of legs 1..4 of a full morphology, by parameter name."""
     return [(m[f"upper_leg_{k}"], m[f"lower_leg_{k}"]) for k in range(1, 5)]
 
 
@@ -92,9 +91,9 @@ class MorphAnt(MorphologyModelMixin, AntEnv):
         self.morphology = TASK.morphology(morphology)
         settings = {**ENV_KWARGS, **TASK.profile_env(profile), **kwargs}
         start = settings.pop("start_height", None)
-        legs = legs_of(tuple(self.morphology))
-        torso = float(self.morphology[TASK.all_names.index("torso")])
-        start = start_height(legs, torso) if start is None else positive("env.start_height", start)
+        m = dict(zip(TASK.all_names, self.morphology.tolist(), strict=True))
+        legs = legs_of(m)
+        start = start_height(legs, m["torso"]) if start is None else positive("env.start_height", start)
         relative = one_of("env.height_obs", settings.pop("height_obs", "relative"), HEIGHT_OBS) == "relative"
         self.body = (("start_height", start),)
         self.height_offset = rest_raise(min(leg[1] for leg in legs)) if relative else 0.0
@@ -104,7 +103,7 @@ class MorphAnt(MorphologyModelMixin, AntEnv):
     @staticmethod
     def _spec_editor(spec: mujoco.MjSpec, morphology: tuple[float, ...], body: dict[str, Any]) -> None:
         m = dict(zip(TASK.all_names, morphology, strict=True))
-        legs = legs_of(morphology)
+        legs = legs_of(m)
         torso = m["torso"] / TORSO0
         spec.body("torso").pos[2] = body["start_height"]
         if torso != 1.0:

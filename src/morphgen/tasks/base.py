@@ -293,8 +293,13 @@ class Task:
             return self.validation_points ** len(self.varied) <= VALIDATION_BUDGET
         if which == "train":
             return _grid_size([_stepped(p.train, p.step) for p in self.varied]) <= self.set_size
-        outer = _grid_size([_stepped(p.outer, p.step) for p in self.varied])
-        return outer <= self.set_size + _grid_size([_stepped(p.train, p.step) for p in self.varied])
+        axes = [_stepped(p.outer, p.step) for p in self.varied]
+        eps = 1e-9  # as ``_inside``: the outer grid's points in the box are those inside on every axis
+        inside = math.prod(
+            int(((a >= p.train[0] - eps) & (a <= p.train[1] + eps)).sum())
+            for a, p in zip(axes, self.varied, strict=True)
+        )
+        return _grid_size(axes) - inside <= self.set_size
 
     def train_grid(self) -> np.ndarray:
         """The scored training set (robustness, in-distribution): every step-spaced point of the
@@ -312,7 +317,7 @@ class Task:
         box, or a design of ``set_size`` points over that region where it holds more."""
         if not self.is_full_grid("test"):
             outer = (np.array([p.outer[k] for p in self.varied]) for k in (0, 1))
-            return self._design("test", self.set_size, *outer, exclude=(self.train_low, self.train_high))
+            return self._design("test", self.set_size, *outer, keep=lambda points: ~self._inside(points))
         grid = self.outer_grid()
         return grid[~self._inside(grid)]
 
@@ -320,8 +325,8 @@ class Task:
         eps = 1e-9
         return np.all((points >= self.train_low - eps) & (points <= self.train_high + eps), axis=1)
 
-    def _design(self, which: str, n: int, low: np.ndarray, high: np.ndarray, exclude: Any = None) -> np.ndarray:
-        points = designs.draw(self.design, n, low, high, (self.design_seed, designs.STREAMS.index(which)), exclude)
+    def _design(self, which: str, n: int, low: np.ndarray, high: np.ndarray, keep: Any = None) -> np.ndarray:
+        points = designs.draw(self.design, n, low, high, (self.design_seed, designs.STREAMS.index(which)), keep)
         return np.round(points, _DECIMALS)
 
     def split(self, name: str = "box") -> dict[str, np.ndarray]:

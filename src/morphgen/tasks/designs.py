@@ -4,12 +4,13 @@ A set whose full grid would exceed its budget is drawn instead from scipy's scra
 (``sobol``, the default) or a Latin hypercube (``lhs``), seeded by the space's ``design_seed`` and the
 set's stream, never by a run's seed: every run of an experiment validates and is scored on the same
 points. A region with a hole (the outer box minus the training box) keeps the design's points that
-fall outside the hole, in the design's order, drawing more until there are enough.
+``keep`` accepts, in the design's order, drawing more until there are enough.
 """
 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -29,9 +30,14 @@ def _sampler(qmc: Any, design: str, d: int, seed: tuple[int, int]) -> Any:
 
 
 def draw(
-    design: str, n: int, low: np.ndarray, high: np.ndarray, seed: tuple[int, int], exclude: Any = None
+    design: str,
+    n: int,
+    low: np.ndarray,
+    high: np.ndarray,
+    seed: tuple[int, int],
+    keep: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> np.ndarray:
-    """``n`` points of ``design`` over the box [low, high], none inside the box ``exclude`` = (lo, hi)."""
+    """``n`` points of ``design`` over the box [low, high], only those ``keep`` (rows -> bools) accepts."""
     from scipy.stats import qmc  # on first use: importing scipy.stats would slow every command's start
 
     low, high = np.asarray(low, float), np.asarray(high, float)
@@ -43,9 +49,8 @@ def draw(
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*balance properties.*")  # n need not be a power of 2
             points = qmc.scale(sampler.random(batch), low, high)
-        if exclude is not None:
-            lo, hi = (np.asarray(b, float) for b in exclude)
-            points = points[~np.all((points >= lo) & (points <= hi), axis=1)]
+        if keep is not None:
+            points = points[keep(points)]
         kept.append(points)
         count += len(points)
         if count >= n:
