@@ -280,3 +280,26 @@ def test_a_run_recorded_with_other_kernels_continues_when_the_change_is_accepted
     assert morphgen.load_run(run).config["kernel_history"][-1]["from_generation"] == 2
     with pytest.raises(morphgen.errors.ConfigError, match="applies to a resumed run only"):
         morphgen.train(tiny_run(), out=tmp_path / "new", accept_kernel_change=True)
+
+
+EFFECTS_8D = """
+import numpy as np
+from morphgen import decomposition, tasks
+space = {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")}
+task = tasks.spaced("ant", space)
+points = task.train_grid()
+values = np.sin(3 * points).sum(axis=1) + points[:, 0] * points[:, 5]
+found = decomposition.effects(points, values, task.train_low, task.train_high)
+print(found["main"].tobytes().hex(), found["total"].tobytes().hex())
+"""
+
+
+def test_main_and_total_effects_on_a_design_are_the_same_bits_under_every_kernel_choice():
+    """The feature curriculum's "auto" order in a wider space ranks its parameters by these."""
+    outs = {
+        name: subprocess.run(
+            [sys.executable, "-c", EFFECTS_8D], env=_environment(**extra), capture_output=True, text=True, check=True
+        ).stdout
+        for name, extra in KERNEL_CHOICES.items()
+    }
+    assert len(set(outs.values())) == 1, outs

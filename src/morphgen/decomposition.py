@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.polynomial import legendre
 
+from morphgen import fixedmath
 from morphgen.errors import ConfigError
 
 PARTS = ("param1", "param2", "interaction")
@@ -114,7 +115,7 @@ def _chaos_effects(points: np.ndarray, values: np.ndarray, low: np.ndarray, high
         for j, k in enumerate(alpha):
             if k:
                 design[:, col] *= basis[j][k]
-    coef = np.linalg.lstsq(design, values, rcond=None)[0][1:]
+    coef = _least_squares(design, values)[1:]
     parts = coef**2
     var = parts.sum()
     main, total = np.zeros(d), np.zeros(d)
@@ -126,6 +127,34 @@ def _chaos_effects(points: np.ndarray, values: np.ndarray, low: np.ndarray, high
             if len(used) == 1:
                 main[used[0]] += share
     return {"main": main, "total": total, "estimator": f"degree-{degree} Legendre chaos, least squares ({n} points)"}
+
+
+def _least_squares(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The coefficients c minimising |x c - y|, the same bits on any CPU: the normal equations summed
+    in a fixed order (``fixedmath.sum_leading``, not a BLAS) and solved by Gaussian elimination on
+    Python floats; a column that depends on earlier ones gets 0. The chaos basis is orthonormal, so
+    the normal equations are well conditioned (x^T x is about n times the identity)."""
+    gram = fixedmath.sum_leading(x[:, :, None] * x[:, None, :]).tolist()
+    rhs = fixedmath.sum_leading(x * y[:, None]).tolist()
+    m = len(rhs)
+    scale = max(abs(gram[k][k]) for k in range(m)) or 1.0
+    rows = [[*gram[k], rhs[k]] for k in range(m)]
+    pivots: list[int] = []
+    for col in range(m):
+        r = max(range(len(pivots), m), key=lambda i: abs(rows[i][col]), default=None)
+        if r is None or abs(rows[r][col]) <= 1e-12 * scale:
+            continue
+        top = len(pivots)
+        rows[top], rows[r] = rows[r], rows[top]
+        for i in range(m):
+            if i != top and rows[i][col] != 0.0:
+                factor = rows[i][col] / rows[top][col]
+                rows[i] = [a - factor * b for a, b in zip(rows[i], rows[top], strict=True)]
+        pivots.append(col)
+    coef = np.zeros(m)
+    for top, col in enumerate(pivots):
+        coef[col] = rows[top][m] / rows[top][col]
+    return coef
 
 
 def _terms(d: int, degree: int) -> int:
