@@ -46,6 +46,12 @@ for task in ("bipedal", "walker2d", "ant"):
         schedule={"name": "beta"}, optimizer={"popsize": 5},
         rollout={"backend": "serial", "max_steps": 80},
     )
+morphgen.train(  # a wider space: designs, and the curriculum's order decided from main effects on one
+    task="walker2d", seed=5, generations=3, checkpoint_every=1, out=f"{sys.argv[1]}/walker2d-3d", progress=False,
+    space={"thigh_left": {}, "thigh_right": {}, "foot": {}}, optimizer={"popsize": 5},
+    schedule={"name": "feature-curriculum", "decide_after": 1, "horizon": 3},
+    rollout={"backend": "serial", "max_steps": 80},
+)
 """
 
 
@@ -85,7 +91,7 @@ def runs_under_each_kernel_choice(tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("task", ["bipedal", "walker2d", "ant"])
+@pytest.mark.parametrize("task", ["bipedal", "walker2d", "ant", "walker2d-3d"])
 @pytest.mark.parametrize("choice", [c for c in KERNEL_CHOICES if c != "default"])
 def test_a_run_is_byte_identical_whichever_kernels_the_cpu_would_pick(runs_under_each_kernel_choice, choice, task):
     root = runs_under_each_kernel_choice
