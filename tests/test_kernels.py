@@ -296,7 +296,10 @@ task = tasks.spaced("ant", space)
 points = task.train_grid()
 values = np.sin(3 * points).sum(axis=1) + points[:, 0] * points[:, 5]
 found = decomposition.effects(points, values, task.train_low, task.train_high)
-print(found["main"].tobytes().hex(), found["total"].tobytes().hex())
+for key in ("main", "total", "main_ci", "total_ci"):
+    print(found[key].tobytes().hex())
+print(repr(found["q2"]), found["degree"], found["terms"], repr(found["unexplained"]))
+print(task.sets_csv().hex(), task.designs_csv().hex())
 """
 
 

@@ -43,7 +43,7 @@ def test_the_paper_spaces_give_the_generations_tables_they_gave_before_spaces(tm
 TINY = {"generations": 3, "optimizer": {"popsize": 4}, "controller": {"hidden": 2}, "rollout": {"max_steps": 15}}
 SPACES = {
     1: ("bipedal", {"terrain_roughness": {}}, ["uniform", "incremental"]),
-    3: ("walker2d", {"thigh_left": {}, "thigh_right": {}, "foot": {"train": [0.08, 0.12]}}, ["beta", "bandit"]),
+    3: ("walker2d", {"thigh_left": {}, "thigh_right": {}, "foot": {"train": [0.075, 0.125]}}, ["beta", "bandit"]),
     8: (
         "ant",
         {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")},
@@ -90,9 +90,21 @@ def test_a_space_of_n_parameters_trains_scores_and_reports(tmp_path, n):
         stamps = {p: p.stat().st_mtime_ns for p in exp.glob("runs/*/*/*/generations.csv")}
         again = experiment.run_experiment(spec, exp, jobs=2, progress=False)
         assert {p: p.stat().st_mtime_ns for p in stamps} == stamps and len(again) == len(scores)
+    quality = run_dir / "designs.csv"
+    assert quality.exists() == (n > 2), "a run on designs keeps their discrepancies beside its sets"
+    if n > 2:
+        kept = pd.read_csv(quality)
+        assert list(kept["set"]) == ["validation", "train", "test"] and (kept["discrepancy"] > 0).all()
     page = report.build(exp).read_text()
     effects = pd.read_csv(exp / "report" / "effects.csv")
     assert set(effects["parameter"]) == set(names) and (effects["total"] >= effects["main"] - 1e-12).all()
+    for key in ("main", "total"):
+        on_design = effects["degree"] != "exact"
+        inside = (effects[f"{key}_low"] <= effects[key] + 1e-12) & (effects[key] <= effects[f"{key}_high"] + 1e-12)
+        assert inside[on_design].all() and effects.loc[~on_design, f"{key}_low"].isna().all()
+    assert {"q2", "degree", "terms", "unexplained", "reliable"} <= set(effects.columns)
+    for _, row in effects[~effects["reliable"]].iterrows():
+        assert f"withheld (Q2 {row['q2']:.2f}" in page
     assert (exp / "report" / f"main-effects-{task}.png").exists() and f"{task}: main effects" in page
     heat_maps = sorted(p.name for p in (exp / "report").glob(f"pd-{task}-*.png"))
     if n > 1:  # the pair that matters most, and the pair asked for (unless it is that pair)
@@ -200,7 +212,7 @@ def test_a_bipedal_leg_parameter_changes_that_leg_and_roughness_only_the_terrain
         ({"gravity": {"outer": [-1, 12]}}, r"space.gravity.outer: .*'gravity' must be finite, positive"),
         ({"foot": {"step": 0}}, r"space.foot.step must be a number in \(0, "),
         ({"foot": {"range": [0.1, 0.2]}}, r"space.foot.range: unknown key; allowed: train, outer, step"),
-        ({"foot": {}, "design": "grid"}, r"space.design must be one of sobol, lhs"),
+        ({"foot": {}, "design": "grid"}, r"space.design must be one of lhs, sobol"),
         ({"design": "lhs"}, r"space names no parameter; allowed: thigh, shin"),
         ("wide", r"space must be one of paper"),
         ({"foot": {}, "set_size": 10**6}, r"space.set_size must be at most 100,000 morphologies"),
@@ -233,7 +245,7 @@ def test_a_bad_space_is_refused_naming_the_key_and_the_allowed_values(space, mat
         (
             {"name": "incremental", "order": "param2-fastest"},
             {"thigh_left": {}, "thigh_right": {}, "foot": {}},
-            "names two parameters; this task has 3",
+            "names two parameters; this space has 3",
         ),
     ],
 )
@@ -289,7 +301,8 @@ def test_validation_holds_36_morphologies_in_any_dimension_and_a_design_is_repro
         c = tasks.spaced("ant", {**eight, "design": design, "design_seed": 1})
         assert a.sets_csv() == b.sets_csv() != c.sets_csv()
         val, train, test = a.validation_grid(), a.train_grid(), a.test_set()
-        assert len(train) == len(test) == a.set_size and len(np.unique(val, axis=0)) == 36
+        size = 36 if design == "lhs" else 32  # Sobol's balance needs a power of two
+        assert len(train) == len(test) == a.set_size and len(np.unique(val, axis=0)) == size
         assert np.all((val >= a.train_low) & (val <= a.train_high))
         assert not np.any(np.all((test >= a.train_low) & (test <= a.train_high), axis=1)), "no test point in the box"
         outer = np.array([p.outer for p in a.varied])
@@ -330,7 +343,7 @@ def test_on_an_additive_function_over_an_8d_design_the_main_effects_are_within_0
     variances = np.array([part(k, low[k] + fine * (high[k] - low[k])).var() for k in range(8)])
     exact = variances / variances.sum()
     found = decomposition.effects(points, values, low, high)
-    assert found["estimator"].startswith("degree-2 Legendre chaos")
+    assert found["estimator"].startswith("degree-") and found["reliable"] and found["q2"] > 0.99
     assert np.abs(found["main"] - exact).max() < 0.01
     assert np.abs(found["total"] - found["main"]).max() < 0.01, "an additive function has no interactions"
 
@@ -428,10 +441,10 @@ def test_the_variants_of_a_task_vary_the_same_parameters_but_may_train_on_other_
     from morphgen import experiment
 
     base = {"name": "x", "tasks": ["walker2d"], "run": {"space": {"foot": {}, "gravity": {}}}}
-    boxes = {"narrow": {"train_box": {"foot": [0.09, 0.11]}}, "wide": {}}
+    boxes = {"narrow": {"train_box": {"foot": [0.1, 0.125]}}, "wide": {}}
     spec = experiment.spec_from_dict({**base, "variants": boxes})
     assert [cfgmod.task_of(spec.variant_config("walker2d", v)).varied[0].train for v in boxes] == [
-        (0.09, 0.11),
+        (0.1, 0.125),
         (0.075, 0.15),
     ]
     lines = experiment.describe(spec)
@@ -457,3 +470,131 @@ def test_the_authors_split_is_refused_for_a_space_of_designs_before_any_run():
     with pytest.raises(ConfigError, match=r"scoring.split on ant: .*authors' grids.*use split = \"box\""):
         experiment.spec_from_dict(spec)
     experiment.spec_from_dict({**spec, "run": {}})  # the paper's space takes it
+
+
+@pytest.mark.parametrize("name", ["bipedal", "walker2d", "ant"])
+def test_every_joint_sits_on_the_limbs_it_joins_across_each_parameter_s_whole_range(name):
+    from morphgen import testing
+
+    testing.check_joints(name)
+
+
+def test_the_walker_s_ankle_stays_at_the_shin_s_end_at_every_foot_length():
+    import mujoco
+
+    task = tasks.get("walker2d")
+    for foot in (0.02, 0.05, 0.1, 0.15, 0.5):
+        model = task.make_env({"foot": foot}).model
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        for side in ("", "_left"):
+            ankle = data.xanchor[model.joint(f"foot{side}_joint").id]
+            shin = model.geom(f"leg{side}_geom")
+            bottom = data.geom_xpos[shin.id] - data.geom_xmat[shin.id].reshape(3, 3)[:, 2] * shin.size[1]
+            assert np.abs(ankle - bottom).max() < 1e-12, f"foot {foot}: the ankle is off the shin's end"
+
+
+@pytest.mark.parametrize(
+    ("settings", "match"),
+    [
+        (
+            {"space": {"foot": {"train": [0.08, 0.12]}}},
+            r"space.foot.train \[0.08, 0.12\] is not a whole number of steps of 0.025",
+        ),
+        (
+            {"space": {"foot": {"outer": [0.05, 0.5], "step": 0.3}}},
+            r"space.foot.outer \[0.05, 0.5\] .*\(e.g. \[0.05, 0.35\]\) or",
+        ),
+        (
+            {"train_box": {"thigh": [0.3, 0.415]}},
+            r"train_box.thigh \[0.3, 0.415\] .*\(e.g. \[0.3, 0.4\] or \[0.3, 0.425\]",
+        ),
+        ({"space": {"foot": {"train": [0.1, 0.14]}}}, r"space.foot.train \[0.1, 0.14\] is not a whole number"),
+        (
+            {"space": {"foot": {"train": [0.075, 0.125]}}, "train_box": {"foot": [0.1, 0.15]}},
+            r"train_box.foot \[0.1, 0.15\] is not inside space.foot.train \[0.075, 0.125\]: train_box narrows",
+        ),
+    ],
+)
+def test_a_range_its_step_does_not_divide_or_a_train_box_wider_than_the_space_s_is_refused(settings, match):
+    with pytest.raises(ConfigError, match=match):
+        cfgmod.resolved({"task": "walker2d", **settings})
+
+
+def test_train_box_narrows_a_training_range_the_space_gives_and_sets_one_it_does_not():
+    narrowed = cfgmod.resolved(
+        {"task": "walker2d", "space": {"foot": {"train": [0.075, 0.15]}}, "train_box": {"foot": [0.1, 0.125]}}
+    )
+    assert narrowed.space["foot"]["train"] == [0.1, 0.125] == narrowed.train_box["foot"]
+    widened = cfgmod.resolved({"task": "walker2d", "space": {"foot": {}}, "train_box": {"foot": [0.05, 0.2]}})
+    assert widened.space["foot"]["train"] == [0.05, 0.2]
+    assert cfgmod.resolved(narrowed.to_dict()).to_dict() == narrowed.to_dict()
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {"task": "walker2d"},
+        {"task": "walker2d", "train_box": {"thigh": [0.3, 0.4]}},
+        {"task": "walker2d", "space": {"foot": {"train": [0.1, 0.125]}, "thigh_left": {}}},
+        {"task": "walker2d", "space": {"thigh_left": {}, "shin_left": {}, "foot": {}}},
+        {"task": "bipedal", "space": {"leg_width_1": {}, "terrain_roughness": {"outer": [0.0, 2.0]}}},
+        {"task": "ant", "train_box": {"upper_leg": [0.6, 1.2]}},
+    ],
+)
+def test_no_set_point_leaves_its_box_or_a_limit_and_no_body_is_in_both_the_training_and_the_test_set(settings):
+    task = cfgmod.task_of(cfgmod.resolved(settings))
+    sets = task.sets()
+    train_box = np.array([p.train for p in task.varied])
+    outer = np.array([p.outer for p in task.varied])
+    limits = np.array([p.limits for p in task.varied])
+    for name, points in sets.items():
+        box = train_box if name != "test" else outer
+        assert np.all((points >= box[:, 0] - 1e-12) & (points <= box[:, 1] + 1e-12)), name
+        assert np.all((points >= limits[:, 0]) & (points <= limits[:, 1])), name
+    train, test = ({tuple(row) for row in sets[k].round(9).tolist()} for k in ("train", "test"))
+    assert not train & test, "a body scored as both train and test"
+
+
+def test_roughness_0_is_flat_ground_and_1_gymnasium_s_terrain():
+    import gymnasium as gym
+
+    task = tasks.get("bipedal")
+    flat = task.make_env({"terrain_roughness": 0.0})
+    flat.reset(seed=4)
+    assert np.ptp(flat.terrain_y) == 0.0
+    ours, theirs = task.make_env({"terrain_roughness": 1.0}), gym.make("BipedalWalker-v3").unwrapped
+    ours.reset(seed=4)
+    theirs.reset(seed=4)
+    assert ours.terrain_y == theirs.terrain_y
+
+
+def test_the_effects_chart_has_a_panel_per_variant_for_any_number_and_one_legend(tmp_path, monkeypatch):
+    from morphgen.analysis import figures, report
+
+    task = tasks.spaced("walker2d", {"thigh_left": {}, "shin_left": {}, "foot": {}})
+    rng = np.random.default_rng(0)
+    variants = ["random", "uniform", "beta", "bandit", "alp-gmm"]
+    rows = []
+    for v in variants:
+        main = rng.uniform(0, 0.3, 3)
+        for k, name in enumerate(task.param_names):
+            rows.append(
+                {
+                    "task": "walker2d", "variant": v, "parameter": name, "main": main[k],
+                    "main_low": main[k] - 0.01, "main_high": main[k] + 0.01, "total": main[k] + 0.05,
+                    "total_low": main[k], "total_high": main[k] + 0.1, "unexplained": 0.05, "q2": 0.9,
+                    "degree": 3, "terms": 20, "reliable": v != "bandit", "estimator": "chaos",
+                }
+            )  # fmt: skip
+    table = pd.DataFrame(rows, columns=report.EFFECT_COLUMNS)
+    drawn = {}
+    monkeypatch.setattr(figures, "_save", lambda fig, out, name: drawn.setdefault("fig", fig))
+    figures.effects(table, task, tmp_path)
+    fig = drawn["fig"]
+    titled = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title().split(" (")[0] for ax in titled] == variants, "each variant in its own panel"
+    assert "not reliable" in titled[3].get_title()
+    assert all(ax.get_xlabel() and ax.get_ylabel() for ax in titled if ax.get_subplotspec().is_first_col())
+    assert all(ax.get_xlabel() for ax in titled)
+    assert len(fig.legends) == 1 and not any(ax.get_legend() for ax in fig.axes)

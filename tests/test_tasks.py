@@ -272,6 +272,6 @@ def test_tasks_declare_their_renderer_and_two_parameter_tools_refuse_other_count
         decomposition.as_grid(grid, np.zeros(len(grid)))
     with pytest.raises(ConfigError, match="'feature-curriculum' orders two or more parameters; this space has 1"):
         schedules.make("feature-curriculum", low[:1], high[:1], grid[:2, :1])
-    with pytest.raises(ConfigError, match="'param2-fastest' names two parameters; this task has 3"):
+    with pytest.raises(ConfigError, match="'param2-fastest' names two parameters; this space has 3"):
         schedules.make("incremental", low, high, grid, order="param2-fastest")
     assert schedules.make("incremental", low, high, grid).propose(1, None).tolist() == [1.0, 0.0, 0.0]

@@ -272,7 +272,7 @@ def check(cfg: RunConfig) -> None:
         if not isinstance(bounds, list | tuple) or len(bounds) != 2:
             raise ConfigError(f"train_box.{key} must be [low, high], got {bounds!r}")
     try:
-        task = task.with_space(cfg.space).with_train_box(cfg.train_box)
+        task = tasks.spaced(cfg.task, cfg.space, cfg.train_box)
         schedules.make(
             cfg.schedule.name, task.train_low, task.train_high, task.validation_grid(), **cfg.schedule.settings
         )

@@ -10,14 +10,17 @@ In N dimensions (``effects``) each parameter has a *main effect* (the share of t
 alone explains, Sobol's first-order index) and a *total effect* (the share it takes part in, its
 interactions included). On a full grid both are exact (the functional ANOVA of the grid, with
 equal weight per point; with two parameters the main effects are ``variance_shares``'). On a design
-they are those of a Legendre polynomial chaos fitted by least squares (Sudret 2008, "Global
-sensitivity analysis using polynomial chaos expansions"): total degree 2 where the design has at
-least twice as many points as terms, degree 1 (no interactions: total = main) otherwise.
+they are those of a Legendre polynomial chaos fitted by least squares (Sudret 2008) whose basis is
+chosen by its corrected leave-one-out error (Blatman & Sudret 2011): each comes with the fit's
+leave-one-out Q², a residual-bootstrap interval and the share no parameter explains, and is
+``reliable`` only where Q² >= ``RELIABLE_Q2``.
 """
 
 from __future__ import annotations
 
-import itertools
+import functools
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -71,20 +74,47 @@ def is_full_grid(morphologies: np.ndarray) -> bool:
 
 
 GRID_ESTIMATOR = "exact (functional ANOVA of the full grid)"
+RELIABLE_Q2 = 0.5
+"""Below this leave-one-out Q² a chaos predicts less than half the variance of the points it did not
+see: its effects are not reliable, and the report withholds them."""
+BOOTSTRAP = 200
+"""Residual-bootstrap refits behind each effect's 95% interval."""
+MAX_TERMS = 300
+"""The largest basis tried: fitting costs grow with its square, and 300 terms already resolve the
+Ishigami function's effects to 0.003."""
+Q_NORMS = (1.0, 0.75, 0.5)
+"""Hyperbolic truncations tried at each degree (1: the full total-degree basis; smaller keeps fewer
+interactions, so high degrees fit in few points: Blatman & Sudret 2011)."""
 
 
 def effects(morphologies: np.ndarray, values: np.ndarray, low: Any = None, high: Any = None) -> dict[str, Any]:
-    """Each parameter's ``main`` and ``total`` effect (shares of the variance of ``values``) and the
-    ``estimator`` that gave them: exact on a full grid, else a polynomial chaos over the box
-    [low, high] (default: the points' own range). All zero if ``values`` is constant."""
+    """Each parameter's ``main`` and ``total`` effect (shares of the variance of ``values``), their 95%
+    intervals (``main_ci``, ``total_ci``: rows of [low, high]), and how sure they are: exact on a full
+    grid (no interval), else those of a polynomial chaos over the box [low, high] (default: the
+    points' own range) with its leave-one-out ``q2``, ``degree``, ``terms``, the ``unexplained`` share
+    and whether it is ``reliable`` (q2 >= ``RELIABLE_Q2``). All zero if ``values`` is constant."""
     points = np.asarray(morphologies, dtype=float)
     values = np.asarray(values, dtype=float)
+    d = points.shape[1]
     if is_full_grid(points):
         main, total = _grid_effects(points, values)
-        return {"main": main, "total": total, "estimator": GRID_ESTIMATOR}
+        nan = np.full((d, 2), np.nan)
+        return {
+            "main": main,
+            "total": total,
+            "main_ci": nan,
+            "total_ci": nan.copy(),
+            "estimator": GRID_ESTIMATOR,
+            "q2": 1.0,
+            "degree": None,
+            "terms": None,
+            "unexplained": 0.0,
+            "reliable": True,
+            "surrogate": None,
+        }
     low = points.min(axis=0) if low is None else np.asarray(low, dtype=float)
     high = points.max(axis=0) if high is None else np.asarray(high, dtype=float)
-    return _chaos_effects(points, values, low, high)
+    return chaos(points, values, low, high).effects()
 
 
 def _grid_effects(points: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -100,65 +130,195 @@ def _grid_effects(points: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, n
     return main, total
 
 
-def _chaos_effects(points: np.ndarray, values: np.ndarray, low: np.ndarray, high: np.ndarray) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Chaos:
+    """A Legendre polynomial chaos fitted to ``values`` over the box [low, high] (Sudret 2008): its
+    multi-indices, coefficients, leave-one-out residuals and Q²; it predicts, and gives the effects."""
+
+    indices: tuple[tuple[int, ...], ...]
+    """Every term but the constant's: a degree per parameter."""
+    coef: np.ndarray
+    """The constant's coefficient first, then one per index."""
+    low: np.ndarray
+    high: np.ndarray
+    loo: np.ndarray
+    """Each point's leave-one-out residual: its value minus the prediction of a fit without it."""
+    q2: float
+    """1 - (corrected) leave-one-out error / the values' variance: how much of the variance of
+    points it did not see the fit predicts (1: all; 0: no better than the mean)."""
+    n: int
+    solver: np.ndarray = field(repr=False, compare=False)
+    """The matrix that maps values to coefficients: (X^T X)^-1 X^T."""
+
+    @property
+    def degree(self) -> int:
+        return max((sum(a) for a in self.indices), default=0)
+
+    @property
+    def residual_variance(self) -> float:
+        """The variance the chaos does not explain: the mean squared leave-one-out residual."""
+        return float(fixedmath.sum_leading(self.loo**2) / len(self.loo))
+
+    def predict(self, points: np.ndarray) -> np.ndarray:
+        """The chaos at ``points`` (rows)."""
+        return fixedmath.matmul(_basis(points, self.low, self.high, self.indices), self.coef[:, None])[:, 0]
+
+    def marginal(self, keep: Sequence[int], points: np.ndarray) -> np.ndarray:
+        """The chaos averaged over every parameter not in ``keep`` (uniformly over the box), at
+        ``points`` (rows of every parameter; only ``keep``'s columns matter): the constant and the
+        terms of ``keep``'s parameters alone, since every other term averages to 0."""
+        kept = [k for k, a in enumerate(self.indices) if all(j in keep for j, e in enumerate(a) if e)]
+        indices = [self.indices[k] for k in kept]
+        coef = np.concatenate([self.coef[:1], self.coef[1:][kept]])
+        return fixedmath.matmul(_basis(np.asarray(points, float), self.low, self.high, indices), coef[:, None])[:, 0]
+
+    def shares(self, coef: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """Main and total shares, and the unexplained one, of the chaos with coefficients ``coef``
+        (rows: the constant then the indices; columns: draws). Shares are of the chaos's variance
+        plus the residual variance, so that what the fit does not explain is not shared out."""
+        parts = coef[1:] ** 2
+        d = len(self.low)
+        main, total = np.zeros((d, coef.shape[1])), np.zeros((d, coef.shape[1]))
+        for row, alpha in zip(parts, self.indices, strict=True):
+            used = [j for j, k in enumerate(alpha) if k]
+            for j in used:
+                total[j] += row
+            if len(used) == 1:
+                main[used[0]] += row
+        explained = fixedmath.sum_leading(parts) if len(parts) else np.zeros(coef.shape[1])
+        var = explained + self.residual_variance
+        safe = np.where(var > 0, var, 1.0)
+        return main / safe, total / safe, self.residual_variance / safe
+
+    def effects(self) -> dict[str, Any]:
+        """``effects``' answer for this chaos, with residual-bootstrap 95% intervals (``BOOTSTRAP``
+        refits of the fitted values plus resampled leave-one-out residuals, seeded, CPU-independent)."""
+        main, total, unexplained = (x[..., 0] if np.ndim(x) else x for x in self.shares(self.coef[:, None]))
+        bmain, btotal, _ = self.shares(self._bootstrap())
+        q = f"{self.q2:.2f}"
+        return {
+            "main": main,
+            "total": total,
+            "main_ci": _interval(bmain, main),
+            "total_ci": _interval(btotal, total),
+            "estimator": f"degree-{self.degree} Legendre chaos, {len(self.indices) + 1} terms, "
+            f"least squares on {self.n} points (leave-one-out Q2 {q})",
+            "q2": self.q2,
+            "degree": self.degree,
+            "terms": len(self.indices) + 1,
+            "unexplained": float(unexplained),
+            "reliable": bool(self.q2 >= RELIABLE_Q2),
+            "surrogate": self,
+        }
+
+    def _bootstrap(self) -> np.ndarray:
+        """Coefficients refitted to fitted values plus leave-one-out residuals drawn with replacement."""
+        rng = np.random.default_rng(20240708)  # fixed: the intervals are the same on every run of the report
+        picks = rng.integers(0, self.n, size=(self.n, BOOTSTRAP))
+        return self.coef[:, None] + fixedmath.matmul(self.solver, self.loo[picks])
+
+
+def _interval(draws: np.ndarray, estimate: np.ndarray) -> np.ndarray:
+    """Per row of ``draws``: its 2.5% and 97.5% percentiles, widened to hold ``estimate``. A share is a
+    sum of squared coefficients, whose bootstrap lies above it on average (the square of a noisy
+    coefficient), so near 0 every draw can exceed the estimate: the interval then starts at it."""
+    low, high = np.percentile(draws, [2.5, 97.5], axis=1)
+    return np.stack([np.minimum(low, estimate), np.maximum(high, estimate)], axis=1)
+
+
+def chaos(points: np.ndarray, values: np.ndarray, low: np.ndarray, high: np.ndarray) -> Chaos:
+    """The chaos whose basis (total degree and hyperbolic truncation ``Q_NORMS``, at most half as many
+    terms as points and ``MAX_TERMS``) has the smallest corrected leave-one-out error (Blatman &
+    Sudret 2011), degrees tried upwards until two in a row do no better. The same bits on every CPU."""
+    points, values = np.asarray(points, dtype=float), np.asarray(values, dtype=float)
     n, d = points.shape
-    degree = 2 if n >= 2 * _terms(d, 2) else 1
-    indices = [a for a in itertools.product(range(degree + 1), repeat=d) if 0 < sum(a) <= degree]
-    unit = 2 * (points - low) / np.where(high > low, high - low, 1.0) - 1  # onto [-1, 1]
-    # orthonormal Legendre polynomials under the uniform measure: sqrt(2k + 1) P_k
-    basis = [
-        np.stack([legendre.legval(unit[:, j], np.eye(degree + 1)[k]) * np.sqrt(2 * k + 1) for k in range(degree + 1)])
+    best: Chaos | None = None
+    best_error, worse = float("inf"), 0
+    seen: set[tuple[tuple[int, ...], ...]] = set()
+    degree = 1
+    while worse < 2:
+        tried = False
+        degree_best = float("inf")
+        for q in Q_NORMS:
+            indices = _indices(d, degree, q)
+            if indices in seen or len(indices) + 1 > _most_terms(n):
+                continue
+            seen.add(indices)
+            tried = True
+            fit, error = _fit(points, values, low, high, indices)
+            degree_best = min(degree_best, error)
+            if error < best_error:
+                best, best_error = fit, error
+        if not tried and all(len(_indices(d, degree, q)) + 1 > _most_terms(n) for q in Q_NORMS):
+            break
+        worse = 0 if degree_best <= best_error else worse + 1
+        degree += 1
+    if best is None:
+        best, _ = _fit(points, values, low, high, ())
+    return best
+
+
+def _most_terms(n: int) -> int:
+    return min(max(n // 2, 2), MAX_TERMS)
+
+
+@functools.cache
+def _indices(d: int, degree: int, q: float) -> tuple[tuple[int, ...], ...]:
+    """Multi-indices alpha != 0 with (sum alpha_i^q)^(1/q) <= degree, by total degree then lexically."""
+    budget = degree**q + 1e-9
+
+    def grow(prefix: tuple[int, ...], used: float) -> Iterator[tuple[int, ...]]:
+        if len(prefix) == d:
+            yield prefix
+            return
+        for k in range(degree + 1):
+            if used + k**q > budget or sum(prefix) + k > degree:
+                break
+            yield from grow((*prefix, k), used + k**q)
+
+    found = [a for a in grow((), 0.0) if sum(a) > 0]
+    return tuple(sorted(found, key=lambda a: (sum(a), [-k for k in a])))
+
+
+def _basis(points: np.ndarray, low: np.ndarray, high: np.ndarray, indices: Sequence[tuple[int, ...]]) -> np.ndarray:
+    """The design matrix: a column of ones, then each index's product of orthonormal Legendre
+    polynomials (sqrt(2k + 1) P_k, under the uniform measure on [-1, 1]) of the scaled points."""
+    n, d = points.shape
+    top = max((max(a) for a in indices), default=0)
+    unit = 2 * (points - low) / np.where(high > low, high - low, 1.0) - 1
+    per_axis = [
+        np.stack([legendre.legval(unit[:, j], np.eye(top + 1)[k]) * np.sqrt(2 * k + 1) for k in range(top + 1)])
         for j in range(d)
     ]
-    design = np.ones((n, len(indices) + 1))
+    x = np.ones((n, len(indices) + 1))
     for col, alpha in enumerate(indices, start=1):
         for j, k in enumerate(alpha):
             if k:
-                design[:, col] *= basis[j][k]
-    coef = _least_squares(design, values)[1:]
-    parts = coef**2
-    var = parts.sum()
-    main, total = np.zeros(d), np.zeros(d)
-    if var > 0:
-        for share, alpha in zip(parts / var, indices, strict=True):
-            used = [j for j, k in enumerate(alpha) if k]
-            for j in used:
-                total[j] += share
-            if len(used) == 1:
-                main[used[0]] += share
-    return {"main": main, "total": total, "estimator": f"degree-{degree} Legendre chaos, least squares ({n} points)"}
+                x[:, col] *= per_axis[j][k]
+    return x
 
 
-def _least_squares(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """The coefficients c minimising |x c - y|, the same bits on any CPU: the normal equations summed
-    in a fixed order (``fixedmath.sum_leading``, not a BLAS) and solved by Gaussian elimination on
-    Python floats; a column that depends on earlier ones gets 0. The chaos basis is orthonormal, so
-    the normal equations are well conditioned (x^T x is about n times the identity)."""
-    gram = fixedmath.sum_leading(x[:, :, None] * x[:, None, :]).tolist()
-    rhs = fixedmath.sum_leading(x * y[:, None]).tolist()
-    m = len(rhs)
-    scale = max(abs(gram[k][k]) for k in range(m)) or 1.0
-    rows = [[*gram[k], rhs[k]] for k in range(m)]
-    pivots: list[int] = []
-    for col in range(m):
-        r = max(range(len(pivots), m), key=lambda i: abs(rows[i][col]), default=None)
-        if r is None or abs(rows[r][col]) <= 1e-12 * scale:
-            continue
-        top = len(pivots)
-        rows[top], rows[r] = rows[r], rows[top]
-        for i in range(m):
-            if i != top and rows[i][col] != 0.0:
-                factor = rows[i][col] / rows[top][col]
-                rows[i] = [a - factor * b for a, b in zip(rows[i], rows[top], strict=True)]
-        pivots.append(col)
-    coef = np.zeros(m)
-    for top, col in enumerate(pivots):
-        coef[col] = rows[top][m] / rows[top][col]
-    return coef
-
-
-def _terms(d: int, degree: int) -> int:
-    return sum(1 for a in itertools.product(range(degree + 1), repeat=d) if sum(a) <= degree)
+def _fit(
+    points: np.ndarray, values: np.ndarray, low: np.ndarray, high: np.ndarray, indices: tuple[tuple[int, ...], ...]
+) -> tuple[Chaos, float]:
+    """The least-squares chaos on ``indices`` and its corrected leave-one-out error: the closed form
+    e_i / (1 - h_i) of the hat matrix's diagonal h, times Chapelle's correction for the number of
+    terms (n / (n - m) (1 + tr(C^-1) / n), C = X^T X / n), which penalises a basis near saturation."""
+    x = _basis(points, low, high, indices)
+    n, m = x.shape
+    inv = fixedmath.inverse(fixedmath.matmul(x.T, x))
+    solver = fixedmath.matmul(inv, x.T)  # coefficients = solver @ values
+    coef = fixedmath.matmul(solver, values[:, None])[:, 0]
+    fitted = fixedmath.matmul(x, coef[:, None])[:, 0]
+    hat = fixedmath.sum_leading((fixedmath.matmul(x, inv) * x).T)
+    loo = (values - fitted) / np.maximum(1 - hat, 1e-12)
+    raw = float(fixedmath.sum_leading(loo**2) / n)
+    trace = float(fixedmath.sum_leading(np.diag(inv) * n)) if m else 0.0
+    error = raw * (n / max(n - m, 1)) * (1 + trace / n)
+    centred = values - fixedmath.sum_leading(values) / n
+    var = float(fixedmath.sum_leading(centred**2) / n)
+    q2 = 1.0 - error / var if var > 0 else 1.0
+    return Chaos(indices=indices, coef=coef, low=low, high=high, loo=loo, q2=q2, n=n, solver=solver), error
 
 
 def discriminative(grid: np.ndarray) -> int:

@@ -83,3 +83,43 @@ def sum_leading(terms: np.ndarray) -> np.ndarray:
         np.add(terms[:half], terms[m - half : m], out=terms[:half])
         m -= half
     return terms[0]
+
+
+def matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` as a new array, its sums taken over the inner axis first to last in plain
+    elementwise IEEE operations (no BLAS), so the same bits on every CPU."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    out = np.zeros((a.shape[0], b.shape[1]))
+    for k in range(a.shape[1]):
+        out += a[:, k : k + 1] * b[k]
+    return out
+
+
+def inverse(a: np.ndarray, tolerance: float = 1e-12) -> np.ndarray:
+    """The inverse of the symmetric matrix ``a`` by Gauss-Jordan elimination with partial pivoting,
+    in elementwise IEEE operations (the same bits on every CPU). A column whose pivot falls below
+    ``tolerance`` times the largest diagonal entry depends on earlier ones: its row and column of
+    the result are 0 and the rest is the inverse of what remains (so coefficients solved with it are
+    0, as a minimum-norm solution sets them)."""
+    a = np.asarray(a, dtype=np.float64)
+    m = len(a)
+    work = np.concatenate([a, np.eye(m)], axis=1)
+    scale = float(np.max(np.abs(np.diag(a)))) if m else 1.0
+    kept: list[int] = []
+    for col in range(m):
+        top = len(kept)
+        r = top + int(np.argmax(np.abs(work[top:, col])))
+        if abs(work[r, col]) <= tolerance * (scale or 1.0):
+            continue
+        work[[top, r]] = work[[r, top]]
+        factors = work[:, col] / work[top, col]
+        factors[top] = 0.0
+        work -= factors[:, None] * work[top]
+        work[top] /= work[top, col]
+        kept.append(col)
+        if len(kept) == m:
+            return work[:, m:]
+    out = np.zeros((m, m))
+    if kept:
+        out[np.ix_(kept, kept)] = inverse(a[np.ix_(kept, kept)], tolerance)
+    return out

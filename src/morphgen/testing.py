@@ -129,6 +129,29 @@ def check_task(name: str, steps: int = 60) -> None:
             raise PluginError(f"{entry}: its lockstep: {exc}") from None
 
 
+def check_joints(name: str, values: int = 5) -> None:
+    """Every hinge of task ``name`` sits on the two limbs it joins (``tasks.limbs``) at ``values``
+    evenly spaced values of each parameter across its whole range (its limits), one at a time."""
+    from morphgen.tasks import limbs
+
+    task = tasks.get(name)
+    for p in task.params:
+        for value in np.linspace(*p.limits, values).tolist():
+            env = task.make_env(morphology={p.name: value})
+            try:
+                env.reset(seed=0)
+                found, tolerance = limbs.gaps(env)
+                off = {j: g for j, g in found.items() if max(g) > tolerance}
+            finally:
+                env.close()
+            if off:
+                joint, (own, parent) = next(iter(off.items()))
+                raise PluginError(
+                    f"task {name!r} at {p.name} = {value:g}: joint {joint} lies {max(own, parent):.3g} off "
+                    f"the limbs it joins (child {own:.3g}, parent {parent:.3g}); off: {', '.join(off)}"
+                )
+
+
 def check_backend(name: str, task: str = "walker2d", workers: int = 2) -> None:
     """Backend ``name`` returns, bit for bit, what running the episodes here one batch at a time returns."""
     the_task = tasks.get(task)

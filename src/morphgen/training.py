@@ -103,7 +103,7 @@ def _train_new(
     def start(trainer: Trainer, lock: RunLock) -> None:
         store.create(_stored(cfg, here), force=force)
         lock.acquire()
-        store.record_sets(trainer.task.sets_csv())
+        store.record_sets(trainer.task.sets_csv(), trainer.task.designs_csv())
 
     return _run(cfg, store, start, progress, new=True)
 
@@ -137,7 +137,7 @@ def _train_resumed(
         lock.acquire()
         store.remove_temporaries()
         trainer.restore()
-        store.record_sets(trainer.task.sets_csv())
+        store.record_sets(trainer.task.sets_csv(), trainer.task.designs_csv())
         history = kernels.history_after(previous, trainer.generation, here)
         records = {kernels.HISTORY: history} if len(history) > 1 else {}
         if kernels.SCORED_WITH in previous:

@@ -6,6 +6,7 @@ them) and writes ``<out>/<name>.png`` and ``.pdf``, returning the PNG's path.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import matplotlib
@@ -16,6 +17,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Rectangle
 
+from morphgen.decomposition import Chaos
 from morphgen.errors import ConfigError
 from morphgen.tasks import Task
 
@@ -228,57 +230,110 @@ def _morphology_means(scores: pd.DataFrame, task: Task) -> dict[str, pd.DataFram
     return {v: rows.groupby(names)["score"].mean().reset_index() for v, rows in cell.groupby("variant", sort=False)}
 
 
-def main_effects(scores: pd.DataFrame, task: Task, out: Path) -> Path:
-    """One panel per parameter: the mean score per morphology, averaged over the others within each of
-    the parameter's values (bins on a design), one line per variant: how the score moves with it."""
+CURVE_POINTS = 41
+"""Points along a parameter's outer range at which a surrogate's main effect is drawn."""
+
+
+def _surrogate_of(surrogates: Mapping[tuple[str, str], Chaos | None] | None, task: Task, variant: str) -> Chaos | None:
+    return None if surrogates is None else surrogates.get((task.name, variant))
+
+
+def _what(surrogates: Mapping[tuple[str, str], Chaos | None] | None, task: Task) -> str:
+    """What the curves of ``task`` are, for the figure's title."""
+    fits = [c for (name, _), c in (surrogates or {}).items() if name == task.name and c is not None]
+    if not fits:
+        return "mean over the other parameters (a full grid, every cell once)"
+    q2 = ", ".join(f"{c.q2:.2f}" for c in fits)
+    return f"chaos surrogate averaged over the other parameters (leave-one-out Q2 {q2})"
+
+
+def main_effects(
+    scores: pd.DataFrame, task: Task, out: Path, surrogates: Mapping[tuple[str, str], Chaos | None] | None = None
+) -> Path:
+    """One panel per parameter, one line per variant: how the score moves with the parameter, the
+    others averaged out uniformly over the outer box. On a design that is the variant's fitted chaos
+    (``decomposition.Chaos.marginal``), not the bin means of a set half of whose points lie in the
+    training box; on a full grid, the mean over the other parameters at each value."""
     means = _morphology_means(scores, task)
     d = len(task.varied)
     cols = min(d, 4)
     rows = -(-d // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(COLUMN * cols / 2, 1.5 * rows + 0.4), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(COLUMN * cols / 2, 1.7 * rows + 0.6), squeeze=False, sharey=True, layout="constrained"
+    )
     for k, p in enumerate(task.varied):
         ax = axes[k // cols][k % cols]
         for v, frame in means.items():
-            level, centres = _levels(frame[p.name].to_numpy(), p.outer)
-            mean = pd.Series(frame["score"].to_numpy()).groupby(level).mean()
-            ax.plot(centres[mean.index], mean.to_numpy(), marker=".", linewidth=1, label=v)
+            chaos = _surrogate_of(surrogates, task, v)
+            if chaos is not None:
+                xs = np.linspace(*p.outer, CURVE_POINTS)
+                at = np.tile((chaos.low + chaos.high) / 2, (len(xs), 1))
+                at[:, k] = xs
+                ax.plot(xs, chaos.marginal([k], at), linewidth=1, label=v)
+            else:
+                level, centres = _levels(frame[p.name].to_numpy(), p.outer)
+                mean = pd.Series(frame["score"].to_numpy()).groupby(level).mean()
+                ax.plot(centres[mean.index], mean.to_numpy(), marker=".", linewidth=1, label=v)
         ax.axvspan(*p.train, color="red", alpha=0.08)
         ax.set_xlabel(_label(task, k))
     for k in range(d, rows * cols):
         axes[k // cols][k % cols].axis("off")
     for r in range(rows):
-        axes[r][0].set_ylabel("mean score")
-    axes[0][0].legend(frameon=False)
-    fig.suptitle(f"{task.name}: main effect of each parameter (training range shaded)", fontsize=7)
+        axes[r][0].set_ylabel("score")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 5), frameon=False, fontsize=6)
+    fig.suptitle(
+        f"{task.name}: main effect of each parameter (training range shaded)\n{_what(surrogates, task)}", fontsize=7
+    )
     return _save(fig, out, f"main-effects-{task.name}")
 
 
-def partial_dependence(scores: pd.DataFrame, task: Task, pair: tuple[int, int], out: Path) -> Path:
-    """Heat maps of one pair of parameters, one panel per variant, one colour scale: the mean score per
-    morphology averaged over the other parameters in each cell (bins on a design), training box in red."""
+def partial_dependence(
+    scores: pd.DataFrame,
+    task: Task,
+    pair: tuple[int, int],
+    out: Path,
+    surrogates: Mapping[tuple[str, str], Chaos | None] | None = None,
+) -> Path:
+    """Heat maps of one pair of parameters, one panel per variant, one colour scale: the score with
+    the other parameters averaged out (a variant's chaos on a design, the cell means on a full grid),
+    training box in red."""
     means = _morphology_means(scores, task)
     (i, j), (pi, pj) = pair, (task.varied[pair[0]], task.varied[pair[1]])
     tables = {}
     for v, frame in means.items():
+        chaos = _surrogate_of(surrogates, task, v)
+        if chaos is not None:
+            ci, cj = np.linspace(*pi.outer, BINS * 2), np.linspace(*pj.outer, BINS * 2)
+            at = np.tile((chaos.low + chaos.high) / 2, (len(ci) * len(cj), 1))
+            at[:, i], at[:, j] = np.tile(ci, len(cj)), np.repeat(cj, len(ci))
+            tables[v] = (chaos.marginal([i, j], at).reshape(len(cj), len(ci)), ci, cj)
+            continue
         li, ci = _levels(frame[pi.name].to_numpy(), pi.outer)
         lj, cj = _levels(frame[pj.name].to_numpy(), pj.outer)
         cells = pd.Series(frame["score"].to_numpy()).groupby([lj, li]).mean().unstack()
         tables[v] = (cells.reindex(index=range(len(cj)), columns=range(len(ci))).to_numpy(), ci, cj)
     lo = min(float(np.nanmin(t[0])) for t in tables.values())
     hi = max(float(np.nanmax(t[0])) for t in tables.values())
+    cols = min(len(tables), 3)
+    rows = -(-len(tables) // cols)
     fig, axes = plt.subplots(
-        1, len(tables), figsize=(COLUMN * min(len(tables), 3) / 1.5, 2.2), squeeze=False, sharey=True
+        rows, cols, figsize=(COLUMN * cols / 1.5, 2.0 * rows + 0.5), squeeze=False, sharey=True, layout="constrained"
     )
     image = None
-    for ax, (v, (grid, ci, cj)) in zip(axes[0], tables.items(), strict=True):
+    for n, (v, (grid, ci, cj)) in enumerate(tables.items()):
+        ax = axes[n // cols][n % cols]
         xe, ye = _centre_edges(ci), _centre_edges(cj)
         image = ax.pcolormesh(xe, ye, grid, vmin=lo, vmax=hi, cmap="viridis_r")
         (x0, x1), (y0, y1) = pi.train, pj.train
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color="red", lw=1))
-        ax.set_title(v)
+        ax.set_title(v, fontsize=7)
         ax.set_xlabel(_label(task, i))
-    axes[0][0].set_ylabel(_label(task, j))
-    fig.colorbar(image, ax=axes[0].tolist(), label="mean score (lower is better)")
+        ax.set_ylabel(_label(task, j))
+    for n in range(len(tables), rows * cols):
+        axes[n // cols][n % cols].axis("off")
+    fig.colorbar(image, ax=axes.ravel().tolist(), label="score (lower is better)")
+    fig.suptitle(f"{task.name}: {_what(surrogates, task)}", fontsize=7)
     return _save(fig, out, f"pd-{task.name}-{pi.name}-{pj.name}")
 
 
@@ -290,21 +345,50 @@ def _centre_edges(centres: np.ndarray) -> np.ndarray:
 
 
 def effects(table: pd.DataFrame, task: Task, out: Path) -> Path:
-    """Per variant, per parameter: its total effect (light) with its main effect (dark) inside it,
-    as shares of the variance of the mean score per morphology."""
+    """One panel per variant (three across, as many rows as needed): each parameter's total effect
+    (light) with its main effect (dark) inside it, 95% intervals as whiskers, and the share no
+    parameter explains; a variant whose fit is not reliable is drawn grey and says so."""
     cell = table[table["task"] == task.name]
     variants = list(dict.fromkeys(cell["variant"]))
-    names = list(task.param_names)
+    names = [*task.param_names, "unexplained"]
     cols = min(len(variants), 3)
-    fig, axes = plt.subplots(1, cols, figsize=(COLUMN * cols / 1.5, 0.6 + 0.2 * len(names)), squeeze=False, sharey=True)
+    rows = -(-len(variants) // cols)
+    fig, axes = plt.subplots(
+        rows,
+        cols,
+        figsize=(COLUMN * cols / 1.5, (0.7 + 0.2 * len(names)) * rows + 0.4),
+        squeeze=False,
+        sharey=True,
+        layout="constrained",
+    )
     for n, v in enumerate(variants):
-        ax = axes[0][n % cols]
-        rows = cell[cell["variant"] == v].set_index("parameter").reindex(names)
-        ax.barh(names, rows["total"], color="tab:blue", alpha=0.35, label="total")
-        ax.barh(names, rows["main"], color="tab:blue", label="main")
+        ax = axes[n // cols][n % cols]
+        rows_v = cell[cell["variant"] == v].set_index("parameter").reindex(list(task.param_names))
+        reliable = bool(rows_v["reliable"].iloc[0])
+        colour = "tab:blue" if reliable else "tab:gray"
+        ax.barh(names[:-1], rows_v["total"], color=colour, alpha=0.35, label="total effect")
+        ax.barh(names[:-1], rows_v["main"], color=colour, label="main effect")
+        ax.barh(names[-1:], rows_v["unexplained"].iloc[:1], color="white", edgecolor="black", hatch="///", lw=0.5,
+                label="explained by no parameter")  # fmt: skip
+        for key, y in (("main", -0.12), ("total", 0.12)):
+            low, high = rows_v[f"{key}_low"].to_numpy(), rows_v[f"{key}_high"].to_numpy()
+            mid = rows_v[key].to_numpy()
+            if np.isfinite(low).any():
+                ax.errorbar(
+                    mid, np.arange(len(mid)) + y, xerr=[mid - low, high - mid], fmt="none", ecolor="black", lw=0.6
+                )
         ax.set_xlim(0, 1)
-        ax.set_title(v)
+        q2 = rows_v["q2"].iloc[0]
+        fit = (
+            "exact" if rows_v["degree"].iloc[0] == "exact" else f"Q2 {q2:.2f}" + ("" if reliable else ", not reliable")
+        )
+        ax.set_title(f"{v} ({fit})", fontsize=7)
         ax.set_xlabel("share of the variance")
+    for n in range(len(variants), rows * cols):
+        axes[n // cols][n % cols].axis("off")
+    for r in range(rows):
+        axes[r][0].set_ylabel("parameter")
     axes[0][0].invert_yaxis()
-    axes[0][0].legend(frameon=False, loc="lower right")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=3, frameon=False, fontsize=6)
     return _save(fig, out, f"effects-{task.name}")

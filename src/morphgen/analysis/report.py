@@ -177,10 +177,20 @@ def _is_paper_shaped(task: tasks.Task) -> bool:
     return len(task.varied) == 2 and task.is_full_grid("train") and task.is_full_grid("test")
 
 
-def _effects_table(scores: pd.DataFrame, exp: Path, spec: Spec) -> pd.DataFrame:
+EFFECT_COLUMNS = [
+    "task", "variant", "parameter", "main", "main_low", "main_high", "total", "total_low", "total_high",
+    "unexplained", "q2", "degree", "terms", "reliable", "estimator",
+]  # fmt: skip
+
+
+def _effects_table(
+    scores: pd.DataFrame, exp: Path, spec: Spec
+) -> tuple[pd.DataFrame, dict[tuple[str, str], decomposition.Chaos | None]]:
     """Per task whose space is not the paper's shape, per variant and parameter: its main and total
-    effect on the mean score per scored morphology (train and test sets together), and the estimator."""
-    rows = []
+    effect on the mean score per scored morphology (train and test sets together) with their 95%
+    intervals, the share no parameter explains, the fit's leave-one-out Q², degree and terms, whether
+    that is reliable, and the estimator; and per (task, variant) the fitted chaos (None: exact)."""
+    rows, surrogates = [], {}
     for (task_name, variant), cell in scores.groupby(["task", "variant"], sort=False):
         task = _task(exp, spec, task_name)
         if _is_paper_shaped(task):
@@ -189,18 +199,59 @@ def _effects_table(scores: pd.DataFrame, exp: Path, spec: Spec) -> pd.DataFrame:
         points = means.index.to_frame().to_numpy()
         low, high = (np.array([p.outer[k] for p in task.varied]) for k in (0, 1))
         found = decomposition.effects(points, means.to_numpy(), low, high)
-        rows.extend(
-            {
-                "task": task_name,
-                "variant": variant,
-                "parameter": name,
-                "main": main,
-                "total": total,
-                "estimator": found["estimator"],
-            }
-            for name, main, total in zip(task.param_names, found["main"], found["total"], strict=True)
-        )
-    return pd.DataFrame(rows, columns=["task", "variant", "parameter", "main", "total", "estimator"])
+        surrogates[(task_name, variant)] = found["surrogate"]
+        for k, name in enumerate(task.param_names):
+            rows.append(
+                {
+                    "task": task_name,
+                    "variant": variant,
+                    "parameter": name,
+                    "main": found["main"][k],
+                    "main_low": found["main_ci"][k][0],
+                    "main_high": found["main_ci"][k][1],
+                    "total": found["total"][k],
+                    "total_low": found["total_ci"][k][0],
+                    "total_high": found["total_ci"][k][1],
+                    "unexplained": found["unexplained"],
+                    "q2": found["q2"],
+                    "degree": found["degree"] if found["degree"] is not None else "exact",
+                    "terms": found["terms"] if found["terms"] is not None else "",
+                    "reliable": found["reliable"],
+                    "estimator": found["estimator"],
+                }
+            )
+    return pd.DataFrame(rows, columns=EFFECT_COLUMNS), surrogates
+
+
+def _shown_effects(effects: pd.DataFrame) -> pd.DataFrame:
+    """The effects table as the page shows it: a row whose fit is not reliable has its numbers
+    withheld, naming its Q² and the threshold, instead of printing them as Sobol indices."""
+    shown = effects.astype(object).copy()
+    poor = ~effects["reliable"].astype(bool)
+    numbers = ["main", "main_low", "main_high", "total", "total_low", "total_high", "unexplained"]
+    for k in np.flatnonzero(poor.to_numpy()):
+        withheld = f"withheld (Q2 {effects['q2'].iloc[k]:.2f} < {decomposition.RELIABLE_Q2})"
+        shown.iloc[k, [shown.columns.get_loc(c) for c in numbers]] = [withheld] + [""] * (len(numbers) - 1)
+    return shown.drop(columns=["reliable"])
+
+
+def _effects_notes(effects: pd.DataFrame) -> list[str]:
+    """A line per (task, variant) whose effects are withheld, and one on what the shares mean."""
+    if effects.empty:
+        return []
+    lines = [
+        "Main and total effects on designs come from a polynomial chaos fitted to the mean score per "
+        "morphology; its leave-one-out Q2 says how much of the variance of points it did not see it "
+        "predicts, and the share it cannot explain is the 'unexplained' column, not spread over the "
+        f"parameters. Effects of a fit with Q2 below {decomposition.RELIABLE_Q2} are withheld."
+    ]
+    for (task, variant), rows in effects.groupby(["task", "variant"], sort=False):
+        if not bool(rows["reliable"].iloc[0]):
+            lines.append(
+                f"{task}/{variant}: the surrogate predicts only Q2 = {rows['q2'].iloc[0]:.2f} of the variance "
+                "(more runs, episodes or scored morphologies would sharpen it): its effects are not reliable"
+            )
+    return lines
 
 
 def _heat_pairs(effects: pd.DataFrame, task: tasks.Task, asked: list[list[str]]) -> list[tuple[int, int]]:
@@ -348,7 +399,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     task_names = list(dict.fromkeys(scores["task"]))
     reported = paper.median_table(compare, means, medians, generations, seed, _in_sample(exp, spec, task_names))
     variance = _variance_table(scores[scores["scoring"] == mode], exp, spec)
-    effects = _effects_table(scores[scores["scoring"] == mode], exp, spec)
+    effects, surrogates = _effects_table(scores[scores["scoring"] == mode], exp, spec)
     judged = {}  # the paper's claims under both aggregates, the chosen one first
     for name, runs in sorted(by_aggregate.items(), key=lambda item: item[0] != aggregate):
         table = pairs if name == aggregate or compare is None else st.pairwise(runs)
@@ -397,13 +448,16 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
                 images.append((f"{task_name}: which parameter matters (share of the heat map's variance)", shares))
         else:
             images.append(
-                (f"{task_name}: which parameter matters (main and total effects)", figures.effects(effects, task, out))
+                (
+                    f"{task_name}: which parameter matters (main and total effects, 95% intervals)",
+                    figures.effects(effects, task, out),
+                )
             )
-            images.append((f"{task_name}: main effects", figures.main_effects(shown_scores, task, out)))
+            images.append((f"{task_name}: main effects", figures.main_effects(shown_scores, task, out, surrogates)))
             heat_pairs = _heat_pairs(effects, task, spec.report.get("pairs", []))
             for i, j in heat_pairs:
                 names = f"{task.param_names[i]} and {task.param_names[j]}"
-                heat = figures.partial_dependence(shown_scores, task, (i, j), out)
+                heat = figures.partial_dependence(shown_scores, task, (i, j), out, surrogates)
                 images.append(
                     (f"{task_name}: mean score over {names}, the others averaged (training box in red)", heat)
                 )
@@ -423,7 +477,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     n_scored = scores.groupby(["task", "variant", "seed"]).ngroups
     versions = _first_config(exp, spec).get("versions", {})
     answers = _answers(shown_summary, shown_pairs, criterion) + _notes(runs, shown_pairs, mode, criterion, aggregate)
-    answers += _paper_notes(reported)
+    answers += _paper_notes(reported) + _effects_notes(effects)
     unfinished = "" if n_scored == expected else " (the experiment is not finished)"
     status = f"{n_scored} of {expected} runs scored{unfinished}"
     sections = [("Summary per task, variant and set", summary), ("Pairwise tests (within a task and set)", pairs)]
@@ -431,7 +485,11 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
         sections.append(("Which parameter matters: shares of the variance over the outer grid", variance))
     if not effects.empty:
         sections.append(
-            ("Which parameter matters: main and total effects (Sobol indices) over the scored sets", effects)
+            (
+                "Which parameter matters: main and total effects over the scored sets (Sobol indices, exact on "
+                "a grid, else of a chaos surrogate with its leave-one-out Q2; 95% intervals)",
+                _shown_effects(effects),
+            )
         )
     if not reported.empty:
         sections.append(("The paper vs this experiment", reported))

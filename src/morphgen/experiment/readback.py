@@ -17,9 +17,11 @@ from morphgen.experiment.runs import lengths_of, run_state
 from morphgen.experiment.spec import Spec, stored_spec
 from morphgen.rollout import backends
 from morphgen.store import (
+    DESIGNS,
     SCORE_COLUMNS,
     SCORE_KEYS,
     SCORES,
+    SETS,
     load_run,
     progress_of,
     read_config,
@@ -138,10 +140,11 @@ def describe_space(task: tasks.Task) -> list[str]:
     or designs, whose validation points are listed (every run of the experiment uses them)."""
     ranges = "; ".join(f"{p.name} {list(p.train)} of {list(p.outer)} {p.unit}" for p in task.varied)
     kinds = []
-    for name, points in task.sets().items():
-        kind = "grid" if task.is_full_grid(name) else f"{task.design} design (seed {task.design_seed})"
-        kinds.append(f"{name} {len(points)} ({kind})")
-    lines = [f"{task.name}: varies {ranges}", f"{task.name}: sets {', '.join(kinds)}; each run keeps them in sets.csv"]
+    for row in task.set_quality():
+        kind = "grid" if row["made_by"] == "grid" else f"{row['made_by']} design (seed {task.design_seed})"
+        kinds.append(f"{row['set']} {row['points']} ({kind}, centred discrepancy {row['discrepancy']:.4f})")
+    kept = SETS if task.designs_csv() is None else f"{SETS}, their discrepancies in {DESIGNS}"
+    lines = [f"{task.name}: varies {ranges}", f"{task.name}: sets {', '.join(kinds)}; each run keeps them in {kept}"]
     if not task.is_full_grid("validation"):
         lines.append(f"{task.name}: validation design ({', '.join(task.param_names)}):")
         lines.extend("  " + ", ".join(f"{v:.4g}" for v in row) for row in task.validation_grid())

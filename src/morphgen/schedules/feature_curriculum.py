@@ -15,18 +15,22 @@ numbers in the space's order (``[3, 1, 2]``: the third first), or ``"auto"``, wh
 run's own validation scores and needs no prior study: the first ``decide_after`` generations (phase
 0) train at the box's centre; once generation ``decide_after - 1`` is validated, each validation
 morphology's scores over those generations are averaged and each parameter's main effect on them
-measured (``decomposition``, as the report's "which parameter matters"); the parameters go in
+measured (``decomposition``, as the report's "which parameter matters": on a design, a chaos whose
+degree is chosen by leave-one-out error, so an optimum mid-range counts); the parameters go in
 order of rising main effect, the most discriminative last (ties: the later parameter first).
 
 ``horizon`` is the number of generations the fraction is of: by default the run's own, filled in
 when the run starts and kept when it is extended (an extended run keeps its phase boundary).
 ``generations.csv`` records each generation's ``phase`` and ``first_param`` (its number; 0 until
-decided), and with more than two parameters the whole ``order`` (``"3-1-2"``).
+decided), and with more than two parameters the whole ``order`` (``"3-1-2"``) and, for ``"auto"``,
+``order_fit``: how sure the order is (``"Q2 0.934"``, ``"Q2 0.312 poor"`` below the report's
+threshold ``decomposition.RELIABLE_Q2``, ``"exact"`` on a grid, ``"undecided"`` before).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +38,7 @@ from morphgen import decomposition
 from morphgen.checks import int_at_least, one_of, unit_interval
 from morphgen.errors import ConfigError
 from morphgen.schedules import make
-from morphgen.schedules.state import FieldState
+from morphgen.schedules.state import FieldState, state_of
 
 ORDERS = ("auto", "param1-first", "param2-first")
 WITHIN = ("uniform", "random", "gaussian", "cauchy", "beta")
@@ -55,6 +59,8 @@ class FeatureCurriculum(FieldState):
     phase: int = field(init=False, default=0)
     seen: int = field(init=False, default=0)
     sums: np.ndarray = field(init=False)
+    fit_q2: float | None = field(init=False, default=None)
+    """The leave-one-out Q² of the fit ``"auto"`` ranked by (None: on a grid, exact, or not decided)."""
 
     def __post_init__(self) -> None:
         n = len(self.low)
@@ -82,6 +88,14 @@ class FeatureCurriculum(FieldState):
             self.ranking = [self.first, 1 - self.first]
         self.sums = np.zeros(len(self.grid))
         self._within = make(self.within, self.low, self.high, self.grid)
+
+    def state(self) -> dict[str, Any]:
+        """The checkpointed fields; ``fit_q2`` only once a fit decided the order, so that a run on a
+        grid (the paper's) checkpoints what it did before the fit was recorded."""
+        out = state_of(self)
+        if out["fit_q2"] is None:
+            del out["fit_q2"]
+        return out
 
     def _order(self) -> list[int]:
         """The parameters (0-based) in the order they start varying; empty until decided."""
@@ -121,8 +135,11 @@ class FeatureCurriculum(FieldState):
                 first = 1 - decomposition.discriminative(decomposition.as_grid(self.grid, means))
                 self.ranking = [first, 1 - first]
             else:
-                mains = decomposition.effects(self.grid, means, self.low, self.high)["main"]
+                found = decomposition.effects(self.grid, means, self.low, self.high)
+                mains = found["main"]
                 self.ranking = sorted(range(len(self.low)), key=lambda k: (mains[k], -k))
+                if found["degree"] is not None:
+                    self.fit_q2 = float(found["q2"])
             self.first = self.ranking[0]
 
     def observe(self, generation: int, morphology: np.ndarray, f: float, pop_best: float | None = None) -> None:
@@ -132,4 +149,15 @@ class FeatureCurriculum(FieldState):
         row: dict[str, float | str] = {"phase": self.phase, "first_param": self.first + 1}
         if len(self.low) > 2:
             row["order"] = "-".join(str(k + 1) for k in self._order()) or "undecided"
+            if self.order == "auto":
+                row["order_fit"] = self._fit_words()
         return row
+
+    def _fit_words(self) -> str:
+        """How sure the decided order is: the fit's Q², marked ``poor`` below the report's threshold."""
+        if self.first < 0:
+            return "undecided"
+        if self.fit_q2 is None:
+            return "exact"
+        poor = " poor" if self.fit_q2 < decomposition.RELIABLE_Q2 else ""
+        return f"Q2 {self.fit_q2:.3f}{poor}"

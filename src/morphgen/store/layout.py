@@ -27,6 +27,10 @@ SETS = "sets.csv"
 """The run's validation, scored-train and test morphologies: one row each (``set``, ``index``, parameters)."""
 
 
+DESIGNS = "designs.csv"
+"""Beside ``sets.csv`` where a set is a design: per set, how it is made, its size and its discrepancy."""
+
+
 SCHEDULE = "schedule.json"
 
 

@@ -21,6 +21,7 @@ from morphgen.store.layout import (
     CHECKPOINT_GLOB,
     CHECKPOINTS,
     CONFIG,
+    DESIGNS,
     GENERALISTS,
     LOCK,
     SCHEDULE,
@@ -38,7 +39,7 @@ from morphgen.store.layout import (
 from morphgen.store.lock import RunLock, alive
 from morphgen.store.table import check_table, complete_lines, header_of
 
-RUN_ENTRIES = (CONFIG, TABLE, GENERALISTS, CHECKPOINT, SCHEDULE, SETS, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK)
+RUN_ENTRIES = (CONFIG, TABLE, GENERALISTS, CHECKPOINT, SCHEDULE, SETS, DESIGNS, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK)
 """What a run directory holds (its own scores when scored alone)."""
 
 
@@ -153,11 +154,14 @@ class RunStore:
     def write_config(self, config: dict[str, Any]) -> None:
         write_atomic(self.path / CONFIG, json_bytes(config))
 
-    def record_sets(self, sets: bytes) -> None:
-        """Write the run's ``sets.csv``, or, if it has one, refuse to go on with other sets: the run's
-        numbers were made on the stored ones (another scipy may draw a design differently)."""
+    def record_sets(self, sets: bytes, quality: bytes | None = None) -> None:
+        """Write the run's ``sets.csv`` (and ``designs.csv``, the designs' ``quality``, where given), or,
+        if it has one, refuse to go on with other sets: the run's numbers were made on the stored ones
+        (another scipy may draw a design differently)."""
         path = self.path / SETS
         if not path.exists():
+            if quality is not None:
+                write_atomic(self.path / DESIGNS, quality)
             write_atomic(path, sets)
         elif path.read_bytes() != sets:
             raise RunDirError(

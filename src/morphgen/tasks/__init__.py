@@ -12,7 +12,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from morphgen.errors import PluginError
+from morphgen.errors import ConfigError, PluginError
 from morphgen.registry import Registry, check_call, load_entry
 from morphgen.tasks.base import RENDERERS, Morphology, Param, Task
 from morphgen.tasks.stepping import check_stepper
@@ -78,8 +78,20 @@ def get(name: str) -> Task:
 
 def spaced(name: str, space: Any = "paper", train_box: dict[str, Any] | None = None) -> Task:
     """Task ``name`` varying ``space`` (a run's ``[space]``), ``train_box`` laid over its training
-    ranges: the task every set, schedule and table of a run is built from."""
-    return get(name).with_space(space).with_train_box(train_box or {})
+    ranges: the task every set, schedule and table of a run is built from. Where the space gives a
+    parameter's ``train`` range, ``train_box`` may only narrow it (ConfigError naming both)."""
+    task = get(name).with_space(space)
+    for key, bounds in (train_box or {}).items():
+        given = space.get(key) if isinstance(space, dict) else None
+        if not isinstance(given, dict) or "train" not in given or key not in task.param_names:
+            continue
+        (lo, hi), (glo, ghi) = task.varied[task.param_names.index(key)].train, bounds
+        if isinstance(glo, int | float) and isinstance(ghi, int | float) and not lo <= glo < ghi <= hi:
+            raise ConfigError(
+                f"train_box.{key} {list(bounds)} is not inside space.{key}.train {[lo, hi]}: train_box narrows "
+                "a training range the space gives, never widens it; change one of them"
+            )
+    return task.with_train_box(train_box or {})
 
 
 for _env_id, _entry in _GYM_IDS.items():

@@ -47,7 +47,7 @@ class Param:
     outer: tuple[float, float]
     step: float
     limits: tuple[float, float]
-    """Physically possible values; anything outside is rejected."""
+    """Physically possible values; anything outside is rejected (0 only where the low limit is 0)."""
     follows: str | None = None
     """The parameter whose value this one takes unless the space varies it (``thigh_left`` follows
     ``thigh``, the paper's both-legs parameter)."""
@@ -87,7 +87,7 @@ class Task:
     ``"module:attr"``; None: they are stepped one by one."""
     space: tuple[str, ...] = ()
     """The parameters a run varies, by default (the paper's); empty: all of ``params``."""
-    design: str = "sobol"
+    design: str = "lhs"
     """How a set too large for its budget is drawn: ``designs.DESIGNS``."""
     design_seed: int = 0
     """Seeds the designs: the same for every run of an experiment, whatever the run's seed."""
@@ -238,6 +238,8 @@ class Task:
             raise ConfigError(
                 f"space.{key}.step must be a number in (0, {ohi - olo:g}] (the outer range), got {step!r}"
             )
+        for which in ("outer", "train"):
+            _check_steps(f"space.{key}.{which}", bounds[which], float(step), f"space.{key}.step", p.limits)
         return dataclasses.replace(p, train=bounds["train"], outer=bounds["outer"], step=float(step))
 
     def space_table(self) -> dict[str, Any]:
@@ -256,9 +258,10 @@ class Task:
             raise ConfigError(
                 f"morphology parameter {p.name!r} must be a number in [{lo}, {hi}] {p.unit}, got {value!r}"
             ) from None
-        if not math.isfinite(v) or v <= 0 or not lo <= v <= hi:
+        if not math.isfinite(v) or (v <= 0 and lo > 0) or not lo <= v <= hi:
+            sign = "positive" if lo > 0 else "not negative"
             raise ConfigError(
-                f"morphology parameter {p.name!r} must be finite, positive and in [{lo}, {hi}] {p.unit}, got {value!r}"
+                f"morphology parameter {p.name!r} must be finite, {sign} and in [{lo}, {hi}] {p.unit}, got {value!r}"
             )
         return v
 
@@ -272,7 +275,9 @@ class Task:
                     f"allowed (the space's): {', '.join(self.param_names)}"
                 )
             i = self.all_names.index(key)
-            params[i] = dataclasses.replace(params[i], train=self._range(i, f"train_box.{key}", list(bounds)))
+            train = self._range(i, f"train_box.{key}", list(bounds))
+            _check_steps(f"train_box.{key}", train, params[i].step, f"space.{key}.step", params[i].limits)
+            params[i] = dataclasses.replace(params[i], train=train)
         return dataclasses.replace(self, params=tuple(params))
 
     def _range(self, index: int, where: str, pair: Any) -> tuple[float, float]:
@@ -294,9 +299,8 @@ class Task:
         if which == "train":
             return _grid_size([_stepped(p.train, p.step) for p in self.varied]) <= self.set_size
         axes = [_stepped(p.outer, p.step) for p in self.varied]
-        eps = 1e-9  # as ``_inside``: the outer grid's points in the box are those inside on every axis
-        inside = math.prod(
-            int(((a >= p.train[0] - eps) & (a <= p.train[1] + eps)).sum())
+        inside = math.prod(  # the outer grid's points in the box are those inside it on every axis
+            int(designs.inside(a[:, None], [p.train[0]], [p.train[1]]).sum())
             for a, p in zip(axes, self.varied, strict=True)
         )
         return _grid_size(axes) - inside <= self.set_size
@@ -317,17 +321,33 @@ class Task:
         box, or a design of ``set_size`` points over that region where it holds more."""
         if not self.is_full_grid("test"):
             outer = (np.array([p.outer[k] for p in self.varied]) for k in (0, 1))
-            return self._design("test", self.set_size, *outer, keep=lambda points: ~self._inside(points))
+            return self._design("test", self.set_size, *outer, hole=(self.train_low, self.train_high))
         grid = self.outer_grid()
         return grid[~self._inside(grid)]
 
     def _inside(self, points: np.ndarray) -> np.ndarray:
-        eps = 1e-9
-        return np.all((points >= self.train_low - eps) & (points <= self.train_high + eps), axis=1)
+        return designs.inside(points, self.train_low, self.train_high)
 
-    def _design(self, which: str, n: int, low: np.ndarray, high: np.ndarray, keep: Any = None) -> np.ndarray:
-        points = designs.draw(self.design, n, low, high, (self.design_seed, designs.STREAMS.index(which)), keep)
+    def _design(self, which: str, n: int, low: np.ndarray, high: np.ndarray, hole: Any = None) -> np.ndarray:
+        points = designs.draw(self.design, n, low, high, (self.design_seed, designs.STREAMS.index(which)), hole)
         return np.round(points, _DECIMALS)
+
+    def set_quality(self) -> list[dict[str, Any]]:
+        """Per set (validation, train, test): how it is made (``grid`` or the design), its size, and
+        its centred L2 discrepancy over its own box (the outer box for ``test``): lower is more even."""
+        boxes = {"validation": "train", "train": "train", "test": "outer"}
+        out = []
+        for name, points in self.sets().items():
+            low, high = (np.array([getattr(p, boxes[name])[k] for p in self.varied]) for k in (0, 1))
+            out.append(
+                {
+                    "set": name,
+                    "made_by": "grid" if self.is_full_grid(name) else self.design,
+                    "points": len(points),
+                    "discrepancy": designs.discrepancy(points, low, high),
+                }
+            )
+        return out
 
     def split(self, name: str = "box") -> dict[str, np.ndarray]:
         """The morphologies scored as ``train`` and as ``test`` under the named split (``SPLITS``).
@@ -377,9 +397,19 @@ class Task:
             lines += [",".join((name, str(k), *map(repr, row.tolist()))) for k, row in enumerate(points)]
         return ("\n".join(lines) + "\n").encode()
 
+    def designs_csv(self) -> bytes | None:
+        """``designs.csv``: ``set_quality`` as CSV, or None where every set is a grid (the paper's)."""
+        rows = self.set_quality()
+        if all(row["made_by"] == "grid" for row in rows):
+            return None
+        lines = ["set,made_by,points,discrepancy"]
+        lines += [f"{r['set']},{r['made_by']},{r['points']},{r['discrepancy']!r}" for r in rows]
+        return ("\n".join(lines) + "\n").encode()
+
     def validation_grid(self) -> np.ndarray:
         """The validation set: ``validation_points`` evenly spaced values per parameter across the
-        training box, or, where that grid would exceed 36 points, a design of 36 over the box."""
+        training box, or, where that grid would exceed 36 points, a design of 36 over the box (32 for
+        ``sobol``, whose balance needs a power of two)."""
         if not self.is_full_grid("validation"):
             return self._design("validation", VALIDATION_BUDGET, self.train_low, self.train_high)
         n = self.validation_points
@@ -466,6 +496,23 @@ def _check_like(name: str, value: Any, default: Any) -> None:
         return
     if not ok:
         raise ConfigError(f"{name} must be {kind} (like the default {default!r}), got {value!r}")
+
+
+def _check_steps(
+    where: str, bounds: tuple[float, float], step: float, step_key: str, limits: tuple[float, float]
+) -> None:
+    """ConfigError unless ``step`` divides the range ``bounds``: a grid stepped from its low end
+    then ends on its high end, so no point leaves the box and none passes a parameter's limit."""
+    lo, hi = bounds
+    steps = (hi - lo) / step
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        ends = [round(lo + k * step, _DECIMALS) for k in (math.floor(steps), math.ceil(steps))]
+        fits = [f"[{lo:g}, {end:g}]" for end in ends if lo < end <= limits[1]]
+        raise ConfigError(
+            f"{where} [{lo:g}, {hi:g}] is not a whole number of steps of {step:g} ({steps:.3g} steps), so its "
+            f"grid would leave it: end it on a step (e.g. {' or '.join(fits)}) or set {step_key} to a "
+            f"divisor of {hi - lo:g}"
+        )
 
 
 def _stepped(bounds: tuple[float, float], step: float) -> np.ndarray:

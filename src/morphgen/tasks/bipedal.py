@@ -5,7 +5,10 @@ leg gymnasium observes first, obs[4:9]) and ``leg_width_2`` / ``leg_height_2`` (
 leg each, for asymmetric walkers. Each leg is an upper box ``width x height`` and a lower box
 ``0.8 width x height`` (gymnasium's shapes, pixels before /SCALE), density 1, so its mass follows its
 area; the hull starts ``2 height`` above the ground, the taller leg's. ``terrain_roughness`` scales the
-random slope kicks of gymnasium's grass terrain (1: gymnasium's; 0.5: half as bumpy; the same draws).
+random slope kicks of gymnasium's grass terrain, the same draws (1: gymnasium's; 0: flat ground). The
+pull back to the mean height stays gymnasium's, so the ground does not scale with it: at 0.5 the
+slope's spread is 0.55 of gymnasium's and the height's 0.32, at 2 they are 1.9 and 3.3 (standard
+deviations over 20 seeds).
 
 gymnasium builds the legs from module constants; here each instance owns its leg fixtures, so
 walkers of many morphologies can live in one process. Hull, motors, terrain, lidar and reward
@@ -311,7 +314,7 @@ TASK = Task(
                 ("leg_height", 34.0, (24.0, 44.0), (16.0, 52.0), 4.0, (4.0, 100.0)),
             )
         ),
-        Param("terrain_roughness", 1.0, "x gymnasium's", (0.5, 1.5), (0.25, 2.0), 0.25, (0.01, 10.0), role="world"),
+        Param("terrain_roughness", 1.0, "x gymnasium's", (0.5, 1.5), (0.25, 2.0), 0.25, (0.0, 10.0), role="world"),
     ),
     space=("leg_width", "leg_height"),
     obs_dim=24,

@@ -3,13 +3,13 @@
 The paper's ``thigh`` and ``shin`` set both legs; ``thigh_right`` / ``shin_right`` (gymnasium's
 ``thigh``, ``leg``, ``foot`` bodies) and ``thigh_left`` / ``shin_left`` set one leg each. ``foot`` is
 both feet's capsule half-length (0.1 m): each foot grows forward from the heel under its shin, its
-body (and ankle joint) moving with its tip. Each child body moves to its new segment end and the
-torso starts so high that the longer leg's foot rests just above the floor (torso z = 0.1 + 2 shin
-+ 2 thigh + 0.2). Masses follow: MuJoCo computes each body's from its geoms' volume (density 1000).
-World parameters: ``friction`` scales every geom's sliding friction (``foot_friction`` first), and
-``gravity`` is its pull in m/s^2. The
-``rootz`` reference stays gymnasium's 1.25 at every size, as in the authors' model files, so the
-height reading ``obs[0]`` and the fall check are relative to the body's own standing height: no
+body moving with its tip and its ankle hinge staying at the heel, the shin's lower end. Each child
+body moves to its new segment end and the torso starts so high that the longer leg's foot rests
+just above the floor (torso z = 0.1 + 2 shin + 2 thigh + 0.2). Masses follow: MuJoCo computes each
+body's from its geoms' volume (density 1000). World parameters: ``friction`` scales every geom's
+sliding friction (``foot_friction`` first), and ``gravity`` is its pull in m/s^2. The ``rootz``
+reference stays gymnasium's 1.25 at every size, as in the authors' model files, so the height
+reading ``obs[0]`` and the fall check are relative to the body's own standing height: no
 observation tells the controller how long its legs are.
 """
 
@@ -74,6 +74,7 @@ class MorphWalker2d(MorphologyModelMixin, Walker2dEnv):
             spec.body(f"foot{side}").pos[2] -= d_shin
             if foot != 1.0:
                 spec.body(f"foot{side}").pos[0] *= foot
+                spec.joint(f"foot{side}_joint").pos[0] *= foot  # the ankle stays at the shin's end
                 spec.geom(f"foot{side}_geom").pos[0] *= foot
                 spec.geom(f"foot{side}_geom").size[1] *= foot
         if "foot_friction" in body:
