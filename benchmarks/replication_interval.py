@@ -2,9 +2,11 @@
 
 For each number of runs n, draws n runs ("ours") and an independent replication of 30 runs from
 the same distribution, builds ``stats.median_interval(ours, 30)`` (95%) and counts how often it
-holds the replication's median, in seeded simulations on normal and lognormal scores. The figures
-printed are ``analysis.paper.REPLICATION_COVERAGE``, which the report quotes beside each interval
-below 30 runs (the interval is approximate there: liberal, 0.84-0.94).
+holds the replication's median, in seeded simulations of three shapes of scores: normal, lognormal
+and bimodal (half the runs learned, half failed: two normal modes five standard deviations apart,
+the common case in this field). The figures printed are ``analysis.paper.REPLICATION_COVERAGE``,
+which the report quotes beside each interval below 30 runs, per shape (the bimodal one where the
+observed scores look bimodal: the interval is liberal there, 0.7-0.9).
 
     python benchmarks/replication_interval.py [--trials 2000] [--resamples 2000]
 """
@@ -20,6 +22,7 @@ from morphgen.analysis import stats as st
 DISTRIBUTIONS = {
     "normal": lambda rng, k: rng.normal(0.0, 1.0, k),
     "lognormal": lambda rng, k: rng.lognormal(0.0, 1.0, k),
+    "bimodal": lambda rng, k: rng.normal(0.0, 1.0, k) + 5.0 * rng.integers(0, 2, k),
 }
 
 
@@ -40,10 +43,11 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=2000)
     parser.add_argument("--resamples", type=int, default=2000)
     parser.add_argument("--runs", type=int, nargs="*", default=list(range(st.MIN_RUNS_FOR_INTERVAL, 31)))
+    parser.add_argument("--shapes", nargs="*", default=list(DISTRIBUTIONS), choices=list(DISTRIBUTIONS))
     args = parser.parse_args()
-    print("runs  " + "  ".join(f"{name:>9}" for name in DISTRIBUTIONS))
+    print("runs  " + "  ".join(f"{name:>9}" for name in args.shapes))
     for n in args.runs:
-        covered = [coverage(n, draw, args.trials, args.resamples, seed=n) for draw in DISTRIBUTIONS.values()]
+        covered = [coverage(n, DISTRIBUTIONS[name], args.trials, args.resamples, seed=n) for name in args.shapes]
         print(f"{n:>4}  " + "  ".join(f"{c:>9.3f}" for c in covered), flush=True)
 
 

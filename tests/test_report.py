@@ -184,7 +184,10 @@ def test_the_paper_tables_come_from_report_compare_never_from_the_name(tiny, tmp
     assert random_train["selection_gap"] == pytest.approx(
         random_train["median_as_paper"] - random_train["median_fresh"]
     )
-    assert set(table["interval_scoring"]) == {"validation"}
+    ran = table[table["n"] > 0]
+    assert set(table.loc[table["n"] == 0, "task"]) == {"walker2d", "ant"}, "the paper's other cells are rows"
+    assert (table.loc[table["n"] == 0, "paper_note"].str.endswith("not in this experiment)")).all()
+    assert set(ran["interval_scoring"]) == {"validation"}
     medians = st.per_run(pd.read_csv(exp / "scores.csv"), "median")
     cell = medians[(medians["scoring"] == "validation") & (medians["variant"] == "random") & (medians["set"] == "test")]
     assert random_test["median_as_paper_of_run_medians"] == pytest.approx(cell["score"].median())
@@ -193,9 +196,14 @@ def test_the_paper_tables_come_from_report_compare_never_from_the_name(tiny, tmp
         "not significant vs random"
     )
     claims = pd.read_csv(exp / "report" / "paper-claims.csv")
-    assert set(claims["pair"]) == {"bandit vs random"} and set(claims["paper"]) <= {"significant", "not significant"}
-    assert list(claims["aggregate"]) == ["mean", "mean", "median", "median"]  # bipedal train and test, both ways
-    assert set(claims["verdict"]) == {"undecidable (n = 3 vs 3)"}, "3 vs 3 runs cannot reach p < 0.05"
+    ran = claims[~claims["verdict"].str.startswith("not run")]
+    assert set(claims["pair"]) == {"bandit vs random"} and set(ran["paper"]) <= {"significant", "not significant"}
+    assert list(ran["aggregate"]) == ["mean", "mean", "median", "median"]  # bipedal train and test, both ways
+    assert set(ran["verdict"]) == {"inconclusive (power 0.00 at n = 3 vs 3)"}, "3 vs 3 runs cannot reach p < 0.05"
+    assert set(claims["verdict"]) - set(ran["verdict"]) == {
+        "not run (walker2d not in this experiment)",
+        "not run (ant not in this experiment)",
+    }, "every claim of the study is a row"
     page = (exp / "report" / "index.html").read_text()
     assert "The paper vs this experiment" in page and "the paper&#x27;s criterion" in page
     assert "uncorrected, * p &lt; 0.05, ** p &lt; 0.01 (the paper&#x27;s captions; the authors&#x27; plotting" in page
@@ -219,7 +227,8 @@ def test_without_validation_scores_the_paper_table_says_it_used_fresh_ones(tiny,
     scores[scores["scoring"] == "fresh"].to_csv(exp / "scores.csv", index=False)
     page = report.build(exp).read_text()
     table = pd.read_csv(exp / "report" / "paper-vs-this.csv")
-    assert set(table["interval_scoring"]) == {"fresh"} and table["median_as_paper"].isna().all()
+    ran = table[table["n"] > 0]
+    assert set(ran["interval_scoring"]) == {"fresh"} and table["median_as_paper"].isna().all()
     assert "there the replication interval and paper_inside use fresh scores" in page
 
 
@@ -243,8 +252,11 @@ def test_a_claim_is_judged_by_direction_and_by_what_the_design_can_reach():
     assert mask(claim(pairs(low, high)))["verdict"] == "agree"
     reversed_ = mask(claim(pairs(high, low)))
     assert reversed_["verdict"] == "opposite" and reversed_["ours"] == "significant, random better"
-    assert mask(claim(pairs(low, low + 0.5)))["verdict"] == "disagree"
-    assert mask(claim(pairs(low[:3], high[:3])))["verdict"] == "undecidable (n = 3 vs 3)"
+    underpowered = mask(claim(pairs(low, low + 0.5)))
+    assert underpowered["verdict"] == "inconclusive (power 0.34 at n = 10 vs 10)" and underpowered["p"] > 0.05
+    many = np.arange(30.0)
+    assert mask(claim(pairs(many, many + 0.5)))["verdict"] == "disagree", "30 vs 30: power 0.83 at a large effect"
+    assert mask(claim(pairs(low[:3], high[:3])))["verdict"] == "inconclusive (power 0.00 at n = 3 vs 3)"
 
 
 def test_one_formatter_writes_the_same_digits_in_markdown_html_and_latex():
@@ -366,3 +378,106 @@ def test_the_report_aggregates_each_run_as_its_spec_says(tiny, tmp_path):
         per_run["score"], st.per_run(pd.read_csv(exp / "scores.csv"), "mean")["score"]
     )
     assert "is its median over the set&#x27;s morphologies" in page and "aggregate = &#x27;median&#x27;" in page
+
+
+def _claim_pairs(task, set_name, groups):
+    runs = pd.DataFrame(
+        [
+            {"scoring": "validation", "task": task, "set": set_name, "variant": v, "seed": k, "score": float(x)}
+            for v, xs in groups.items()
+            for k, x in enumerate(xs)
+        ]
+    )
+    return {"mean": st.pairwise(runs)}
+
+
+def test_a_verdict_follows_its_p_when_tied_scores_make_it_significant():
+    cell = lambda t: t[(t["task"] == "walker2d") & (t["set"] == "test")].iloc[0]  # noqa: E731
+    tied = cell(
+        paper.claims_table("paper:mab", _claim_pairs("walker2d", "test", {"bandit": [0] * 3, "random": [1] * 3}))
+    )
+    assert tied["p"] < 0.05 and tied["min_p"] >= 0.05, "ties reach below the untied floor"
+    assert tied["verdict"] == "agree" and tied["ours"] == "significant, bandit better"
+    lone = {"bandit": [0], "random": [1] * 10}
+    one = cell(paper.claims_table("paper:mab", _claim_pairs("walker2d", "test", lone)))
+    assert one["p"] < 0.05 and one["verdict"] == "agree"
+
+
+def test_every_claim_is_a_row_and_a_missing_variant_says_so():
+    rng = np.random.default_rng(0)
+    four = {v: rng.normal(size=5) for v in ("random", "uniform", "gaussian", "cauchy")}
+    table = paper.claims_table("paper:heterogeneity", _claim_pairs("bipedal", "test", four))
+    assert len(table) == len(paper.reported_claims("paper:heterogeneity")), "no claim vanishes"
+    missing = table[table["verdict"].str.startswith("not run")]
+    with_beta = paper.reported_claims("paper:heterogeneity").eval("a == 'beta' or b == 'beta'")
+    assert set(missing["verdict"]) >= {"not run (beta missing)"} and with_beta.sum() <= len(missing)
+
+
+def test_a_claim_finds_its_variant_by_schedule_where_the_label_differs():
+    groups = {"my-bandit": np.arange(10.0), "random": np.arange(10.0) + 100}
+    pairs = _claim_pairs("walker2d", "test", groups)
+    table = paper.claims_table("paper:mab", pairs, {"my-bandit": "bandit", "random": "random"})
+    row = table[(table["task"] == "walker2d") & (table["set"] == "test")].iloc[0]
+    assert row["verdict"] == "agree" and row["matched_by"] == "schedule: variant 'my-bandit' runs bandit"
+    other = paper.claims_table("paper:mab", pairs, {"my-bandit": "bandit (other settings)", "random": "random"})
+    assert other[(other["task"] == "walker2d") & (other["set"] == "test")].iloc[0]["verdict"] == (
+        "not run (bandit missing)"
+    )
+
+
+@pytest.mark.parametrize(("n", "quoted"), [(4, 0.10), (5, 0.13), (10, 0.33), (30, 0.83)])
+def test_power_at_a_large_effect_matches_an_independent_simulation(n, quoted):
+    from morphgen.analysis import power as pw
+
+    rng = np.random.default_rng(99)
+    shift = np.sqrt(2) * sps.norm.ppf(0.71)
+    x, y = rng.normal(size=(4000, n)), rng.normal(size=(4000, n)) + shift
+    simulated = float((sps.mannwhitneyu(x, y, alternative="two-sided", axis=1).pvalue < 0.05).mean())
+    assert abs(pw.power(n, n) - simulated) < 0.025 and abs(pw.power(n, n) - quoted) < 0.03
+    assert pw.power(3, 3) == 0.0 and np.isnan(pw.detectable_a12(3, 3)), "3 vs 3 can never reach p < 0.05"
+    assert pw.runs_needed(0.71) == 30 and pw.detectable_a12(30, 30) == pytest.approx(0.70, abs=0.02)
+
+
+def test_p_is_never_printed_at_or_past_the_threshold_it_is_under_and_no_minus_zero():
+    assert st.format_p(0.0496) == "0.0496" and st.format_p(0.00996) == "0.00996"
+    assert st.format_p(0.000996) == "9.96e-04" and st.format_p(0.05) == "0.050" and st.format_p(0.004) == "0.004"
+    assert st.cell_text(-0.004) == "-0.004" and st.cell_text(-0.0) == "0.00" and st.cell_text(-756.756) == "-756.76"
+
+
+def test_a_family_of_one_pair_says_it_is_uncorrected():
+    two = _claim_pairs("bipedal", "test", {"a": [1, 2, 3], "b": [4, 5, 6]})["mean"]
+    three = _claim_pairs("bipedal", "test", {"a": [1, 2, 3], "b": [4, 5, 6], "c": [7, 8, 9]})["mean"]
+    assert set(two["correction"]) == {"uncorrected (one comparison)"} and (two["p_holm"] == two["p"]).all()
+    assert set(three["correction"]) == {"Holm over 3 pairs"}
+
+
+def test_nan_scores_are_refused_at_the_api_naming_where():
+    from morphgen.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"pairwise: score nan at position 1 is not a finite number"):
+        _claim_pairs("bipedal", "test", {"a": [1, np.nan, 3], "b": [4, 5, 6]})
+    with pytest.raises(ConfigError, match="a12: score nan"):
+        st.a12(np.array([np.nan, 1.0]), np.array([0.0, 2.0]))
+    with pytest.raises(ConfigError, match="per_run: score inf"):
+        st.per_run(pd.DataFrame({"task": "t", "variant": "v", "seed": 0, "set": "test", "morph_index": 0,
+                                 "score": [np.inf]}))  # fmt: skip
+
+
+def test_bimodal_scores_are_told_apart_and_their_interval_coverage_is_what_the_page_says():
+    rng = np.random.default_rng(5)
+    learned_or_failed = rng.normal(size=30) + 5.0 * (np.arange(30) % 2)
+    assert paper.shape_of(learned_or_failed) == "bimodal" and paper.shape_of(rng.normal(size=30)) == "normal"
+    assert paper.interval_coverage(10, "bimodal") < 0.8 < paper.interval_coverage(10, "normal")
+
+
+@pytest.mark.slow
+def test_the_replication_interval_covers_bimodal_scores_as_often_as_the_page_says_at_10_runs():
+    rng = np.random.default_rng(2025)
+    trials, hits = 1500, 0
+    for _ in range(trials):
+        ours = rng.normal(0, 1, 10) + 5.0 * rng.integers(0, 2, 10)
+        theirs = rng.normal(0, 1, 30) + 5.0 * rng.integers(0, 2, 30)
+        lo, hi = st.median_interval(ours, 30, seed=int(rng.integers(1 << 31)), resamples=2000)
+        hits += lo <= np.median(theirs) <= hi
+    expected = paper.interval_coverage(10, "bimodal")
+    assert abs(hits / trials - expected) <= 0.03, (hits / trials, expected)

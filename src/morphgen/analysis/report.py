@@ -18,6 +18,7 @@ import pandas as pd
 
 from morphgen import decomposition, tasks
 from morphgen.analysis import figures, paper
+from morphgen.analysis import power as pw
 from morphgen.analysis import stats as st
 from morphgen.analysis.page import Page
 from morphgen.analysis.page import write as write_page
@@ -304,13 +305,25 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str, a
         else "median over the set's morphologies, as the authors' box plots and tests from 2024-01-22 on"
     )
     both = " (the paper's claims are judged under both, labelled)" if criterion == "paper" else ""
+    families = sorted(set(pairs["correction"])) if not pairs.empty else []
+    if families == [st.correction_of(1)]:
+        holm = "p_holm beside it is uncorrected (one comparison per task and set: nothing to correct)"
+    else:
+        holm = "Holm-corrected p over the pairs of each task and set beside it (correction says per row)"
     notes = [
         f"Scores on this page are {scoring}; the tables hold every scoring mode scored. A run's score on a set "
         f"is its {of} ([report] aggregate = {aggregate!r}){both}.",
         f"Stars: {st.TEST_METHOD}, uncorrected, * p < 0.05, ** p < 0.01 (the paper's captions; "
-        f"{st.AUTHORS_FIGURE_STARS}); Holm-corrected p beside it."
+        f"{st.AUTHORS_FIGURE_STARS}); {holm}."
         if criterion == "paper"
-        else f"Stars: Holm-corrected {st.TEST_METHOD} over the pairs of a task and set, * p < 0.05, ** p < 0.01.",
+        else (
+            f"Stars: Holm-corrected {st.TEST_METHOD} over the pairs of a task and set, * p < 0.05, ** p < 0.01"
+            + (
+                " (one comparison per task and set: uncorrected, nothing to correct)."
+                if families == [st.correction_of(1)]
+                else "."
+            )
+        ),
         f"Intervals: percentile bootstrap, {st.RESAMPLES:,} resamples; none below {st.MIN_RUNS_FOR_INTERVAL} runs.",
     ]
     fewest = int(runs.groupby(["task", "variant"], observed=True)["seed"].nunique().min()) if len(runs) else 0
@@ -334,29 +347,114 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str, a
     return notes
 
 
+def _schedules_of(spec: Spec) -> dict[str, str]:
+    """Each variant's schedule as the paper names it, where it runs that schedule with the paper's
+    (default) settings; ``"<name> (other settings)"`` where not, so no claim is matched to it."""
+    from morphgen import schedules
+
+    out = {}
+    for label in spec.variants:
+        schedule = spec.variant_config(spec.tasks[0], label).schedule
+        name = schedules.canonical(schedule.name)
+        out[label] = name if schedule.settings == schedules.default_settings(name) else f"{name} (other settings)"
+    return out
+
+
+def _claims_notes(claims: pd.DataFrame, reported: pd.DataFrame, aggregate: str) -> list[str]:
+    """The opening lines on the paper's claims: how many this experiment could decide at all, at what
+    power, how many runs deciding would take, which were not run, and runs shorter than the paper's."""
+    if claims.empty:
+        return []
+    chosen = claims[claims["aggregate"] == aggregate]
+    verdicts = chosen["verdict"].astype(str)
+    not_run = chosen[verdicts.str.startswith("not run")]
+    inconclusive = chosen[verdicts.str.startswith("inconclusive")]
+    decided = chosen[verdicts.isin(["agree", "disagree", "opposite"])]
+    counts = ", ".join(f"{(verdicts == v).sum()} {v}" for v in ("agree", "disagree", "opposite"))
+    lines = [
+        f"Of the paper's {len(chosen)} significance claims here, this experiment could decide {len(decided)} "
+        f"({counts}) under the {aggregate} aggregate; {len(inconclusive)} are inconclusive and "
+        f"{len(not_run)} were not run. A claim is decided where our test is significant, or where it is not but "
+        f"the design had power of at least {pw.ADEQUATE} to find a large difference (A12 = {pw.LARGE_A12}, Vargha "
+        f"and Delaney's 'large'), which takes {int(pw.runs_needed(pw.LARGE_A12))} runs a side; runs_needed says "
+        "how many runs a side each claim's observed difference would need (Noether's formula)."
+    ]
+    if not inconclusive.empty:
+        powers = sorted(set(inconclusive["power"].round(2)))
+        lines.append(
+            "Inconclusive means not significant here at a power of "
+            + ", ".join(st.cell_text(float(x)) for x in powers)
+            + ": a real large difference would usually be missed, so agreeing or disagreeing with the paper is not"
+            " shown by these runs."
+        )
+    if not not_run.empty:
+        lines.append("Not run: " + "; ".join(f"{r.task} {r.set} {r.pair} ({r.verdict})" for r in not_run.itertuples()))
+    matched = chosen[chosen["matched_by"].astype(str).str.startswith("schedule")]
+    if not matched.empty:
+        lines.append(
+            "Matched by schedule, not by label: " + "; ".join(sorted(set(matched["matched_by"].astype(str)))) + "."
+        )
+    if claims["aggregate"].nunique() > 1:
+        lines.append(
+            "Each claim is judged under both aggregates (mean and median over morphologies): two looks at the same "
+            f"runs, not corrected for; the counts above are the chosen aggregate's ({aggregate})."
+        )
+    if not reported.empty and "generations" in reported:
+        ran = reported.dropna(subset=["generations"]).groupby("task")["generations"].median()
+        short = [
+            f"{task} {int(g):,} against the paper's {tasks.get(task).generations:,}"
+            for task, g in ran.items()
+            if 0 < g < tasks.get(task).generations
+        ]
+        if short:
+            lines.append(
+                "These runs are shorter than the paper's (generations, median per task: " + "; ".join(short) + "): "
+                "a verdict here is about shorter training than the paper's."
+            )
+    return lines
+
+
+def _cells(rows: pd.DataFrame) -> str:
+    """The (task, schedule, set) cells of paper-vs-this ``rows``, for a sentence."""
+    return ", ".join(f"{r.task} {r.schedule} {r.set}" for r in rows.itertuples(index=False))
+
+
 def _paper_notes(reported: pd.DataFrame) -> list[str]:
     """What the paper-vs-this table's numbers rest on: the scoring behind each interval, the interval's
-    measured coverage below 30 runs, where the selection gap is left empty."""
+    measured coverage below 30 runs for the scores' shape, where the selection gap is left empty."""
     if reported.empty:
         return []
     notes = []
     fresh = reported[reported["interval_scoring"] == "fresh"]
     if not fresh.empty:
-        cells = ", ".join(f"{r.task} {r.schedule} {r.set}" for r in fresh.itertuples(index=False))
         notes.append(
-            f"No validation-mode scores for {cells}: there the replication interval and paper_inside use fresh "
+            f"No validation-mode scores for {_cells(fresh)}: there the replication interval and paper_inside use fresh "
             "scores (interval_scoring says so per row)."
         )
-    small = reported[(reported["n"] < paper.PAPER_RUNS) & reported["interval_coverage"].notna()]
+    small = reported[
+        (reported["n"] < paper.PAPER_RUNS)
+        & reported["interval_coverage"].notna()
+        & (reported["scores_shape"] == "normal")
+    ]
     if not small.empty:
         covered = ", ".join(
-            f"{st.cell_text(c)} at {n} runs"
+            f"{st.cell_text(c)} of the time at {n} runs"
             for n, c in sorted(set(zip(small["n"], small["interval_coverage"], strict=True)))
         )
         notes.append(
-            "Below 30 runs the replication interval is approximate: in seeded simulations of normal scores it "
-            f"held an independent 30-run median {covered}, not 95% (interval_coverage; lognormal scores a "
-            "little less often)."
+            "Below 30 runs the replication interval is approximate: in seeded simulations it held an "
+            f"independent 30-run median {covered}, not 95% (interval_coverage). That is on normal "
+            f"scores; lognormal ones fare 0.01-0.04 worse, and bimodal ones (runs that learned and runs that "
+            f"failed) far worse: {st.cell_text(paper.interval_coverage(5, 'bimodal'))} at 5 runs, "
+            f"{st.cell_text(paper.interval_coverage(10, 'bimodal'))} at 10, "
+            f"{st.cell_text(paper.interval_coverage(30, 'bimodal'))} at 30."
+        )
+    bimodal = reported[reported["scores_shape"] == "bimodal"]
+    if not bimodal.empty:
+        notes.append(
+            f"The scores of {_cells(bimodal)} look bimodal (Sarle's coefficient above 5/9: some runs learned, others "
+            "failed): there the interval holds a replication's median far less often than 95%, as "
+            "interval_coverage says per row; read it as a rough range."
         )
     if reported["selection_gap"].isna().any():
         notes.append(
@@ -404,7 +502,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     for name, runs in sorted(by_aggregate.items(), key=lambda item: item[0] != aggregate):
         table = pairs if name == aggregate or compare is None else st.pairwise(runs)
         judged[name] = table[table["scoring"] == mode]
-    claims = paper.claims_table(compare, judged)
+    claims = paper.claims_table(compare, judged, _schedules_of(spec))
     tables = {"per-run": chosen, "summary": summary, "pairwise": pairs, "variance": variance}
     if not effects.empty:
         tables["effects"] = effects
@@ -477,7 +575,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     n_scored = scores.groupby(["task", "variant", "seed"]).ngroups
     versions = _first_config(exp, spec).get("versions", {})
     answers = _answers(shown_summary, shown_pairs, criterion) + _notes(runs, shown_pairs, mode, criterion, aggregate)
-    answers += _paper_notes(reported) + _effects_notes(effects)
+    answers += _claims_notes(claims, reported, aggregate) + _paper_notes(reported) + _effects_notes(effects)
     unfinished = "" if n_scored == expected else " (the experiment is not finished)"
     status = f"{n_scored} of {expected} runs scored{unfinished}"
     sections = [("Summary per task, variant and set", summary), ("Pairwise tests (within a task and set)", pairs)]
@@ -503,14 +601,17 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
 def _filmstrip(
     exp: Path, spec: Spec, summary: pd.DataFrame, scores: pd.DataFrame, task: tasks.Task, out: Path, notes: list[str]
 ):
-    """The best variant's generalist (its run closest to the variant's median) on one training and one
-    test morphology; None, with a line in ``notes`` saying why, where it cannot be made."""
+    """The best variant's generalist (its run closest to the variant's median, each run scored by the
+    spec's aggregate) on one training and one test morphology; None, with a line in ``notes`` saying
+    why, where it cannot be made."""
     from morphgen import render
 
     cell = summary[(summary["task"] == task.name) & (summary["set"] == "all")]
     best = cell.sort_values("median").iloc[0]
-    per_seed = scores[(scores["task"] == task.name) & (scores["variant"] == best.variant)].groupby("seed")["score"]
-    seed = (per_seed.mean() - best["median"]).abs().idxmin()
+    cell_scores = scores[(scores["task"] == task.name) & (scores["variant"] == best.variant)]
+    per_morphology = cell_scores.groupby(["seed", "morph_index"])["score"].mean()
+    per_seed = per_morphology.groupby("seed").agg(spec.report["aggregate"])  # each run as the summary scores it
+    seed = (per_seed - best["median"]).abs().idxmin()
     train, test = task.train_grid(), task.test_set()
     morphs = [train[len(train) // 2], test[0]]
     run = run_path(task.name, best.variant, seed)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import html
 import itertools
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -35,6 +36,7 @@ def per_run(scores: pd.DataFrame, aggregate: str = "mean") -> pd.DataFrame:
     that set's morphologies (each morphology's score is the mean over its episodes)."""
     if aggregate not in AGGREGATES:
         raise ConfigError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
+    finite_scores(scores["score"], "per_run")
     scores = _with_scoring(scores)
     keys = ["scoring", "task", "variant", "seed"]
     by_morph = scores.groupby([*keys, "set", "morph_index"], sort=False)["score"].mean()
@@ -113,6 +115,7 @@ def mann_whitney(x: np.ndarray, y: np.ndarray) -> float:
     """The two-sided Mann-Whitney U p of ``x`` against ``y``, as the paper computed it."""
     if not len(x) or not len(y):
         return float("nan")
+    x, y = finite_scores(x, "mann_whitney"), finite_scores(y, "mann_whitney")
     return float(sps.mannwhitneyu(x, y, alternative="two-sided").pvalue)
 
 
@@ -171,7 +174,7 @@ def summary(runs: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
 def a12(a: np.ndarray, b: np.ndarray) -> float:
     """Vargha-Delaney A: the probability that a run of ``a`` scores better (lower) than one of ``b``,
     ties counting half. 0.5: no effect; 0.56 / 0.64 / 0.71: small / medium / large in favour of ``a``."""
-    a, b = np.asarray(a, dtype=float)[:, None], np.asarray(b, dtype=float)[None, :]
+    a, b = finite_scores(a, "a12")[:, None], finite_scores(b, "a12")[None, :]
     return float(((a < b).sum() + 0.5 * (a == b).sum()) / (a.size * b.size))
 
 
@@ -197,11 +200,31 @@ AUTHORS_FIGURE_STARS = (
 )
 
 
+def correction_of(tests: int) -> str:
+    """What ``p_holm`` is for a family of ``tests`` pairs: Holm's correction, or nothing to correct."""
+    return "uncorrected (one comparison)" if tests == 1 else f"Holm over {tests} pairs"
+
+
+def finite_scores(values: Any, where: str) -> np.ndarray:
+    """``values`` as floats; ConfigError naming ``where`` and the first bad entry if any is NaN or
+    infinite (a NaN would make p NaN, read as "not significant", and A12 lopsided)."""
+    out = np.asarray(values, dtype=float)
+    bad = np.flatnonzero(~np.isfinite(out))
+    if len(bad):
+        raise ConfigError(
+            f"{where}: score {float(out.flat[bad[0]])!r} at position {int(bad[0])} is not a finite number "
+            f"({len(bad)} such); drop or rescore those runs (`morphgen score` rescores damaged rows)"
+        )
+    return out
+
+
 def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
     """Every pair of variants within a scoring mode, task and set: two-sided Mann-Whitney U p and its
     stars (the paper's criterion: uncorrected, * p < 0.05, ** p < 0.01), A12 of the first over the
-    second, Holm-corrected p over the pairs of that task and set with its stars, the smallest p the
-    design can reach and the test's method (``mann_whitney_method``)."""
+    second, Holm-corrected p over the pairs of that task and set with its stars and what that
+    correction was (``correction_of``: none where the family is one pair), the smallest p the design
+    can reach and the test's method (``mann_whitney_method``). NaN scores are refused."""
+    finite_scores(runs["score"], "pairwise")
     rows = []
     cells = _with_scoring(runs).groupby(["scoring", "task", "set"], sort=False, observed=True)
     for (scoring, task, set_name), group in cells:
@@ -230,13 +253,15 @@ def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
             )
         if family:
             adjusted = holm(np.array([row["p"] for row in family]))
+            correction = correction_of(len(family))
             for row, p_holm in zip(family, adjusted, strict=True):
                 row["p_holm"] = float(p_holm)
                 row["stars"] = stars(p_holm)
+                row["correction"] = correction
             rows.extend(family)
     columns = [
         "scoring", "task", "set", "a", "b", "n_a", "n_b", "median_a", "median_b",
-        "p", "stars_paper", "a12", "p_holm", "stars", "min_p", "test",
+        "p", "stars_paper", "a12", "p_holm", "stars", "correction", "min_p", "test",
     ]  # fmt: skip
     return pd.DataFrame(rows, columns=columns)
 
@@ -245,9 +270,19 @@ P_COLUMNS = ("p", "p_holm", "min_p", "paper_p")
 """The columns holding p-values; every other number is a score, a share or a count."""
 
 
+P_THRESHOLDS = (0.05, 0.01, 0.001)
+"""The levels stars and verdicts are read at: a p below one is never printed as a value at or past it."""
+
+
 def format_p(p: float) -> str:
-    """A p-value: scientific notation below 1e-3 (``4.1e-05``), three decimals above (``0.004``)."""
-    return f"{p:.1e}" if p < 1e-3 else f"{p:.3f}"
+    """A p-value: scientific notation below 1e-3 (``4.1e-05``), three decimals above (``0.004``), with
+    more digits where rounding would carry it onto or past a level it is under (0.0496 is ``0.0496``,
+    not ``0.050`` beside a star; 0.00996 is ``0.00996``)."""
+    for extra in range(4):
+        text = f"{p:.{1 + extra}e}" if p < 1e-3 else f"{p:.{3 + extra}f}"
+        if not any(p < level <= float(text) for level in P_THRESHOLDS):
+            return text
+    return f"< {min(level for level in P_THRESHOLDS if p < level)}"
 
 
 def cell_text(value: object, column: str = "") -> str:
@@ -261,7 +296,13 @@ def cell_text(value: object, column: str = "") -> str:
     if isinstance(value, int | np.integer):
         return str(int(value))
     if isinstance(value, float | np.floating):
-        return format_p(float(value)) if column in P_COLUMNS else f"{float(value):.2f}"
+        if column in P_COLUMNS:
+            return format_p(float(value))
+        if np.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        if value != 0 and round(float(value), 2) == 0:
+            return f"{float(value):.1g}"  # -0.004, not "-0.00": a small number keeps its sign and size
+        return f"{float(value) + 0.0:.2f}"  # + 0.0: a negative zero prints as 0.00
     return str(value)
 
 
