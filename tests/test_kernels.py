@@ -292,7 +292,7 @@ EFFECTS_8D = """
 import numpy as np
 from morphgen import decomposition, tasks
 space = {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")}
-task = tasks.spaced("ant", space)
+task = tasks.spaced("ant", {**space, "set_size": 96})  # optimised designs of 96: seconds fewer than 256
 points = task.train_grid()
 values = np.sin(3 * points).sum(axis=1) + points[:, 0] * points[:, 5]
 found = decomposition.effects(points, values, task.train_low, task.train_high)
