@@ -83,6 +83,12 @@ def test_pure_noise_is_unexplained_and_not_reliable_instead_of_shared_out_over_t
     assert found["unexplained"] > 0.5 and found["total"].max() < 0.5
 
 
+def test_constant_scores_have_no_effects_instead_of_shared_out_rounding_noise():
+    points = qmc.LatinHypercube(3, seed=0).random(40)
+    found = decomposition.effects(points, np.full(40, 7.3), np.zeros(3), np.ones(3))
+    assert not found["main"].any() and not found["total"].any() and found["unexplained"] == 0.0
+
+
 def test_the_leave_one_out_residuals_are_those_of_refits_without_each_point():
     rng = np.random.default_rng(0)
     points = rng.uniform(size=(30, 3))

@@ -766,3 +766,34 @@ def test_a_dry_run_validates_each_task_and_variant_once_whatever_the_seeds(tmp_p
     assert sorted(checked) == sorted(
         (task, schedule) for task in ("bipedal", "walker2d") for schedule in ("random", "bandit")
     )
+
+
+def test_labels_are_nfc_and_two_that_differ_only_in_encoding_or_a_blank_one_are_refused():
+    import unicodedata
+
+    base = {"name": "x", "tasks": ["bipedal"], "seeds": 1}
+    nfc, nfd = unicodedata.normalize("NFC", "café"), unicodedata.normalize("NFD", "café")
+    assert nfc != nfd
+    spec = experiment.spec_from_dict({**base, "variants": {nfd: {"schedule": "random"}}})
+    assert list(spec.variants) == [nfc], "a label is kept in NFC, as its run directory is named"
+    with pytest.raises(ConfigError, match="differ only in how their characters are encoded"):
+        experiment.spec_from_dict({**base, "variants": {nfc: {}, nfd: {}}})
+    with pytest.raises(ConfigError, match="is not a usable label .*not blank"):
+        experiment.spec_from_dict({**base, "variants": {" ": {}}})
+    for empty in ([], {}):
+        with pytest.raises(ConfigError, match="needs at least one variant, .*got none"):
+            experiment.spec_from_dict({**base, "variants": empty})
+
+
+def test_a_spec_that_adds_a_setting_under_an_empty_table_names_that_setting(tmp_path):
+    from morphgen.experiment.launch import plan
+    from morphgen.store import write_spec
+
+    base = {"name": "x", "tasks": ["walker2d"], "seeds": 1, "variants": {"random": {"schedule": "random"}}}
+    stored = experiment.spec_from_dict({**base, "run": {"space": {"foot": {}, "thigh_left": {}}}})
+    write_spec(tmp_path, stored.to_dict())
+    asked = experiment.spec_from_dict({**base, "run": {"space": {"foot": {"step": 0.025}, "thigh_left": {}}}})
+    with pytest.raises(
+        ConfigError, match=r"run.space.foot.step is not set in the stored experiment \(the spec sets 0.025\)"
+    ):
+        plan(asked, tmp_path)

@@ -88,10 +88,15 @@ def test_settings_under_their_old_names_are_read_as_todays_and_both_at_once_are_
         experiment.spec_from_dict({**spec, "variants": {"r": {"evaluation": {}, "rollout": {}}}})
 
 
-def test_the_score_command_answers_to_its_old_name(tmp_path, capsys):
+def test_the_score_command_answers_to_its_old_name_and_says_so(tmp_path, capsys):
     exp = shutil.copytree(OLD / "experiment", tmp_path / "exp")
     assert cli_main(["evaluate", str(exp), "--quiet"]) == 0
-    assert "episodes scored" in capsys.readouterr().out
+    said = capsys.readouterr()
+    assert "`evaluate` is now `score`" in said.err
+    assert "episodes scored (" in said.out or "nothing to score: every finished run is scored already" in said.out
+    assert cli_main(["score", str(exp), "--quiet"]) == 0
+    said = capsys.readouterr()
+    assert "nothing to score: every finished run is scored already" in said.out and not said.err
 
 
 OLD_FILE = "[evaluation]\nmax_steps = 20\n"

@@ -196,14 +196,39 @@ def test_an_edited_config_is_refused_on_resume(tmp_path):
         (lambda lines: [*lines[:2], lines[2][: len(lines[2]) // 2] + "\n", *lines[3:]], "line 3: .* fields"),
         (lambda lines: lines[:1] + lines[2:], "line 2: generation 1 where 0 was expected"),
         (lambda lines: lines[1:], "line 1: the header is missing"),
+        (lambda lines: _with_value(lines, 1, "f", "nan"), "line 2: f 'nan' is not a finite number"),
+        (lambda lines: _with_value(lines, 2, "val_03", "inf"), "line 3: val_03 'inf' is not a finite number"),
+        (lambda lines: _with_value(lines, 3, "m_leg_width", "wide"), "line 4: m_leg_width 'wide' is not a finite"),
+        (lambda lines: _with_value(lines, 1, "g_grew", "maybe"), "line 2: g_grew 'maybe' is not True or False"),
     ],
-    ids=["row-cut-in-the-middle", "rows-deleted", "header-missing"],
+    ids=["row-cut-in-the-middle", "rows-deleted", "header-missing", "nan-f", "inf-validation", "word", "flag"],
 )
 def test_load_run_refuses_a_damaged_table_naming_file_and_line(tmp_path, damage, match):
     out = run_dir(tmp_path)
     (out / "generations.csv").write_text("".join(damage(_lines(out))))
     with pytest.raises(RunDirError, match=f"generations.csv, {match}"):
         morphgen.load_run(out)
+
+
+def _with_value(lines, row, column, value):
+    """The table's lines with ``column`` of line ``row`` (0: the header) set to ``value``."""
+    header = lines[0].rstrip("\n").split(",")
+    fields = lines[row].rstrip("\n").split(",")
+    fields[header.index(column)] = value
+    return [*lines[:row], ",".join(fields) + "\n", *lines[row + 1 :]]
+
+
+def test_a_nan_in_a_finished_run_s_table_is_damage_that_resume_and_status_refuse(tmp_path):
+    from morphgen.store import progress_of
+
+    out = run_dir(tmp_path)
+    lines = _lines(out)
+    (out / "generations.csv").write_text("".join(_with_value(lines, 1, "f", "nan")))
+    with pytest.raises(RunDirError, match="line 2: f 'nan' is not a finite number"):
+        morphgen.train(resume=out, generations=5, progress=False)
+    assert len(_lines(out)) == len(lines), "the refused resume added no row"
+    (out / "generations.csv").write_text("".join(_with_value(lines, len(lines) - 1, "best_f", "nan")))
+    assert progress_of(out).damaged, "status reads the last rows and calls a NaN there damage"
 
 
 def test_load_run_drops_only_a_last_line_cut_short(tmp_path):

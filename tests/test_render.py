@@ -92,6 +92,9 @@ def test_bad_requests_are_clear_and_write_nothing(tmp_path):
         render.render(run, [[99, 34]], out=tmp_path / "x.gif")
     with pytest.raises(ConfigError, match="must end in .gif or .mp4"):
         render.render(run, out=tmp_path / "x.avi")
+    with pytest.raises(ConfigError, match=r"--out .*p.gif: its directory .*nowhere/dir does not exist"):
+        render.render(run, out=tmp_path / "nowhere" / "dir" / "p.gif")
+    assert not (tmp_path / "nowhere").exists(), "no directory made unasked"
     empty = tmp_path / "empty"
     empty.mkdir()
     (empty / "config.json").write_text((run / "config.json").read_text())

@@ -129,7 +129,7 @@ def test_a_partial_experiment_with_one_variant_still_reports_and_says_so(tiny, t
     (run / "config.json").write_text(json.dumps({**config, "kernel_history": history}))
     assert experiment.status(exp)["mixed_kernels"].tolist() == [1]
     page = report.build(exp).read_text()
-    assert "3 of 4 runs scored (the experiment is not finished)" in page
+    assert "3 of 4 runs scored (the others are unfinished or not completely scored: `morphgen score" in page
     assert "one variant, nothing to compare" in page
     assert "runs/bipedal/random/seed-1: its numbers mix math kernels" in page
     _check_pngs(exp / "report")
@@ -481,3 +481,83 @@ def test_the_replication_interval_covers_bimodal_scores_as_often_as_the_page_say
         hits += lo <= np.median(theirs) <= hi
     expected = paper.interval_coverage(10, "bimodal")
     assert abs(hits / trials - expected) <= 0.03, (hits / trials, expected)
+
+
+def test_report_out_writes_only_into_a_new_empty_or_report_owned_directory_never_a_run_s(tiny, tmp_path):
+    from morphgen.errors import ConfigError
+
+    mine = tmp_path / "u"
+    mine.mkdir()
+    (mine / "summary.csv").write_text("mine\n")
+    with pytest.raises(ConfigError, match=r"report --out .*u holds files no report wrote \(summary.csv\)"):
+        report.build(tiny, mine)
+    assert (mine / "summary.csv").read_text() == "mine\n", "the user's file is untouched"
+    run = next((tiny / "runs").glob("*/*/seed-0"))
+    before = sorted(p.name for p in run.iterdir())
+    for inside in (run, run / "report"):
+        with pytest.raises(ConfigError, match="is inside the run directory"):
+            report.build(tiny, inside)
+    assert sorted(p.name for p in run.iterdir()) == before, "nothing written into the run directory"
+    fresh = tmp_path / "fresh"
+    report.build(tiny, fresh)
+    assert (fresh / store.REPORT_MARKER).exists()
+    report.build(tiny, fresh)  # an earlier report's directory is refreshed
+    (tiny / store.REPORT / store.REPORT_MARKER).unlink(missing_ok=True)
+    report.build(tiny)  # the experiment's own report/, even one made before the marker existed
+
+
+def test_reading_the_paper_s_tables_leaves_no_file_open():
+    import gc
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ResourceWarning)  # an unclosed handle warns as it is freed
+        for compare in ("paper:mab", "paper:heterogeneity"):
+            assert len(paper.reported_claims(compare)) and len(paper.reported_medians(compare))
+        gc.collect()
+    assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
+
+
+def _chromium() -> tuple[str | None, str | None]:
+    """Debian's Chromium and its driver, where installed."""
+    browser = next((p for n in ("chromium", "chromium-browser") if (p := shutil.which(n))), None)
+    return browser, shutil.which("chromedriver")
+
+
+@pytest.mark.browser
+def test_the_report_opens_in_a_real_browser_offline_with_every_image_and_table_and_prints(tiny, tmp_path):
+    import base64
+
+    browser, driver_path = _chromium()
+    if browser is None or driver_path is None:
+        pytest.skip("no Chromium here: apt-get install chromium chromium-driver (.ci/run installs them)")
+    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium comes with the dev extra")
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = browser
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"):
+        options.add_argument(flag)
+    options.add_argument("--host-resolver-rules=MAP * ~NOTFOUND")  # offline: no host name resolves
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
+    out = tmp_path / "report"
+    index = report.build(tiny, out)
+    driver = webdriver.Chrome(service=Service(driver_path), options=options)
+    try:
+        driver.get(index.as_uri())
+        events = [json.loads(entry["message"])["message"] for entry in driver.get_log("performance")]
+        failed = [e["params"] for e in events if e["method"] == "Network.loadingFailed"]
+        assert not failed, failed
+        errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+        assert not errors, errors
+        images = driver.execute_script(
+            "return Array.from(document.images).map(i => [i.alt, i.complete ? i.naturalWidth : 0])"
+        )
+        assert images and all(width > 0 for _, width in images), "every image decodes"
+        assert len(images) == len(list(out.glob("*.png"))), "every figure the report wrote is on the page"
+        shown = [f for f in out.glob("*.csv") if f.name != "per-run.csv" and len(pd.read_csv(f))]
+        assert driver.execute_script("return document.querySelectorAll('table').length") == len(shown)
+        pdf = base64.b64decode(driver.print_page())
+        assert pdf.startswith(b"%PDF") and len(pdf) > 10_000, "it prints"
+    finally:
+        driver.quit()

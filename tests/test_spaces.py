@@ -395,11 +395,17 @@ def test_a_run_in_a_wider_space_resumes_to_what_a_straight_run_gives_and_keeps_i
     pd.testing.assert_frame_equal(cut, straight, check_exact=True)
     assert (tmp_path / "cut" / "sets.csv").read_bytes() == (tmp_path / "straight" / "sets.csv").read_bytes()
     sets = tmp_path / "cut" / "sets.csv"
-    sets.write_bytes(sets.read_bytes().replace(b"validation,0,", b"validation,0,1", 1))
+    drawn = sets.read_bytes()
+    sets.write_bytes(drawn.replace(b"validation,0,", b"validation,0,1", 1))
     before = (tmp_path / "cut" / "generations.csv").read_bytes()
-    with pytest.raises(RunDirError, match="sets.csv holds other morphologies than this machine draws"):
+    with pytest.raises(
+        RunDirError, match=r"sets.csv, line 2: not the sets .* edited or damaged.* delete it and resume"
+    ):
         morphgen.train(resume=tmp_path / "cut", generations=5, progress=False)
     assert (tmp_path / "cut" / "generations.csv").read_bytes() == before
+    sets.unlink()  # the remedy the message names: the sets are drawn again from the config, byte for byte
+    morphgen.train(resume=tmp_path / "cut", generations=5, progress=False)
+    assert sets.read_bytes() == drawn
 
 
 def test_the_spaces_page_lists_every_parameter_of_every_task():
@@ -598,3 +604,16 @@ def test_the_effects_chart_has_a_panel_per_variant_for_any_number_and_one_legend
     assert all(ax.get_xlabel() and ax.get_ylabel() for ax in titled if ax.get_subplotspec().is_first_col())
     assert all(ax.get_xlabel() for ax in titled)
     assert len(fig.legends) == 1 and not any(ax.get_legend() for ax in fig.axes)
+
+
+def test_gym_make_refuses_a_paper_parameter_beside_both_its_followers_as_a_space_does():
+    import gymnasium as gym
+
+    both = {"thigh": 1.0, "thigh_left": 0.4, "thigh_right": 0.35}
+    with pytest.raises(ConfigError, match=r"morphology gives thigh and thigh_right, thigh_left: .* would set nothing"):
+        gym.make("morphgen/Walker2d-v0", morphology=both)
+    with pytest.raises(ConfigError, match="space.thigh varies nothing"):
+        tasks.spaced("walker2d", {name: {} for name in both})
+    one = gym.make("morphgen/Walker2d-v0", morphology={"thigh": 0.3, "thigh_left": 0.4})
+    assert one.unwrapped.morphology[list(tasks.get("walker2d").all_names).index("thigh_right")] == 0.3
+    one.close()

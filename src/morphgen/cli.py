@@ -159,8 +159,19 @@ def _experiment_presets(args: argparse.Namespace) -> int:
 
 
 def _score(args: argparse.Namespace) -> int:
-    from morphgen import experiment
+    from pathlib import Path
 
+    from morphgen import experiment
+    from morphgen.errors import RunDirError
+    from morphgen.store import SCORES, read_scores
+
+    if args.command == "evaluate":
+        print("morphgen: `evaluate` is now `score` (the old name still works)", file=sys.stderr)
+    file = Path(args.target) / SCORES
+    try:
+        before = len(read_scores(file)) if file.exists() else 0
+    except RunDirError:
+        before = 0  # a damaged file: scoring rescores what it lost
     scores = experiment.score_experiment(
         args.target,
         backend=args.backend,
@@ -168,7 +179,11 @@ def _score(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         accept_kernel_change=args.accept_kernel_change,
     )
-    print(f"{len(scores)} episodes scored; {args.target}/scores.csv")
+    new = len(scores) - before
+    if new > 0:
+        print(f"{new} episodes scored ({len(scores)} in {file})")
+    else:
+        print(f"nothing to score: every finished run is scored already ({len(scores)} episodes in {file})")
     return 0
 
 

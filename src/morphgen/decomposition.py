@@ -112,6 +112,13 @@ def effects(morphologies: np.ndarray, values: np.ndarray, low: Any = None, high:
             "reliable": True,
             "surrogate": None,
         }
+    if np.ptp(values) == 0:  # nothing varies: least squares would share out rounding noise
+        zero = np.zeros(d)
+        return {
+            "main": zero, "total": zero.copy(), "main_ci": np.zeros((d, 2)), "total_ci": np.zeros((d, 2)),
+            "estimator": "constant values: nothing to explain", "q2": 1.0, "degree": None, "terms": None,
+            "unexplained": 0.0, "reliable": True, "surrogate": None,
+        }  # fmt: skip
     low = points.min(axis=0) if low is None else np.asarray(low, dtype=float)
     high = points.max(axis=0) if high is None else np.asarray(high, dtype=float)
     return chaos(points, values, low, high).effects()

@@ -243,6 +243,8 @@ def render(
     out = Path(out)
     if out.suffix not in FORMATS:
         raise ConfigError(f"--out must end in {' or '.join(FORMATS)}, got {out.name!r}")
+    if not out.parent.is_dir():
+        raise ConfigError(f"--out {out}: its directory {out.parent} does not exist; create it first")
     if fps < 1:
         raise ConfigError(f"--fps must be an integer >= 1, got {fps}")
     if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):

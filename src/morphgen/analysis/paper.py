@@ -64,7 +64,8 @@ def shape_of(x: np.ndarray) -> str:
 
 
 def _paper_file(compare: str | None, file: str) -> pd.DataFrame:
-    table = pd.read_csv(resources.files(presets).joinpath(file).open(), keep_default_na=False, na_values=[""])
+    with resources.files(presets).joinpath(file).open() as handle:
+        table = pd.read_csv(handle, keep_default_na=False, na_values=[""])
     if compare is None:
         return table.iloc[:0]
     study = compare.removeprefix("paper:")

@@ -22,12 +22,13 @@ from morphgen.analysis import power as pw
 from morphgen.analysis import stats as st
 from morphgen.analysis.page import Page
 from morphgen.analysis.page import write as write_page
-from morphgen.errors import RenderUnavailable, RunDirError
+from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
 from morphgen.experiment.spec import Spec, stored_spec
 from morphgen.scoring.blocks import ScoredRun, complete_blocks
 from morphgen.store import (
     CONFIG,
     REPORT,
+    REPORT_MARKER,
     SCORES,
     TABLE,
     load_run,
@@ -469,19 +470,47 @@ def build(exp: str | Path, out: str | Path | None = None, seed: int = 0) -> Path
     """Write the report of experiment ``exp`` to ``out`` (default ``EXP/report``); returns index.html's path.
 
     The report is made in a temporary directory beside ``out`` and its files then moved in, so a
-    report stopped or failing half-way leaves ``out`` as it was."""
+    report stopped or failing half-way leaves ``out`` as it was. ``out`` must be new, empty, an
+    earlier report's (``REPORT_MARKER``) or the experiment's own ``report/``, and never inside a run
+    directory: ConfigError otherwise, before anything is written."""
     exp = Path(exp)
     out = Path(out) if out is not None else exp / REPORT
+    _check_out(exp, out)
     work = temporary_dir(out)
     shutil.rmtree(work, ignore_errors=True)
     try:
         index = _build(exp, work, seed)
+        (work / REPORT_MARKER).write_bytes(b"")
         out.mkdir(parents=True, exist_ok=True)
         for file in sorted(work.iterdir(), key=lambda p: p == index):  # index.html last
             os.replace(file, out / file.name)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return out / index.name
+
+
+def _check_out(exp: Path, out: Path) -> None:
+    """ConfigError naming ``--out`` where a report would replace files that are not a report's: in a
+    run directory, or a non-empty directory no report made (the experiment's own report/ excepted)."""
+    here, root = out.resolve(), exp.resolve()
+    inside = [here, *(p for p in here.parents if p.is_relative_to(root))] if here.is_relative_to(root) else [here]
+    for folder in inside:  # a run directory of this experiment, or out itself; elsewhere the rule below holds
+        if (folder / CONFIG).is_file():
+            raise ConfigError(
+                f"report --out {out}: that is inside the run directory {folder}, whose files a report must "
+                "not touch; give a new or empty directory"
+            )
+    if out.resolve() == (exp / REPORT).resolve() or not out.exists():
+        return
+    if not out.is_dir():
+        raise ConfigError(f"report --out {out} is a file, not a directory; give a new or empty directory")
+    held = sorted(p.name for p in out.iterdir())
+    if held and REPORT_MARKER not in held:
+        shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
+        raise ConfigError(
+            f"report --out {out} holds files no report wrote ({shown}); give a new or empty directory, or an "
+            "earlier report's"
+        )
 
 
 def _build(exp: Path, out: Path, seed: int) -> Path:
@@ -576,7 +605,11 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     versions = _first_config(exp, spec).get("versions", {})
     answers = _answers(shown_summary, shown_pairs, criterion) + _notes(runs, shown_pairs, mode, criterion, aggregate)
     answers += _claims_notes(claims, reported, aggregate) + _paper_notes(reported) + _effects_notes(effects)
-    unfinished = "" if n_scored == expected else " (the experiment is not finished)"
+    unfinished = (
+        ""
+        if n_scored == expected
+        else f" (the others are unfinished or not completely scored: `morphgen score {exp}` scores every finished run)"
+    )
     status = f"{n_scored} of {expected} runs scored{unfinished}"
     sections = [("Summary per task, variant and set", summary), ("Pairwise tests (within a task and set)", pairs)]
     if not variance.empty:

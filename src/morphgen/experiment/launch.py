@@ -87,11 +87,18 @@ def _changes(where: str, stored: dict[str, Any], asked: dict[str, Any]) -> list[
     """Each setting under ``where`` whose value the spec asks to change, as "``key`` is ... (the spec
     asks for ...)"."""
     a, b = cfgmod.flatten(stored), cfgmod.flatten(asked)
-    return [
-        f"{where}.{key} is {a.get(key)!r} (the spec asks for {b.get(key)!r})"
-        for key in sorted(a.keys() | b.keys())
-        if a.get(key) != b.get(key)
-    ]
+    differ = sorted(key for key in a.keys() | b.keys() if a.get(key) != b.get(key))
+    # an empty table on one side ("space.foot" = {}) is no change beside the keys set under it on the other
+    differ = [key for key in differ if not any(other.startswith(f"{key}.") for other in differ)]
+    out = []
+    for key in differ:
+        if key not in a:
+            out.append(f"{where}.{key} is not set in the stored experiment (the spec sets {b[key]!r})")
+        elif key not in b:
+            out.append(f"{where}.{key} is {a[key]!r} in the stored experiment (the spec leaves it out)")
+        else:
+            out.append(f"{where}.{key} is {a[key]!r} (the spec asks for {b[key]!r})")
+    return out
 
 
 def _open(exp: Path, spec: Spec) -> Spec:

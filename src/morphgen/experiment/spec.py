@@ -6,6 +6,7 @@ import copy
 import dataclasses
 import json
 import tomllib
+import unicodedata
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -280,20 +281,28 @@ def _variants(raw: Any) -> dict[str, dict[str, Any]]:
                 raise ConfigError(f"variants: two variants are labelled {label!r}; give each a `label`")
             items[label] = table
         raw = items
-    if not isinstance(raw, dict) or not raw:
+    if raw == {} or raw == []:
+        raise ConfigError("variants: an experiment needs at least one variant, e.g. [variants.random]; got none")
+    if not isinstance(raw, dict):
         raise ConfigError(f"variants must be a table of labelled run overrides, got {raw!r}")
     out = {}
-    for label, table in raw.items():
+    for given, table in raw.items():
+        label = unicodedata.normalize("NFC", given) if isinstance(given, str) else given
+        if isinstance(label, str) and label in out:
+            raise ConfigError(
+                f"variants: {given!r} and another label differ only in how their characters are encoded "
+                f"(both read {label!r}); give each variant a distinct label"
+            )
         if (
             not isinstance(label, str)
-            or not label
+            or not label.strip()
             or not label.isprintable()
             or "/" in label
             or label.startswith(".")
             or len(label.encode()) > MAX_LABEL_BYTES
         ):
             raise ConfigError(
-                f"variants: {label!r} is not a usable label (a directory name: non-empty, printable, no '/', not "
+                f"variants: {label!r} is not a usable label (a directory name: not blank, printable, no '/', not "
                 f"starting with '.', at most {MAX_LABEL_BYTES} bytes)"
             )
         if not isinstance(table, dict):

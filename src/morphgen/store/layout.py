@@ -66,6 +66,11 @@ REPORT = "report"
 """The experiment's report directory (``morphgen report``'s default ``--out``)."""
 
 
+REPORT_MARKER = ".morphgen-report"
+"""In every report directory: marks it as a report's, the only kind of non-empty directory a report
+written elsewhere than ``EXP/report`` may replace files in."""
+
+
 def write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never a mix."""
     path.parent.mkdir(parents=True, exist_ok=True)

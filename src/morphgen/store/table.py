@@ -1,8 +1,10 @@
-"""The generations table: rows of whole lines, generations 0, 1, 2, ... in order, checked wherever it is read."""
+"""The generations table: rows of whole lines, generations 0, 1, 2, ... in order, every number finite,
+checked wherever it is read."""
 
 from __future__ import annotations
 
 import csv
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +23,29 @@ def complete_lines(table: Path) -> list[str]:
     if lines and not lines[-1].endswith("\n"):
         lines.pop()
     return lines
+
+
+NUMBERS = ("pop_best", "pop_median", "f", "best_f", "env_steps", "wall_s")
+"""Columns every row holds as a finite number, beside ``generation`` and the ``m_*`` morphology and
+``val_*`` validation columns; a schedule's own columns may hold words."""
+FLAGS = ("g_grew",)
+"""Columns every row holds as True or False."""
+
+
+def _row_fault(header: list[str], fields: list[str]) -> str | None:
+    """What is wrong with one row's values (a number that is not finite, a flag not True or False),
+    in words; None if nothing."""
+    for name, value in zip(header, fields, strict=True):
+        if name in NUMBERS or name.startswith(("m_", "val_")):
+            try:
+                number = float(value)
+            except ValueError:
+                number = math.nan
+            if not math.isfinite(number):
+                return f"{name} {value!r} is not a finite number"
+        elif name in FLAGS and value not in ("True", "False"):
+            return f"{name} {value!r} is not True or False"
+    return None
 
 
 def header_of(table: Path) -> list[str]:
@@ -47,6 +72,12 @@ def check_table(table: Path, lines: list[str], require: int | None = None) -> li
             break
         if len(fields) != len(header) or "" in fields:
             raise RunDirError(f"{table}, line {number}: {len(fields)} of {len(header)} fields; the row is damaged")
+        fault = _row_fault(header, fields)
+        if fault is not None:
+            raise RunDirError(
+                f"{table}, line {number}: {fault}; the row is damaged (morphgen never writes one: restore the "
+                "file, or train the run again)"
+            )
         try:
             generation = int(fields[0])
         except ValueError:
@@ -76,7 +107,8 @@ class Tail:
     rows: int
     """Generations done, as the last whole row says (its generation + 1); 0 for a table without rows."""
     damaged: bool
-    """The header or the last row is not whole (wrong field count, not a number, not UTF-8)."""
+    """The header or the last row is not whole (wrong field count, not a number, not UTF-8), or a row
+    read holds a value morphgen never writes (a number that is not finite)."""
     recent: list[dict[str, str]] = field(default_factory=list)
     """The whole rows at the end of the table, oldest first, by column."""
 
@@ -112,10 +144,13 @@ def tail_of(table: Path) -> Tail:
         return Tail(0, True)
     if not header or header[0] != "generation":
         return Tail(0, True)
-    recent = [dict(zip(header, fields, strict=True)) for fields in rows if len(fields) == len(header)]
+    whole = [fields for fields in rows if len(fields) == len(header)]
+    recent = [dict(zip(header, fields, strict=True)) for fields in whole]
     if not rows:
         return Tail(0, False)
     last = rows[-1]
     if len(last) != len(header) or "" in last or not last[0].isdigit():
         return Tail(0, True)
+    if any(_row_fault(header, fields) for fields in whole):
+        return Tail(int(last[0]) + 1, True, recent)
     return Tail(int(last[0]) + 1, False, recent)

@@ -163,10 +163,14 @@ class RunStore:
             if quality is not None:
                 write_atomic(self.path / DESIGNS, quality)
             write_atomic(path, sets)
-        elif path.read_bytes() != sets:
+        elif (stored := path.read_bytes()) != sets:
+            ours, theirs = sets.splitlines(), stored.splitlines()
+            differ = (k for k, (a, b) in enumerate(zip(ours, theirs, strict=False)) if a != b)
+            line = next(differ, min(len(ours), len(theirs))) + 1
             raise RunDirError(
-                f"{path} holds other morphologies than this machine draws from the run's space "
-                "(another scipy draws another design?); the run cannot continue on other sets"
+                f"{path}, line {line}: not the sets this run's space draws here, so the file was edited or "
+                "damaged, or another scipy drew it (config.json's versions say which made the run); delete it "
+                "and resume to draw it again from the config, or resume under the run's scipy"
             )
 
     def append_row(self, row: dict[str, Any]) -> None:

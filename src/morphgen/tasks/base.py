@@ -140,6 +140,7 @@ class Task:
                     )
                 values[names.index(key)] = self._check(names.index(key), value)
                 given.add(names.index(key))
+            self._refuse_unused(given)  # a full vector (a sequence) holds every parameter by design
         elif morphology is not None:
             seq = list(np.asarray(morphology, dtype=object).ravel())
             if len(seq) > len(self.params):
@@ -154,6 +155,18 @@ class Task:
             if p.follows is not None and i not in given:
                 values[i] = values[names.index(p.follows)]
         return values
+
+    def _refuse_unused(self, given: set[int]) -> None:
+        """ConfigError where a parameter is given with every parameter that follows it, so that its
+        value would set nothing (as a space refuses ``thigh`` beside ``thigh_left`` and ``thigh_right``)."""
+        names = self.all_names
+        for p in self.params:
+            followers = [q.name for q in self.params if q.follows == p.name]
+            if followers and names.index(p.name) in given and all(names.index(f) in given for f in followers):
+                raise ConfigError(
+                    f"morphology gives {p.name} and {', '.join(followers)}: {p.name} only sets the "
+                    f"{'/'.join(followers)} left out, so here it would set nothing; drop one"
+                )
 
     def describe(self, morphology: Morphology) -> str:
         """A full morphology in words: the space's parameters, then every other one not at the value
@@ -508,10 +521,10 @@ def _check_steps(
     if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
         ends = [round(lo + k * step, _DECIMALS) for k in (math.floor(steps), math.ceil(steps))]
         fits = [f"[{lo:g}, {end:g}]" for end in ends if lo < end <= limits[1]]
+        example = f" (e.g. {' or '.join(fits)})" if fits else ""
         raise ConfigError(
             f"{where} [{lo:g}, {hi:g}] is not a whole number of steps of {step:g} ({steps:.3g} steps), so its "
-            f"grid would leave it: end it on a step (e.g. {' or '.join(fits)}) or set {step_key} to a "
-            f"divisor of {hi - lo:g}"
+            f"grid would leave it: end it on a step{example} or set {step_key} to a divisor of {hi - lo:g}"
         )
 
 
