@@ -474,6 +474,9 @@ def test_status_calls_a_finished_run_whose_table_was_emptied_damaged_and_a_renam
     table.write_text(table.read_text().splitlines(keepends=True)[0])
     status = experiment.status(exp)
     assert status.iloc[0][["done", "damaged"]].tolist() == [1, 1]
+    sets = exp / "runs/bipedal/random/seed-1/sets.csv"
+    sets.write_bytes(sets.read_bytes().replace(b"validation,0,", b"validation,0,1", 1))
+    assert experiment.status(exp).iloc[0][["done", "damaged"]].tolist() == [0, 2], "an edited sets.csv is damage"
     renamed = experiment.spec_from_dict(
         {**TINY, "name": "another", "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}}
     )

@@ -45,14 +45,23 @@ class Experiment:
 
 
 def load_experiment(path: str | Path) -> Experiment:
-    """Read an experiment directory: ``.spec``, ``.runs`` (one row per run with its state), ``.scores``."""
+    """Read an experiment directory: ``.spec``, ``.runs`` (one row per run with its state; a run whose
+    ``sets.csv`` is not what its config draws is damaged), ``.scores``."""
     path = Path(path)
     spec = stored_spec(path)
     lengths = lengths_of(spec)
+    drawn: dict[tuple[str, str], bytes] = {}  # the sets the runs of a task and variant draw
     rows = []
     for r in spec.runs():
         generations = lengths[r.rel]
         state, done = run_state(path / r.rel, generations)
+        kept = path / r.rel / SETS
+        if state != "pending" and kept.exists():
+            key = (r.task, r.variant)
+            if key not in drawn:
+                drawn[key] = cfgmod.task_of(spec.variant_config(r.task, r.variant)).sets_csv()
+            if kept.read_bytes() != drawn[key]:
+                state = "damaged"  # resuming it says which line differs and what to do
         rows.append(
             {
                 "task": r.task,
