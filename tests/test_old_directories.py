@@ -207,3 +207,34 @@ def test_public_names_renamed_still_work_for_a_release_with_a_warning(module, ol
         assert getattr(mod, old) is getattr(mod, new)
     with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
         mod.nothing  # noqa: B018
+
+
+def test_old_setting_names_warn_once_per_source_naming_the_new_one_and_old_directories_read_quietly(tmp_path):
+    import warnings
+
+    from morphgen import cli, training
+
+    old_file = tmp_path / "old.toml"
+    old_file.write_text('task = "bipedal"\n[evaluation]\nmax_steps = 20\n')
+    with pytest.warns(FutureWarning, match=r"config file .*old.toml: evaluation is now rollout \(the old names"):
+        assert "rollout" in cli._config_file(str(old_file))
+    with pytest.warns(FutureWarning, match=r"command line: --set evaluation is now --set rollout"):
+        assert cli._sets(["evaluation.max_steps=20"]) == [("rollout.max_steps", 20)]
+    with pytest.warns(FutureWarning, match=r"train\(config=...\): evaluation is now rollout"):
+        training._build({"task": "bipedal", "evaluation": {"max_steps": 20}}, {}, 2)
+    spec = {
+        "name": "x", "tasks": ["bipedal"], "seeds": 1, "run": {"evaluation": {"max_steps": 20}},
+        "variants": {"r": {"schedule": "random", "evaluation": {"max_steps": 20}}}, "scoring": {"scoring": ["fresh"]},
+    }  # fmt: skip
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        experiment.spec_from_dict(spec)
+    said = [str(w.message) for w in caught if issubclass(w.category, FutureWarning)]
+    assert len(said) == 1, "one warning for the source, naming every old name it used"
+    for phrase in ("run.evaluation is now run.rollout", "variants.r.evaluation is now", "scoring.scoring is now"):
+        assert phrase in said[0]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        morphgen.load_run(OLD / "run")
+        experiment.load_experiment(OLD / "experiment")
+    assert not [w for w in caught if issubclass(w.category, FutureWarning)], "stored directories are read quietly"

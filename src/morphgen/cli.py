@@ -45,17 +45,20 @@ def _config_file(path: str) -> dict[str, Any]:
     """A ``--config`` file's settings under today's names: each source is translated on its own, so
     an old name in the file and the flags' new ones never count as one source giving both."""
     from morphgen import config as cfgmod
-    from morphgen.store import current_names
+    from morphgen.store import current_names, warn_old
 
+    found: list[str] = []
     try:
-        return current_names(cfgmod.load_toml(path))
+        data = current_names(cfgmod.load_toml(path), found=found)
     except ConfigError as exc:
         raise ConfigError(f"config file {path}: {exc}") from None
+    warn_old(f"config file {path}", found)
+    return data
 
 
 def _sets(items: list[str]) -> list[tuple[str, Any]]:
     """``--set KEY=VALUE`` items as (dotted key under today's names, value)."""
-    from morphgen.store import current_keys
+    from morphgen.store import current_keys, warn_old
 
     pairs = []
     for item in items:
@@ -63,7 +66,9 @@ def _sets(items: list[str]) -> list[tuple[str, Any]]:
         if not sep:
             raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
         pairs.append((key.strip(), _parse_value(text.strip())))
-    keys = current_keys([key for key, _ in pairs], where="--set ")
+    found: list[str] = []
+    keys = current_keys([key for key, _ in pairs], where="--set ", found=found)
+    warn_old("command line", found)
     return [(key, value) for key, (_, value) in zip(keys, pairs, strict=True)]
 
 

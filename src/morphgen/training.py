@@ -19,7 +19,7 @@ from morphgen.errors import ConfigError, RunDirError, Stopped
 from morphgen.evolution import Trainer
 from morphgen.rollout import backends
 from morphgen.stopping import stop_on_signals
-from morphgen.store import RunLock, RunStore, current_names, read_config, run_settings
+from morphgen.store import RunLock, RunStore, current_names, read_config, run_settings, warn_old
 
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
 
@@ -71,7 +71,9 @@ def train(
     continues only under the kernels it was computed with, unless ``accept_kernel_change``: then
     ``config.json`` records from which generation which kernels applied (``kernels.HISTORY``).
     """
-    overrides = current_names(overrides)
+    found: list[str] = []
+    overrides = current_names(overrides, found=found)
+    warn_old("train() keywords", found)
     for name, value in (("out", out), ("resume", resume)):
         if value is not None and not isinstance(value, str | os.PathLike):
             raise ConfigError(f"{name} must be a directory path (str or Path), got {value!r}")
@@ -199,7 +201,9 @@ def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> c
     A checked config with nothing laid over it is taken as it is."""
     if isinstance(config, cfgmod.RunConfig) and cfgmod.is_checked(config) and not overrides and generations is None:
         return config
-    data = config.to_dict() if isinstance(config, cfgmod.RunConfig) else current_names(dict(config or {}))
+    found: list[str] = []
+    data = config.to_dict() if isinstance(config, cfgmod.RunConfig) else current_names(dict(config or {}), found=found)
+    warn_old("train(config=...)", found)
     for key, value in overrides.items():
         if key == "schedule" and isinstance(value, str):
             cfgmod.set_dotted(data, "schedule.name", value)

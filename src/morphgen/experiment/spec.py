@@ -22,6 +22,7 @@ from morphgen.store import (
     damaged_spec,
     read_spec,
     run_path,
+    warn_old,
 )
 from morphgen.store.renames import SCORING_SETTINGS, SPEC_TABLES
 from morphgen.tasks.base import SPLITS
@@ -130,12 +131,15 @@ def load_spec(path: str | Path | None = None, preset: str | None = None) -> Spec
         data = tomllib.loads(resources.files("morphgen.presets").joinpath(f"{preset}.toml").read_text())
     else:
         data = cfgmod.load_toml(path)
-    return spec_from_dict(data)
+    return spec_from_dict(data, f"spec {path}" if preset is None else f"preset {preset}")
 
 
-def spec_from_dict(data: dict[str, Any]) -> Spec:
-    """Check every key of an experiment spec and every run it makes, before any work."""
-    data = current_names({k: v for k, v in data.items() if k != "format"}, SPEC_TABLES)
+def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()") -> Spec:
+    """Check every key of an experiment spec and every run it makes, before any work. Old setting
+    names are read as today's, with one FutureWarning naming ``source`` (None: a stored spec, read
+    quietly, since an old experiment directory holds the names of its day)."""
+    found: list[str] | None = [] if source is not None else None
+    data = current_names({k: v for k, v in data.items() if k != "format"}, SPEC_TABLES, found=found)
     for key in data:
         if key not in SPEC_KEYS:
             raise ConfigError(f"unknown key {key!r} in the experiment spec; allowed: {', '.join(SPEC_KEYS)}")
@@ -166,11 +170,11 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
     run = data.get("run", {})
     if not isinstance(run, dict):
         raise ConfigError(f"[run] must be a table of run settings, got {run!r}")
-    run = current_names(run, where="run.")
+    run = current_names(run, where="run.", found=found)
     for key in ("task", "seed"):
         if key in run:
             raise ConfigError(f"run.{key}: set {key}s with the experiment's `{key}s`, not in [run]")
-    variants = _variants(data.get("variants"))
+    variants = _variants(data.get("variants"), found)
     for where, table in [("run", run), *((f"variants.{k}", v) for k, v in variants.items())]:
         rollout = table.get("rollout", {})
         for key in cfgmod.PLACEMENT:
@@ -182,7 +186,7 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
     scoring = data.get("scoring", {})
     if not isinstance(scoring, dict):
         raise ConfigError(f"[scoring] must be a table, got {scoring!r}")
-    scoring = current_names(scoring, SCORING_SETTINGS, "scoring.")
+    scoring = current_names(scoring, SCORING_SETTINGS, "scoring.", found)
     for key in scoring:
         if key not in SCORING_KEYS:
             raise ConfigError(f"unknown key {key!r} in [scoring]; allowed: {', '.join(SCORING_KEYS)}")
@@ -224,6 +228,8 @@ def spec_from_dict(data: dict[str, Any]) -> Spec:
         for name in pair:
             if name not in varied:
                 raise ConfigError(f"report.pairs: {name!r} varies in no task's space; allowed: {', '.join(varied)}")
+    if source is not None:
+        warn_old(source, found or [])
     return spec
 
 
@@ -266,8 +272,9 @@ def _report(raw: Any) -> dict[str, Any]:
     return out
 
 
-def _variants(raw: Any) -> dict[str, dict[str, Any]]:
-    """``[variants.<label>]`` tables, or a list of schedule names / tables (label = the schedule's name)."""
+def _variants(raw: Any, found: list[str] | None = None) -> dict[str, dict[str, Any]]:
+    """``[variants.<label>]`` tables, or a list of schedule names / tables (label = the schedule's name);
+    ``found`` collects the old setting names they use."""
     if raw is None:
         raise ConfigError("variants: an experiment needs at least one variant, e.g. [variants.random]")
     if isinstance(raw, list):
@@ -312,7 +319,7 @@ def _variants(raw: Any) -> dict[str, dict[str, Any]]:
                 raise ConfigError(
                     f"variants.{label}.{key}: set {key}s with the experiment's `{key}s`, not in a variant"
                 )
-        table = current_names(copy.deepcopy(table), where=f"variants.{label}.")
+        table = current_names(copy.deepcopy(table), where=f"variants.{label}.", found=found)
         if isinstance(table.get("schedule"), str):
             table["schedule"] = {"name": table["schedule"]}
         out[label] = table
@@ -330,7 +337,7 @@ def stored_spec(exp: str | Path) -> Spec:
     """The spec an experiment directory holds; RunDirError naming ``experiment.json`` if it is damaged."""
     data = read_spec(exp)
     try:
-        return spec_from_dict(data)
+        return spec_from_dict(data, source=None)
     except PluginError:
         raise  # the spec may be sound: what it names cannot be loaded here
     except ConfigError as exc:

@@ -53,7 +53,7 @@ from morphgen.store.reader import (
     read_generalists,
     run_settings,
 )
-from morphgen.store.renames import current_keys, current_names, renamed_attribute
+from morphgen.store.renames import current_keys, current_names, renamed_attribute, warn_old
 from morphgen.store.scores_file import SCORE_COLUMNS, SCORE_KEYS, read_scores, write_scores
 from morphgen.store.spec_file import damaged_spec, read_spec, write_spec
 from morphgen.store.table import Tail, complete_lines, tail_of
@@ -101,6 +101,7 @@ __all__ = [
     "scores_lock",
     "tail_of",
     "temporary_dir",
+    "warn_old",
     "write_atomic",
     "write_scores",
     "write_spec",
