@@ -3,7 +3,7 @@
 The paper judges a claim by a two-sided Mann-Whitney U at p < 0.05. The chance that this test
 finds a difference that is there (its power) depends on the runs per side and on the size of the
 difference, here Vargha-Delaney's A12. With few runs a real large difference is usually missed:
-power 0.10 at 4 vs 4 runs, 0.34 at 10 vs 10, 0.81 at 30 vs 30 for A12 = 0.71, Vargha and Delaney's
+power 0.10 at 4 vs 4 runs, 0.34 at 10 vs 10, 0.83 at 30 vs 30 for A12 = 0.71, Vargha and Delaney's
 "large". A "not significant" from such a design says nothing about the paper's claim either way.
 
 Power is simulated: normal scores shifted so that A12 is the given value (A12 = Phi(shift / sqrt 2)),
