@@ -610,8 +610,9 @@ def test_gym_make_refuses_a_paper_parameter_beside_both_its_followers_as_a_space
     import gymnasium as gym
 
     both = {"thigh": 1.0, "thigh_left": 0.4, "thigh_right": 0.35}
-    with pytest.raises(ConfigError, match=r"morphology gives thigh and thigh_right, thigh_left: .* would set nothing"):
+    with pytest.raises(ConfigError, match=r"morphology gives thigh 1 and thigh_right 0.35, thigh_left 0.4: .*ignored"):
         gym.make("morphgen/Walker2d-v0", morphology=both)
+    gym.make("morphgen/Walker2d-v0", morphology=dict.fromkeys(both, 0.4)).close()  # one value for all: consistent
     with pytest.raises(ConfigError, match="space.thigh varies nothing"):
         tasks.spaced("walker2d", {name: {} for name in both})
     one = gym.make("morphgen/Walker2d-v0", morphology={"thigh": 0.3, "thigh_left": 0.4})

@@ -140,7 +140,7 @@ class Task:
                     )
                 values[names.index(key)] = self._check(names.index(key), value)
                 given.add(names.index(key))
-            self._refuse_unused(given)  # a full vector (a sequence) holds every parameter by design
+            self._refuse_unused(given, values)  # a full vector (a sequence) holds every parameter by design
         elif morphology is not None:
             seq = list(np.asarray(morphology, dtype=object).ravel())
             if len(seq) > len(self.params):
@@ -156,16 +156,22 @@ class Task:
                 values[i] = values[names.index(p.follows)]
         return values
 
-    def _refuse_unused(self, given: set[int]) -> None:
-        """ConfigError where a parameter is given with every parameter that follows it, so that its
-        value would set nothing (as a space refuses ``thigh`` beside ``thigh_left`` and ``thigh_right``)."""
+    def _refuse_unused(self, given: set[int], values: np.ndarray) -> None:
+        """ConfigError where a parameter is given with every parameter that follows it, at a value one
+        of them differs from: its value would be silently ignored (a space refuses ``thigh`` beside
+        ``thigh_left`` and ``thigh_right`` outright, since there it would vary nothing). Naming all
+        three at one value, as a complete description of a body does, is consistent."""
         names = self.all_names
         for p in self.params:
             followers = [q.name for q in self.params if q.follows == p.name]
-            if followers and names.index(p.name) in given and all(names.index(f) in given for f in followers):
+            own = names.index(p.name)
+            if not followers or own not in given or not all(names.index(f) in given for f in followers):
+                continue
+            if any(values[names.index(f)] != values[own] for f in followers):
+                shown = ", ".join(f"{f} {values[names.index(f)]:g}" for f in followers)
                 raise ConfigError(
-                    f"morphology gives {p.name} and {', '.join(followers)}: {p.name} only sets the "
-                    f"{'/'.join(followers)} left out, so here it would set nothing; drop one"
+                    f"morphology gives {p.name} {values[own]:g} and {shown}: {p.name} only sets the "
+                    f"{'/'.join(followers)} left out, so here its value would be ignored; drop one"
                 )
 
     def describe(self, morphology: Morphology) -> str:
