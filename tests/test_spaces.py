@@ -441,6 +441,13 @@ def test_a_command_starts_without_loading_scipy_stats_which_designs_load_on_firs
     code = "import sys, morphgen.cli; print(sorted(m for m in sys.modules if m.startswith('scipy.stats')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]", "a stop during a slow start gives a traceback instead of one line"
+    grids = (
+        "import sys; from morphgen import tasks\n"
+        "assert all(tasks.get(n).designs_csv() is None for n in tasks.names())\n"
+        "print(sorted(m for m in sys.modules if m.startswith('scipy.stats')))"
+    )
+    out = subprocess.run([sys.executable, "-c", grids], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", "a paper run's start, whose sets are all grids, computes no discrepancy"
 
 
 def test_the_variants_of_a_task_vary_the_same_parameters_but_may_train_on_other_boxes():

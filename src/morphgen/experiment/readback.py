@@ -149,10 +149,12 @@ def describe_space(task: tasks.Task) -> list[str]:
     or designs, whose validation points are listed (every run of the experiment uses them)."""
     ranges = "; ".join(f"{p.name} {list(p.train)} of {list(p.outer)} {p.unit}" for p in task.varied)
     kinds = []
-    for row in task.set_quality():
+    rows = task.set_quality()
+    for row in rows:
         kind = "grid" if row["made_by"] == "grid" else f"{row['made_by']} design (seed {task.design_seed})"
         kinds.append(f"{row['set']} {row['points']} ({kind}, centred discrepancy {row['discrepancy']:.4f})")
-    kept = SETS if task.designs_csv() is None else f"{SETS}, their discrepancies in {DESIGNS}"
+    on_designs = any(row["made_by"] != "grid" for row in rows)
+    kept = f"{SETS}, their discrepancies in {DESIGNS}" if on_designs else SETS
     lines = [f"{task.name}: varies {ranges}", f"{task.name}: sets {', '.join(kinds)}; each run keeps them in {kept}"]
     if not task.is_full_grid("validation"):
         lines.append(f"{task.name}: validation design ({', '.join(task.param_names)}):")

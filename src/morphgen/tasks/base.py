@@ -417,10 +417,11 @@ class Task:
         return ("\n".join(lines) + "\n").encode()
 
     def designs_csv(self) -> bytes | None:
-        """``designs.csv``: ``set_quality`` as CSV, or None where every set is a grid (the paper's)."""
-        rows = self.set_quality()
-        if all(row["made_by"] == "grid" for row in rows):
+        """``designs.csv``: ``set_quality`` as CSV, or None where every set is a grid (the paper's),
+        decided before any discrepancy is computed (that loads scipy.stats: seconds at every start)."""
+        if all(self.is_full_grid(name) for name in designs.STREAMS):
             return None
+        rows = self.set_quality()
         lines = ["set,made_by,points,discrepancy"]
         lines += [f"{r['set']},{r['made_by']},{r['points']},{r['discrepancy']!r}" for r in rows]
         return ("\n".join(lines) + "\n").encode()
