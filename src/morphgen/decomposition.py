@@ -97,31 +97,29 @@ def effects(morphologies: np.ndarray, values: np.ndarray, low: Any = None, high:
     values = np.asarray(values, dtype=float)
     d = points.shape[1]
     if is_full_grid(points):
-        main, total = _grid_effects(points, values)
-        nan = np.full((d, 2), np.nan)
-        return {
-            "main": main,
-            "total": total,
-            "main_ci": nan,
-            "total_ci": nan.copy(),
-            "estimator": GRID_ESTIMATOR,
-            "q2": 1.0,
-            "degree": None,
-            "terms": None,
-            "unexplained": 0.0,
-            "reliable": True,
-            "surrogate": None,
-        }
+        return _without_fit(*_grid_effects(points, values), np.full((d, 2), np.nan), GRID_ESTIMATOR)
     if np.ptp(values) == 0:  # nothing varies: least squares would share out rounding noise
-        zero = np.zeros(d)
-        return {
-            "main": zero, "total": zero.copy(), "main_ci": np.zeros((d, 2)), "total_ci": np.zeros((d, 2)),
-            "estimator": "constant values: nothing to explain", "q2": 1.0, "degree": None, "terms": None,
-            "unexplained": 0.0, "reliable": True, "surrogate": None,
-        }  # fmt: skip
+        return _without_fit(np.zeros(d), np.zeros(d), np.zeros((d, 2)), "constant values: nothing to explain")
     low = points.min(axis=0) if low is None else np.asarray(low, dtype=float)
     high = points.max(axis=0) if high is None else np.asarray(high, dtype=float)
     return chaos(points, values, low, high).effects()
+
+
+def _without_fit(main: np.ndarray, total: np.ndarray, ci: np.ndarray, estimator: str) -> dict[str, Any]:
+    """``effects``' answer where no chaos is fitted (a full grid, constant values): exact, so reliable."""
+    return {
+        "main": main,
+        "total": total,
+        "main_ci": ci,
+        "total_ci": ci.copy(),
+        "estimator": estimator,
+        "q2": 1.0,
+        "degree": None,
+        "terms": None,
+        "unexplained": 0.0,
+        "reliable": True,
+        "surrogate": None,
+    }
 
 
 def _grid_effects(points: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -153,9 +151,13 @@ class Chaos:
     q2: float
     """1 - (corrected) leave-one-out error / the values' variance: how much of the variance of
     points it did not see the fit predicts (1: all; 0: no better than the mean)."""
-    n: int
     solver: np.ndarray = field(repr=False, compare=False)
     """The matrix that maps values to coefficients: (X^T X)^-1 X^T."""
+
+    @property
+    def n(self) -> int:
+        """The points it was fitted to."""
+        return len(self.loo)
 
     @property
     def degree(self) -> int:
@@ -168,7 +170,7 @@ class Chaos:
 
     def predict(self, points: np.ndarray) -> np.ndarray:
         """The chaos at ``points`` (rows)."""
-        return fixedmath.matmul(_basis(points, self.low, self.high, self.indices), self.coef[:, None])[:, 0]
+        return self.marginal(range(len(self.low)), points)
 
     def marginal(self, keep: Sequence[int], points: np.ndarray) -> np.ndarray:
         """The chaos averaged over every parameter not in ``keep`` (uniformly over the box), at
@@ -317,7 +319,7 @@ def _fit(
     solver = fixedmath.matmul(inv, x.T)  # coefficients = solver @ values
     coef = fixedmath.matmul(solver, values[:, None])[:, 0]
     fitted = fixedmath.matmul(x, coef[:, None])[:, 0]
-    hat = fixedmath.sum_leading((fixedmath.matmul(x, inv) * x).T)
+    hat = fixedmath.sum_leading(solver * x.T)  # diag(X (X^T X)^-1 X^T), from the solver already at hand
     loo = (values - fitted) / np.maximum(1 - hat, 1e-12)
     raw = float(fixedmath.sum_leading(loo**2) / n)
     trace = float(fixedmath.sum_leading(np.diag(inv) * n)) if m else 0.0
@@ -325,7 +327,7 @@ def _fit(
     centred = values - fixedmath.sum_leading(values) / n
     var = float(fixedmath.sum_leading(centred**2) / n)
     q2 = 1.0 - error / var if var > 0 else 1.0
-    return Chaos(indices=indices, coef=coef, low=low, high=high, loo=loo, q2=q2, n=n, solver=solver), error
+    return Chaos(indices=indices, coef=coef, low=low, high=high, loo=loo, q2=q2, solver=solver), error
 
 
 def discriminative(grid: np.ndarray) -> int:
