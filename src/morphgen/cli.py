@@ -8,6 +8,7 @@ import re
 import signal
 import sys
 import tomllib
+from pathlib import Path
 from typing import Any
 
 from morphgen import kernels
@@ -74,6 +75,7 @@ def _sets(items: list[str]) -> list[tuple[str, Any]]:
 
 def _train(args: argparse.Namespace) -> int:
     from morphgen import config as cfgmod
+    from morphgen import tracking
     from morphgen.training import train
 
     if args.resume:
@@ -91,6 +93,7 @@ def _train(args: argparse.Namespace) -> int:
             rollout=placement,
             progress=not args.quiet,
             accept_kernel_change=args.accept_kernel_change,
+            track=tracking.settings(args.track, "--track"),
         )
     else:
         if not args.out:
@@ -104,19 +107,25 @@ def _train(args: argparse.Namespace) -> int:
                 cfgmod.set_dotted(data, key, value)
         for key, value in _sets(args.set):
             cfgmod.set_dotted(data, key, value)
-        summary = train(cfgmod.from_dict(data), out=args.out, force=args.force, progress=not args.quiet)
+        if args.track:  # the tracker; where and under which group stay the file's and --set's
+            cfgmod.set_dotted(data, "tracking.tracker", args.track)
+        data, track = tracking.split(data, "")
+        summary = train(cfgmod.from_dict(data), out=args.out, force=args.force, progress=not args.quiet, track=track)
     print(summary.line())
     return 0
 
 
 def _experiment_run(args: argparse.Namespace) -> int:
-    from morphgen import experiment
+    from morphgen import experiment, tracking
 
     if bool(args.spec) == bool(args.preset):
         raise ConfigError("give a SPEC.toml or --preset NAME (one of them)")
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be an integer >= 1, got {args.jobs}")
     spec = experiment.load_spec(args.spec, preset=args.preset)
+    watch = spec.tracking
+    if args.track:  # the tracker; where and under which group stay the spec's
+        watch = tracking.settings({**(watch.to_dict() if watch else {}), "tracker": args.track}, "--track")
     if args.dry_run:
         if args.out:
             spec = experiment.plan(spec, args.out)  # what is stored there, grown by this spec
@@ -139,12 +148,16 @@ def _experiment_run(args: argparse.Namespace) -> int:
         ray_address=args.ray_address,
         progress=not args.quiet,
         accept_kernel_change=args.accept_kernel_change,
+        track=watch,
     )
     from morphgen.analysis import report
 
-    runs = len(experiment.stored_spec(args.out).runs())  # the stored spec: it may have grown by this one
-    print(f"{runs} runs trained, {len(scores)} episodes scored; files in {args.out}")
-    print(f"report: {report.build(args.out)}")
+    stored = experiment.stored_spec(args.out)  # it may have grown by this spec
+    print(f"{len(stored.runs())} runs trained, {len(scores)} episodes scored; files in {args.out}")
+    built = report.build(args.out)
+    print(f"report: {built}")
+    if watch is not None:
+        experiment.record_report(Path(args.out), stored, watch, built.parent)
     return 0
 
 
@@ -164,8 +177,6 @@ def _experiment_presets(args: argparse.Namespace) -> int:
 
 
 def _score(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from morphgen import experiment
     from morphgen.errors import RunDirError
     from morphgen.store import SCORES, read_scores
@@ -230,7 +241,7 @@ def _accept_kernel_change(parser: argparse.ArgumentParser, help: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's parser; its lists of names come from the registries, so they cannot drift."""
-    from morphgen import profiles, schedules, tasks
+    from morphgen import profiles, schedules, tasks, tracking
     from morphgen.optimizer import ALGORITHMS
     from morphgen.rollout import backends
 
@@ -258,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its newest checkpoint")
     tr.add_argument("--force", action="store_true", help="replace an existing run directory")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.add_argument("--track", help=f"watch the run live in {' or '.join(tracking.names())} (docs/tracking.md)")
     _accept_kernel_change(tr, "continue a run computed under other math kernels, recording from which generation")
     tr.set_defaults(func=_train)
 
@@ -273,6 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
     er.add_argument("--ray-address", dest="ray_address", help="auto or HOST:PORT of a running Ray cluster")
     er.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours")
     er.add_argument("--quiet", action="store_true")
+    er.add_argument("--track", help=f"watch every run live in {' or '.join(tracking.names())} (docs/tracking.md)")
     _accept_kernel_change(er, "continue and score runs computed under other math kernels, recording it")
     er.set_defaults(func=_experiment_run)
     es = ex.add_parser("status", help="runs done / running / pending per task and variant")

@@ -14,7 +14,7 @@ from typing import Any
 from tqdm import tqdm
 
 from morphgen import config as cfgmod
-from morphgen import kernels
+from morphgen import kernels, tracking
 from morphgen.errors import ConfigError, RunDirError, Stopped
 from morphgen.evolution import Trainer
 from morphgen.rollout import backends
@@ -60,6 +60,7 @@ def train(
     force: bool = False,
     progress: bool = True,
     accept_kernel_change: bool = False,
+    track: Any = None,
     **overrides: Any,
 ) -> Summary:
     """Train one generalist (Algorithm 1), writing the run directory ``out`` as it goes.
@@ -70,6 +71,8 @@ def train(
     elsewhere: ``train(resume="runs/x", rollout={"backend": "ray", "ray_address": "auto"})``. A run
     continues only under the kernels it was computed with, unless ``accept_kernel_change``: then
     ``config.json`` records from which generation which kernels applied (``kernels.HISTORY``).
+    ``track``: "mlflow", "tensorboard" or a ``[tracking]`` table, to watch the run live
+    (``morphgen.tracking``; a config's own ``[tracking]`` otherwise); it changes nothing of the run.
     """
     found: list[str] = []
     overrides = current_names(overrides, found=found)
@@ -81,19 +84,31 @@ def train(
         config = cfgmod.load_toml(config)
     elif config is not None and not isinstance(config, cfgmod.RunConfig | dict):
         raise ConfigError(f"config must be a RunConfig, a dict of settings or a TOML file's path, got {config!r}")
+    asked = tracking.tracked(track)
+    if isinstance(config, dict):
+        config, in_config = tracking.split(config, "config")
+        asked = asked or tracking.tracked(in_config)
     if resume is None:
         if accept_kernel_change:
             raise ConfigError("accept_kernel_change (--accept-kernel-change) applies to a resumed run only")
         if out is None:
             raise ConfigError("out: a run directory is required (or resume=DIR)")
-        return _train_new(config, overrides, Path(out), generations, force, progress)
+        return _train_new(config, overrides, Path(out), generations, force, progress, asked)
     if config is not None or out is not None or set(overrides) - {"rollout"}:
         raise ConfigError("resume takes only the run directory, generations and where episodes run")
-    return _train_resumed(Path(resume), overrides.get("rollout", {}), generations, accept_kernel_change, progress)
+    return _train_resumed(
+        Path(resume), overrides.get("rollout", {}), generations, accept_kernel_change, progress, asked
+    )
 
 
 def _train_new(
-    config: Any, overrides: dict[str, Any], path: Path, generations: int | None, force: bool, progress: bool
+    config: Any,
+    overrides: dict[str, Any],
+    path: Path,
+    generations: int | None,
+    force: bool,
+    progress: bool,
+    track: tracking.Tracked | None,
 ) -> Summary:
     """A new run in ``path`` (replacing the run there with ``force``)."""
     store = RunStore(path)
@@ -107,11 +122,16 @@ def _train_new(
         lock.acquire()
         store.record_sets(trainer.task.sets_csv(), trainer.task.designs_csv())
 
-    return _run(cfg, store, start, progress, new=True)
+    return _run(cfg, store, start, progress, track, new=True)
 
 
 def _train_resumed(
-    path: Path, placement: dict[str, Any], generations: int | None, accept_kernel_change: bool, progress: bool
+    path: Path,
+    placement: dict[str, Any],
+    generations: int | None,
+    accept_kernel_change: bool,
+    progress: bool,
+    track: tracking.Tracked | None,
 ) -> Summary:
     """The run in ``path`` continued from its newest checkpoint (to ``generations``, where episodes
     run as ``placement`` says), under this machine's kernels only if they are the run's or accepted."""
@@ -146,7 +166,7 @@ def _train_resumed(
             records[kernels.SCORED_WITH] = previous[kernels.SCORED_WITH]
         store.write_config({**_stored(cfg, here), **records})
 
-    return _run(cfg, store, start, progress, new=False)
+    return _run(cfg, store, start, progress, track, new=False)
 
 
 def _pinned_record() -> dict[str, Any]:
@@ -161,29 +181,43 @@ def _stored(cfg: cfgmod.RunConfig, here: dict[str, Any]) -> dict[str, Any]:
 
 
 def _run(
-    cfg: cfgmod.RunConfig, store: RunStore, start: Callable[[Trainer, RunLock], None], progress: bool, new: bool
+    cfg: cfgmod.RunConfig,
+    store: RunStore,
+    start: Callable[[Trainer, RunLock], None],
+    progress: bool,
+    track: tracking.Tracked | None,
+    new: bool,
 ) -> Summary:
     """Train ``cfg`` in ``store`` once ``start`` has made (or restored) the run under its lock; a stop
-    or failure puts back what the start replaced and ends the workers."""
+    or failure puts back what the start replaced and ends the workers (and the tracked run)."""
     rollout = cfg.rollout
     backend = backends.make(rollout.backend, rollout.workers, rollout.ray_address)
     lock = RunLock(store.path)
     trainer: Trainer | None = None
-    aborted = False
+    tracker: tracking.Guarded | None = None
+    status = "FAILED"
     try:
         with stop_on_signals():
             trainer = Trainer(cfg, store, backend)
             start(trainer, lock)
-            return _loop(trainer, progress, lock)
+            if track is not None:
+                info = track.info(store.path, cfg.task, cfg.schedule.name, cfg.seed)
+                tracker = tracking.Guarded(track.settings, info, trainer.generation)
+                tracker.params(cfgmod.flatten(cfg.to_dict()))
+            summary = _loop(trainer, progress, lock, tracker)
+            status = "FINISHED"
+            return summary
     except BaseException as exc:
-        aborted = True
         store.abandon()
         if isinstance(exc, Stopped):
+            status = "KILLED"
             raise Stopped(_stopped_message(trainer, store, new), exc.signal) from None
         raise
     finally:
         lock.release()
-        backend.close(abort=aborted)
+        backend.close(abort=status != "FINISHED")
+        if tracker is not None:
+            tracker.close(status)
 
 
 def _stopped_message(trainer: Trainer | None, store: RunStore, new: bool) -> str:
@@ -214,7 +248,7 @@ def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> c
     return cfgmod.from_dict(data)
 
 
-def _loop(trainer: Trainer, progress: bool, lock: RunLock) -> Summary:
+def _loop(trainer: Trainer, progress: bool, lock: RunLock, tracker: tracking.Guarded | None) -> Summary:
     cfg = trainer.cfg
     total = cfg.generations
     steps, wall = 0, 0.0
@@ -235,6 +269,8 @@ def _loop(trainer: Trainer, progress: bool, lock: RunLock) -> Summary:
             wall += row["wall_s"]
             if trainer.generation % cfg.checkpoint_every == 0 or trainer.generation == total:
                 trainer.checkpoint()
+            if tracker is not None:
+                tracker.log(row["generation"], tracking.generation_metrics(row, len(trainer.generalists)))
             bar.update(1)
             bar.set_postfix_str(f"f={row['f']:.1f} best={trainer.generalists.best_f:.1f} steps/s={steps / wall:,.0f}")
     return Summary(

@@ -27,6 +27,7 @@ _HOMES = {
     "Spec": "spec",
     "load_spec": "spec",
     "presets": "spec",
+    "record_report": "tracked",
     "spec_from_dict": "spec",
     "stored_spec": "spec",
 }

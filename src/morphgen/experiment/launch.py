@@ -19,8 +19,9 @@ import pandas as pd
 from tqdm import tqdm
 
 from morphgen import config as cfgmod
-from morphgen import registry
+from morphgen import registry, tracking
 from morphgen.errors import ConfigError, RunDirError, Stopped
+from morphgen.experiment import tracked
 from morphgen.experiment.runs import check_run_matches, lengths_of, run_state
 from morphgen.experiment.score import score_experiment
 from morphgen.experiment.spec import Spec, stored_spec
@@ -41,6 +42,9 @@ from morphgen.store import (
     write_spec,
 )
 from morphgen.store.scores_file import is_unchecked
+
+Todo = dict[str, tuple[cfgmod.RunConfig, tracking.Tracked | None]]
+"""The runs to train: their resolved configs and how each is tracked, by relative path."""
 
 # What an experiment directory holds beside its spec: a directory holding only these lost its spec.
 _EXPERIMENT_ENTRIES = (RUNS, SCORES, SCORES_LOCK, REPORT)
@@ -135,11 +139,13 @@ def _train_one(
     placement: dict[str, Any],
     plugins: dict[str, dict[str, str]],
     accept_kernel_change: bool,
+    track: tracking.Tracked | None = None,
 ) -> str:
     """Train (or resume) the run ``rel`` of the grid to the full length of its resolved ``config``
     (checked by the launcher: a new run starts from it as it is); returns ``rel``.
 
-    ``plugins``: the schedules, tasks and backends the experiment's process registered, by entry point.
+    ``plugins``: the schedules, tasks, backends and trackers the experiment's process registered, by
+    entry point; ``track``: how the run is tracked live, if it is.
     """
     from morphgen.training import train
 
@@ -152,9 +158,11 @@ def _train_one(
             rollout=placement,
             progress=False,
             accept_kernel_change=accept_kernel_change,
+            track=track,
         )
     else:
-        train(cfgmod.derived(config, placement=placement), out=path, force=(path / CONFIG).exists(), progress=False)
+        config = cfgmod.derived(config, placement=placement)
+        train(config, out=path, force=(path / CONFIG).exists(), progress=False, track=track)
     return rel
 
 
@@ -167,12 +175,16 @@ def run_experiment(
     ray_address: str | None = None,
     progress: bool = True,
     accept_kernel_change: bool = False,
+    track: Any = None,
 ) -> pd.DataFrame:
     """Train every unfinished run of ``spec`` in ``out``, then score every unscored one; returns the scores.
 
     ``accept_kernel_change``: runs computed under other kernels than this machine's continue and
-    are scored here, recording it (``train``, ``score_experiment``)."""
+    are scored here, recording it (``train``, ``score_experiment``). ``track``: "mlflow",
+    "tensorboard" or a ``[tracking]`` table (else the spec's own), to watch every run live and log
+    its final scores there (``morphgen.tracking``)."""
     exp = Path(out)
+    track_with = tracking.settings(track, "track") or spec.tracking
     backends.check(backend, None, ray_address)  # what scoring will need, before the first run
     if backend == "ray" and ray_address not in (None, "auto"):
         from morphgen.rollout.backends.ray_cluster import check_reachable
@@ -181,7 +193,11 @@ def run_experiment(
     spec = _open(exp, spec)
     lengths = lengths_of(spec)
     states = {rel: run_state(exp / rel, length)[0] for rel, length in lengths.items()}
-    todo = {r.rel: spec.config_of(r) for r in spec.runs() if states[r.rel] != "done"}
+    todo = {
+        r.rel: (spec.config_of(r), tracked.of_run(track_with, spec, r) if track_with else None)
+        for r in spec.runs()
+        if states[r.rel] != "done"
+    }
     terminal = progress and sys.stderr.isatty()
     bar = tqdm(
         total=sum(lengths.values()), disable=not terminal, unit="gen", dynamic_ncols=True, desc=f"{spec.name}: runs"
@@ -198,13 +214,16 @@ def run_experiment(
                     cores = jobs or backends.default_workers()
                     _train_locally(exp, todo, cores, tick, accept_kernel_change)
                 tick()
-            return score_experiment(  # on every core
+            scores = score_experiment(  # on every core
                 exp,
                 backend=backend,
                 ray_address=ray_address,
                 progress=progress,
                 accept_kernel_change=accept_kernel_change,
             )
+            if track_with is not None:
+                tracked.record_scores(exp, spec, track_with, scores)
+            return scores
     except Stopped as exc:
         watch.refresh()
         raise Stopped(
@@ -253,10 +272,8 @@ class Watch:
         bar.refresh()
 
 
-def _train_locally(
-    exp: Path, todo: dict[str, cfgmod.RunConfig], jobs: int, tick: Callable[[], None], accept: bool
-) -> None:
-    """Up to ``jobs`` runs at once (``todo``: their resolved configs by relative path), one core each;
+def _train_locally(exp: Path, todo: Todo, jobs: int, tick: Callable[[], None], accept: bool) -> None:
+    """Up to ``jobs`` runs at once (``todo``: their resolved configs and tracking by relative path), one core each;
     the last runs get the idle cores as episode workers."""
     ctx = mp.get_context("spawn")
     pending = list(todo.items())
@@ -275,7 +292,7 @@ def _train_locally(
 
 def _keep_busy(
     pool: ProcessPoolExecutor,
-    pending: list[tuple[str, cfgmod.RunConfig]],
+    pending: list[tuple[str, tuple[cfgmod.RunConfig, tracking.Tracked | None]]],
     running: dict[Future, str],
     jobs: int,
     exp: Path,
@@ -288,8 +305,9 @@ def _keep_busy(
             free = min(jobs, backends.default_workers()) - len(running)  # the cores no run holds
             cores = max(1, free // len(pending))
             placement = {"backend": "serial"} if cores == 1 else {"backend": "processes", "workers": cores}
-            rel, config = pending.pop(0)
-            running[pool.submit(_train_one, str(exp), rel, config, placement, registry.snapshot(), accept)] = rel
+            rel, (config, track) = pending.pop(0)
+            future = pool.submit(_train_one, str(exp), rel, config, placement, registry.snapshot(), accept, track)
+            running[future] = rel
         finished, _ = wait(list(running), timeout=1.0, return_when=FIRST_COMPLETED)
         for future in finished:
             running.pop(future)
@@ -299,7 +317,7 @@ def _keep_busy(
 
 def _train_on_ray(
     exp: Path,
-    todo: dict[str, cfgmod.RunConfig],
+    todo: Todo,
     address: str | None,
     tick: Callable[[], None],
     accept: bool,
@@ -314,8 +332,8 @@ def _train_on_ray(
         remote = ray.remote(num_cpus=1, max_retries=-1, retry_exceptions=False)(_train_one)
         plugins = registry.snapshot()
         refs = [
-            remote.remote(str(exp.resolve()), rel, config, {"backend": "serial"}, plugins, accept)
-            for rel, config in todo.items()
+            remote.remote(str(exp.resolve()), rel, config, {"backend": "serial"}, plugins, accept, track)
+            for rel, (config, track) in todo.items()
         ]
         while refs:
             done, refs = ray.wait(refs, num_returns=len(refs), timeout=1.0)

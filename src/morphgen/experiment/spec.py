@@ -13,6 +13,7 @@ from typing import Any
 
 from morphgen import config as cfgmod
 from morphgen import tasks
+from morphgen import tracking as tracking_
 from morphgen.checks import int_at_least, one_of
 from morphgen.errors import ConfigError, PluginError
 from morphgen.presets import paper_comparisons
@@ -76,6 +77,8 @@ class Spec:
     report: dict[str, Any] = dataclasses.field(default_factory=lambda: {"compare": None, "aggregate": "mean"})
     """What the report compares with (``compare``: a study of the paper, or None) and how it
     aggregates a run over morphologies (``aggregate``); never what a run computes, so it may change."""
+    tracking: tracking_.Settings | None = dataclasses.field(default=None, compare=False)
+    """Where its runs are watched live (the spec's ``[tracking]``): never stored, so it may change."""
     _resolved: dict[str, cfgmod.RunConfig] = dataclasses.field(
         default_factory=dict, init=False, repr=False, compare=False
     )
@@ -140,9 +143,12 @@ def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()"
     quietly, since an old experiment directory holds the names of its day)."""
     found: list[str] | None = [] if source is not None else None
     data = current_names({k: v for k, v in data.items() if k != "format"}, SPEC_TABLES, found=found)
+    data, watch = tracking_.split(data, "")
     for key in data:
         if key not in SPEC_KEYS:
-            raise ConfigError(f"unknown key {key!r} in the experiment spec; allowed: {', '.join(SPEC_KEYS)}")
+            raise ConfigError(
+                f"unknown key {key!r} in the experiment spec; allowed: {', '.join((*SPEC_KEYS, 'tracking'))}"
+            )
     name = data.get("name", "experiment")
     if not isinstance(name, str) or not name:
         raise ConfigError(f"name must be a non-empty string, got {name!r}")
@@ -201,7 +207,9 @@ def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()"
         "modes": modes,
         "split": one_of("scoring.split", scoring.get("split", "box"), SPLITS),
     }
-    spec = Spec(name, list(task_names), [int(s) for s in seeds], run, variants, scoring, _report(data.get("report")))
+    spec = Spec(
+        name, list(task_names), [int(s) for s in seeds], run, variants, scoring, _report(data.get("report")), watch
+    )
     size = len(spec.tasks) * len(spec.variants) * len(spec.seeds)
     if size > MAX_RUNS:
         raise ConfigError(f"the grid has {size:,} runs (tasks x variants x seeds); at most {MAX_RUNS:,}")

@@ -44,6 +44,10 @@ def checkpoint_file(generation: int) -> str:
     return f"gen-{generation:06d}.npz"
 
 
+TENSORBOARD = "tensorboard"
+"""TensorBoard's event files of a run tracked with it (``--track tensorboard``): the tracker's, not the run's."""
+
+
 LOCK = "run.lock"
 
 

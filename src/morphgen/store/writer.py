@@ -29,6 +29,7 @@ from morphgen.store.layout import (
     SCORES_LOCK,
     SETS,
     TABLE,
+    TENSORBOARD,
     TMP_GLOB,
     checkpoint_file,
     is_temporary,
@@ -39,7 +40,9 @@ from morphgen.store.layout import (
 from morphgen.store.lock import RunLock, alive
 from morphgen.store.table import check_table, complete_lines, header_of
 
-RUN_ENTRIES = (CONFIG, TABLE, GENERALISTS, CHECKPOINT, SCHEDULE, SETS, DESIGNS, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK)
+RUN_ENTRIES = (
+    CONFIG, TABLE, GENERALISTS, CHECKPOINT, SCHEDULE, SETS, DESIGNS, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK, TENSORBOARD
+)  # fmt: skip
 """What a run directory holds (its own scores when scored alone)."""
 
 

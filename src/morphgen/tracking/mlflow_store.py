@@ -1,0 +1,92 @@
+"""MLflow: each run an MLflow run (named by its place in the experiment, tagged with task, variant and
+seed) in the MLflow experiment of its group, through MlflowClient (no global active run, so runs in
+one process never mix). The store: ``uri``, else ``MLFLOW_TRACKING_URI``, else the file store
+``./mlruns``, which needs no server (MLflow 3 keeps it in maintenance mode behind
+``MLFLOW_ALLOW_FILE_STORE``, which morphgen sets for a file store it is asked to use)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from urllib.parse import urlparse
+
+from morphgen.tracking import RunInfo, Settings
+
+DEFAULT_STORE = "mlruns"
+"""The file store's directory, under the working directory, when nothing else names one."""
+
+RUN_KEY = "morphgen.run_key"
+"""The tag that finds a run directory's MLflow run again on resume: a hash of its absolute path."""
+
+
+def store_uri(uri: str | None) -> str:
+    """The tracking URI: ``uri`` or ``MLFLOW_TRACKING_URI`` (a bare path as a file URI), else ``./mlruns``."""
+    uri = uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_STORE
+    if "://" not in uri and not uri.startswith("file:"):
+        uri = Path(uri).resolve().as_uri()
+    if urlparse(uri).scheme == "file":
+        os.environ.setdefault("MLFLOW_ALLOW_FILE_STORE", "true")
+    return uri
+
+
+def run_key(path: Path) -> str:
+    return hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:32]
+
+
+class MlflowTracker:
+    """One morphgen run as one MLflow run; a resumed run directory (``start`` > 0) continues its
+    newest MLflow run, where it has one."""
+
+    holds_files = True
+
+    def __init__(self, settings: Settings, run: RunInfo, start: int):
+        from mlflow.tracking import MlflowClient
+
+        self.client = MlflowClient(tracking_uri=store_uri(settings.uri))
+        group = run.group
+        found = self.client.get_experiment_by_name(group)
+        if found is None:
+            try:
+                experiment = self.client.create_experiment(group)
+            except Exception:  # made meanwhile by another run of the same experiment
+                experiment = self.client.get_experiment_by_name(group).experiment_id
+        else:
+            experiment = found.experiment_id
+        key = run_key(run.path)
+        earlier = []
+        if start:  # a new run (perhaps replacing one at the same path) is always a new MLflow run
+            earlier = self.client.search_runs(
+                [experiment], filter_string=f"tags.`{RUN_KEY}` = '{key}'", max_results=1, order_by=["start_time DESC"]
+            )
+        if earlier:
+            self.run_id = earlier[0].info.run_id
+            self.client.update_run(self.run_id, status="RUNNING")
+        else:
+            tags = {**run.tags, RUN_KEY: key, "morphgen.run_dir": str(run.path.resolve())}
+            self.run_id = self.client.create_run(experiment, run_name=run.name, tags=tags).info.run_id
+
+    def params(self, settings: Mapping[str, str]) -> None:
+        from mlflow.entities import Param
+
+        logged = self.client.get_run(self.run_id).data.params
+        new = [Param(k, v) for k, v in settings.items() if k not in logged]  # a resume logs only what is new
+        for i in range(0, len(new), 100):  # MLflow's batch limit
+            self.client.log_batch(self.run_id, params=new[i : i + 100])
+
+    def log(self, generation: int, metrics: Mapping[str, float]) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        self.client.log_batch(self.run_id, metrics=[Metric(k, v, now, generation) for k, v in metrics.items()])
+
+    def attach(self, path: Path) -> None:
+        if path.is_dir():
+            self.client.log_artifacts(self.run_id, str(path), artifact_path=path.name)
+        else:
+            self.client.log_artifact(self.run_id, str(path))
+
+    def close(self, status: str) -> None:
+        self.client.set_terminated(self.run_id, status)
