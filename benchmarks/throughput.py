@@ -5,9 +5,12 @@ Per task, at the default morphology (the population phase of (d) at the training
                                 Walker2d-v5, Ant-v5, as at morphgen's default morphology) with random
                                 actions, one core
   (b) batched_steps_per_s       morphgen's batched rollout on one worker (a population per core, lock-step);
-                                batched_over_raw = b / a; for the MuJoCo tasks also floor_over_raw, the
-                                floor (b) can reach: a bare Python loop of mj_step(nstep=frame_skip) with
-                                the same random actions as (a), no gymnasium, over (a)
+                                batched_over_raw = b / a; for the MuJoCo tasks also floor_over_raw, a bare
+                                Python loop of mj_step(nstep=frame_skip) with the same random actions as (a),
+                                no gymnasium, over (a); and batched_over_floor, (b) over the bare physics of
+                                its very own episodes (batch_anatomy.py: same bodies, same actions replayed,
+                                same ends), with the share of (b)'s time each part of a batched step takes
+                                (physics, contact_forces, state_obs_rewards, network, resets, episode_loop)
   (c) parallel_over_batched     the processes backend on every core running the same batches, relative to (b);
                                 threads_over_batched: the threads backend (one process, a thread per core)
   (d) generation_speedup_vs_naive  env-steps per second over a full generation (population + 36
@@ -42,6 +45,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from batch_anatomy import anatomy
 
 import morphgen  # noqa: F401  (registers the environments)
 from morphgen import kernels, tasks
@@ -51,6 +55,8 @@ from morphgen.rollout import EnvPool, EpisodeBatch, run_batch
 from morphgen.rollout.backends import default_workers
 from morphgen.rollout.backends.processes import ProcessBackend
 from morphgen.rollout.backends.threads import ThreadBackend
+
+MUJOCO_LOCKSTEP = "morphgen.tasks.mujoco_lockstep:MujocoLockstep"
 
 GYMNASIUM = {
     "bipedal": ("BipedalWalker-v3", {}),
@@ -182,7 +188,7 @@ def bench_task(
     # each repetition runs several batches so that it is long enough to time.
     pool_envs = EnvPool()
     wide = backend.workers * k
-    batched, parallel, threaded = [], [], []
+    batched, parallel, threaded, anatomies = [], [], [], []
     for r in range(reps + 1):
         group = [
             batch_for(
@@ -202,6 +208,8 @@ def bench_task(
             batched.append(sum(res.lengths.sum() for res in res_b) / dt_b)
             parallel.append(sum(res.lengths.sum() for res in res_c) / dt_c)
             threaded.append(sum(res.lengths.sum() for res in res_t) / dt_t)
+            if task.lockstep == MUJOCO_LOCKSTEP:
+                anatomies.append(anatomy(group, pool_envs))
 
     centre = (task.train_low + task.train_high) / 2
     ours, naive = [], []
@@ -216,7 +224,9 @@ def bench_task(
             naive.append((t_naive, n_naive))
 
     med = statistics.median
+    parts = {key: med(a[key] for a in anatomies) for key in anatomies[0]} if anatomies else {}
     return {
+        **parts,
         "raw_steps_per_s": med(raw),
         "batched_steps_per_s": med(batched),
         "batched_over_raw": med(batched) / med(raw),
@@ -330,22 +340,36 @@ def main() -> None:
         return
     print(f"cores: {cores}   episode cap: {cap} steps   median of {reps} repetitions")
     header = (
-        f"{'task':9} {'(a) raw/s':>10} {'(b) batched/s':>14} {'b/a':>6} {'floor/a':>8} "
+        f"{'task':9} {'(a) raw/s':>10} {'(b) batched/s':>14} {'b/a':>6} {'floor/a':>8} {'b/floor':>8} "
         f"{'(c) procs/s':>12} {'c/b':>6} {'thr/b':>6} "
         f"{'(d) naive s':>12} {'ours s':>8} {'speedup':>8} {'(e) MB':>7} {'start s':>8} "
         f"{'(f) opt s':>9} {'share':>6} {'pinned/free':>11}"
     )
     print(header)
+    nan = float("nan")
     for name in args.tasks.split(","):
         r = results[name]
         print(
             f"{name:9} {r['raw_steps_per_s']:>10,.0f} {r['batched_steps_per_s']:>14,.0f} "
-            f"{r['batched_over_raw']:>6.2f} {r['floor_over_raw']:>8.2f} {r['parallel_steps_per_s']:>12,.0f} "
+            f"{r['batched_over_raw']:>6.2f} {r['floor_over_raw']:>8.2f} {r.get('batched_over_floor', nan):>8.2f} "
+            f"{r['parallel_steps_per_s']:>12,.0f} "
             f"{r['parallel_over_batched']:>6.2f} {r['threads_over_batched']:>6.2f} "
             f"{r['generation_s_naive']:>12.2f} {r['generation_s_morphgen']:>8.2f} "
             f"{r['generation_speedup_vs_naive']:>7.2f}x {r['worker_rss_mb']:>7.0f} {r['worker_start_s']:>8.2f} "
             f"{r['optimizer_s']:>9.3f} {r['optimizer_share']:>6.1%} {r['optimizer_pinned_over_free']:>11.2f}"
         )
+    for name in args.tasks.split(","):
+        r = results[name]
+        if "physics_share" in r:
+            shares = ", ".join(
+                f"{key.removesuffix('_share')} {r[key]:.1%}"
+                for key in r
+                if key.endswith("_share") and key != "optimizer_share"
+            )
+            print(
+                f"{name}: a batched step's time: {shares}; the floor replayed to the same bits: "
+                f"{bool(r['floor_same_bits'])}"
+            )
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""walker2d's and the ant's lock-step path through mujoco.batch: bit for bit what one env (and gymnasium) returns."""
+"""walker2d's and the ant's lock-step path, through mujoco.batch and through a loop over each env's
+own MjData: bit for bit what one env (and gymnasium) returns, either way."""
 
 import dataclasses
 
@@ -8,8 +9,9 @@ import pytest
 
 from morphgen import tasks
 from morphgen.controller import Controller
+from morphgen.errors import ConfigError
 from morphgen.rollout import EnvPool, EpisodeBatch, run_batch
-from morphgen.tasks.mujoco_lockstep import MujocoLockstep
+from morphgen.tasks.mujoco_lockstep import PHYSICS_VARIABLE, MujocoLockstep
 from morphgen.tasks.stepping import OneByOne
 
 MUJOCO = ("walker2d", "ant")
@@ -24,6 +26,13 @@ GYMNASIUM = {
 ONE_BY_ONE = {name: dataclasses.replace(tasks.get(name), name=f"{name}-one-by-one", lockstep=None) for name in MUJOCO}
 """The MuJoCo tasks stepped one env at a time, as before the lock-step path existed."""
 WALKER2D_ONE_BY_ONE, ANT_ONE_BY_ONE = ONE_BY_ONE["walker2d"], ONE_BY_ONE["ant"]
+
+
+@pytest.fixture(params=["batch", "loop"])
+def physics(request, monkeypatch):
+    """Each lock-step test on both physics paths (``auto`` picks one of them per task)."""
+    monkeypatch.setenv(PHYSICS_VARIABLE, request.param)
+    return request.param
 
 
 def bits(a) -> bytes:
@@ -68,7 +77,7 @@ def trace(stepper, task, morphs, env_kwargs, weights, seeds, cap):
 
 @pytest.mark.parametrize("profile", ["gymnasium", "authors"])
 @pytest.mark.parametrize("name", MUJOCO)
-def test_lockstep_equals_one_env_at_a_time_over_whole_episodes(name, profile):
+def test_lockstep_equals_one_env_at_a_time_over_whole_episodes(name, profile, physics):
     task = tasks.get(name)
     morphs = np.repeat(morphologies(task), 2, axis=0)
     n, cap = len(morphs), 120
@@ -86,7 +95,7 @@ def test_lockstep_equals_one_env_at_a_time_over_whole_episodes(name, profile):
 
 
 @pytest.mark.parametrize("name", MUJOCO)
-def test_lockstep_equals_gymnasium_at_the_default_morphology(name):
+def test_lockstep_equals_gymnasium_at_the_default_morphology(name, physics):
     task = tasks.get(name)
     env_id, kwargs = GYMNASIUM[name]
     reference = gym.make(env_id, **kwargs).unwrapped
@@ -105,7 +114,7 @@ def test_lockstep_equals_gymnasium_at_the_default_morphology(name):
     reference.close()
 
 
-def test_nan_actions_end_one_episode_as_one_env_does_and_leave_the_others_alone():
+def test_nan_actions_end_one_episode_as_one_env_does_and_leave_the_others_alone(physics):
     task = tasks.get("walker2d")
     morphs = task.train_grid()[:4]
     results = []
@@ -133,7 +142,7 @@ def test_nan_actions_end_one_episode_as_one_env_does_and_leave_the_others_alone(
 
 
 @pytest.mark.parametrize("name", MUJOCO)
-def test_run_batch_takes_the_lockstep_and_returns_what_one_env_at_a_time_returns(name):
+def test_run_batch_takes_the_lockstep_and_returns_what_one_env_at_a_time_returns(name, physics):
     task = tasks.get(name)
     one_name = f"{name}-one-by-one"
     if one_name not in tasks.names():
@@ -151,7 +160,8 @@ def test_run_batch_takes_the_lockstep_and_returns_what_one_env_at_a_time_returns
     assert bits(results[0].lengths) == bits(results[1].lengths)
 
 
-def test_a_simulation_mujoco_fails_in_is_named_by_its_morphology(monkeypatch):
+def test_a_simulation_mujoco_fails_in_is_named_by_its_morphology(monkeypatch, physics):
+    import mujoco
     from mujoco import batch as mjbatch
 
     task = tasks.get("ant")
@@ -164,7 +174,23 @@ def test_a_simulation_mujoco_fails_in_is_named_by_its_morphology(monkeypatch):
     def fails(self, ids=None, nstep=1, stage=0):
         raise mjbatch.SimulationError(np.array([2]), "mj_stackAlloc: out of memory")
 
+    def fails_alone(model, data, nstep=1):
+        raise mujoco.FatalError("mj_stackAlloc: out of memory")
+
     monkeypatch.setattr(mjbatch.Batch, "step", fails)
+    monkeypatch.setattr(mujoco, "mj_step", fails_alone)  # the loop steps slot 0, simulation 2, first
     body = ", ".join(f"{name} {v:g}" for name, v in zip(task.param_names, morphs[2], strict=True))
     with pytest.raises(RuntimeError, match=rf"failed stepping the bodies at morphologies \({body}\): .*out of memory"):
         lockstep.step(np.zeros((3, task.act_dim)), obs)
+
+
+def test_the_physics_path_is_chosen_per_task_and_a_bad_choice_is_named(monkeypatch):
+    from morphgen.tasks import mujoco_lockstep
+
+    monkeypatch.delenv(PHYSICS_VARIABLE, raising=False)
+    assert mujoco_lockstep.physics(contact=True) == "loop" and mujoco_lockstep.physics(contact=False) == "batch"
+    monkeypatch.setenv(PHYSICS_VARIABLE, "batch")
+    assert mujoco_lockstep.physics(contact=True) == "batch"
+    monkeypatch.setenv(PHYSICS_VARIABLE, "gpu")
+    with pytest.raises(ConfigError, match=f"{PHYSICS_VARIABLE} must be one of auto, batch, loop, got 'gpu'"):
+        MujocoLockstep([tasks.get("ant").make_env()])

@@ -10,6 +10,7 @@ whose state the batch then takes over.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -17,10 +18,31 @@ import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
+from morphgen.errors import ConfigError
 from morphgen.tasks.stepping import OneByOne
 
 THREADS = 1
 """Threads of one batch: one per rollout worker, which already owns a core."""
+
+PHYSICS = ("auto", "batch", "loop")
+"""How the running simulations advance (the same bits every way): ``batch``, one ``mujoco.batch``
+call that loads each simulation's state row, steps it and saves it back; ``loop``, each env's own
+``MjData`` stepped with ``mj_step`` in a Python loop, as the env's own ``step`` does; ``auto``, the
+loop where a step needs each simulation's whole ``MjData`` anyway (the ant's contact cost, which
+the batch could give only by copying it out each step), else the batch. ``MORPHGEN_MUJOCO_PHYSICS``
+chooses on a machine where measurement says otherwise (benchmarks/batch_anatomy.py)."""
+
+PHYSICS_VARIABLE = "MORPHGEN_MUJOCO_PHYSICS"
+
+
+def physics(contact: bool) -> str:
+    """The path ``PHYSICS_VARIABLE`` asks for, ``auto`` resolved for a task with or without contact cost."""
+    asked = os.environ.get(PHYSICS_VARIABLE, "auto")
+    if asked not in PHYSICS:
+        raise ConfigError(f"{PHYSICS_VARIABLE} must be one of {', '.join(PHYSICS)}, got {asked!r}")
+    if asked == "auto":
+        return "loop" if contact else "batch"
+    return asked
 
 
 class MujocoLockstep:
@@ -43,30 +65,22 @@ class MujocoLockstep:
         if self._exact_only:
             return
         # The contact cost reads cfrc_ext, which mj_step leaves uncomputed: the env runs
-        # mj_rnePostConstraint after each step, so then each simulation keeps its MjData to run it on.
+        # mj_rnePostConstraint after each step, on each simulation's whole MjData.
         self._contact = any(getattr(env, "_contact_cost_weight", 0.0) for env in self.envs)
-        self._batch = mjbatch.Batch(first.model, nsim=len(self.envs), nthread=THREADS, persistent=self._contact)
-        self._qpos, self._qvel = self._batch.bind("qpos"), self._batch.bind("qvel")
-        self._ctrl = self._batch.bind("ctrl")
-        if self._ant:
-            self._xpos = self._batch.bind("xpos")
-            self._before = np.zeros(len(self.envs))  # the torso's x before the step, as the env reads it
+        self._main = first.model.body(first._main_body).id if self._ant else None
+        kind = _BatchPhysics if physics(self._contact) == "batch" else _LoopPhysics
+        self._physics = kind(first.model, len(self.envs), self._contact, self._main)
+        self._before = np.zeros(len(self.envs))  # the torso's x before the step, as the ant reads it
 
     def reset(self, seeds: Sequence[int], obs: np.ndarray) -> None:
         self._loop.reset(seeds, obs)
         if self._exact_only:
             return
-        self._models = [env.model for env in self.envs]  # simulation i runs slot i's body, in today's order
-        self._batch.set_models(self._models)
-        self._data = [mujoco.MjData(model) for model in self._models] if self._contact else []
-        self._sim = np.arange(len(self.envs))  # the batch simulation each slot's episode runs in
+        self._sim = np.arange(len(self.envs))  # the simulation each slot's episode runs in
         self._settings = _Settings(self.envs)  # by simulation
-        self._batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-        for i, env in enumerate(self.envs):
-            self._qpos[i] = env.data.qpos
-            self._qvel[i] = env.data.qvel
-            if self._ant:
-                self._before[i] = env.data.body(env._main_body).xpos[0]
+        self._physics.take_over(self.envs)  # simulation i runs slot i's body, in today's order
+        if self._ant:
+            self._before[:] = [env.data.xpos[self._main, 0] for env in self.envs]
 
     def swap(self, a: int, b: int) -> None:
         self._loop.swap(a, b)
@@ -77,22 +91,15 @@ class MujocoLockstep:
         if self._exact_only:
             return self._loop.step(actions, obs)
         sims = self._sim[: len(actions)]
-        s = self._settings
-        self._ctrl[sims] = actions
-        before = self._before[sims] if self._ant else self._qpos[sims, 0]
-        try:
-            self._batch.step(np.sort(sims), nstep=s.frame_skip)  # the batch takes its ids in order
-        except mjbatch.SimulationError as exc:  # MuJoCo raised in some simulations; the others ran on
-            bodies = [self.envs[int(np.flatnonzero(sims == sim)[0])].morphology for sim in exc.ids.tolist()]
-            task = getattr(self.envs[0], "task", None)
-            named = "; ".join(
-                f"({task.describe(body) if task else ', '.join(f'{v:g}' for v in body)})" for body in bodies
-            )
-            raise RuntimeError(f"MuJoCo failed stepping the bodies at morphologies {named}: {exc}") from None
-        qpos, qvel = self._qpos[sims], self._qvel[sims]
+        s, physics = self._settings, self._physics
+        before = self._before[sims] if self._ant else physics.qpos[sims, 0]
+        failed = physics.advance(sims, actions, s.frame_skip)
+        if failed:
+            self._fail(*failed)
+        qpos, qvel = physics.qpos[sims], physics.qvel[sims]
         n = len(sims)
         if self._ant:
-            after = self._xpos[sims, s.main_body, 0]
+            after = physics.main_x(sims)
             self._before[sims] = after
             x_velocity = (after - before) / s.dt[sims]
         else:
@@ -100,7 +107,7 @@ class MujocoLockstep:
         ctrl_cost = s.ctrl_weight[sims] * np.sum(np.square(actions), axis=1)
         if self._ant:
             healthy = _ant_healthy(qpos, qvel, s.z_range[sims], s.height_offset[sims])
-            costs = ctrl_cost + s.contact_cost(self._contact_forces(sims), sims) if self._contact else ctrl_cost
+            costs = ctrl_cost + s.contact_cost(physics.contact_forces(sims), sims) if self._contact else ctrl_cost
             forward = x_velocity * s.forward_weight[sims]
             obs[:n, : qpos.shape[1] - 2] = qpos[:, 2:]
             obs[:n, qpos.shape[1] - 2 :] = qvel
@@ -116,7 +123,46 @@ class MujocoLockstep:
         rewards = forward + healthy * s.healthy_reward[sims] - costs
         return rewards, ~healthy & s.terminate[sims]
 
-    def _contact_forces(self, sims: np.ndarray) -> np.ndarray:
+    def _fail(self, sims: list[int], message: str) -> None:
+        """RuntimeError naming the morphologies of the simulations MuJoCo raised in."""
+        slots = [int(np.flatnonzero(self._sim == sim)[0]) for sim in sims]
+        task = getattr(self.envs[0], "task", None)
+        bodies = [self.envs[slot].morphology for slot in slots]
+        named = "; ".join(f"({task.describe(body) if task else ', '.join(f'{v:g}' for v in body)})" for body in bodies)
+        raise RuntimeError(f"MuJoCo failed stepping the bodies at morphologies {named}: {message}")
+
+
+class _BatchPhysics:
+    """The simulations as rows of one ``mujoco.batch.Batch`` (persistent where contact forces are
+    needed, so that each keeps the MjData they are computed on). ``main_body``: the body whose x
+    the reward reads (None: none, so no body position is copied out)."""
+
+    def __init__(self, model: mujoco.MjModel, nsim: int, contact: bool, main_body: int | None):
+        self._batch = mjbatch.Batch(model, nsim=nsim, nthread=THREADS, persistent=contact)
+        self.qpos, self.qvel, self._ctrl = self._batch.bind("qpos"), self._batch.bind("qvel"), self._batch.bind("ctrl")
+        self._xpos = self._batch.bind("xpos") if main_body is not None else None
+        self._contact, self._main = contact, main_body
+
+    def take_over(self, envs: list[Any]) -> None:
+        self._models = [env.model for env in envs]
+        self._batch.set_models(self._models)
+        self._data = [mujoco.MjData(model) for model in self._models] if self._contact else []
+        self._batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        for i, env in enumerate(envs):
+            self.qpos[i], self.qvel[i] = env.data.qpos, env.data.qvel
+
+    def main_x(self, sims: np.ndarray) -> np.ndarray:
+        return self._xpos[sims, self._main, 0]
+
+    def advance(self, sims: np.ndarray, actions: np.ndarray, skip: int) -> tuple[list[int], str] | None:
+        self._ctrl[sims] = actions
+        try:
+            self._batch.step(np.sort(sims), nstep=skip)  # the batch takes its ids in order
+        except mjbatch.SimulationError as exc:  # MuJoCo raised in some simulations; the others ran on
+            return exc.ids.tolist(), str(exc)
+        return None
+
+    def contact_forces(self, sims: np.ndarray) -> np.ndarray:
         """cfrc_ext of each simulation as the env computes it after its step (mj_rnePostConstraint)."""
         out = np.empty((len(sims), *self._data[0].cfrc_ext.shape))
         for k, sim in enumerate(sims.tolist()):
@@ -124,6 +170,42 @@ class MujocoLockstep:
             mujoco.mj_rnePostConstraint(self._models[sim], data)
             out[k] = data.cfrc_ext
         return out
+
+
+class _LoopPhysics:
+    """Each simulation as its env's own ``MjData``, stepped with ``mj_step`` (and, for the contact
+    cost, ``mj_rnePostConstraint``) as the env's ``step`` steps it."""
+
+    def __init__(self, model: mujoco.MjModel, nsim: int, contact: bool, main_body: int | None):
+        self.qpos, self.qvel = np.zeros((nsim, model.nq)), np.zeros((nsim, model.nv))
+        self._x = np.zeros(nsim)
+        self._cfrc = np.zeros((nsim, model.nbody, 6)) if contact else None
+        self._contact, self._main = contact, main_body or 0
+
+    def take_over(self, envs: list[Any]) -> None:
+        self._models, self._datas = [env.model for env in envs], [env.data for env in envs]
+        for i, data in enumerate(self._datas):
+            self.qpos[i], self.qvel[i], self._x[i] = data.qpos, data.qvel, data.xpos[self._main, 0]
+
+    def main_x(self, sims: np.ndarray) -> np.ndarray:
+        return self._x[sims]
+
+    def advance(self, sims: np.ndarray, actions: np.ndarray, skip: int) -> tuple[list[int], str] | None:
+        for sim, action in zip(sims.tolist(), actions, strict=True):
+            model, data = self._models[sim], self._datas[sim]
+            data.ctrl[:] = action
+            try:
+                mujoco.mj_step(model, data, nstep=skip)
+            except mujoco.FatalError as exc:
+                return [sim], str(exc)
+            if self._contact:
+                mujoco.mj_rnePostConstraint(model, data)
+                self._cfrc[sim] = data.cfrc_ext
+            self.qpos[sim], self.qvel[sim], self._x[sim] = data.qpos, data.qvel, data.xpos[self._main, 0]
+        return None
+
+    def contact_forces(self, sims: np.ndarray) -> np.ndarray:
+        return self._cfrc[sims]
 
 
 def _ant_healthy(qpos: np.ndarray, qvel: np.ndarray, z_range: np.ndarray, offset: np.ndarray) -> np.ndarray:
@@ -138,7 +220,6 @@ class _Settings:
     def __init__(self, envs: list[Any]):
         first = envs[0]
         self.frame_skip = first.frame_skip
-        self.main_body = first.model.body(first._main_body).id if hasattr(first, "_main_body") else 0
         self.dt = np.array([env.dt for env in envs])
         self.forward_weight = np.array([env._forward_reward_weight for env in envs])
         self.ctrl_weight = np.array([env._ctrl_cost_weight for env in envs])
