@@ -275,3 +275,15 @@ def test_a_runs_final_scores_for_a_tracker_are_each_morphologys_episode_mean_the
     expected = {"score/fresh/test": 6.0, "score/fresh/train": (2.0 + 10.0 + 4.0) / 3, "score/validation/train": 3.0}
     assert means == expected
     assert final_scores(rows, "median")["score/fresh/train"] == 4.0  # the median of 2, 10 and 4, not of the episodes
+
+
+def test_the_mlflow_store_is_the_uri_asked_for_else_mlflow_tracking_uri_else_mlruns_here(tmp_path, monkeypatch):
+    from morphgen.tracking.mlflow_store import store_uri
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    assert store_uri(None) == (tmp_path / "mlruns").as_uri()
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "sqlite:///elsewhere.db")
+    assert store_uri(None) == "sqlite:///elsewhere.db"
+    assert store_uri("runs/store") == (tmp_path / "runs" / "store").as_uri()  # a bare directory, as a file URI
+    assert store_uri("http://tracker:5000") == "http://tracker:5000"
