@@ -209,6 +209,17 @@ def test_public_names_renamed_still_work_for_a_release_with_a_warning(module, ol
         mod.nothing  # noqa: B018
 
 
+def test_run_stores_drop_replaced_is_confirm_start_for_a_release_with_a_warning(tmp_path):
+    from morphgen.store import RunStore
+
+    RunStore(tmp_path / "old").create({"task": "bipedal", "seed": 0, "versions": {"morphgen": "0.1.0"}})
+    store = RunStore(tmp_path / "old")
+    store.create({"task": "bipedal", "seed": 1}, force=True)  # the old run is set aside until the new one starts
+    with pytest.warns(DeprecationWarning, match="RunStore.drop_replaced is now RunStore.confirm_start"):
+        store.drop_replaced()
+    assert not store.created and [p.name for p in tmp_path.iterdir()] == ["old"]  # kept; the replaced run gone
+
+
 def test_old_setting_names_warn_once_per_source_naming_the_new_one_and_old_directories_read_quietly(tmp_path):
     import warnings
 

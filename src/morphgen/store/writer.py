@@ -8,6 +8,7 @@ import io
 import json
 import os
 import shutil
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -137,6 +138,11 @@ class RunStore:
         if self._replaced is not None:
             shutil.rmtree(self._replaced, ignore_errors=True)
             self._replaced = None
+
+    def drop_replaced(self) -> None:
+        """``confirm_start``'s old name (CHANGELOG: it goes with the next release)."""
+        warnings.warn("RunStore.drop_replaced is now RunStore.confirm_start", DeprecationWarning, stacklevel=2)
+        self.confirm_start()
 
     def abandon(self) -> None:
         """A start that failed: remove what it made and put back the run it replaced."""
