@@ -34,9 +34,10 @@ def final_scores(rows: pd.DataFrame, aggregate: str) -> dict[str, float]:
 def record_scores(exp: Path, spec: Spec, settings: tracking.Settings, scores: pd.DataFrame) -> None:
     """Each scored run's final scores logged in its tracked run (at its last generation's step), with its
     rows of ``scores.csv`` attached where the tracker keeps files."""
+    by_run = dict(list(scores.groupby(["task", "variant", "seed"])))
     for run in spec.runs():
-        rows = scores[(scores["task"] == run.task) & (scores["variant"] == run.variant) & (scores["seed"] == run.seed)]
-        if rows.empty:
+        rows = by_run.get((run.task, run.variant, run.seed))
+        if rows is None:
             continue
         config = spec.config_of(run)
         track = of_run(settings, spec, run)
@@ -56,7 +57,8 @@ def record_report(exp: Path, spec: Spec, settings: tracking.Settings, report: Pa
     experiment's group, where the tracker keeps files (TensorBoard does not)."""
     if not tracking.holds_files(settings):
         return
-    info = tracking.RunInfo(report, REPORT_RUN, settings.experiment or spec.name, {"morphgen.kind": "report"})
+    group = tracking.Tracked(settings, group=spec.name).group_name
+    info = tracking.RunInfo(report, REPORT_RUN, group, {"morphgen.kind": "report"})
     tracker = tracking.Guarded(settings, info, start=1)
     tracker.attach(report)
     tracker.attach(exp / SCORES)

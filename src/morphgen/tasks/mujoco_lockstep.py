@@ -180,12 +180,12 @@ class _LoopPhysics:
         self.qpos, self.qvel = np.zeros((nsim, model.nq)), np.zeros((nsim, model.nv))
         self._x = np.zeros(nsim)
         self._cfrc = np.zeros((nsim, model.nbody, 6)) if contact else None
-        self._contact, self._main = contact, main_body or 0
+        self._contact, self._main = contact, main_body
 
     def take_over(self, envs: list[Any]) -> None:
         self._models, self._datas = [env.model for env in envs], [env.data for env in envs]
         for i, data in enumerate(self._datas):
-            self.qpos[i], self.qvel[i], self._x[i] = data.qpos, data.qvel, data.xpos[self._main, 0]
+            self.qpos[i], self.qvel[i] = data.qpos, data.qvel
 
     def main_x(self, sims: np.ndarray) -> np.ndarray:
         return self._x[sims]
@@ -201,7 +201,9 @@ class _LoopPhysics:
             if self._contact:
                 mujoco.mj_rnePostConstraint(model, data)
                 self._cfrc[sim] = data.cfrc_ext
-            self.qpos[sim], self.qvel[sim], self._x[sim] = data.qpos, data.qvel, data.xpos[self._main, 0]
+            self.qpos[sim], self.qvel[sim] = data.qpos, data.qvel
+            if self._main is not None:
+                self._x[sim] = data.xpos[self._main, 0]
         return None
 
     def contact_forces(self, sims: np.ndarray) -> np.ndarray:

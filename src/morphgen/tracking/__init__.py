@@ -101,9 +101,14 @@ class Tracked:
     group: str | None = None
     tags: Mapping[str, str] = dataclasses.field(default_factory=dict)
 
+    @property
+    def group_name(self) -> str:
+        """The group its runs go in: the settings' ``experiment``, else the launcher's, else "morphgen"."""
+        return self.settings.experiment or self.group or "morphgen"
+
     def info(self, path: Path, task: str, schedule: str, seed: int) -> RunInfo:
         tags = {"task": task, "schedule": schedule, "seed": str(seed), **self.tags}
-        return RunInfo(path, self.name or path.name, self.settings.experiment or self.group or "morphgen", tags)
+        return RunInfo(path, self.name or path.name, self.group_name, tags)
 
 
 class Tracker(Protocol):
