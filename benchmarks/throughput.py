@@ -48,8 +48,9 @@ import numpy as np
 from batch_anatomy import anatomy
 
 import morphgen  # noqa: F401  (registers the environments)
-from morphgen import kernels, tasks
+from morphgen import tasks
 from morphgen.controller import Controller
+from morphgen.core import kernels
 from morphgen.optimizer import default_popsize
 from morphgen.rollout import EnvPool, EpisodeBatch, run_batch
 from morphgen.rollout.backends import default_workers
@@ -156,7 +157,7 @@ def naive_generation(task, controller, centre, weights, seeds, val_seeds, cap, p
     best = weights[int(np.argmax([r for r, _ in results]))]
     val = [
         (task.env_id, m, best, task.obs_dim, controller.hidden, s, cap)
-        for m, s in zip(task.validation_grid(), val_seeds, strict=True)
+        for m, s in zip(task.validation_set(), val_seeds, strict=True)
     ]
     results += pool.map(naive_episode, val)
     return sum(n for _, n in results)
@@ -168,7 +169,7 @@ def naive_generation(task, controller, centre, weights, seeds, val_seeds, cap, p
 def morphgen_generation(task, controller, centre, weights, seeds, val_seeds, cap, backend) -> int:
     pop = backend.run(batch_for(task, controller, np.tile(centre, (len(weights), 1)), weights, seeds, cap))
     best = weights[int(np.argmax(pop.returns))]
-    grid = task.validation_grid()
+    grid = task.validation_set()
     val = backend.run(batch_for(task, controller, grid, np.tile(best, (len(grid), 1)), val_seeds, cap))
     return int(pop.lengths.sum() + val.lengths.sum())
 

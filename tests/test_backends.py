@@ -28,7 +28,7 @@ def mixed_batch(task_name, k=9, cap=120, seed=0):
     task = tasks.get(task_name)
     ctl = Controller(task.obs_dim, task.act_dim)
     rng = np.random.default_rng(seed)
-    grid = task.validation_grid()
+    grid = task.validation_set()
     morphs = grid[rng.integers(len(grid), size=k)]
     weights = rng.normal(0, 0.8, size=(k, ctl.n_weights))
     return EpisodeBatch(task_name, ctl, morphs, weights, rng.integers(0, 2**31, size=k), cap)
@@ -245,7 +245,7 @@ def test_a_live_worker_carries_the_simulators_not_torch(tmp_path):
     script.write_text(
         "import json, sys\n"
         "import numpy as np\n"
-        "from morphgen.training import train  # what `morphgen train` imports: the training loop, torch\n"
+        "from morphgen.evolution.training import train  # what `morphgen train` imports: the training loop, torch\n"
         "from morphgen import tasks\n"
         "from morphgen.controller import Controller\n"
         "from morphgen.rollout import EpisodeBatch\n"

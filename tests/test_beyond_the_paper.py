@@ -7,10 +7,11 @@ from configs import straight_and_resumed, tiny_run
 from scipy import stats
 
 from morphgen import config as cfgmod
-from morphgen import decomposition, schedules, tasks
+from morphgen import schedules, tasks
+from morphgen.space import decomposition
 
 TASK = tasks.get("bipedal")
-LOW, HIGH, GRID = TASK.train_low, TASK.train_high, TASK.validation_grid()
+LOW, HIGH, GRID = TASK.train_low, TASK.train_high, TASK.validation_set()
 CENTRE = (LOW + HIGH) / 2
 
 

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from scipy.stats import qmc
 
-from morphgen import decomposition, fixedmath, schedules, tasks
-from morphgen.tasks import designs
+from morphgen import schedules, tasks
+from morphgen.core import fixedmath
+from morphgen.space import decomposition, designs
 
 ISHIGAMI_MAIN = np.array([0.3139, 0.4424, 0.0])
 ISHIGAMI_TOTAL = np.array([0.5576, 0.4424, 0.2437])
@@ -34,7 +35,7 @@ def _g_truth() -> tuple[np.ndarray, np.ndarray]:
 
 def _scored_set(space):
     task = tasks.spaced("walker2d", space)
-    points = np.concatenate([task.train_grid(), task.test_set()])
+    points = np.concatenate([task.train_set(), task.test_set()])
     low, high = (np.array([p.outer[k] for p in task.varied]) for k in (0, 1))
     return points, low, high
 
@@ -130,7 +131,7 @@ def test_a_surrogate_s_main_effect_curve_is_flat_in_the_parameters_the_score_doe
 def test_the_auto_order_finds_a_mid_range_optimum_in_5d_at_36_points_and_records_how_sure_it_is():
     space = {"thigh_left": {}, "thigh_right": {}, "shin_left": {}, "shin_right": {}, "foot": {}}
     task = tasks.spaced("walker2d", space)
-    grid = task.validation_grid()
+    grid = task.validation_set()
     unit = (grid - task.train_low) / (task.train_high - task.train_low)
     means = 40 * (unit[:, 1] - 0.5) ** 2 + 0.1 * unit[:, 0] + 0.1 * unit[:, 2] + 0.1 * unit[:, 3] + 0.1 * unit[:, 4]
     s = schedules.make("feature-curriculum", task.train_low, task.train_high, grid, order="auto", decide_after=2)
@@ -151,20 +152,20 @@ def test_the_auto_order_finds_a_mid_range_optimum_in_5d_at_36_points_and_records
 def test_designs_are_optimised_latin_hypercubes_or_sobol_sets_of_a_power_of_two_with_no_warning():
     eight = {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")}
     lhs = tasks.spaced("ant", eight)
-    assert lhs.design == "lhs" and len(lhs.validation_grid()) == 36
+    assert lhs.design == "lhs" and len(lhs.validation_set()) == 36
     plain = [qmc.discrepancy(qmc.LatinHypercube(8, seed=np.random.default_rng([0, k])).random(36)) for k in range(20)]
     quality = {row["set"]: row for row in lhs.set_quality()}
     assert quality["validation"]["discrepancy"] < min(plain), "random-cd beats every plain Latin hypercube"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sobol = tasks.spaced("ant", {**eight, "design": "sobol"})
-        assert len(sobol.validation_grid()) == 32 and len(sobol.test_set()) == 256
+        assert len(sobol.validation_set()) == 32 and len(sobol.test_set()) == 256
     assert designs.size("sobol", 36) == 32 and designs.size("lhs", 36) == 36
 
 
 def test_incremental_over_a_design_tours_nearest_neighbours_from_the_low_corner():
     task = tasks.spaced("walker2d", {"thigh_left": {}, "shin_left": {}, "foot": {}})
-    grid = task.validation_grid()
+    grid = task.validation_set()
     s = schedules.make("incremental", task.train_low, task.train_high, grid)
     walk = np.array([s.propose(g, np.random.default_rng(0)) for g in range(len(grid))])
     assert len(np.unique(walk, axis=0)) == len(grid), "every point once per lap"

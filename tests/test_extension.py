@@ -180,13 +180,13 @@ def test_every_backend_returns_what_serial_returns(name):
 
 def test_egreedy_explores_an_epsilon_share_and_learns_the_paying_arm():
     task = tasks.get("bipedal")
-    s = schedules.make("egreedy", task.train_low, task.train_high, task.validation_grid(), epsilon=0.2)
+    s = schedules.make("egreedy", task.train_low, task.train_high, task.validation_set(), epsilon=0.2)
     picks, explored = [], 0
     for g in range(3000):
         s.propose(g, np.random.default_rng([9, g]))
         explored += s.explored
         f = -float(g) if s.arm == 7 else 1e6  # only arm 7 ever improves f
-        s.observe(g, task.validation_grid()[s.arm], f)
+        s.observe(g, task.validation_set()[s.arm], f)
         picks.append(s.arm)
     assert explored / 3000 == pytest.approx(0.2, abs=0.03)
     assert np.mean(np.array(picks[-1000:]) == 7) == pytest.approx(0.8 + 0.2 / 36, abs=0.04)
@@ -195,7 +195,7 @@ def test_egreedy_explores_an_epsilon_share_and_learns_the_paying_arm():
 def test_alp_gmm_concentrates_where_scores_change():
     task = tasks.get("bipedal")
     low, high = task.train_low, task.train_high
-    s = schedules.make("alp-gmm", low, high, task.validation_grid(), fit_rate=40)
+    s = schedules.make("alp-gmm", low, high, task.validation_set(), fit_rate=40)
     noise = np.random.default_rng(1)
     corner = []
     for g in range(400):

@@ -12,10 +12,11 @@ from configs import tiny_run
 
 import morphgen
 from morphgen import config as cfgmod
-from morphgen import schedules, seeds, tasks
+from morphgen import schedules, tasks
 from morphgen.controller import Controller
+from morphgen.core import seeds
 from morphgen.errors import ConfigError
-from morphgen.evolution import Trainer
+from morphgen.evolution.trainer import Trainer
 from morphgen.rollout import backends
 from morphgen.store import RunStore
 from morphgen.tasks import ant as ant_task
@@ -207,7 +208,7 @@ def test_authors_network_has_identity_hidden_and_tanh1_output_bias():
 
 def test_authors_incremental_walks_parameter_2_fastest():
     task = tasks.get("walker2d")
-    grid = task.validation_grid()
+    grid = task.validation_set()
     cfg = cfgmod.from_dict({"task": "walker2d", "profile": "authors", "schedule": {"name": "incremental"}})
     sched = schedules.make("incremental", task.train_low, task.train_high, grid, **cfg.schedule.settings)
     walk = np.array([sched.propose(g, np.random.default_rng()) for g in range(37)])

@@ -13,7 +13,7 @@ import pytest
 from configs import tiny_run
 
 import morphgen
-from morphgen import fixedmath, kernels
+from morphgen.core import fixedmath, kernels
 from morphgen.errors import ReproducibilityError
 
 pytestmark = pytest.mark.kernels  # most run in subprocesses under other math kernels
@@ -290,10 +290,11 @@ def test_a_run_recorded_with_other_kernels_continues_when_the_change_is_accepted
 
 EFFECTS_8D = """
 import numpy as np
-from morphgen import decomposition, tasks
+from morphgen import tasks
+from morphgen.space import decomposition
 space = {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")}
 task = tasks.spaced("ant", {**space, "set_size": 96})  # optimised designs of 96: seconds fewer than 256
-points = task.train_grid()
+points = task.train_set()
 values = np.sin(3 * points).sum(axis=1) + points[:, 0] * points[:, 5]
 found = decomposition.effects(points, values, task.train_low, task.train_high)
 for key in ("main", "total", "main_ci", "total_ci"):

@@ -54,3 +54,70 @@ def test_the_readmes_first_commands_set_up_run_the_main_job_and_test_and_its_lin
     for page in (ROOT / "docs").glob("*.md"):
         for link in re.findall(r"\]\(([^)#]+)\)", page.read_text()):
             assert "://" in link or (page.parent / link).exists(), f"{page.name} links to {link}, which is not there"
+
+
+def _layers() -> list[list[str]]:
+    """docs/architecture.md's numbered list of layers, bottom first, each "then" a layer of its own:
+    the units (a root module without ``.py``, or a folder) of each."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    items = re.findall(r"^\d+\. (.*(?:\n   .*)*)", text, flags=re.MULTILINE)
+    layers = []
+    for item in items:
+        for part in item.split(", then "):
+            layers.append([name.rstrip("/").removesuffix(".py") for name in re.findall(r"`([\w/.]+)`", part)])
+    return [layer for layer in layers if layer]
+
+
+def _imports(path: Path) -> set[str]:
+    """The morphgen units (``core``, ``config``, ...) a module imports."""
+    import ast
+
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "morphgen":
+            names = [f"{node.module}.{a.name}" for a in node.names] if node.module == "morphgen" else [node.module]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        else:
+            continue
+        out |= {name.split(".")[1] for name in names if name.startswith("morphgen.")}
+    return out
+
+
+def test_the_package_root_holds_at_most_twelve_modules_and_every_unit_is_in_one_layer():
+    root = sorted(p.name for p in PACKAGE.glob("*.py") if p.name != "__init__.py")
+    assert len(root) <= 12, root
+    units = {p.stem for p in PACKAGE.glob("*.py")} | {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").exists()}
+    listed = [unit for layer in _layers() for unit in layer]
+    assert sorted(listed) == sorted(units - {"__init__", "presets"}), "each unit in exactly one layer"
+
+
+def test_every_import_goes_to_the_same_layer_or_one_below_and_no_two_units_import_each_other():
+    level = {unit: k for k, layer in enumerate(_layers()) for unit in layer}
+    uses: dict[str, set[str]] = {}
+    upward = []
+    for path in PACKAGE.rglob("*.py"):
+        rel = path.relative_to(PACKAGE)
+        unit = rel.parts[0] if len(rel.parts) > 1 else rel.stem
+        if unit in ("__init__", "presets"):
+            continue
+        for used in _imports(path) - {unit, "presets"}:
+            uses.setdefault(unit, set()).add(used)
+            if level[used] > level[unit]:
+                upward.append(f"{rel} imports {used} (layer {level[used] + 1} over {level[unit] + 1})")
+    assert not upward, upward
+    circles = sorted({tuple(sorted((a, b))) for a, bs in uses.items() for b in bs if a in uses.get(b, set())})
+    assert not circles, circles
+
+
+def test_the_version_is_written_once_and_the_citation_and_the_installed_package_say_it():
+    import tomllib
+    from importlib import metadata
+
+    import morphgen
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert "version" not in project["project"] and "version" in project["project"]["dynamic"]
+    assert project["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "morphgen.__version__"}
+    cited = re.search(r"^version: (\S+)$", (ROOT / "CITATION.cff").read_text(), flags=re.MULTILINE)
+    assert cited and cited[1] == morphgen.__version__ == metadata.version("morphgen")

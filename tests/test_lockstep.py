@@ -16,6 +16,7 @@ from morphgen.controller import Controller
 from morphgen.rollout import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.tasks import bipedal_lockstep, edge_raycast
 from morphgen.tasks.stepping import OneByOne
+from morphgen.testing import side_by_side
 
 TASK = tasks.get("bipedal")
 ONE_BY_ONE = dataclasses.replace(TASK, name="bipedal-one-by-one", lockstep=None)
@@ -43,35 +44,6 @@ def mixed_weights(k: int, seed: int) -> np.ndarray:
     """k bipedal networks from still (long episodes) to wild (early falls)."""
     n_weights = Controller(TASK.obs_dim, TASK.act_dim).n_weights
     return np.random.default_rng(seed).normal(size=(k, n_weights)) * np.resize([0.05, 0.2, 1.0], k)[:, None]
-
-
-def side_by_side(reference, ours, seeds, obs_dim, actions_for, cap=1000) -> dict[int, int]:
-    """Reset and step two Locksteps together from the same seeds and actions, asserting equal bytes
-    at every step; finished episodes leave both. ``actions_for(episodes, obs)`` gives the running
-    episodes' actions. Returns the step at which each episode ended."""
-    k = len(seeds)
-    obs_ref, obs_ours = np.zeros((k, obs_dim)), np.zeros((k, obs_dim))
-    reference.reset(seeds, obs_ref)
-    ours.reset(seeds, obs_ours)
-    assert bits(obs_ref) == bits(obs_ours)
-    episodes, ends = list(range(k)), {}
-    for t in range(1, cap + 1):
-        actions = actions_for(episodes, obs_ours[: len(episodes)])
-        r_ref, d_ref = reference.step(actions.copy(), obs_ref)
-        r_ours, d_ours = ours.step(actions, obs_ours)
-        assert bits(obs_ref[: len(episodes)]) == bits(obs_ours[: len(episodes)]), f"observation differs at step {t}"
-        assert bits(r_ref) == bits(r_ours) and bits(d_ref) == bits(d_ours), f"reward or ending differs at step {t}"
-        for slot in np.flatnonzero(d_ours | (t == cap))[::-1].tolist():
-            last = len(episodes) - 1
-            ends[episodes[slot]] = t
-            reference.swap(slot, last)
-            ours.swap(slot, last)
-            obs_ref[[slot, last]], obs_ours[[slot, last]] = obs_ref[[last, slot]], obs_ours[[last, slot]]
-            episodes[slot] = episodes[last]
-            episodes.pop()
-        if not episodes:
-            break
-    return ends
 
 
 def lockstep_against(reference, morphs) -> list[int]:
@@ -120,7 +92,7 @@ def test_lockstep_equals_gymnasium_bipedal_walker_v3_at_the_default_morphology()
 @pytest.mark.parametrize("env_kwargs", [{}, {"hip_offset": "authors"}])
 def test_run_batch_with_the_lockstep_equals_one_env_at_a_time(one_by_one, env_kwargs):
     controller = Controller(TASK.obs_dim, TASK.act_dim)
-    morphs = np.array(outer_corners() * 2 + [tuple(m) for m in TASK.validation_grid()[::5]])
+    morphs = np.array(outer_corners() * 2 + [tuple(m) for m in TASK.validation_set()[::5]])
     weights = mixed_weights(len(morphs), 3)
     seeds = np.arange(len(morphs)) + 40
     ours = run_batch(EpisodeBatch("bipedal", controller, morphs, weights, seeds, 400, env_kwargs), EnvPool())

@@ -116,7 +116,7 @@ def test_lockstep_equals_gymnasium_at_the_default_morphology(name, physics):
 
 def test_nan_actions_end_one_episode_as_one_env_does_and_leave_the_others_alone(physics):
     task = tasks.get("walker2d")
-    morphs = task.train_grid()[:4]
+    morphs = task.train_set()[:4]
     results = []
     for stepper in (OneByOne, MujocoLockstep):
         envs = [task.make_env(morphology=m) for m in morphs]
@@ -147,7 +147,7 @@ def test_run_batch_takes_the_lockstep_and_returns_what_one_env_at_a_time_returns
     one_name = f"{name}-one-by-one"
     if one_name not in tasks.names():
         tasks.register(one_name, f"{__name__}:{name.upper()}_ONE_BY_ONE")
-    morphs = np.tile(task.validation_grid()[::5], (2, 1))
+    morphs = np.tile(task.validation_set()[::5], (2, 1))
     controller = Controller(task.obs_dim, task.act_dim)
     weights = np.random.default_rng(3).normal(0, 0.3, (len(morphs), controller.n_weights))
     pool = EnvPool()
@@ -165,7 +165,7 @@ def test_a_simulation_mujoco_fails_in_is_named_by_its_morphology(monkeypatch, ph
     from mujoco import batch as mjbatch
 
     task = tasks.get("ant")
-    morphs = task.train_grid()[[0, 5, 9]]
+    morphs = task.train_set()[[0, 5, 9]]
     lockstep = MujocoLockstep([task.make_env(morphology=m) for m in morphs])
     obs = np.zeros((3, task.obs_dim))
     lockstep.reset([0, 1, 2], obs)

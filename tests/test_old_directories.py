@@ -4,6 +4,8 @@ under their names before the rename still read."""
 
 import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -112,7 +114,7 @@ PLACEMENTS = [
 @pytest.mark.parametrize(("flags", "placement"), PLACEMENTS, ids=lambda v: " ".join(v) if isinstance(v, list) else "")
 def test_an_old_name_in_one_source_combines_with_every_placement_flag(tmp_path, monkeypatch, source, flags, placement):
     built = []
-    monkeypatch.setattr("morphgen.training.train", lambda cfg, **kw: built.append(cfg) or _Done())
+    monkeypatch.setattr("morphgen.evolution.training.train", lambda cfg, **kw: built.append(cfg) or _Done())
     (tmp_path / "old.toml").write_text(OLD_FILE)
     old = ["--config", str(tmp_path / "old.toml")] if source == "config file" else ["--set", "evaluation.max_steps=20"]
     assert cli_main(["train", "--task", "bipedal", *old, *flags, "--out", str(tmp_path / "run")]) == 0
@@ -194,7 +196,7 @@ def test_a_spec_in_old_names_runs_and_resumes_on_the_placement_the_launcher_pick
         ("morphgen.store", "settings_of", "run_settings"),
         ("morphgen.store", "MANIFEST", "CHECKPOINT"),
         ("morphgen.schedules", "settings_of", "default_settings"),
-        ("morphgen.searcher", "Optimizer", "Searcher"),
+        ("morphgen.evolution.searcher", "Optimizer", "Searcher"),
         ("morphgen.experiment", "estimate", "measure_cost"),
         ("morphgen.scoring", "SCORINGS", "MODES"),
     ],
@@ -207,6 +209,74 @@ def test_public_names_renamed_still_work_for_a_release_with_a_warning(module, ol
         assert getattr(mod, old) is getattr(mod, new)
     with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
         mod.nothing  # noqa: B018
+
+
+MOVED = [
+    ("morphgen.kernels", "morphgen.core.kernels", "pin"),
+    ("morphgen.registry", "morphgen.core.registry", "Registry"),
+    ("morphgen.seeds", "morphgen.core.seeds", "VALIDATION_SEEDS"),
+    ("morphgen.fixedmath", "morphgen.core.fixedmath", "tanh"),
+    ("morphgen.checks", "morphgen.core.checks", "one_of"),
+    ("morphgen.lazy", "morphgen.core.lazy", "attributes"),
+    ("morphgen.stopping", "morphgen.core.stopping", "stop_on_signals"),
+    ("morphgen.store.renames", "morphgen.core.renames", "current_names"),
+    ("morphgen.generalists", "morphgen.store.generalists", "GeneralistSet"),
+    ("morphgen.searcher", "morphgen.evolution.searcher", "Searcher"),
+    ("morphgen.training", "morphgen.evolution.training", "train"),
+    ("morphgen.decomposition", "morphgen.space.decomposition", "Chaos"),
+    ("morphgen.tasks.designs", "morphgen.space.designs", "draw"),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "name"), MOVED)
+def test_moved_modules_import_under_their_old_names_as_the_same_module_with_a_warning(old, new, name):
+    code = f"""
+import importlib, sys, warnings
+import morphgen
+new = importlib.import_module({new!r})
+with warnings.catch_warnings(record=True) as seen:
+    warnings.simplefilter("always")
+    old = importlib.import_module({old!r})                    # import morphgen.kernels
+    parent, _, leaf = {old!r}.rpartition(".")
+    exec(f"from {{parent}} import {{leaf}} as again")          # from morphgen import kernels
+    exec(f"from {{{old!r}}} import {name} as attribute")       # from morphgen.kernels import pin
+assert old is new and again is new and attribute is getattr(new, {name!r}), (old, new)
+assert new.__spec__.name == {new!r} and new.__name__ == {new!r}, new.__spec__
+ours = [str(w.message) for w in seen if "morphgen" in str(w.message)]
+assert ours == ["module {old} is now {new}"], ours
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+def test_an_old_module_name_and_an_old_attribute_together_still_work_warning_for_each():
+    code = """
+import warnings
+import morphgen
+with warnings.catch_warnings(record=True) as seen:
+    warnings.simplefilter("always")
+    from morphgen.searcher import Optimizer
+    from morphgen.evolution import Trainer
+from morphgen.evolution.searcher import Searcher
+from morphgen.evolution.trainer import Trainer as trainer
+assert Optimizer is Searcher and Trainer is trainer
+print(sorted(str(w.message) for w in seen if "morphgen" in str(w.message)))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == str(
+        [
+            "module morphgen.searcher is now morphgen.evolution.searcher",
+            "morphgen.evolution.searcher.Optimizer is now morphgen.evolution.searcher.Searcher",
+        ]
+    )
+
+
+@pytest.mark.parametrize(("old", "new"), [("validation_grid", "validation_set"), ("train_grid", "train_set")])
+def test_a_tasks_sets_under_their_old_grid_names_still_work_for_a_release_with_a_warning(old, new):
+    task = morphgen.tasks.spaced("walker2d", {"thigh_left": {}, "thigh_right": {}, "foot": {}})  # designs, not grids
+    with pytest.warns(DeprecationWarning, match=f"Task.{old} is now Task.{new}"):
+        assert getattr(task, old)().tobytes() == getattr(task, new)().tobytes()
 
 
 def test_run_stores_drop_replaced_is_confirm_start_for_a_release_with_a_warning(tmp_path):
@@ -223,7 +293,8 @@ def test_run_stores_drop_replaced_is_confirm_start_for_a_release_with_a_warning(
 def test_old_setting_names_warn_once_per_source_naming_the_new_one_and_old_directories_read_quietly(tmp_path):
     import warnings
 
-    from morphgen import cli, training
+    from morphgen import cli
+    from morphgen.evolution import training
 
     old_file = tmp_path / "old.toml"
     old_file.write_text('task = "bipedal"\n[evaluation]\nmax_steps = 20\n')

@@ -19,7 +19,7 @@ from morphgen import store
 from morphgen.cli import main as cli_main
 from morphgen.controller import Controller
 from morphgen.errors import ConfigError, RunDirError, Stopped, WorkerError
-from morphgen.evolution import Trainer
+from morphgen.evolution.trainer import Trainer
 from morphgen.rollout import EpisodeBatch
 from morphgen.rollout.backends.processes import ProcessBackend
 
@@ -422,8 +422,8 @@ class _SignalledWhileFinalised:
 
 
 def test_a_stop_that_arrives_inside_a_finaliser_is_not_lost(capsys):
+    from morphgen.core.stopping import stop_on_signals
     from morphgen.experiment.launch import _exit
-    from morphgen.stopping import stop_on_signals
 
     with pytest.raises(Stopped), stop_on_signals():
         _SignalledWhileFinalised()
@@ -478,7 +478,7 @@ def test_a_force_start_killed_outright_puts_the_old_run_back(tmp_path):
     before = (old / "generations.csv").read_bytes()
     script = f"""
 import os, morphgen
-from morphgen import training
+from morphgen.evolution import training
 def killed(*args, **kwargs):
     os.kill(os.getpid(), 9)  # SIGKILL before the new run's first generation
 training._loop = killed
@@ -527,7 +527,7 @@ def test_train_takes_a_toml_path_and_refuses_an_out_that_is_no_path(tmp_path):
 
 
 def test_a_forced_start_stopped_before_its_first_generation_says_the_old_run_is_kept(tmp_path, monkeypatch):
-    from morphgen import training
+    from morphgen.evolution import training
 
     old = run_dir(tmp_path, generations=2)
     before = (old / "generations.csv").read_bytes()
@@ -596,3 +596,35 @@ def test_render_refuses_weights_that_are_not_the_networks(tmp_path):
         render.render(np.zeros(3), [[8, 34]], out=tmp_path / "a.gif", task="bipedal", steps=2)
     with pytest.raises(ConfigError, match="with values that are not finite"):
         render.render(np.full(584, np.nan), [[8, 34]], out=tmp_path / "a.gif", task="bipedal", steps=2)
+
+
+def test_backend_takes_the_registrys_names_in_every_command_with_one_error_for_a_wrong_one(tmp_path, capsys):
+    from morphgen.cli import build_parser
+    from morphgen.rollout import backends
+
+    parser = build_parser()
+    actions = {name: sub for name, sub in parser._subparsers._group_actions[0].choices.items()}
+    commands = {
+        "train": actions["train"],
+        "experiment run": actions["experiment"]._subparsers._group_actions[0].choices["run"],
+        "score": actions["score"],
+    }
+    names = ", ".join(backends.names())
+    for command, sub in commands.items():
+        flag = next(a for a in sub._actions if "--backend" in a.option_strings)
+        assert flag.choices is None and names in flag.help, (command, flag.help)
+    spec = tmp_path / "spec.toml"
+    spec.write_text('name = "b"\ntasks = ["bipedal"]\nseeds = 1\n[variants.random]\nschedule = "random"\n')
+    errors = []
+    for argv in (
+        ["train", "--task", "bipedal", "--backend", "thread", "--out", str(tmp_path / "run")],
+        ["experiment", "run", str(spec), "--backend", "thread", "--out", str(tmp_path / "exp")],
+    ):
+        assert cli_main(argv) == 2
+        errors.append(capsys.readouterr().err.strip())
+    assert (
+        errors[0]
+        == errors[1]
+        == (f"morphgen: error: rollout.backend: unknown backend 'thread'; allowed: {names}; did you mean 'threads'?")
+    )
+    assert not (tmp_path / "run").exists() and not (tmp_path / "exp").exists()

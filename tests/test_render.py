@@ -36,7 +36,7 @@ def test_a_clip_shows_the_episode_the_run_scored(tmp_path, task):
     run = short_run(tmp_path, task)
     loaded = morphgen.load_run(run)
     generation = loaded.generalists[-1].generation
-    grid = tasks.get(task).validation_grid()
+    grid = tasks.get(task).validation_set()
     picks = [0, 35]
     clip = render.render(run, [grid[k] for k in picks], out=tmp_path / "clip.gif", generation=generation)
     row = loaded.generations.iloc[generation]

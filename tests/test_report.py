@@ -353,7 +353,8 @@ def test_settings_the_store_and_analysis_load_neither_torch_nor_the_training_loo
     code = "import sys, morphgen.config, morphgen.store, morphgen.analysis.report, morphgen.experiment.spec\n"
     code += "print(sorted(m for m in sys.modules if m.split('.')[0] in "
     code += "('torch', 'evotorch', 'ray') or m in "
-    code += "('morphgen.evolution', 'morphgen.training', 'morphgen.searcher', 'morphgen.experiment.launch')))"
+    code += "('morphgen.evolution.trainer', 'morphgen.evolution.training', 'morphgen.evolution.searcher', "
+    code += "'morphgen.experiment.launch')))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 

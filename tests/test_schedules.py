@@ -7,7 +7,7 @@ from scipy import stats
 from morphgen import schedules, tasks
 
 TASK = tasks.get("walker2d")
-LOW, HIGH, GRID = TASK.train_low, TASK.train_high, TASK.validation_grid()
+LOW, HIGH, GRID = TASK.train_low, TASK.train_high, TASK.validation_set()
 N = 6000
 
 

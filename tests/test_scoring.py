@@ -48,7 +48,7 @@ def test_validation_scoring_replays_the_episodes_that_selected_the_final_general
     joined = loaded.generalists[-1].generation
     row = loaded.generations.iloc[joined]
     validation = [row[f"val_{k:02d}"] for k in range(36)]
-    grid = tasks.get("bipedal").validation_grid()
+    grid = tasks.get("bipedal").validation_set()
     backend = SerialBackend()
     paper = score_run(run, backend, episodes=3, mode="validation")
     train = paper[paper["set"] == "train"]

@@ -294,13 +294,13 @@ def test_every_parameter_a_task_offers_is_listed_with_its_default_ranges():
 def test_validation_holds_36_morphologies_in_any_dimension_and_a_design_is_reproducible_from_its_seed():
     eight = {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")}
     for space, size in (({"torso": {}}, 6), ({"upper_leg": {}, "torso": {}}, 36), (eight, 36)):
-        assert len(tasks.spaced("ant", space).validation_grid()) == size
+        assert len(tasks.spaced("ant", space).validation_set()) == size
     for design in ("sobol", "lhs"):
         a = tasks.spaced("ant", {**eight, "design": design})
         b = tasks.spaced("ant", {**eight, "design": design})
         c = tasks.spaced("ant", {**eight, "design": design, "design_seed": 1})
         assert a.sets_csv() == b.sets_csv() != c.sets_csv()
-        val, train, test = a.validation_grid(), a.train_grid(), a.test_set()
+        val, train, test = a.validation_set(), a.train_set(), a.test_set()
         size = 36 if design == "lhs" else 32  # Sobol's balance needs a power of two
         assert len(train) == len(test) == a.set_size and len(np.unique(val, axis=0)) == size
         assert np.all((val >= a.train_low) & (val <= a.train_high))
@@ -312,7 +312,7 @@ def test_validation_holds_36_morphologies_in_any_dimension_and_a_design_is_repro
 
 
 def test_on_a_full_grid_the_main_effects_are_the_two_way_decomposition():
-    from morphgen import decomposition
+    from morphgen.space import decomposition
 
     task = tasks.get("walker2d")
     points = task.outer_grid()
@@ -328,11 +328,11 @@ def test_on_a_full_grid_the_main_effects_are_the_two_way_decomposition():
 
 
 def test_on_an_additive_function_over_an_8d_design_the_main_effects_are_within_0_01_of_the_exact_ones():
-    from morphgen import decomposition
+    from morphgen.space import decomposition
 
     eight = {f"{part}_{k}": {} for k in range(1, 5) for part in ("upper_leg", "lower_leg")}
     task = tasks.spaced("ant", eight)
-    points, low, high = task.train_grid(), task.train_low, task.train_high
+    points, low, high = task.train_set(), task.train_low, task.train_high
     weights = np.array([0.2, 1.0, 0.5, 2.0, 0.1, 1.5, 0.7, 0.3])
 
     def part(k, x):
@@ -352,7 +352,7 @@ def test_the_feature_curriculum_frees_one_parameter_per_phase_in_its_order_or_th
     from morphgen import schedules
 
     task = tasks.spaced("walker2d", {"thigh_left": {}, "thigh_right": {}, "foot": {}})
-    low, high, grid = task.train_low, task.train_high, task.validation_grid()
+    low, high, grid = task.train_low, task.train_high, task.validation_set()
     centre = (low + high) / 2
     given = schedules.make("feature-curriculum", low, high, grid, order=[3, 1, 2], horizon=40, phase_fraction=0.5)
     rng = np.random.default_rng(0)
@@ -431,7 +431,8 @@ def test_batches_of_bodies_varying_the_new_parameters_step_as_one_env_at_a_time_
         task = tasks.get(name)
         reference = OneByOne([task.make_env(m) for m in values])
         ours = stepper_for(task.lockstep, [task.make_env(m) for m in values])
-        testing._side_by_side(reference, ours, [5, 6, 7], task, 120)  # PluginError at the first bit that differs
+        actions = testing.random_actions(task.act_dim)
+        testing.side_by_side(reference, ours, [5, 6, 7], task.obs_dim, actions, 120)  # PluginError at a differing bit
 
 
 def test_a_command_starts_without_loading_scipy_stats_which_designs_load_on_first_use():

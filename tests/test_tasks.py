@@ -171,7 +171,7 @@ EXPECTED_SIZES = {"bipedal": (36, 64, 100), "walker2d": (36, 108, 144), "ant": (
 @pytest.mark.parametrize("name", tasks.names())
 def test_grid_sizes_and_contents(name):
     task = tasks.get(name)
-    train, test, outer, val = task.train_grid(), task.test_set(), task.outer_grid(), task.validation_grid()
+    train, test, outer, val = task.train_set(), task.test_set(), task.outer_grid(), task.validation_set()
     assert (len(train), len(test), len(outer)) == EXPECTED_SIZES[name]
     assert val.shape == (36, 2)
     inside = lambda g: np.all((g >= task.train_low - 1e-9) & (g <= task.train_high + 1e-9), axis=1)  # noqa: E731
@@ -185,10 +185,10 @@ def test_grid_sizes_and_contents(name):
 
 
 def test_validation_grid_values():
-    assert np.allclose(np.unique(tasks.get("ant").validation_grid()[:, 0]), [0.5, 0.7, 0.9, 1.1, 1.3, 1.5])
+    assert np.allclose(np.unique(tasks.get("ant").validation_set()[:, 0]), [0.5, 0.7, 0.9, 1.1, 1.3, 1.5])
     for name in ("bipedal", "walker2d"):
         task = tasks.get(name)
-        assert np.array_equal(task.validation_grid(), task.train_grid())
+        assert np.array_equal(task.validation_set(), task.train_set())
 
 
 @pytest.mark.parametrize(
@@ -235,9 +235,9 @@ def test_episode_settings_are_overridable():
 
 
 def test_bad_morphologies_weights_and_grids_are_morphgen_errors_naming_what_is_wrong():
-    from morphgen import decomposition
     from morphgen.controller import BatchPolicy, Controller
     from morphgen.errors import ConfigError
+    from morphgen.space import decomposition
 
     with pytest.raises(ConfigError, match="unknown morphology parameter 'x' for task 'ant'; allowed: upper_leg"):
         gym.make("morphgen/Ant-v0", morphology={"x": 1})
@@ -255,8 +255,9 @@ def test_bad_morphologies_weights_and_grids_are_morphgen_errors_naming_what_is_w
 def test_tasks_declare_their_renderer_and_two_parameter_tools_refuse_other_counts():
     import dataclasses
 
-    from morphgen import decomposition, schedules
+    from morphgen import schedules
     from morphgen.errors import ConfigError, PluginError
+    from morphgen.space import decomposition
 
     assert {name: tasks.get(name).renderer for name in ("bipedal", "walker2d", "ant")} == {
         "bipedal": "pygame",

@@ -3,38 +3,29 @@
 ``import morphgen`` registers the gymnasium ids ``morphgen/BipedalWalker-v0``,
 ``morphgen/Walker2d-v0`` and ``morphgen/Ant-v0``. Training and run loading load lazily so that
 importing the package stays cheap. It also pins the math kernels torch and MKL will choose
-(``morphgen.kernels``), so a run's numbers do not depend on the CPU.
+(``morphgen.core.kernels``), so a run's numbers do not depend on the CPU.
 """
 
 from __future__ import annotations
 
-from morphgen import kernels
+from morphgen.core import kernels, lazy, renames
 
 kernels.pin()
+renames.install_module_renames()
 
 from morphgen import tasks  # noqa: E402  (after the pin, as every module below may load torch)
 
 __version__ = "0.1.0"
 
 
-def __getattr__(name: str):
-    if name == "train":
-        from morphgen.training import train
+# name: the module of this package that defines it (loaded on first use, so that importing the package stays cheap)
+_HOMES = {
+    "train": "evolution.training",
+    "load_run": "store",
+    "load_experiment": "experiment",
+    "render": "render",  # the module, callable as its render()
+}
 
-        return train
-    if name == "load_run":
-        from morphgen.store import load_run
-
-        return load_run
-    if name == "render":
-        import importlib
-
-        return importlib.import_module("morphgen.render")  # the module, callable as its render()
-    if name == "load_experiment":
-        from morphgen.experiment import load_experiment
-
-        return load_experiment
-    raise AttributeError(f"module 'morphgen' has no attribute {name!r}")
-
+__getattr__ = lazy.attributes(__name__, _HOMES)
 
 __all__ = ["__version__", "load_experiment", "load_run", "render", "tasks", "train"]

@@ -11,9 +11,9 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from morphgen import kernels
+from morphgen.core import kernels
+from morphgen.core.stopping import stop_on_signals
 from morphgen.errors import ConfigError, MorphgenError, Stopped
-from morphgen.stopping import stop_on_signals
 
 # The simulators, torch and pandas load inside main (each command imports what it needs), so that a
 # Ctrl-C while they load is one line as well.
@@ -76,7 +76,7 @@ def _sets(items: list[str]) -> list[tuple[str, Any]]:
 def _train(args: argparse.Namespace) -> int:
     from morphgen import config as cfgmod
     from morphgen import tracking
-    from morphgen.training import train
+    from morphgen.evolution.training import train
 
     if args.resume:
         allowed = ("generations", *cfgmod.PLACEMENT)
@@ -239,11 +239,19 @@ def _accept_kernel_change(parser: argparse.ArgumentParser, help: str) -> None:
     parser.add_argument(kernels.ACCEPT_FLAG, dest="accept_kernel_change", action="store_true", help=help)
 
 
+def _backend(parser: argparse.ArgumentParser, what: str, default: str | None = "processes") -> None:
+    """``--backend``, the same choices wherever it is taken: the backend registry's names (aliases and
+    plugins too, checked by the registry, which says "did you mean")."""
+    from morphgen.rollout import backends
+
+    names = ", ".join(backends.names())
+    parser.add_argument("--backend", metavar="NAME", default=default, help=f"{what}: {names} (default processes)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command's parser; its lists of names come from the registries, so they cannot drift."""
     from morphgen import profiles, schedules, tasks, tracking
     from morphgen.optimizer import ALGORITHMS
-    from morphgen.rollout import backends
 
     parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -258,7 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--generations", type=int, help="default: the paper's for the task")
     tr.add_argument("--popsize", type=int, help="default: 4 + floor(3 ln n)")
     tr.add_argument("--optimizer", help=", ".join(ALGORITHMS) + " (default xnes)")
-    tr.add_argument("--backend", help=", ".join(backends.names()) + " (default processes)")
+    _backend(tr, "where episodes run", default=None)  # None: the config's
     tr.add_argument("--workers", type=int, help="default: every core")
     tr.add_argument("--ray-address", dest="ray_address", help="auto or HOST:PORT of a running Ray cluster")
     tr.add_argument("--max-steps", dest="max_steps", type=int, help="episode cap (default 1000)")
@@ -271,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.add_argument("--track", help=f"watch the run live in {' or '.join(tracking.names())} (docs/tracking.md)")
     _accept_kernel_change(tr, "continue a run computed under other math kernels, recording from which generation")
-    tr.set_defaults(func=_train)
+    tr.set_defaults(func=_train, after_disk_full="continue with `morphgen train --resume {run}`")
 
     ex = sub.add_parser("experiment", help="grids of runs: run, status, presets").add_subparsers(
         dest="action", required=True
@@ -281,30 +289,38 @@ def build_parser() -> argparse.ArgumentParser:
     er.add_argument("--preset", help="a shipped spec (see `morphgen experiment presets`)")
     er.add_argument("--out", help="the experiment directory")
     er.add_argument("--jobs", type=int, help="runs at once (default: every core)")
-    er.add_argument("--backend", default="processes", choices=("processes", "ray"))
+    _backend(er, "where runs train (ray: on the cluster; any other: on this machine) and episodes are scored")
     er.add_argument("--ray-address", dest="ray_address", help="auto or HOST:PORT of a running Ray cluster")
     er.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours")
     er.add_argument("--quiet", action="store_true")
     er.add_argument("--track", help=f"watch every run live in {' or '.join(tracking.names())} (docs/tracking.md)")
     _accept_kernel_change(er, "continue and score runs computed under other math kernels, recording it")
-    er.set_defaults(func=_experiment_run)
-    es = ex.add_parser("status", help="runs done / running / pending per task and variant")
+    er.set_defaults(func=_experiment_run, after_disk_full="run the same command again: finished runs are kept")
+    es = ex.add_parser("status", help="runs done / started / pending / damaged per task and variant")
     es.add_argument("exp")
     es.set_defaults(func=_experiment_status)
     ex.add_parser("presets", help="the shipped specs").set_defaults(func=_experiment_presets)
 
     sc = sub.add_parser("score", aliases=["evaluate"], help="score final generalists on the training grid and test set")
     sc.add_argument("target", help="an experiment or run directory")
-    sc.add_argument("--backend", default="processes", choices=backends.names())
+    _backend(sc, "where episodes are scored")
     sc.add_argument("--ray-address", dest="ray_address")
     sc.add_argument("--quiet", action="store_true")
     _accept_kernel_change(sc, "score runs trained under other math kernels, recording it")
-    sc.set_defaults(func=_score)
+    sc.set_defaults(
+        func=_score,
+        after_disk_full="run `morphgen score` again: finished scores are kept",
+        after_stop="finished scores are kept: run `morphgen score` again to score the rest",
+    )
 
     rp = sub.add_parser("report", help="statistics, figures and one HTML report of an experiment")
     rp.add_argument("exp", help="an experiment directory")
     rp.add_argument("--out", help="where to write the report (default EXP/report)")
-    rp.set_defaults(func=_report)
+    rp.set_defaults(
+        func=_report,
+        after_disk_full="run `morphgen report` again",
+        after_stop="the report directory was left as it was",
+    )
 
     rd = sub.add_parser("render", help="a video of a run's generalist on chosen morphologies (GIF or MP4)")
     rd.add_argument("run", help="a run directory")
@@ -315,18 +331,10 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--steps", type=int, help="at most this many steps (default: the run's episode cap)")
     rd.add_argument("--fps", type=int, default=30)
     rd.add_argument("--out", required=True, help="FILE.gif or FILE.mp4")
-    rd.set_defaults(func=_render)
+    rd.set_defaults(func=_render, after_disk_full="render again", after_stop="no video was written")
     return parser
 
 
-# What to do after a full disk, per command.
-_AFTER_DISK_FULL = {
-    "_train": "continue with `morphgen train --resume {run}`",
-    "_experiment_run": "run the same command again: finished runs are kept",
-    "_score": "run `morphgen score` again: finished scores are kept",
-    "_report": "run `morphgen report` again",
-    "_render": "render again",
-}
 _VALUES = re.compile(r"-?[0-9.]+(,-?[0-9.]+)*")
 
 
@@ -341,26 +349,16 @@ def _join_values(argv: list[str]) -> list[str]:
     return out
 
 
-# What a stop means, per command, where the command has not said more itself.
-_AFTER_STOP = {
-    "_score": "finished scores are kept: run `morphgen score` again to score the rest",
-    "_report": "the report directory was left as it was",
-    "_render": "no video was written",
-}
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the command; morphgen's own errors, OS errors (disk full, permissions) and a stop (Ctrl-C,
     SIGTERM) at any point of it are one line."""
     args = argparse.Namespace()
-    name = ""
     try:
         with stop_on_signals():
             args = build_parser().parse_args(_join_values(sys.argv[1:] if argv is None else list(argv)))
-            name = getattr(args.func, "__name__", "")
             return args.func(args)
     except Stopped as exc:
-        after = _AFTER_STOP.get(name, "nothing was changed")
+        after = getattr(args, "after_stop", "nothing was changed")
         print(f"morphgen: {exc}" if str(exc) != "stopped" else f"morphgen: stopped; {after}", file=sys.stderr)
         return 128 + exc.signal
     except MorphgenError as exc:
@@ -369,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         where = f" ({exc.filename})" if exc.filename else ""
         run = getattr(args, "resume", None) or getattr(args, "out", None)
-        after = _AFTER_DISK_FULL.get(name, "run it again").format(run=run)
+        after = getattr(args, "after_disk_full", "run it again").format(run=run)
         hint = f"; free some space, then {after}" if exc.errno == errno.ENOSPC else ""
         print(f"morphgen: error: {exc.strerror or exc}{where}{hint}", file=sys.stderr)
         return 1

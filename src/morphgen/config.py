@@ -17,12 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from morphgen import profiles, schedules, tasks
-from morphgen.checks import int_at_least, one_of, positive
 from morphgen.controller import Controller
+from morphgen.core.checks import int_at_least, one_of, positive
+from morphgen.core.seeds import VALIDATION_SEEDS
 from morphgen.errors import ConfigError, PluginError
 from morphgen.optimizer import check_name, check_options, check_size, default_popsize
 from morphgen.rollout import backends
-from morphgen.seeds import VALIDATION_SEEDS
 from morphgen.store import current_names
 
 EPISODE_SEEDS = ("independent", "shared")
@@ -274,7 +274,7 @@ def check(cfg: RunConfig) -> None:
     try:
         task = tasks.spaced(cfg.task, cfg.space, cfg.train_box)
         schedules.make(
-            cfg.schedule.name, task.train_low, task.train_high, task.validation_grid(), **cfg.schedule.settings
+            cfg.schedule.name, task.train_low, task.train_high, task.validation_set(), **cfg.schedule.settings
         )
         _check_placement(cfg.rollout)
     except PluginError:

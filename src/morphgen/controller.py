@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen import fixedmath
-from morphgen.checks import int_at_least, one_of
+from morphgen.core import fixedmath
+from morphgen.core.checks import int_at_least, one_of
 from morphgen.errors import ConfigError
 
 ACTIVATIONS = ("tanh", "identity")

@@ -11,7 +11,7 @@ import math
 from typing import Any
 
 from morphgen import schedules, tasks
-from morphgen.checks import one_of
+from morphgen.core.checks import one_of
 
 # What each profile sets beside the tasks' own settings (Task.profiles, Task.profile_settings), with
 # the authors' file each comes from. A schedule entry applies only when that schedule is chosen.

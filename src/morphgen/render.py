@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from morphgen import seeds as seedmod
 from morphgen import tasks
 from morphgen.controller import Controller
+from morphgen.core import seeds as seedmod
 from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
 from morphgen.store import SCORES, SPEC, load_run, read_scores, read_spec, run_path, write_atomic
 
@@ -70,13 +70,13 @@ def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode:
         rollout.get("validation_seeds", "fixed"),
         config["seed"],
         generation,
-        task.validation_grid(),
+        task.validation_set(),
         rollout.get("episode_seeds") == "shared",
         morphology,
     )
     if played is not None:
         return played
-    for set_name, grid in (("train", task.train_grid()), ("test", task.test_set())):
+    for set_name, grid in (("train", task.train_set()), ("test", task.test_set())):
         hit = np.flatnonzero(np.all(np.isclose(grid, morphology), axis=1))
         if len(hit):
             return int(seedmod.scoring_seeds(set_name, hit[:1], np.array([episode]))[0])
@@ -197,7 +197,7 @@ def _encode(frames: list[np.ndarray], suffix: str, fps: int) -> bytes:
 
 def _morphologies(task: tasks.Task, morphologies: object) -> list[np.ndarray]:
     if isinstance(morphologies, str):
-        grids = {"corners": _corners(task), "train": task.train_grid(), "test": task.test_set()}
+        grids = {"corners": _corners(task), "train": task.train_set(), "test": task.test_set()}
         if morphologies not in grids:
             raise ConfigError(f"--grid must be one of {', '.join(grids)}, got {morphologies!r}")
         return list(grids[morphologies])

@@ -12,7 +12,7 @@ from __future__ import annotations
 import itertools
 import json
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -51,7 +51,7 @@ def check_schedule(
     named = f"{schedules.canonical(name)!r} ({schedules.REGISTRY.entry(name)})"
 
     def make() -> Any:
-        return schedules.make(name, the_task.train_low, the_task.train_high, the_task.validation_grid(), **settings)
+        return schedules.make(name, the_task.train_low, the_task.train_high, the_task.validation_set(), **settings)
 
     straight = make()
     canonical = schedules.canonical(name)
@@ -68,29 +68,48 @@ def check_schedule(
         raise PluginError(f"schedule {named}: restored from its state(), it does not continue as the original")
 
 
-def _side_by_side(reference: Stepper, ours: Stepper, seeds: Sequence[int], task: tasks.Task, cap: int) -> None:
-    """Step two Steppers together from the same seeds and random actions; PluginError at the first
-    step where their observations, rewards or endings differ in a single bit."""
-    k, rng = len(seeds), np.random.default_rng(1)
-    obs_ref, obs_ours = np.zeros((k, task.obs_dim)), np.zeros((k, task.obs_dim))
+Actions = Callable[[list[int], np.ndarray], np.ndarray]
+"""``actions_for(episodes, obs)``: the running episodes' actions from their observations."""
+
+
+def side_by_side(
+    reference: Stepper, ours: Stepper, seeds: Sequence[int], obs_dim: int, actions_for: Actions, cap: int = 1000
+) -> dict[int, int]:
+    """Reset and step two Steppers together from the same seeds and actions, finished episodes
+    leaving both; PluginError at the first step where their observations, rewards or endings differ
+    in a single bit. Returns the step at which each episode ended (``cap`` for those still running)."""
+    k = len(seeds)
+    obs_ref, obs_ours = np.zeros((k, obs_dim)), np.zeros((k, obs_dim))
     reference.reset(seeds, obs_ref)
     ours.reset(seeds, obs_ours)
-    live = k
-    for t in range(cap + 1):
-        if obs_ref[:live].tobytes() != obs_ours[:live].tobytes():
-            raise PluginError(f"observations differ from one env at a time at step {t}")
-        if t == cap or live == 0:
-            return
-        actions = rng.uniform(-1, 1, (live, task.act_dim))
+    if obs_ref.tobytes() != obs_ours.tobytes():
+        raise PluginError("observations differ from one env at a time at reset")
+    episodes, ends = list(range(k)), {}
+    for t in range(1, cap + 1):
+        actions = actions_for(episodes, obs_ours[: len(episodes)])
         r_ref, d_ref = reference.step(actions.copy(), obs_ref)
         r_ours, d_ours = ours.step(actions, obs_ours)
+        if obs_ref[: len(episodes)].tobytes() != obs_ours[: len(episodes)].tobytes():
+            raise PluginError(f"observations differ from one env at a time at step {t}")
         if r_ref.tobytes() != r_ours.tobytes() or d_ref.tobytes() != d_ours.tobytes():
-            raise PluginError(f"rewards or endings differ from one env at a time at step {t + 1}")
-        for slot in np.flatnonzero(d_ours)[::-1].tolist():
-            live -= 1
-            reference.swap(slot, live)
-            ours.swap(slot, live)
-            obs_ref[[slot, live]], obs_ours[[slot, live]] = obs_ref[[live, slot]], obs_ours[[live, slot]]
+            raise PluginError(f"rewards or endings differ from one env at a time at step {t}")
+        for slot in np.flatnonzero(d_ours | (t == cap))[::-1].tolist():
+            last = len(episodes) - 1
+            ends[episodes[slot]] = t
+            reference.swap(slot, last)
+            ours.swap(slot, last)
+            obs_ref[[slot, last]], obs_ours[[slot, last]] = obs_ref[[last, slot]], obs_ours[[last, slot]]
+            episodes[slot] = episodes[last]
+            episodes.pop()
+        if not episodes:
+            break
+    return ends
+
+
+def random_actions(act_dim: int, seed: int = 1) -> Actions:
+    """Uniform actions in [-1, 1] from their own generator, whatever the observations."""
+    rng = np.random.default_rng(seed)
+    return lambda episodes, _obs: rng.uniform(-1, 1, (len(episodes), act_dim))
 
 
 def check_task(name: str, steps: int = 60) -> None:
@@ -124,7 +143,7 @@ def check_task(name: str, steps: int = 60) -> None:
         reference = OneByOne([task.make_env(m) for m in bodies[:3]])
         ours = stepper_for(task.lockstep, [task.make_env(m) for m in bodies[:3]])
         try:
-            _side_by_side(reference, ours, [5, 6, 7], task, steps)
+            side_by_side(reference, ours, [5, 6, 7], task.obs_dim, random_actions(task.act_dim), steps)
         except PluginError as exc:
             raise PluginError(f"{entry}: its lockstep: {exc}") from None
 
@@ -157,7 +176,7 @@ def check_backend(name: str, task: str = "walker2d", workers: int = 2) -> None:
     the_task = tasks.get(task)
     controller = Controller(the_task.obs_dim, the_task.act_dim)
     rng = np.random.default_rng(4)
-    grid = the_task.validation_grid()
+    grid = the_task.validation_set()
     batch = EpisodeBatch(
         task,
         controller,

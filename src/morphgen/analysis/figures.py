@@ -17,8 +17,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Rectangle
 
-from morphgen.decomposition import Chaos
 from morphgen.errors import ConfigError
+from morphgen.space.decomposition import Chaos
 from morphgen.tasks import Task
 
 COLUMN = 3.4  # inches: one column of a two-column paper
@@ -142,7 +142,7 @@ def bandit_arms(frequencies: pd.DataFrame, task: Task, out: Path) -> Path | None
     if cell.empty:
         return None
     variants = list(dict.fromkeys(cell["variant"]))
-    grid = task.validation_grid()
+    grid = task.validation_set()
     if not (grid.shape[1] == 2 and task.is_full_grid("validation")):
         return _arm_bars(cell, variants, len(grid), task, out)
     n1 = len(np.unique(grid[:, 0]))

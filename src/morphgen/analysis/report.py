@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from morphgen import decomposition, tasks
+from morphgen import tasks
 from morphgen.analysis import figures, paper
 from morphgen.analysis import power as pw
 from morphgen.analysis import stats as st
@@ -25,6 +25,7 @@ from morphgen.analysis.page import write as write_page
 from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
 from morphgen.experiment.spec import Spec, stored_spec
 from morphgen.scoring.blocks import ScoredRun, complete_blocks
+from morphgen.space import decomposition
 from morphgen.store import (
     CONFIG,
     REPORT,
@@ -278,7 +279,7 @@ def _in_sample(exp: Path, spec: Spec, names: list[str]) -> set[tuple[str, str]]:
     for name in names:
         task = _task(exp, spec, name)
         for set_name, points in task.split(spec.scoring["split"]).items():
-            if paper.in_validation(points, task.validation_grid()):
+            if paper.in_validation(points, task.validation_set()):
                 out.add((name, set_name))
     return out
 
@@ -589,7 +590,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
                     (f"{task_name}: mean score over {names}, the others averaged (training box in red)", heat)
                 )
             pair = heat_pairs[0] if heat_pairs else pair
-        arms = figures.bandit_arms(st.arm_frequencies(arm_counts, len(task.validation_grid())), task, out)
+        arms = figures.bandit_arms(st.arm_frequencies(arm_counts, len(task.validation_set())), task, out)
         if arms is not None:
             images.append((f"{task_name}: how often the bandit chose each morphology", arms))
         film = _filmstrip(exp, spec, shown_summary, shown_scores, task, out, problems)
@@ -645,7 +646,7 @@ def _filmstrip(
     per_morphology = cell_scores.groupby(["seed", "morph_index"])["score"].mean()
     per_seed = per_morphology.groupby("seed").agg(spec.report["aggregate"])  # each run as the summary scores it
     seed = (per_seed - best["median"]).abs().idxmin()
-    train, test = task.train_grid(), task.test_set()
+    train, test = task.train_set(), task.test_set()
     morphs = [train[len(train) // 2], test[0]]
     run = run_path(task.name, best.variant, seed)
     try:

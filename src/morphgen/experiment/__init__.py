@@ -7,7 +7,7 @@ the same spec again skips finished runs, resumes the others from their checkpoin
 what is not scored yet; a spec may grow (seeds, variants, tasks) but not change.
 """
 
-from morphgen import lazy
+from morphgen.core import lazy
 
 # name: the module of this package that defines it (loaded on first use, so that reading a spec or
 # a scored experiment never loads the launcher)

@@ -19,14 +19,15 @@ import pandas as pd
 from tqdm import tqdm
 
 from morphgen import config as cfgmod
-from morphgen import registry, tracking
+from morphgen import tracking
+from morphgen.core import registry
+from morphgen.core.stopping import raise_outside_finalisers, stop_on_signals
 from morphgen.errors import ConfigError, RunDirError, Stopped
 from morphgen.experiment import tracked
 from morphgen.experiment.runs import check_run_matches, lengths_of, run_state
 from morphgen.experiment.score import score_experiment
 from morphgen.experiment.spec import Spec, stored_spec
 from morphgen.rollout import backends
-from morphgen.stopping import raise_outside_finalisers, stop_on_signals
 from morphgen.store import (
     CHECKPOINT,
     CONFIG,
@@ -147,7 +148,7 @@ def _train_one(
     ``plugins``: the schedules, tasks, backends and trackers the experiment's process registered, by
     entry point; ``track``: how the run is tracked live, if it is.
     """
-    from morphgen.training import train
+    from morphgen.evolution.training import train
 
     registry.adopt(plugins)
     path = Path(exp) / rel

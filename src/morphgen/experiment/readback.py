@@ -11,7 +11,8 @@ import numpy as np
 import pandas as pd
 
 from morphgen import config as cfgmod
-from morphgen import kernels, tasks
+from morphgen import tasks
+from morphgen.core import kernels
 from morphgen.errors import RunDirError
 from morphgen.experiment.runs import lengths_of, run_state
 from morphgen.experiment.spec import Spec, stored_spec
@@ -158,7 +159,7 @@ def describe_space(task: tasks.Task) -> list[str]:
     lines = [f"{task.name}: varies {ranges}", f"{task.name}: sets {', '.join(kinds)}; each run keeps them in {kept}"]
     if not task.is_full_grid("validation"):
         lines.append(f"{task.name}: validation design ({', '.join(task.param_names)}):")
-        lines.extend("  " + ", ".join(f"{v:.4g}" for v in row) for row in task.validation_grid())
+        lines.extend("  " + ", ".join(f"{v:.4g}" for v in row) for row in task.validation_set())
     return lines
 
 
@@ -185,8 +186,8 @@ def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, flo
         for label in spec.variants:
             cfg = spec.variant_config(name, label)
             task = cfgmod.task_of(cfg)
-            per_generation = (cfg.optimizer.popsize + len(task.validation_grid())) * cfg.rollout.max_steps
-            scoring = (len(task.train_grid()) + len(task.test_set())) * spec.scoring["episodes"]
+            per_generation = (cfg.optimizer.popsize + len(task.validation_set())) * cfg.rollout.max_steps
+            scoring = (len(task.train_set()) + len(task.test_set())) * spec.scoring["episodes"]
             seconds = (cfg.generations * per_generation + scoring * cfg.rollout.max_steps) / rates[name]
             total += seconds * len(spec.seeds)
     return total / 3600, rates

@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 from tqdm import tqdm
 
-from morphgen import kernels
+from morphgen.core import kernels
 from morphgen.errors import ReproducibilityError, RunDirError
 from morphgen.experiment.runs import check_run_matches, run_state
 from morphgen.experiment.spec import stored_spec

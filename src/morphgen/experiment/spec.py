@@ -14,7 +14,8 @@ from typing import Any
 from morphgen import config as cfgmod
 from morphgen import tasks
 from morphgen import tracking as tracking_
-from morphgen.checks import int_at_least, one_of
+from morphgen.core.checks import int_at_least, one_of
+from morphgen.core.renames import SCORING_SETTINGS, SPEC_TABLES
 from morphgen.errors import ConfigError, PluginError
 from morphgen.presets import paper_comparisons
 from morphgen.scoring.episodes import MODES
@@ -25,7 +26,6 @@ from morphgen.store import (
     run_path,
     warn_old,
 )
-from morphgen.store.renames import SCORING_SETTINGS, SPEC_TABLES
 from morphgen.tasks.base import SPLITS
 
 SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "scoring", "report")

@@ -14,9 +14,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from morphgen.core.registry import Registry, check_methods
+from morphgen.core.renames import renamed_attribute
 from morphgen.errors import ConfigError, PluginError
-from morphgen.registry import Registry, check_methods
-from morphgen.store.renames import renamed_attribute
 
 
 class Schedule(Protocol):

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphgen.checks import int_at_least, unit_interval
+from morphgen.core.checks import int_at_least, unit_interval
 from morphgen.schedules.state import FieldState
 
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphgen.checks import int_at_least, one_of, positive, unit_interval
+from morphgen.core.checks import int_at_least, one_of, positive, unit_interval
 from morphgen.schedules.state import FieldState
 
 REWARD_RULES = ("paper", "authors")

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen.checks import positive
+from morphgen.core.checks import positive
 from morphgen.schedules.state import Stateless
 
 

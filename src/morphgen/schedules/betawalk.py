@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphgen.checks import int_at_least, positive
+from morphgen.core.checks import int_at_least, positive
 from morphgen.schedules.state import FieldState
 
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen.checks import positive
+from morphgen.core.checks import positive
 from morphgen.schedules.sampling import truncated
 from morphgen.schedules.state import Stateless
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphgen.checks import int_at_least, one_of, unit_interval
+from morphgen.core.checks import int_at_least, one_of, unit_interval
 from morphgen.schedules.bandit import REWARD_RULES, improvement_reward
 from morphgen.schedules.state import FieldState
 

@@ -34,11 +34,11 @@ from typing import Any
 
 import numpy as np
 
-from morphgen import decomposition
-from morphgen.checks import int_at_least, one_of, unit_interval
+from morphgen.core.checks import int_at_least, one_of, unit_interval
 from morphgen.errors import ConfigError
 from morphgen.schedules import make
 from morphgen.schedules.state import FieldState, state_of
+from morphgen.space import decomposition
 
 ORDERS = ("auto", "param1-first", "param2-first")
 WITHIN = ("uniform", "random", "gaussian", "cauchy", "beta")

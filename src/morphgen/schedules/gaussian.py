@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphgen.checks import one_of, positive
+from morphgen.core.checks import one_of, positive
 from morphgen.schedules.sampling import truncated
 from morphgen.schedules.state import Stateless
 

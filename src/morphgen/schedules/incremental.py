@@ -15,10 +15,11 @@ from functools import cached_property
 
 import numpy as np
 
-from morphgen import decomposition, fixedmath
-from morphgen.checks import one_of
+from morphgen.core import fixedmath
+from morphgen.core.checks import one_of
 from morphgen.errors import ConfigError
 from morphgen.schedules.state import Stateless
+from morphgen.space import decomposition
 
 ORDERS = ("param1-fastest", "param2-fastest")
 

@@ -6,7 +6,7 @@ simulator-free, for the report). The experiment layer (``experiment.score``) dec
 score and writes the file (``store.scores_file``).
 """
 
-from morphgen import lazy
+from morphgen.core import lazy
 
 # name: the module of this package that defines it (loaded on first use, so that the report, which
 # needs only ``blocks``, never loads the simulators)

@@ -23,8 +23,9 @@ import numpy as np
 import pandas as pd
 
 from morphgen import config as cfgmod
-from morphgen import seeds, tasks
-from morphgen.checks import one_of
+from morphgen import tasks
+from morphgen.core import seeds
+from morphgen.core.checks import one_of
 from morphgen.rollout import EpisodeBatch, backends
 from morphgen.scoring import blocks
 from morphgen.store import load_run, run_settings
@@ -71,7 +72,7 @@ def _validation_seeds(
     rollout = cfg.rollout
     if rollout.validation_seeds == "zero":
         return np.zeros(len(morphologies), dtype=np.int64)
-    validation, shared = task.validation_grid(), rollout.episode_seeds == "shared"
+    validation, shared = task.validation_set(), rollout.episode_seeds == "shared"
     out = fresh.copy()
     for i, morphology in enumerate(morphologies):
         played = seeds.validation_seed_of(

@@ -21,6 +21,7 @@ and a fingerprint of the config).
 
 from typing import Any
 
+from morphgen.core.renames import current_keys, current_names, renamed_attribute, warn_old
 from morphgen.store.layout import (
     CHECKPOINT,
     CHECKPOINTS,
@@ -54,7 +55,6 @@ from morphgen.store.reader import (
     read_generalists,
     run_settings,
 )
-from morphgen.store.renames import current_keys, current_names, renamed_attribute, warn_old
 from morphgen.store.scores_file import SCORE_COLUMNS, SCORE_KEYS, read_scores, write_scores
 from morphgen.store.spec_file import damaged_spec, read_spec, write_spec
 from morphgen.store.table import Tail, complete_lines, tail_of

@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from morphgen import kernels
+from morphgen.core import kernels
+from morphgen.core.renames import current_names
 from morphgen.errors import ConfigError, RunDirError
-from morphgen.generalists import GeneralistSet
+from morphgen.store.generalists import GeneralistSet
 from morphgen.store.layout import CHECKPOINT, CONFIG, GENERALISTS, TABLE
-from morphgen.store.renames import current_names
 from morphgen.store.table import check_table, complete_lines, tail_of
 
 CONFIG_KEYS = ("task", "seed", "generations", "schedule", "rollout")

@@ -8,15 +8,15 @@ import io
 import json
 import os
 import shutil
-import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from morphgen.core.renames import renamed_method
 from morphgen.errors import RunDirError
-from morphgen.generalists import GeneralistSet
+from morphgen.store.generalists import GeneralistSet
 from morphgen.store.layout import (
     CHECKPOINT,
     CHECKPOINT_GLOB,
@@ -139,10 +139,7 @@ class RunStore:
             shutil.rmtree(self._replaced, ignore_errors=True)
             self._replaced = None
 
-    def drop_replaced(self) -> None:
-        """``confirm_start``'s old name (CHANGELOG: it goes with the next release)."""
-        warnings.warn("RunStore.drop_replaced is now RunStore.confirm_start", DeprecationWarning, stacklevel=2)
-        self.confirm_start()
+    drop_replaced = renamed_method("RunStore", "drop_replaced", "confirm_start")
 
     def abandon(self) -> None:
         """A start that failed: remove what it made and put back the run it replaced."""

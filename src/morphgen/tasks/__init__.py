@@ -12,8 +12,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from morphgen.core.registry import Registry, check_call, load_entry
 from morphgen.errors import ConfigError, PluginError
-from morphgen.registry import Registry, check_call, load_entry
 from morphgen.tasks.base import RENDERERS, Morphology, Param, Task
 from morphgen.tasks.stepping import check_stepper
 

@@ -33,7 +33,7 @@ import numpy as np
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.utils import EzPickle
 
-from morphgen.checks import one_of, positive
+from morphgen.core.checks import one_of, positive
 from morphgen.tasks.base import Morphology, Param, Task
 from morphgen.tasks.mujoco_model import MorphologyModelMixin, scale_friction, set_gravity
 

@@ -21,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from morphgen.checks import int_at_least, one_of
+from morphgen.core.checks import int_at_least, one_of
+from morphgen.core.renames import renamed_method
 from morphgen.errors import ConfigError
-from morphgen.tasks import designs
+from morphgen.space import designs
 from morphgen.tasks.stepping import Stepper
 
 Morphology = Mapping[str, float] | Sequence[float] | np.ndarray | None
@@ -324,12 +325,15 @@ class Task:
         )
         return _grid_size(axes) - inside <= self.set_size
 
-    def train_grid(self) -> np.ndarray:
+    def train_set(self) -> np.ndarray:
         """The scored training set (robustness, in-distribution): every step-spaced point of the
         training box, or a design of ``set_size`` points over it where that grid is larger."""
         if not self.is_full_grid("train"):
             return self._design("train", self.set_size, self.train_low, self.train_high)
         return _grid([_stepped(p.train, p.step) for p in self.varied])
+
+    train_grid = renamed_method("Task", "train_grid", "train_set")
+    validation_grid = renamed_method("Task", "validation_grid", "validation_set")
 
     def outer_grid(self) -> np.ndarray:
         """Every step-spaced point of the outer ranges."""
@@ -382,7 +386,7 @@ class Task:
         if name == "authors" and not (self.is_full_grid("train") and self.is_full_grid("test")):
             raise ConfigError("scoring.split 'authors' rounds onto the authors' grids; this space's sets are designs")
         if name == "box":
-            return {"train": self.train_grid(), "test": self.test_set()}
+            return {"train": self.train_set(), "test": self.test_set()}
         outer = self.outer_grid()
         inside = self._authors_inside(outer)
         return {"train": outer[inside], "test": outer[~inside]}
@@ -406,7 +410,7 @@ class Task:
 
     def sets(self, split: str = "box") -> dict[str, np.ndarray]:
         """Every set of this space by name: ``validation``, then the scored ``train`` and ``test``."""
-        return {"validation": self.validation_grid(), **self.split(split)}
+        return {"validation": self.validation_set(), **self.split(split)}
 
     def sets_csv(self) -> bytes:
         """``sets.csv``: one row per morphology of every set (``set``, ``index``, the space's parameters),
@@ -426,7 +430,7 @@ class Task:
         lines += [f"{r['set']},{r['made_by']},{r['points']},{r['discrepancy']!r}" for r in rows]
         return ("\n".join(lines) + "\n").encode()
 
-    def validation_grid(self) -> np.ndarray:
+    def validation_set(self) -> np.ndarray:
         """The validation set: ``validation_points`` evenly spaced values per parameter across the
         training box, or, where that grid would exceed 36 points, a design of 36 over the box (32 for
         ``sobol``, whose balance needs a power of two)."""

@@ -28,7 +28,7 @@ from Box2D.b2 import fixtureDef, polygonShape, revoluteJointDef
 from gymnasium.envs.box2d import bipedal_walker as gbw
 from gymnasium.utils import EzPickle
 
-from morphgen.checks import one_of
+from morphgen.core.checks import one_of
 from morphgen.errors import ConfigError
 from morphgen.tasks.base import Morphology, Param, Task
 

@@ -14,7 +14,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from morphgen.registry import check_call, check_methods, load_entry
+from morphgen.core.registry import check_call, check_methods, load_entry
 
 
 class Stepper(Protocol):

@@ -21,7 +21,7 @@ import mujoco
 from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
 from gymnasium.utils import EzPickle
 
-from morphgen.checks import positive
+from morphgen.core.checks import positive
 from morphgen.tasks.base import Morphology, Param, Task
 from morphgen.tasks.mujoco_model import MorphologyModelMixin, scale_friction, set_gravity
 

@@ -21,8 +21,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, Protocol
 
+from morphgen.core.registry import Registry, check_call, check_methods
 from morphgen.errors import ConfigError, PluginError
-from morphgen.registry import Registry, check_call, check_methods
 
 KEYS = ("tracker", "uri", "experiment")
 """What ``[tracking]`` takes: which tracker, where it keeps what it is sent (MLflow: a tracking URI

@@ -16,9 +16,9 @@ import os
 from typing import Any, Protocol
 
 from morphgen import tasks
-from morphgen.checks import int_at_least
+from morphgen.core.checks import int_at_least
+from morphgen.core.registry import Registry, check_call, check_methods
 from morphgen.errors import ConfigError
-from morphgen.registry import Registry, check_call, check_methods
 from morphgen.rollout.episodes import EpisodeBatch, EpisodeResults
 
 # method: how a run calls it (arguments after self, keywords), as the error shows it

@@ -12,7 +12,7 @@ from __future__ import annotations
 import platform
 import socket
 
-from morphgen import kernels
+from morphgen.core import kernels
 from morphgen.errors import ConfigError, ReproducibilityError
 from morphgen.rollout.backends import split_batch
 from morphgen.rollout.episodes import EnvPool, EpisodeBatch, EpisodeResults, run_batch

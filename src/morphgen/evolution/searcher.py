@@ -16,9 +16,9 @@ import torch
 from evotorch import Problem, SolutionBatch
 from evotorch.distributions import Distribution
 
-from morphgen import kernels
+from morphgen.core import kernels
+from morphgen.core.renames import renamed_attribute
 from morphgen.optimizer import ALGORITHMS, check_name, searcher_class
-from morphgen.store.renames import renamed_attribute
 
 logging.getLogger("evotorch").setLevel(logging.WARNING)
 

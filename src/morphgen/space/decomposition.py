@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.polynomial import legendre
 
-from morphgen import fixedmath
+from morphgen.core import fixedmath
 from morphgen.errors import ConfigError
 
 PARTS = ("param1", "param2", "interaction")

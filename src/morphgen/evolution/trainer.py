@@ -16,12 +16,13 @@ import numpy as np
 
 from morphgen import config as cfgmod
 from morphgen import schedules
-from morphgen import seeds as seedmod
+from morphgen.core import seeds as seedmod
+from morphgen.core.renames import fingerprinted
 from morphgen.errors import ConfigError, RunDirError
-from morphgen.generalists import GeneralistSet
+from morphgen.evolution.searcher import Searcher
 from morphgen.rollout import EpisodeBatch, backends
-from morphgen.searcher import Searcher
 from morphgen.store import CHECKPOINT, TABLE, RunStore, tail_of
+from morphgen.store.generalists import GeneralistSet
 
 
 def fingerprint(cfg: cfgmod.RunConfig) -> str:
@@ -30,8 +31,7 @@ def fingerprint(cfg: cfgmod.RunConfig) -> str:
     data.pop("generations")
     for key in cfgmod.PLACEMENT:
         data["rollout"].pop(key)
-    data["evaluation"] = data.pop("rollout")  # its name before the rename: older checkpoints still match
-    return hashlib.sha256(json.dumps(data, sort_keys=True, default=repr).encode()).hexdigest()
+    return hashlib.sha256(json.dumps(fingerprinted(data), sort_keys=True, default=repr).encode()).hexdigest()
 
 
 class Trainer:
@@ -41,7 +41,7 @@ class Trainer:
         self.cfg, self.store, self.backend = cfg, store, backend
         self.task = cfgmod.task_of(cfg)
         self.controller = cfgmod.controller_of(cfg)
-        self.validation = self.task.validation_grid()
+        self.validation = self.task.validation_set()
         self._validation_bodies = self.task.full(self.validation)
         self.schedule = schedules.make(
             cfg.schedule.name,

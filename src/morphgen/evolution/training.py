@@ -14,11 +14,12 @@ from typing import Any
 from tqdm import tqdm
 
 from morphgen import config as cfgmod
-from morphgen import kernels, tracking
+from morphgen import tracking
+from morphgen.core import kernels
+from morphgen.core.stopping import stop_on_signals
 from morphgen.errors import ConfigError, RunDirError, Stopped
-from morphgen.evolution import Trainer
+from morphgen.evolution.trainer import Trainer
 from morphgen.rollout import backends
-from morphgen.stopping import stop_on_signals
 from morphgen.store import RunLock, RunStore, current_names, read_config, run_settings, warn_old
 
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
