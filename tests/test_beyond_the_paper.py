@@ -85,9 +85,9 @@ def test_auto_order_varies_first_the_parameter_the_scores_do_not_depend_on():
 
 
 def test_the_run_fills_the_curricular_horizon_and_an_extension_keeps_it():
-    cfg = cfgmod.resolve(cfgmod.from_dict({"task": "walker2d", "schedule": {"name": "feature-curriculum"}}))
+    cfg = cfgmod.plan({"task": "walker2d", "schedule": {"name": "feature-curriculum"}})
     assert cfg.schedule.settings["horizon"] == 5000
-    longer = cfgmod.resolve(cfgmod.from_dict({**cfg.to_dict(), "generations": 6000}))
+    longer = cfgmod.plan({**cfg.to_dict(), "generations": 6000})
     assert longer.schedule.settings["horizon"] == 5000
 
 

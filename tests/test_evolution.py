@@ -16,6 +16,7 @@ from configs import table, tiny_run
 
 import morphgen
 from morphgen import config as cfgmod
+from morphgen import schedules
 from morphgen.cli import main as cli_main
 from morphgen.errors import ConfigError, RunDirError
 
@@ -235,7 +236,7 @@ def test_the_docs_toml_example_is_a_valid_config_that_trains(tmp_path):
     page = (Path(__file__).parent.parent / "docs" / "training.md").read_text()
     block = page.split("```toml\n", 1)[1].split("```", 1)[0]
     data = tomllib.loads(block)
-    cfg = cfgmod.from_dict(data)
+    cfg = cfgmod.plan(data)
     assert cfg.task == "ant" and cfg.schedule.name == "gaussian" and cfg.env["healthy_z_range"] == [0.2, 5.0]
     data.update(generations=1, optimizer={"popsize": 4}, rollout={"backend": "serial", "max_steps": 5})
     summary = morphgen.train(data, out=tmp_path / "run", progress=False)
@@ -275,23 +276,33 @@ def test_naming_another_schedule_drops_the_previous_ones_settings():
     assert data["schedule"] == {"name": "gaussian", "sigma_fraction": 0.2}
     cfgmod.set_dotted(data, "schedule.name", "beta")
     assert data["schedule"] == {"name": "beta"}
-    cfg = cfgmod.from_dict(data)
-    assert cfg.schedule.name == "beta" and cfg.schedule.settings == {}
+    cfg = cfgmod.plan(data)
+    assert cfg.schedule.name == "beta" and cfg.schedule.settings == schedules.default_settings("beta")
 
 
-def test_a_checked_config_trains_as_it_is_and_a_changed_one_is_checked_again(tmp_path, monkeypatch):
-    cfg = cfgmod.resolved(small())
+def test_a_plan_trains_as_it_is_and_cannot_be_changed_past_its_checks(tmp_path, monkeypatch):
+    import dataclasses
+
+    cfg = cfgmod.plan(small())
     checks = []
     real_check = cfgmod.check
     monkeypatch.setattr(cfgmod, "check", lambda c: (checks.append(c.task), real_check(c)))
     morphgen.train(cfg, out=tmp_path / "a", progress=False)
-    assert checks == []  # the CLI's and the launcher's configs are not validated a second time
-    cfg.optimizer.popsize = 1
+    assert checks == []  # the CLI's and the launcher's plans are not checked a second time
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.optimizer.popsize = 1
+    with pytest.raises(TypeError, match=r"made by morphgen.config.plan\(settings\)"):
+        dataclasses.replace(cfg, seed=-1)
+    with pytest.raises(TypeError, match=r"made by morphgen.config.plan\(settings\)"):
+        cfgmod.RunConfig(task="bipedal")
     with pytest.raises(ConfigError, match="optimizer.popsize must be an integer >= 2"):
-        morphgen.train(cfg, out=tmp_path / "b", progress=False)
+        morphgen.train({**cfg.to_dict(), "optimizer": {"popsize": 1}}, out=tmp_path / "b", progress=False)
     assert checks == ["bipedal"] and not (tmp_path / "b").exists()
     with pytest.raises(ConfigError, match="rollout.workers = 1000000 is more than"):
-        cfgmod.derived(cfgmod.resolved(small()), placement={"backend": "processes", "workers": 10**6})
+        cfgmod.derived(cfg, placement={"backend": "processes", "workers": 10**6})
+    with pytest.raises(ConfigError, match="seed must be an integer >= 0"):
+        cfgmod.derived(cfg, seed=-1)
+    assert cfgmod.derived(cfg, seed=7).seed == 7 and cfg.seed != 7
 
 
 def test_settings_checked_again_build_their_environment_once(monkeypatch):
@@ -301,8 +312,8 @@ def test_settings_checked_again_build_their_environment_once(monkeypatch):
     real = Task.make_env
     monkeypatch.setattr(Task, "make_env", lambda self, *a, **kw: (built.append(kw), real(self, *a, **kw))[1])
     for _ in range(3):
-        cfgmod.from_dict(small(env={"hardcore": False}))
-    cfgmod.from_dict(small(env={"hardcore": True}))
+        cfgmod.plan(small(env={"hardcore": False}))
+    cfgmod.plan(small(env={"hardcore": True}))
     assert built == [{"hardcore": False}, {"hardcore": True}]
     with pytest.raises(ConfigError, match="env.hardcore"):
-        cfgmod.from_dict(small(env={"hardcore": 3}))
+        cfgmod.plan(small(env={"hardcore": 3}))

@@ -154,7 +154,7 @@ def test_every_schedule_works_in_a_three_parameter_space_or_refuses_it_when_conf
     space = {"leg_width_1": {}, "leg_width_2": {}, "terrain_roughness": {}}
     settings = {"fit_rate": 10} if name == "alp-gmm" else {}
     try:
-        cfgmod.resolved({"task": "bipedal", "space": space, "schedule": {"name": name, **settings}})
+        cfgmod.plan({"task": "bipedal", "space": space, "schedule": {"name": name, **settings}})
     except ConfigError as exc:
         assert name in ("border-incremental",), f"{name} refuses three parameters: {exc}"
         assert "this space has 3" in str(exc)

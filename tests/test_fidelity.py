@@ -106,7 +106,7 @@ def _trainer(tmp_path, mode):
         "optimizer": {"popsize": 4},
         "rollout": {"backend": "serial", "max_steps": 60, "validation_seeds": mode},
     }
-    cfg = cfgmod.resolve(cfgmod.from_dict(data))
+    cfg = cfgmod.plan(data)
     return Trainer(cfg, RunStore(tmp_path), backends.make("serial"))
 
 
@@ -209,7 +209,7 @@ def test_authors_network_has_identity_hidden_and_tanh1_output_bias():
 def test_authors_incremental_walks_parameter_2_fastest():
     task = tasks.get("walker2d")
     grid = task.validation_set()
-    cfg = cfgmod.from_dict({"task": "walker2d", "profile": "authors", "schedule": {"name": "incremental"}})
+    cfg = cfgmod.plan({"task": "walker2d", "profile": "authors", "schedule": {"name": "incremental"}})
     sched = schedules.make("incremental", task.train_low, task.train_high, grid, **cfg.schedule.settings)
     walk = np.array([sched.propose(g, np.random.default_rng()) for g in range(37)])
     assert np.all(walk[:6, 0] == grid[0, 0]) and len(set(walk[:6, 1])) == 6
@@ -219,14 +219,14 @@ def test_authors_incremental_walks_parameter_2_fastest():
 
 
 def test_authors_profile_sets_every_item_and_each_can_be_flipped_alone():
-    cfg = cfgmod.resolve(cfgmod.from_dict({"task": "ant", "profile": "authors", "schedule": {"name": "incremental"}}))
+    cfg = cfgmod.plan({"task": "ant", "profile": "authors", "schedule": {"name": "incremental"}})
     assert cfg.profile == "authors"
     assert cfg.controller.hidden_activation == "identity"
     assert cfg.controller.output_bias_input == pytest.approx(math.tanh(1.0))
     assert cfg.rollout.validation_seeds == "zero"
     assert cfg.schedule.settings["order"] == "param2-fastest"
     assert cfg.env == {"start_height": 2.0, "contact_cost_weight": 0.0, "height_obs": "world"}
-    flipped = cfgmod.from_dict(
+    flipped = cfgmod.plan(
         {
             "task": "ant",
             "profile": "authors",
@@ -241,10 +241,10 @@ def test_authors_profile_sets_every_item_and_each_can_be_flipped_alone():
     assert flipped.controller.output_bias_input == pytest.approx(math.tanh(1.0))
     assert flipped.rollout.validation_seeds == "fixed"
     assert flipped.env == {"start_height": 2.0, "contact_cost_weight": 0.0, "height_obs": "relative"}
-    alone = cfgmod.from_dict({"task": "walker2d", "env": {"foot_friction": 0.9}})
+    alone = cfgmod.plan({"task": "walker2d", "env": {"foot_friction": 0.9}})
     assert alone.profile == "gymnasium" and alone.controller.hidden_activation == "tanh"
     assert _model("walker2d", (0.3, 0.4), **alone.env).geom("foot_geom").friction[0] == 0.9
-    assert cfgmod.from_dict({"task": "bipedal", "profile": "authors"}).env == {"hip_offset": "authors"}
+    assert cfgmod.plan({"task": "bipedal", "profile": "authors"}).env == {"hip_offset": "authors"}
 
 
 def test_an_authors_run_resumes_in_its_profile(tmp_path):
@@ -271,7 +271,7 @@ def test_an_authors_run_resumes_in_its_profile(tmp_path):
 )
 def test_unknown_profile_or_profile_setting_is_a_clear_error(data, match):
     with pytest.raises(ConfigError, match=match):
-        cfgmod.from_dict(data)
+        cfgmod.plan(data)
 
 
 def test_gym_make_takes_the_profile():
@@ -287,16 +287,16 @@ AUTHORS_NETWORKS = {"bipedal": (24, 20, 4), "walker2d": (17, 10, 6), "ant": (27,
 
 @pytest.mark.parametrize("task", sorted(AUTHORS_NETWORKS))
 def test_authors_profile_reproduces_each_tasks_network_episode_length_and_bandit_rule(task):
-    authors = cfgmod.resolve(cfgmod.from_dict({"task": task, "profile": "authors", "schedule": {"name": "bandit"}}))
+    authors = cfgmod.plan({"task": task, "profile": "authors", "schedule": {"name": "bandit"}})
     net = cfgmod.controller_of(authors)
     assert (net.obs_dim, net.hidden, net.act_dim) == AUTHORS_NETWORKS[task]
     assert authors.optimizer.popsize == {"bipedal": 23, "walker2d": 20, "ant": 23}[task]
     assert authors.rollout.max_steps == 1001, "the authors' loop breaks once s > nStep"
     assert authors.schedule.settings["reward_rule"] == "authors"
-    paper = cfgmod.resolve(cfgmod.from_dict({"task": task, "schedule": {"name": "bandit"}}))
+    paper = cfgmod.plan({"task": task, "schedule": {"name": "bandit"}})
     assert cfgmod.controller_of(paper).hidden == 20 and paper.rollout.max_steps == 1000
     assert paper.schedule.settings["reward_rule"] == "paper"
-    kept = cfgmod.from_dict(
+    kept = cfgmod.plan(
         {
             "task": task,
             "profile": "authors",
@@ -316,8 +316,8 @@ def test_a_profile_never_overrides_an_explicit_setting_whatever_the_path_and_the
     explicit = {"name": "incremental", "order": "param1-fastest"}
     data = {"task": "bipedal", "profile": "authors", "schedule": explicit, "generations": 3}
     data["optimizer"], data["rollout"] = {"popsize": 4}, {"backend": "serial", "max_steps": 20}
-    cfg = cfgmod.from_dict(data)
-    assert cfgmod.from_dict(cfg.to_dict()).schedule.settings["order"] == "param1-fastest", "a stored config"
+    cfg = cfgmod.plan(data)
+    assert cfgmod.plan(cfg.to_dict()).schedule.settings["order"] == "param1-fastest", "a stored config"
     args = ["train", "--task", "bipedal", "--profile", "authors", "--schedule", "incremental", "--set"]
     args += ['schedule.order="param1-fastest"', "--generations", "3", "--max-steps", "20", "--popsize", "4"]
     assert cli_main([*args, "--backend", "serial", "--quiet", "--out", str(tmp_path / "cli")]) == 0
@@ -331,4 +331,4 @@ def test_a_profile_never_overrides_an_explicit_setting_whatever_the_path_and_the
     spec = experiment.spec_from_dict(
         {"tasks": ["bipedal"], "run": {"profile": "authors"}, "variants": {"inc": {"schedule": explicit}}}
     )
-    assert cfgmod.from_dict(spec.runs()[0].config).schedule.settings["order"] == "param1-fastest"
+    assert cfgmod.plan(spec.runs()[0].config).schedule.settings["order"] == "param1-fastest"

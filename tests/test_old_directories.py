@@ -79,9 +79,9 @@ def test_an_old_experiment_rerun_with_its_spec_in_todays_names_trains_and_scores
 def test_settings_under_their_old_names_are_read_as_todays_and_both_at_once_are_refused():
     old = {"task": "bipedal", "evaluation": {"backend": "serial", "max_steps": 20}}
     new = {"task": "bipedal", "rollout": {"backend": "serial", "max_steps": 20}}
-    assert cfgmod.from_dict(old) == cfgmod.from_dict(new)
+    assert cfgmod.plan(old) == cfgmod.plan(new)
     with pytest.raises(ConfigError, match="evaluation and rollout name the same settings: give rollout only"):
-        cfgmod.from_dict({**old, **new})
+        cfgmod.plan({**old, **new})
     spec = {"name": "x", "variants": ["random"], "run": {"generations": 1}}
     was = experiment.spec_from_dict({**spec, "evaluation": {"scoring": ["validation"], "split": "authors"}})
     now = experiment.spec_from_dict({**spec, "scoring": {"modes": ["validation"], "split": "authors"}})

@@ -454,7 +454,7 @@ def test_seeds_beyond_64_bits_are_refused_in_runs_and_specs():
     from morphgen import experiment
 
     with pytest.raises(ConfigError, match=r"seed must be at most 9223372036854775807 \(2\*\*63 - 1"):
-        cfgmod.from_dict(tiny_run(seed=2**63))
+        cfgmod.plan(tiny_run(seed=2**63))
     with pytest.raises(ConfigError, match=r"seeds: each seed at most 9223372036854775807"):
         experiment.spec_from_dict({"variants": ["random"], "seeds": [0, 2**64]})
 

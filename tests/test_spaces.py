@@ -220,7 +220,7 @@ def test_a_bipedal_leg_parameter_changes_that_leg_and_roughness_only_the_terrain
 )
 def test_a_bad_space_is_refused_naming_the_key_and_the_allowed_values(space, match):
     with pytest.raises(ConfigError, match=match):
-        cfgmod.resolved({"task": "walker2d", "space": space})
+        cfgmod.plan({"task": "walker2d", "space": space})
 
 
 @pytest.mark.parametrize(
@@ -251,13 +251,13 @@ def test_a_bad_space_is_refused_naming_the_key_and_the_allowed_values(space, mat
 )
 def test_a_schedule_that_cannot_work_in_the_space_says_so_when_the_run_is_configured(schedule, space, match):
     with pytest.raises(ConfigError, match=match):
-        cfgmod.resolved({"task": "walker2d", "space": space, "schedule": schedule})
+        cfgmod.plan({"task": "walker2d", "space": space, "schedule": schedule})
 
 
 def test_train_box_still_narrows_the_paper_space_and_a_wider_space_too():
-    paper = cfgmod.task_of(cfgmod.resolved({"task": "bipedal", "train_box": {"leg_width": [9, 15]}}))
+    paper = cfgmod.plan({"task": "bipedal", "train_box": {"leg_width": [9, 15]}}).spaced
     assert paper.param_names == ("leg_width", "leg_height") and paper.varied[0].train == (9.0, 15.0)
-    cfg = cfgmod.resolved(
+    cfg = cfgmod.plan(
         {"task": "bipedal", "space": {"leg_width_1": {}, "leg_width_2": {}}, "train_box": {"leg_width_2": [9, 11]}}
     )
     assert cfg.space["leg_width_2"]["train"] == [9.0, 11.0] and cfg.train_box == {
@@ -268,10 +268,10 @@ def test_train_box_still_narrows_the_paper_space_and_a_wider_space_too():
         ConfigError,
         match=r"train_box: unknown parameter 'leg_height' .*allowed \(the space's\): leg_width_1, leg_width_2",
     ):
-        cfgmod.resolved(
+        cfgmod.plan(
             {"task": "bipedal", "space": {"leg_width_1": {}, "leg_width_2": {}}, "train_box": {"leg_height": [30, 40]}}
         )
-    assert cfgmod.resolved(cfg.to_dict()).to_dict() == cfg.to_dict(), "a resolved space resolves to itself"
+    assert cfgmod.plan(cfg.to_dict()).to_dict() == cfg.to_dict(), "a resolved space resolves to itself"
 
 
 def test_every_parameter_a_task_offers_is_listed_with_its_default_ranges():
@@ -457,7 +457,7 @@ def test_the_variants_of_a_task_vary_the_same_parameters_but_may_train_on_other_
     base = {"name": "x", "tasks": ["walker2d"], "run": {"space": {"foot": {}, "gravity": {}}}}
     boxes = {"narrow": {"train_box": {"foot": [0.1, 0.125]}}, "wide": {}}
     spec = experiment.spec_from_dict({**base, "variants": boxes})
-    assert [cfgmod.task_of(spec.variant_config("walker2d", v)).varied[0].train for v in boxes] == [
+    assert [spec.variant_config("walker2d", v).spaced.varied[0].train for v in boxes] == [
         (0.1, 0.125),
         (0.075, 0.15),
     ]
@@ -532,17 +532,17 @@ def test_the_walker_s_ankle_stays_at_the_shin_s_end_at_every_foot_length():
 )
 def test_a_range_its_step_does_not_divide_or_a_train_box_wider_than_the_space_s_is_refused(settings, match):
     with pytest.raises(ConfigError, match=match):
-        cfgmod.resolved({"task": "walker2d", **settings})
+        cfgmod.plan({"task": "walker2d", **settings})
 
 
 def test_train_box_narrows_a_training_range_the_space_gives_and_sets_one_it_does_not():
-    narrowed = cfgmod.resolved(
+    narrowed = cfgmod.plan(
         {"task": "walker2d", "space": {"foot": {"train": [0.075, 0.15]}}, "train_box": {"foot": [0.1, 0.125]}}
     )
     assert narrowed.space["foot"]["train"] == [0.1, 0.125] == narrowed.train_box["foot"]
-    widened = cfgmod.resolved({"task": "walker2d", "space": {"foot": {}}, "train_box": {"foot": [0.05, 0.2]}})
+    widened = cfgmod.plan({"task": "walker2d", "space": {"foot": {}}, "train_box": {"foot": [0.05, 0.2]}})
     assert widened.space["foot"]["train"] == [0.05, 0.2]
-    assert cfgmod.resolved(narrowed.to_dict()).to_dict() == narrowed.to_dict()
+    assert cfgmod.plan(narrowed.to_dict()).to_dict() == narrowed.to_dict()
 
 
 @pytest.mark.parametrize(
@@ -557,7 +557,7 @@ def test_train_box_narrows_a_training_range_the_space_gives_and_sets_one_it_does
     ],
 )
 def test_no_set_point_leaves_its_box_or_a_limit_and_no_body_is_in_both_the_training_and_the_test_set(settings):
-    task = cfgmod.task_of(cfgmod.resolved(settings))
+    task = cfgmod.plan(settings).spaced
     sets = task.sets()
     train_box = np.array([p.train for p in task.varied])
     outer = np.array([p.outer for p in task.varied])

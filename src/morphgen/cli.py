@@ -110,7 +110,7 @@ def _train(args: argparse.Namespace) -> int:
         if args.track:  # the tracker; where and under which group stay the file's and --set's
             cfgmod.set_dotted(data, "tracking.tracker", args.track)
         data, track = tracking.split(data, "")
-        summary = train(cfgmod.from_dict(data), out=args.out, force=args.force, progress=not args.quiet, track=track)
+        summary = train(cfgmod.plan(data), out=args.out, force=args.force, progress=not args.quiet, track=track)
     print(summary.line())
     return 0
 

@@ -1,17 +1,21 @@
-"""Typed run settings: TOML or dict in, validated before any work, fully resolved JSON out.
+"""A run's plan: settings from every source in, one frozen, checked and fully resolved ``RunConfig`` out.
 
-Every error names the field (``optimizer.popsize``, ``schedule.sigma_fraction``, ...) and, where
-there is a fixed set, the allowed values. ``resolve`` fills the paper's per-task defaults.
-
-A *profile* (``profiles.py``) fills the settings a config leaves out.
+``plan(settings)`` is the one edge: old names read as today's, the profile's defaults and the
+paper's per-task ones filled in (``profiles.py``), every setting checked, names canonical, the
+space resolved. Every error names the field (``optimizer.popsize``, ``schedule.sigma_fraction``,
+...) and, where there is a fixed set, the allowed values. The trainer, the launcher, scoring, status
+and render take a ``RunConfig`` as it is: no other code makes one, so one in hand is checked.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import copy
 import dataclasses
 import json
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,11 +23,11 @@ from typing import Any
 from morphgen import profiles, schedules, tasks
 from morphgen.controller import Controller
 from morphgen.core.checks import int_at_least, one_of, positive
+from morphgen.core.renames import current_names, renamed_attribute
 from morphgen.core.seeds import VALIDATION_SEEDS
 from morphgen.errors import ConfigError, PluginError
 from morphgen.optimizer import check_name, check_options, check_size, default_popsize
 from morphgen.rollout import backends
-from morphgen.store import current_names
 
 EPISODE_SEEDS = ("independent", "shared")
 PLACEMENT = ("backend", "workers", "ray_address")
@@ -31,13 +35,13 @@ PLACEMENT = ("backend", "workers", "ray_address")
 them, and an experiment's launcher chooses them."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class ScheduleConfig:
     name: str = "random"
     settings: dict[str, Any] = field(default_factory=dict)
 
 
-@dataclass
+@dataclass(frozen=True)
 class OptimizerConfig:
     name: str = "xnes"
     popsize: int | None = None
@@ -50,7 +54,7 @@ class OptimizerConfig:
     """Extra keyword arguments for the EvoTorch searcher."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class ControllerConfig:
     hidden: int = 20
     hidden_activation: str = "tanh"
@@ -59,7 +63,7 @@ class ControllerConfig:
     """The output layer's bias input: 1 (the paper's plain bias); tanh(1) (the authors' code)."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class RolloutConfig:
     backend: str = "processes"
     workers: int | None = None
@@ -73,7 +77,7 @@ class RolloutConfig:
     per-generation: fresh ones each generation; zero: seed 0 everywhere (the authors' code)."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class RunConfig:
     task: str = "bipedal"
     profile: str = "gymnasium"
@@ -94,6 +98,24 @@ class RunConfig:
     env: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments for the environments (episode settings)."""
 
+    @property
+    def spaced(self) -> tasks.Task:
+        """The run's task varying its space over its training box, as ``plan`` resolved it (an
+        unpickled plan, which travels without it, resolves it again on first use)."""
+        if "_spaced" not in self.__dict__:
+            object.__setattr__(self, "_spaced", tasks.spaced(self.task, self.space, self.train_box))
+        return self.__dict__["_spaced"]
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "_spaced"}
+
+    def __post_init__(self) -> None:
+        if not _PLANNING.get():
+            raise TypeError(
+                "a RunConfig is made by morphgen.config.plan(settings), which checks and resolves them "
+                "(config.derived(plan, seed=..., placement=...) for another seed or placement)"
+            )
+
     def to_dict(self) -> dict[str, Any]:
         """The settings as nested dicts; the paper's space is left implicit, so a paper run's
         ``config.json`` and fingerprint are those it had before spaces existed."""
@@ -111,8 +133,25 @@ _SECTIONS = {
 }
 
 
-def from_dict(data: dict[str, Any]) -> RunConfig:
-    """Build and validate a RunConfig from nested dicts (as read from TOML or JSON)."""
+_PLANNING = contextvars.ContextVar("planning", default=False)
+"""True while ``plan`` or ``derived`` makes a RunConfig: only they may."""
+
+
+@contextlib.contextmanager
+def _making() -> Iterator[None]:
+    token = _PLANNING.set(True)
+    try:
+        yield
+    finally:
+        _PLANNING.reset(token)
+
+
+def plan(data: dict[str, Any] | RunConfig) -> RunConfig:
+    """The run's plan from its settings as nested dicts (a TOML file, ``--set``, flags, keywords, a
+    spec's run and variant, a ``config.json``), old names read as today's: checked, then resolved.
+    A RunConfig is a plan already, and is returned as it is."""
+    if isinstance(data, RunConfig):
+        return data
     data = current_names(data)
     top = {f.name for f in dataclasses.fields(RunConfig)}
     _reject_unknown(data, top, "the top level")
@@ -127,67 +166,38 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
             kwargs[key] = _section(key, value)
         else:
             kwargs[key] = value
-    cfg = RunConfig(**kwargs)
-    check(cfg)
-    return _stamped(cfg)
-
-
-def resolved(data: dict[str, Any]) -> RunConfig:
-    """The settings ``data`` validated once and resolved: the config the trainer, scoring and the
-    launcher take as it is (``is_checked``) instead of validating it again."""
-    return resolve(from_dict(data))
-
-
-def is_checked(cfg: RunConfig) -> bool:
-    """Whether ``cfg`` is, to the last setting, a config that passed ``check`` in this process (changed
-    since, it is not)."""
-    return getattr(cfg, "_checked_as", None) == _settings_key(cfg)
+    with _making():
+        given = RunConfig(**kwargs)
+        check(given)
+        return _resolved(given)
 
 
 def derived(cfg: RunConfig, *, seed: int | None = None, placement: dict[str, Any] | None = None) -> RunConfig:
-    """A copy of ``cfg`` with another seed and/or placement (``rollout.backend``, ...), checked: only
-    what changed if ``cfg`` is checked, all of it otherwise."""
-    out = copy.deepcopy(cfg)
-    if seed is not None:
-        out.seed = seed
-    for key, value in (placement or {}).items():
+    """``cfg`` with another seed and/or placement (``rollout.backend``, ...), checking only what changed."""
+    for key in placement or {}:
         if key not in PLACEMENT:
             raise ConfigError(f"rollout.{key} is not a placement setting; allowed: {', '.join(PLACEMENT)}")
-        setattr(out.rollout, key, value)
-    if is_checked(cfg):
-        _check_seed(out.seed)
-        _check_placement(out.rollout)
-    else:
-        check(out)
-    return _stamped(out)
-
-
-def _stamped(cfg: RunConfig) -> RunConfig:
-    cfg._checked_as = _settings_key(cfg)  # type: ignore[attr-defined]  # not a field: never stored
-    return cfg
-
-
-def _settings_key(cfg: RunConfig) -> str:
-    return json.dumps(cfg.to_dict(), sort_keys=True, default=repr)
-
-
-def task_of(cfg: RunConfig) -> tasks.Task:
-    """The task a run's config describes, varying its space over its training box."""
-    return tasks.spaced(cfg.task, cfg.space, cfg.train_box)
+    with _making():
+        out = cfg if seed is None else dataclasses.replace(cfg, seed=seed)
+        if placement:
+            out = dataclasses.replace(out, rollout=dataclasses.replace(cfg.rollout, **placement))
+    if out is not cfg:
+        object.__setattr__(out, "_spaced", cfg.spaced)  # neither a seed nor a placement changes the space
+    _check_seed(out.seed)
+    _check_placement(out.rollout)
+    return out
 
 
 def controller_of(cfg: RunConfig) -> Controller:
     """The network a run's config describes."""
-    task = tasks.get(cfg.task)
-    return Controller(task.obs_dim, task.act_dim, **dataclasses.asdict(cfg.controller))
+    return Controller(cfg.spaced.obs_dim, cfg.spaced.act_dim, **dataclasses.asdict(cfg.controller))
 
 
 def _section(name: str, value: dict[str, Any]) -> Any:
     value = dict(value)
     if name == "schedule":
-        sched = ScheduleConfig(name=value.pop("name", "random"))
-        sched.settings = dict(value.pop("settings", {}), **value)
-        return sched
+        name = value.pop("name", "random")
+        return ScheduleConfig(name=name, settings=dict(value.pop("settings", {}), **value))
     cls = _SECTIONS[name]
     _reject_unknown(value, {f.name for f in dataclasses.fields(cls)}, f"[{name}]")
     return cls(**value)
@@ -200,7 +210,7 @@ def _reject_unknown(data: dict[str, Any], allowed: set[str], where: str) -> None
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML config file into a dict (validated later by ``from_dict``)."""
+    """Read a TOML config file into a dict (checked later by ``plan``)."""
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
@@ -373,24 +383,30 @@ def flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def resolve(cfg: RunConfig) -> RunConfig:
-    """A copy with the per-task and computed defaults filled in and the schedule name canonical."""
+def _resolved(cfg: RunConfig) -> RunConfig:
+    """``cfg`` (checked) with the per-task and computed defaults filled in and the schedule name canonical."""
     task = tasks.get(cfg.task)
-    out = dataclasses.replace(cfg)
-    out.schedule = dataclasses.replace(cfg.schedule, name=schedules.canonical(cfg.schedule.name))
-    out.schedule.settings = {**schedules.default_settings(cfg.schedule.name), **cfg.schedule.settings}
-    if out.generations is None:
-        out.generations = task.generations
-    if out.schedule.settings.get("horizon", 0) is None:
-        out.schedule.settings["horizon"] = out.generations
+    generations = cfg.generations if cfg.generations is not None else task.generations
+    settings = {**schedules.default_settings(cfg.schedule.name), **cfg.schedule.settings}
+    if settings.get("horizon", 0) is None:
+        settings["horizon"] = generations
     n = controller_of(cfg).n_weights
-    out.optimizer = dataclasses.replace(
-        cfg.optimizer,
-        popsize=cfg.optimizer.popsize or default_popsize(n),
-        stdev_init=cfg.optimizer.stdev_init or task.stdev_init,
+    spaced = tasks.spaced(cfg.task, cfg.space, cfg.train_box)
+    out = dataclasses.replace(
+        cfg,
+        generations=generations,
+        schedule=ScheduleConfig(name=schedules.canonical(cfg.schedule.name), settings=settings),
+        optimizer=dataclasses.replace(
+            cfg.optimizer,
+            popsize=cfg.optimizer.popsize or default_popsize(n),
+            stdev_init=cfg.optimizer.stdev_init or task.stdev_init,
+        ),
+        space=cfg.space if cfg.space == "paper" else spaced.space_table(),
+        train_box={p.name: list(p.train) for p in spaced.varied},
     )
-    spaced = task_of(cfg)
-    if cfg.space != "paper":
-        out.space = spaced.space_table()
-    out.train_box = {p.name: list(p.train) for p in spaced.varied}
-    return _stamped(out) if is_checked(cfg) else out
+    object.__setattr__(out, "_spaced", spaced)  # the space resolved once, for every layer above
+    return out
+
+
+def __getattr__(name: str) -> Any:
+    return globals()[renamed_attribute(__name__, name)]

@@ -254,7 +254,7 @@ def render(
             raise ConfigError("render(weights, ...) needs task=; a run directory knows its own")
         from morphgen import config as cfgmod
 
-        config = cfgmod.resolved({"task": task}).to_dict()
+        config = cfgmod.plan({"task": task}).to_dict()
         generation, weights = 0, run_or_weights
     else:
         loaded = load_run(run_or_weights)

@@ -70,6 +70,7 @@ def current_keys(
 
 API_RENAMES = {
     "morphgen.store": {"settings_of": "run_settings", "MANIFEST": "CHECKPOINT"},
+    "morphgen.config": {"from_dict": "plan", "resolve": "plan"},
     "morphgen.schedules": {"settings_of": "default_settings"},
     "morphgen.evolution.searcher": {"Optimizer": "Searcher"},
     "morphgen.experiment": {"estimate": "measure_cost"},

@@ -39,7 +39,7 @@ class Trainer:
 
     def __init__(self, cfg: cfgmod.RunConfig, store: RunStore, backend: backends.Backend):
         self.cfg, self.store, self.backend = cfg, store, backend
-        self.task = cfgmod.task_of(cfg)
+        self.task = cfg.spaced
         self.controller = cfgmod.controller_of(cfg)
         self.validation = self.task.validation_set()
         self._validation_bodies = self.task.full(self.validation)

@@ -114,7 +114,7 @@ def _train_new(
     """A new run in ``path`` (replacing the run there with ``force``)."""
     store = RunStore(path)
     store.recover_replaced()
-    cfg = cfgmod.resolve(_build(config, overrides, generations))
+    cfg = _build(config, overrides, generations)
     store.refuse_existing(force)
     here = _pinned_record()
 
@@ -151,7 +151,7 @@ def _train_resumed(
         data["rollout"]["ray_address"] = None
     if generations is not None:
         data["generations"] = generations
-    cfg = cfgmod.resolve(cfgmod.from_dict(data))
+    cfg = cfgmod.plan(data)
     here = _pinned_record()
     if not accept_kernel_change:
         kernels.check_same(path, previous.get("kernels"), here)
@@ -233,8 +233,8 @@ def _stopped_message(trainer: Trainer | None, store: RunStore, new: bool) -> str
 def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> cfgmod.RunConfig:
     """The config ``train`` was given, with its keyword overrides laid over it table by table; each of
     the two is under today's names on its own (an old name in one and the new in the other is fine).
-    A checked config with nothing laid over it is taken as it is."""
-    if isinstance(config, cfgmod.RunConfig) and cfgmod.is_checked(config) and not overrides and generations is None:
+    A plan (RunConfig) with nothing laid over it is taken as it is."""
+    if isinstance(config, cfgmod.RunConfig) and not overrides and generations is None:
         return config
     found: list[str] = []
     data = config.to_dict() if isinstance(config, cfgmod.RunConfig) else current_names(dict(config or {}), found=found)
@@ -246,7 +246,7 @@ def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> c
             cfgmod.merge(data, {key: value})
     if generations is not None:
         data["generations"] = generations
-    return cfgmod.from_dict(data)
+    return cfgmod.plan(data)
 
 
 def _loop(trainer: Trainer, progress: bool, lock: RunLock, tracker: tracking.Guarded | None) -> Summary:

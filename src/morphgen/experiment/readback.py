@@ -60,7 +60,7 @@ def load_experiment(path: str | Path) -> Experiment:
         if state != "pending" and kept.exists():
             key = (r.task, r.variant)
             if key not in drawn:
-                drawn[key] = cfgmod.task_of(spec.variant_config(r.task, r.variant)).sets_csv()
+                drawn[key] = spec.variant_config(r.task, r.variant).spaced.sets_csv()
             if kept.read_bytes() != drawn[key]:
                 state = "damaged"  # resuming it says which line differs and what to do
         rows.append(
@@ -126,9 +126,9 @@ def describe(spec: Spec) -> list[str]:
     for task in spec.tasks:
         sets: dict[bytes, list[str]] = {}
         for label in spec.variants:
-            sets.setdefault(cfgmod.task_of(spec.variant_config(task, label)).sets_csv(), []).append(label)
+            sets.setdefault(spec.variant_config(task, label).spaced.sets_csv(), []).append(label)
         for labels in sets.values():
-            shown = describe_space(cfgmod.task_of(spec.variant_config(task, labels[0])))
+            shown = describe_space(spec.variant_config(task, labels[0]).spaced)
             if len(sets) > 1:
                 shown = [line.replace(f"{task}:", f"{task} ({', '.join(labels)}):", 1) for line in shown]
             lines.extend(shown)
@@ -185,7 +185,7 @@ def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, flo
     for name in spec.tasks:
         for label in spec.variants:
             cfg = spec.variant_config(name, label)
-            task = cfgmod.task_of(cfg)
+            task = cfg.spaced
             per_generation = (cfg.optimizer.popsize + len(task.validation_set())) * cfg.rollout.max_steps
             scoring = (len(task.train_set()) + len(task.test_set())) * spec.scoring["episodes"]
             seconds = (cfg.generations * per_generation + scoring * cfg.rollout.max_steps) / rates[name]

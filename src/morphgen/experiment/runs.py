@@ -26,7 +26,7 @@ def check_run_matches(path: Path, run: RunSpec, wanted: cfgmod.RunConfig) -> Non
     if not (path / CONFIG).exists():
         return
     try:
-        stored = cfgmod.resolved(run_settings(read_config(path)))
+        stored = cfgmod.plan(run_settings(read_config(path)))
     except ConfigError as exc:
         raise RunDirError(f"{path / CONFIG} is not a run config this experiment can use ({exc})") from None
     for key, have, want in cfgmod.differences(stored, wanted, _RUN_MAY_DIFFER)[:1]:

@@ -92,7 +92,7 @@ class Spec:
         variant, so the launcher, status and scoring never validate it again."""
         key = json.dumps({**run.config, "seed": None}, sort_keys=True, default=repr)
         if key not in self._resolved:
-            self._resolved[key] = cfgmod.resolved(run.config)
+            self._resolved[key] = cfgmod.plan(run.config)
         return cfgmod.derived(self._resolved[key], seed=run.seed)
 
     def variant_config(self, task: str, label: str) -> cfgmod.RunConfig:
@@ -103,7 +103,7 @@ class Spec:
     def space_of(self, task: str) -> tasks.Task:
         """``task`` varying the parameters its variants share (``spec_from_dict`` checks they do), over
         the first variant's ranges."""
-        return cfgmod.task_of(self.variant_config(task, next(iter(self.variants))))
+        return self.variant_config(task, next(iter(self.variants))).spaced
 
     def runs(self) -> list[RunSpec]:
         """Every run of the grid, task by task, variant by variant, seed by seed."""
@@ -221,7 +221,7 @@ def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()"
                 raise
             except ConfigError as exc:
                 try:  # whose setting it is: [run]'s own, or the variant's
-                    cfgmod.from_dict({**copy.deepcopy(spec.run), "task": task, "seed": spec.seeds[0]})
+                    cfgmod.plan({**copy.deepcopy(spec.run), "task": task, "seed": spec.seeds[0]})
                 except ConfigError as of_run:
                     raise ConfigError(f"run on {task}: {of_run}") from None
                 raise ConfigError(f"variants.{label} on {task}: {exc}") from None
@@ -244,7 +244,7 @@ def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()"
 def _check_one_space(spec: Spec, task: str) -> None:
     """ConfigError naming the variant if the variants of ``task`` vary different parameters: the report
     compares them parameter by parameter (their ranges and training boxes may differ, as before spaces)."""
-    varied = {label: cfgmod.task_of(spec.variant_config(task, label)).param_names for label in spec.variants}
+    varied = {label: spec.variant_config(task, label).spaced.param_names for label in spec.variants}
     first, *others = varied
     for label in others:
         if varied[label] != varied[first]:

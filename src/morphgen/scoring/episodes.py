@@ -40,8 +40,8 @@ def score_run(
     <parameter columns>, episode, reset_seed, score, steps`` (score = minus the episode return)."""
     one_of("scoring mode", mode, MODES)
     run = load_run(run_dir)
-    cfg = cfgmod.from_dict(run_settings(run.config))
-    task = cfgmod.task_of(cfg)
+    cfg = cfgmod.plan(run_settings(run.config))
+    task = cfg.spaced
     controller = cfgmod.controller_of(cfg)
     rows = blocks.expected(task, split, 1 if mode == "validation" else episodes)
     frames = []
