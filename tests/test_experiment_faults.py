@@ -27,7 +27,7 @@ popsize = 4
 [run.rollout]
 max_steps = 10
 """
-KEYS = ["task", "variant", "seed", "scoring", "set", "morph_index", "episode"]
+KEYS = ["task", "variant", "seed", "mode", "set", "morph_index", "episode"]
 REPORT_TABLES = ("summary.csv", "per-run.csv", "pairwise.csv")
 
 

@@ -304,6 +304,7 @@ print(task.sets_csv().hex(), task.designs_csv().hex())
 """
 
 
+@pytest.mark.slow
 def test_main_and_total_effects_on_a_design_are_the_same_bits_under_every_kernel_choice():
     """The feature curriculum's "auto" order in a wider space ranks its parameters by these."""
     outs = {

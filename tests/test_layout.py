@@ -121,3 +121,75 @@ def test_the_version_is_written_once_and_the_citation_and_the_installed_package_
     assert project["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "morphgen.__version__"}
     cited = re.search(r"^version: (\S+)$", (ROOT / "CITATION.cff").read_text(), flags=re.MULTILINE)
     assert cited and cited[1] == morphgen.__version__ == metadata.version("morphgen")
+
+
+def _glossary() -> dict[str, list[str]]:
+    """docs/architecture.md's glossary: word -> the code names of its last column."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    table = text.split("| word | what it is | in the code |\n|---|---|---|\n", 1)[1].split("\n\n", 1)[0]
+    rows = [line.split(" | ") for line in table.splitlines()]
+    return {row[0].strip("| "): re.findall(r"`([\w.]+)`", row[-1]) for row in rows}
+
+
+def _resolve(dotted: str) -> object:
+    import importlib
+
+    parts = dotted.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:cut]))
+        except ModuleNotFoundError:
+            continue
+        for attr in parts[cut:]:
+            obj = getattr(obj, attr)
+        return obj
+    raise ModuleNotFoundError(dotted)
+
+
+def test_every_name_of_the_glossary_is_in_the_code():
+    glossary = _glossary()
+    assert {"plan", "rollout", "validation", "scoring", "mode", "stepper", "check"} <= set(glossary)
+    for word, names in glossary.items():
+        assert names, f"{word}: the glossary names no code"
+        for name in names:
+            _resolve(name)  # AttributeError or ModuleNotFoundError names what is missing
+
+
+def _public_definitions() -> list[tuple[str, object]]:
+    """(module:name, node) of every public function, method and class the package defines, and of
+    every public module-level name it assigns; ``core/renames.py``, the edge for old names, left out."""
+    import ast
+
+    out = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(PACKAGE)
+        if rel == Path("core/renames.py"):
+            continue
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef) and not node.name.startswith(
+                "_"
+            ):
+                out.append((f"{rel}:{node.name}", node))
+            elif isinstance(node, ast.Assign) and node in tree.body:
+                out += [(f"{rel}:{t.id}", node) for t in node.targets if isinstance(t, ast.Name) and t.id[0] != "_"]
+    return out
+
+
+def test_the_code_keeps_the_glossarys_rules_check_returns_nothing_and_no_name_says_evaluation_or_a_sets_grid():
+    import ast
+
+    definitions = _public_definitions()
+    assert len(definitions) > 300
+    answering = [
+        name
+        for name, node in definitions
+        if isinstance(node, ast.FunctionDef)
+        and (node.name == "check" or node.name.startswith("check_"))
+        and not (node.returns is None or (isinstance(node.returns, ast.Constant) and node.returns.value is None))
+    ]
+    assert not answering, f"check functions that return something (name them is_ or has_): {answering}"
+    old_words = [name for name, _ in definitions if "evaluat" in name.split(":")[1].lower()]
+    assert not old_words, old_words
+    set_grids = [name for name, _ in definitions if re.fullmatch(r"(validation|train|test)_grids?", name.split(":")[1])]
+    assert not set_grids, f"names that call a set that may be a design a grid: {set_grids}"

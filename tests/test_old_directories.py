@@ -40,7 +40,7 @@ def test_an_old_experiment_reads_back_scores_nothing_again_and_reports(tmp_path)
     exp = shutil.copytree(OLD / "experiment", tmp_path / "exp")
     before = (exp / "scores.csv").read_bytes()
     loaded = morphgen.load_experiment(exp)
-    assert set(loaded.runs["state"]) == {"done"} and set(loaded.scores["scoring"]) == {"fresh", "validation"}
+    assert set(loaded.runs["state"]) == {"done"} and set(loaded.scores["mode"]) == {"fresh", "validation"}
     scores = experiment.score_experiment(exp, backend="serial", progress=False)
     assert len(scores) == len(loaded.scores) and (exp / "scores.csv").read_bytes() == before
     page = report.build(exp).read_text()
@@ -228,48 +228,58 @@ MOVED = [
 ]
 
 
-@pytest.mark.parametrize(("old", "new", "name"), MOVED)
-def test_moved_modules_import_under_their_old_names_as_the_same_module_with_a_warning(old, new, name):
-    code = f"""
-import importlib, sys, warnings
+MOVED_IMPORTS = """
+import importlib, json, sys, warnings
 import morphgen
-new = importlib.import_module({new!r})
-with warnings.catch_warnings(record=True) as seen:
-    warnings.simplefilter("always")
-    old = importlib.import_module({old!r})                    # import morphgen.kernels
-    parent, _, leaf = {old!r}.rpartition(".")
-    exec(f"from {{parent}} import {{leaf}} as again")          # from morphgen import kernels
-    exec(f"from {{{old!r}}} import {name} as attribute")       # from morphgen.kernels import pin
-assert old is new and again is new and attribute is getattr(new, {name!r}), (old, new)
-assert new.__spec__.name == {new!r} and new.__name__ == {new!r}, new.__spec__
-ours = [str(w.message) for w in seen if "morphgen" in str(w.message)]
-assert ours == ["module {old} is now {new}"], ours
-print("ok")
-"""
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
-
-
-def test_an_old_module_name_and_an_old_attribute_together_still_work_warning_for_each():
-    code = """
-import warnings
-import morphgen
-with warnings.catch_warnings(record=True) as seen:
+out = {}
+for old, new, name in json.loads(sys.argv[1]):
+    module = importlib.import_module(new)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        by_old = importlib.import_module(old)                       # import morphgen.kernels
+        parent, _, leaf = old.rpartition(".")
+        again = getattr(importlib.import_module(parent), leaf)        # from morphgen import kernels
+        attribute = getattr(sys.modules[old], name)                  # from morphgen.kernels import pin
+    out[old] = {
+        "same": by_old is module and again is module and attribute is getattr(module, name),
+        "spec": [module.__spec__.name, module.__name__],
+        "warned": [str(w.message) for w in seen if "morphgen" in str(w.message)],
+    }
+sys.modules.pop("morphgen.searcher")  # imported once above: as new to the next import as to a script's
+with warnings.catch_warnings(record=True) as seen:  # an old module name and an old attribute together
     warnings.simplefilter("always")
     from morphgen.searcher import Optimizer
     from morphgen.evolution import Trainer
 from morphgen.evolution.searcher import Searcher
 from morphgen.evolution.trainer import Trainer as trainer
-assert Optimizer is Searcher and Trainer is trainer
-print(sorted(str(w.message) for w in seen if "morphgen" in str(w.message)))
+out["together"] = {
+    "same": Optimizer is Searcher and Trainer is trainer,
+    "warned": sorted(str(w.message) for w in seen if "morphgen" in str(w.message)),
+}
+print(json.dumps(out))
 """
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == str(
-        [
-            "module morphgen.searcher is now morphgen.evolution.searcher",
-            "morphgen.evolution.searcher.Optimizer is now morphgen.evolution.searcher.Searcher",
-        ]
-    )
+
+
+@pytest.fixture(scope="module")
+def old_imports() -> dict:
+    """Every moved module imported under its old name, in one fresh process (as a user's script would)."""
+    code = [sys.executable, "-c", MOVED_IMPORTS, json.dumps(MOVED)]
+    return json.loads(subprocess.run(code, capture_output=True, text=True, check=True).stdout)
+
+
+@pytest.mark.parametrize(("old", "new", "name"), MOVED)
+def test_moved_modules_import_under_their_old_names_as_the_same_module_with_a_warning(old_imports, old, new, name):
+    got = old_imports[old]
+    assert got["same"] and got["spec"] == [new, new]
+    assert got["warned"] == [f"module {old} is now {new}"]
+
+
+def test_an_old_module_name_and_an_old_attribute_together_still_work_warning_for_each(old_imports):
+    assert old_imports["together"]["same"]
+    assert old_imports["together"]["warned"] == [
+        "module morphgen.searcher is now morphgen.evolution.searcher",
+        "morphgen.evolution.searcher.Optimizer is now morphgen.evolution.searcher.Searcher",
+    ]
 
 
 @pytest.mark.parametrize(("old", "new"), [("validation_grid", "validation_set"), ("train_grid", "train_set")])

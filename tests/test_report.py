@@ -87,7 +87,7 @@ def test_a_report_holds_every_table_and_figure(tiny, capsys):
     assert page.count("<img") == len(names)
     summary = pd.read_csv(out / "summary.csv")
     assert set(summary["set"]) == {"train", "test", "all"} and set(summary["n"]) == {3}
-    assert set(summary["scoring"]) == {"fresh", "validation"}
+    assert set(summary["mode"]) == {"fresh", "validation"}
     assert summary["iqm_lo"].isna().all(), "no interval from 3 runs"
     pairs = pd.read_csv(out / "pairwise.csv")
     assert len(pairs) == 6 and {"p", "stars_paper", "a12", "p_holm", "stars", "min_p"} <= set(pairs.columns)
@@ -100,7 +100,7 @@ def test_a_report_holds_every_table_and_figure(tiny, capsys):
     assert set(variance["part"]) == {"leg_width", "leg_height", "interaction"}
     assert np.allclose(variance.groupby("variant")["share"].sum(), 1.0) and variance["share"].between(0, 1).all()
     scores = pd.read_csv(tiny / "scores.csv")
-    fresh = scores[(scores["scoring"] == "fresh") & (scores["variant"] == "random")]
+    fresh = scores[(scores["mode"] == "fresh") & (scores["variant"] == "random")]
     heat = fresh.pivot_table(index="leg_width", columns="leg_height", values="score", aggfunc="mean").to_numpy()
     centred = heat - heat.mean()
     width_share = 10 * (centred.mean(axis=1) ** 2).sum() / (centred**2).sum()  # 10 x 10 outer grid
@@ -177,7 +177,7 @@ def test_the_paper_tables_come_from_report_compare_never_from_the_name(tiny, tmp
     assert random_test["paper_median"] == 11.92 and random_test["n"] == 3 and random_test["generations"] == 3
     runs = st.per_run(pd.read_csv(exp / "scores.csv"))
     for scoring, column in (("validation", "median_as_paper"), ("fresh", "median_fresh")):
-        cell = runs[(runs["scoring"] == scoring) & (runs["variant"] == "random") & (runs["set"] == "test")]
+        cell = runs[(runs["mode"] == scoring) & (runs["variant"] == "random") & (runs["set"] == "test")]
         assert random_test[column] == pytest.approx(cell["score"].median())
     assert pd.isna(random_test["selection_gap"]), "no selection on test morphologies: no selection gap"
     random_train = table[(table["schedule"] == "random") & (table["set"] == "train")].iloc[0]
@@ -187,9 +187,9 @@ def test_the_paper_tables_come_from_report_compare_never_from_the_name(tiny, tmp
     ran = table[table["n"] > 0]
     assert set(table.loc[table["n"] == 0, "task"]) == {"walker2d", "ant"}, "the paper's other cells are rows"
     assert (table.loc[table["n"] == 0, "paper_note"].str.endswith("not in this experiment)")).all()
-    assert set(ran["interval_scoring"]) == {"validation"}
+    assert set(ran["interval_mode"]) == {"validation"}
     medians = st.per_run(pd.read_csv(exp / "scores.csv"), "median")
-    cell = medians[(medians["scoring"] == "validation") & (medians["variant"] == "random") & (medians["set"] == "test")]
+    cell = medians[(medians["mode"] == "validation") & (medians["variant"] == "random") & (medians["set"] == "test")]
     assert random_test["median_as_paper_of_run_medians"] == pytest.approx(cell["score"].median())
     assert pd.isna(random_test["interval_lo"]) and pd.isna(random_test["paper_inside"]), "3 runs: no interval"
     assert table[(table["schedule"] == "bandit") & (table["set"] == "test")].iloc[0]["paper_note"] == (
@@ -224,11 +224,11 @@ def test_the_paper_tables_come_from_report_compare_never_from_the_name(tiny, tmp
 def test_without_validation_scores_the_paper_table_says_it_used_fresh_ones(tiny, tmp_path):
     exp = _as(tiny, tmp_path / "fresh-only", "fresh-only", {"compare": "paper:mab"})
     scores = pd.read_csv(exp / "scores.csv")
-    scores[scores["scoring"] == "fresh"].to_csv(exp / "scores.csv", index=False)
+    scores[scores["mode"] == "fresh"].to_csv(exp / "scores.csv", index=False)
     page = report.build(exp).read_text()
     table = pd.read_csv(exp / "report" / "paper-vs-this.csv")
     ran = table[table["n"] > 0]
-    assert set(ran["interval_scoring"]) == {"fresh"} and table["median_as_paper"].isna().all()
+    assert set(ran["interval_mode"]) == {"fresh"} and table["median_as_paper"].isna().all()
     assert "there the replication interval and paper_inside use fresh scores" in page
 
 
@@ -236,7 +236,7 @@ def test_a_claim_is_judged_by_direction_and_by_what_the_design_can_reach():
     def pairs(a_scores, b_scores):
         runs = pd.DataFrame(
             {
-                "scoring": "validation",
+                "mode": "validation",
                 "task": "walker2d",
                 "set": "test",
                 "variant": ["bandit"] * len(a_scores) + ["random"] * len(b_scores),
@@ -384,7 +384,7 @@ def test_the_report_aggregates_each_run_as_its_spec_says(tiny, tmp_path):
 def _claim_pairs(task, set_name, groups):
     runs = pd.DataFrame(
         [
-            {"scoring": "validation", "task": task, "set": set_name, "variant": v, "seed": k, "score": float(x)}
+            {"mode": "validation", "task": task, "set": set_name, "variant": v, "seed": k, "score": float(x)}
             for v, xs in groups.items()
             for k, x in enumerate(xs)
         ]

@@ -265,7 +265,7 @@ def test_a_runs_final_scores_for_a_tracker_are_each_morphologys_episode_mean_the
 
     rows = pd.DataFrame(
         {
-            "scoring": ["fresh"] * 6 + ["validation"] * 2,
+            "mode": ["fresh"] * 6 + ["validation"] * 2,
             "set": ["train", "train", "train", "train", "test", "test", "train", "train"],
             "morph_index": [0, 0, 1, 2, 0, 1, 0, 1],
             "score": [1.0, 3.0, 10.0, 4.0, 5.0, 7.0, 2.0, 4.0],

@@ -89,8 +89,8 @@ def interval_coverage(n: int, shape: str = "normal") -> float:
     return REPLICATION_COVERAGE[shape].get(n, float("nan"))
 
 
-def _cell(runs: pd.DataFrame, scoring: str, task: str, variant: str, set_name: str) -> pd.Series:
-    mask = (runs["scoring"] == scoring) & (runs["task"] == task) & (runs["variant"] == variant)
+def _cell(runs: pd.DataFrame, mode: str, task: str, variant: str, set_name: str) -> pd.Series:
+    mask = (runs["mode"] == mode) & (runs["task"] == task) & (runs["variant"] == variant)
     return runs.loc[mask & (runs["set"] == set_name), "score"]
 
 
@@ -145,7 +145,7 @@ def median_table(
                 "selection_gap": gap,
                 "interval_lo": lo,
                 "interval_hi": hi,
-                "interval_scoring": scoring,
+                "interval_mode": scoring,
                 "interval_coverage": interval_coverage(len(basis), shape),
                 "scores_shape": shape,
                 "paper_inside": None if pd.isna(lo) else bool(lo <= row.median_score <= hi),
@@ -159,7 +159,7 @@ def median_table(
 
 MEDIAN_COLUMNS = [
     "task", "schedule", "set", "paper_median", "median_as_paper", "median_as_paper_of_run_medians",
-    "median_fresh", "selection_gap", "interval_lo", "interval_hi", "interval_scoring", "interval_coverage",
+    "median_fresh", "selection_gap", "interval_lo", "interval_hi", "interval_mode", "interval_coverage",
     "scores_shape", "paper_inside", "n", "generations", "paper_note",
 ]  # fmt: skip
 CLAIM_COLUMNS = [

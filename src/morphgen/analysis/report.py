@@ -287,7 +287,7 @@ def _in_sample(exp: Path, spec: Spec, names: list[str]) -> set[tuple[str, str]]:
 def _shown_mode(spec: Spec, runs: pd.DataFrame) -> str:
     """The scoring mode the page and figures show: the paper's own where the spec compares with the
     paper, else fresh."""
-    scored = set(runs["scoring"])
+    scored = set(runs["mode"])
     if spec.report["compare"] is not None and "validation" in scored:
         return "validation"
     return "fresh" if "fresh" in scored else min(scored)
@@ -427,11 +427,11 @@ def _paper_notes(reported: pd.DataFrame) -> list[str]:
     if reported.empty:
         return []
     notes = []
-    fresh = reported[reported["interval_scoring"] == "fresh"]
+    fresh = reported[reported["interval_mode"] == "fresh"]
     if not fresh.empty:
         notes.append(
             f"No validation-mode scores for {_cells(fresh)}: there the replication interval and paper_inside use fresh "
-            "scores (interval_scoring says so per row)."
+            "scores (interval_mode says so per row)."
         )
     small = reported[
         (reported["n"] < paper.PAPER_RUNS)
@@ -526,12 +526,12 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     criterion = "paper" if compare is not None else "holm"
     task_names = list(dict.fromkeys(scores["task"]))
     reported = paper.median_table(compare, means, medians, generations, seed, _in_sample(exp, spec, task_names))
-    variance = _variance_table(scores[scores["scoring"] == mode], exp, spec)
-    effects, surrogates = _effects_table(scores[scores["scoring"] == mode], exp, spec)
+    variance = _variance_table(scores[scores["mode"] == mode], exp, spec)
+    effects, surrogates = _effects_table(scores[scores["mode"] == mode], exp, spec)
     judged = {}  # the paper's claims under both aggregates, the chosen one first
     for name, runs in sorted(by_aggregate.items(), key=lambda item: item[0] != aggregate):
         table = pairs if name == aggregate or compare is None else st.pairwise(runs)
-        judged[name] = table[table["scoring"] == mode]
+        judged[name] = table[table["mode"] == mode]
     claims = paper.claims_table(compare, judged, _schedules_of(spec))
     tables = {"per-run": chosen, "summary": summary, "pairwise": pairs, "variance": variance}
     if not effects.empty:
@@ -545,10 +545,10 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
         if name != "per-run":
             write_atomic(out / f"{name}.tex", st.latex(frame).encode())
 
-    runs = chosen[chosen["scoring"] == mode]
-    shown_pairs = pairs[pairs["scoring"] == mode]
-    shown_summary = summary[summary["scoring"] == mode]
-    shown_scores = scores[scores["scoring"] == mode]
+    runs = chosen[chosen["mode"] == mode]
+    shown_pairs = pairs[pairs["mode"] == mode]
+    shown_summary = summary[summary["mode"] == mode]
+    shown_scores = scores[scores["mode"] == mode]
     paper_by_cell = paper.reported_medians(compare)
     star_column = "stars_paper" if criterion == "paper" else "stars"
     images: list[tuple[str, Path]] = []

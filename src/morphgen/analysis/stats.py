@@ -26,9 +26,9 @@ MIN_RUNS_FOR_INTERVAL = 5
 """Below this many runs a cell gets no interval: nothing is trimmed and a percentile interval is the data's range."""
 
 
-def _with_scoring(frame: pd.DataFrame) -> pd.DataFrame:
-    """``frame`` with a ``scoring`` column (tables made before scoring modes existed: "fresh")."""
-    return frame if "scoring" in frame else frame.assign(scoring="fresh")
+def _with_mode(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with a ``mode`` column (tables made before scoring modes existed: "fresh")."""
+    return frame if "mode" in frame else frame.assign(mode="fresh")
 
 
 def per_run(scores: pd.DataFrame, aggregate: str = "mean") -> pd.DataFrame:
@@ -37,14 +37,14 @@ def per_run(scores: pd.DataFrame, aggregate: str = "mean") -> pd.DataFrame:
     if aggregate not in AGGREGATES:
         raise ConfigError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
     finite_scores(scores["score"], "per_run")
-    scores = _with_scoring(scores)
-    keys = ["scoring", "task", "variant", "seed"]
+    scores = _with_mode(scores)
+    keys = ["mode", "task", "variant", "seed"]
     by_morph = scores.groupby([*keys, "set", "morph_index"], sort=False)["score"].mean()
     runs = by_morph.groupby([*keys, "set"], sort=False).agg(aggregate).reset_index()
     both = by_morph.groupby(keys, sort=False).agg(aggregate).reset_index().assign(set="all")
     out = pd.concat([runs, both], ignore_index=True)
     out["set"] = pd.Categorical(out["set"], REPORTED_SETS, ordered=True)
-    return out.sort_values(["scoring", "task", "variant", "set", "seed"], kind="stable").reset_index(drop=True)
+    return out.sort_values(["mode", "task", "variant", "set", "seed"], kind="stable").reset_index(drop=True)
 
 
 def iqm(x: np.ndarray) -> float:
@@ -148,13 +148,13 @@ def summary(runs: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     """Per scoring mode, task, variant and set: n, median, quartiles, mean, IQM and its 95% bootstrap
     interval (none below ``MIN_RUNS_FOR_INTERVAL`` runs)."""
     rows = []
-    cells = _with_scoring(runs).groupby(["scoring", "task", "variant", "set"], sort=False, observed=True)
-    for (scoring, task, variant, set_name), group in cells:
+    cells = _with_mode(runs).groupby(["mode", "task", "variant", "set"], sort=False, observed=True)
+    for (mode, task, variant, set_name), group in cells:
         x = group["score"].to_numpy(dtype=float)
         lo, hi = iqm_ci(x, seed)
         rows.append(
             {
-                "scoring": scoring,
+                "mode": mode,
                 "task": task,
                 "variant": variant,
                 "set": set_name,
@@ -226,8 +226,8 @@ def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
     can reach and the test's method (``mann_whitney_method``). NaN scores are refused."""
     finite_scores(runs["score"], "pairwise")
     rows = []
-    cells = _with_scoring(runs).groupby(["scoring", "task", "set"], sort=False, observed=True)
-    for (scoring, task, set_name), group in cells:
+    cells = _with_mode(runs).groupby(["mode", "task", "set"], sort=False, observed=True)
+    for (mode, task, set_name), group in cells:
         values = {v: g["score"].to_numpy(dtype=float) for v, g in group.groupby("variant", sort=False)}
         family = []
         for a, b in itertools.combinations(values, 2):
@@ -235,7 +235,7 @@ def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
             p = mann_whitney(x, y)
             family.append(
                 {
-                    "scoring": scoring,
+                    "mode": mode,
                     "task": task,
                     "set": set_name,
                     "a": a,
@@ -260,7 +260,7 @@ def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
                 row["correction"] = correction
             rows.extend(family)
     columns = [
-        "scoring", "task", "set", "a", "b", "n_a", "n_b", "median_a", "median_b",
+        "mode", "task", "set", "a", "b", "n_a", "n_b", "median_a", "median_b",
         "p", "stars_paper", "a12", "p_holm", "stars", "correction", "min_p", "test",
     ]  # fmt: skip
     return pd.DataFrame(rows, columns=columns)

@@ -23,6 +23,10 @@ SPEC_TABLES = {"evaluation": "scoring"}
 SCORING_SETTINGS = {"scoring": "modes"}
 """The settings of a spec's [scoring] table."""
 
+SCORE_COLUMNS = {"scoring": "mode"}
+"""The columns of ``scores.csv`` (and of the report's tables read back): the scoring mode's column
+was ``scoring``; a file written so is read as today's, and written anew under today's names."""
+
 FINGERPRINT_TABLES = {"rollout": "evaluation"}
 """Today's table name: the name a checkpoint's config fingerprint hashes it under. The fingerprint is
 a stored format, its keys frozen as a file's are, so every checkpoint ever written still matches."""

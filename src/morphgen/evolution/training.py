@@ -94,27 +94,31 @@ def train(
             raise ConfigError("accept_kernel_change (--accept-kernel-change) applies to a resumed run only")
         if out is None:
             raise ConfigError("out: a run directory is required (or resume=DIR)")
-        return _train_new(config, overrides, Path(out), generations, force, progress, asked)
+        RunStore(Path(out)).recover_replaced()  # a run an interrupted --force replaced is put back first
+        return start_run(_build(config, overrides, generations), out, force=force, progress=progress, track=asked)
     if config is not None or out is not None or set(overrides) - {"rollout"}:
         raise ConfigError("resume takes only the run directory, generations and where episodes run")
-    return _train_resumed(
-        Path(resume), overrides.get("rollout", {}), generations, accept_kernel_change, progress, asked
+    return resume_run(
+        resume,
+        placement=overrides.get("rollout", {}),
+        generations=generations,
+        accept_kernel_change=accept_kernel_change,
+        progress=progress,
+        track=asked,
     )
 
 
-def _train_new(
-    config: Any,
-    overrides: dict[str, Any],
-    path: Path,
-    generations: int | None,
-    force: bool,
-    progress: bool,
-    track: tracking.Tracked | None,
+def start_run(
+    cfg: cfgmod.RunConfig,
+    out: str | Path,
+    *,
+    force: bool = False,
+    progress: bool = True,
+    track: tracking.Tracked | None = None,
 ) -> Summary:
-    """A new run in ``path`` (replacing the run there with ``force``)."""
-    store = RunStore(path)
+    """A new run of the plan ``cfg`` in ``out`` (replacing the run there with ``force``)."""
+    store = RunStore(Path(out))
     store.recover_replaced()
-    cfg = _build(config, overrides, generations)
     store.refuse_existing(force)
     here = _pinned_record()
 
@@ -126,16 +130,18 @@ def _train_new(
     return _run(cfg, store, start, progress, track, new=True)
 
 
-def _train_resumed(
-    path: Path,
-    placement: dict[str, Any],
-    generations: int | None,
-    accept_kernel_change: bool,
-    progress: bool,
-    track: tracking.Tracked | None,
+def resume_run(
+    path: str | Path,
+    *,
+    placement: dict[str, Any] | None = None,
+    generations: int | None = None,
+    accept_kernel_change: bool = False,
+    progress: bool = True,
+    track: tracking.Tracked | None = None,
 ) -> Summary:
     """The run in ``path`` continued from its newest checkpoint (to ``generations``, where episodes
     run as ``placement`` says), under this machine's kernels only if they are the run's or accepted."""
+    path, placement = Path(path), placement or {}
     for key in placement:
         if key not in cfgmod.PLACEMENT:
             raise ConfigError(f"rollout.{key} cannot change on resume; allowed: {', '.join(cfgmod.PLACEMENT)}")

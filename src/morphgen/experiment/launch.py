@@ -148,22 +148,27 @@ def _train_one(
     ``plugins``: the schedules, tasks, backends and trackers the experiment's process registered, by
     entry point; ``track``: how the run is tracked live, if it is.
     """
-    from morphgen.evolution.training import train
+    from morphgen.evolution.training import resume_run, start_run
 
     registry.adopt(plugins)
     path = Path(exp) / rel
     if (path / CHECKPOINT).exists():
-        train(
-            resume=path,
+        resume_run(
+            path,
+            placement=placement,
             generations=config.generations,
-            rollout=placement,
-            progress=False,
             accept_kernel_change=accept_kernel_change,
+            progress=False,
             track=track,
         )
     else:
-        config = cfgmod.derived(config, placement=placement)
-        train(config, out=path, force=(path / CONFIG).exists(), progress=False, track=track)
+        start_run(
+            cfgmod.derived(config, placement=placement),
+            path,
+            force=(path / CONFIG).exists(),
+            progress=False,
+            track=track,
+        )
     return rel
 
 

@@ -7,13 +7,9 @@ from pathlib import Path
 from morphgen import config as cfgmod
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.experiment.spec import RunSpec, Spec
-from morphgen.store import (
-    CONFIG,
-    progress_of,
-    read_config,
-    run_path,
-    run_settings,
-)
+from morphgen.store import CONFIG, read_config, run_path, run_settings, run_state
+
+__all__ = ["check_run_matches", "lengths_of", "run_state"]
 
 # Settings a run of an experiment may hold otherwise than its spec: its length grows with the spec,
 # and where episodes run is the launcher's choice.
@@ -34,19 +30,6 @@ def check_run_matches(path: Path, run: RunSpec, wanted: cfgmod.RunConfig) -> Non
             f"{path} holds another run than the experiment asks for there ({run.task}, {run.variant}, seed "
             f"{run.seed}): its {key} is {have!r}, the spec's is {want!r}; move it away or use another --out"
         )
-
-
-def run_state(path: Path, generations: int) -> tuple[str, int]:
-    """("done" | "started" | "damaged" | "pending", generations done) of one run directory, in time
-    independent of its table's length (``progress_of``)."""
-    progress = progress_of(path)
-    if progress is None:
-        return "pending", 0
-    if progress.damaged:
-        return "damaged", progress.rows
-    if progress.checkpoint >= generations:  # a finished run whose table lost rows is not done: resuming it says why
-        return ("done" if progress.rows >= generations else "damaged"), progress.rows
-    return "started", progress.rows
 
 
 def lengths_of(spec: Spec) -> dict[str, int]:

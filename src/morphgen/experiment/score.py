@@ -1,33 +1,18 @@
-"""Scoring an experiment: fresh (or validation) episodes of each finished run's final generalist, into scores.csv."""
+"""Scoring an experiment (or one run directory): which runs, on which sets, in which modes; the
+scoring itself is ``scoring.scores``."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pandas as pd
-from tqdm import tqdm
 
-from morphgen.core import kernels
-from morphgen.errors import ReproducibilityError, RunDirError
-from morphgen.experiment.runs import check_run_matches, run_state
+from morphgen.errors import RunDirError
+from morphgen.experiment.runs import check_run_matches
 from morphgen.experiment.spec import stored_spec
-from morphgen.rollout import backends
-from morphgen.scoring.blocks import ScoredRun, complete_blocks
-from morphgen.scoring.episodes import score_run
-from morphgen.store import (
-    CONFIG,
-    SCORE_KEYS,
-    SCORES,
-    SPEC,
-    RunLock,
-    RunStore,
-    load_run,
-    read_config,
-    read_scores,
-    scores_lock,
-    write_scores,
-)
+from morphgen.scoring.blocks import ScoredRun
+from morphgen.scoring.scores import score_runs
+from morphgen.store import CONFIG, SPEC, read_config, run_state
 
 
 def score_experiment(
@@ -42,90 +27,31 @@ def score_experiment(
 ) -> pd.DataFrame:
     """Score every finished, unscored run of an experiment (or one run directory); returns all scores.
 
-    Writes ``scores.csv`` beside ``experiment.json`` (or in the run directory), adding only the
-    runs not scored yet. A run is scored only where episodes compute as they did when it was
-    trained, unless ``accept_kernel_change``: then its ``config.json`` records the kernels its
-    scores were computed with (``kernels.SCORED_WITH``).
-    """
+    Writes ``scores.csv`` beside ``experiment.json`` (or in the run directory), adding only the runs
+    not scored yet: an experiment's in its spec's modes and split, a run directory's on fresh
+    episodes under the box split. ``accept_kernel_change``: runs trained under other kernels are
+    scored here, and their ``config.json`` records it (``kernels.SCORED_WITH``)."""
     target = Path(target)
-    alone: dict | None = None  # the config of a run directory scored on its own
+    where = {"backend": backend, "ray_address": ray_address, "workers": workers, "progress": progress}
+    where["accept_kernel_change"] = accept_kernel_change
     if (target / SPEC).exists():
         spec = stored_spec(target)
-        episodes = episodes or spec.scoring["episodes"]
-        modes, split = spec.scoring["modes"], spec.scoring["split"]
         grid = spec.runs()
         for r in grid:
             check_run_matches(target / r.rel, r, spec.config_of(r))
         runs = [ScoredRun.of(r.config, r.variant, target / r.rel) for r in grid]
-    elif (target / CONFIG).exists():
-        alone = read_config(target)
-        runs = [ScoredRun.of(alone, alone["schedule"]["name"], target)]
-        episodes, modes, split = episodes or 1, ["fresh"], "box"
-    else:
+        how = {**spec.scoring, "episodes": episodes or spec.scoring["episodes"]}
+        return score_runs(target, runs, **how, **where)
+    if not (target / CONFIG).exists():
         raise RunDirError(f"{target} is neither an experiment ({SPEC}) nor a run directory ({CONFIG})")
-    scores_path = target / SCORES
-    with scores_lock(target):
-        stored = read_scores(scores_path)
-        ours = {run.key for run in runs}
-        scores = complete_blocks(stored, runs, split, episodes)  # cut or edited blocks: rescored
-        keys = zip(stored.get("task", []), stored.get("variant", []), stored.get("seed", []), strict=True)
-        foreign = stored[[key not in ours for key in keys]]  # other runs' rows: kept, not ours to judge
-        scored = set() if scores.empty else set(zip(*(scores[c] for c in SCORE_KEYS), strict=True))
-        todo = [
-            (run, mode)
-            for run in runs
-            for mode in modes
-            if (*run.key, mode) not in scored
-            and (run.path / CONFIG).exists()
-            and run_state(run.path, read_config(run.path)["generations"])[0] == "done"
-        ]
-        if not todo:
-            if alone is not None and not scores.size:
-                length = alone["generations"]
-                state, done = run_state(target, length)
-                raise RunDirError(
-                    f"{target} is {state} ({done} of {length} generations), so it has no final generalist to "
-                    f"score yet; finish it with `morphgen train --resume {target}`"
-                )
-            return scores
-        for path in dict.fromkeys(run.path for run, _ in todo):
-            _check_kernels(path, accept_kernel_change)
-        engine = backends.make(backend, workers, ray_address)
-        try:
-            terminal = progress and sys.stderr.isatty()
-            for run, mode in tqdm(todo, disable=not terminal, desc="scoring", unit="run"):
-                frame = score_run(run.path, engine, episodes, mode, split)
-                if progress and not terminal:
-                    print(
-                        f"scoring: {run.task}/{run.variant}/seed-{run.seed} ({mode}) done", file=sys.stderr, flush=True
-                    )
-                config = load_run(run.path).config
-                head = pd.DataFrame(
-                    {"task": run.task, "variant": run.variant, "schedule": config["schedule"]["name"]},
-                    index=frame.index,
-                )
-                head["seed"] = run.seed
-                head["scoring"] = mode
-                frame = pd.concat([head, frame], axis=1)
-                scores = frame if scores.empty else pd.concat([scores, frame], ignore_index=True)
-                write_scores(scores_path, pd.concat([foreign, scores], ignore_index=True))
-        finally:
-            engine.close()
+    config = read_config(target)
+    run = ScoredRun.of(config, config["schedule"]["name"], target)
+    how = {"episodes": episodes or 1, "modes": ["fresh"], "split": "box"}
+    scores = score_runs(target, [run], **how, **where)
+    state, done = run_state(target, config["generations"])
+    if scores.empty and state != "done":
+        raise RunDirError(
+            f"{target} is {state} ({done} of {config['generations']} generations), so it has no final generalist "
+            f"to score yet; finish it with `morphgen train --resume {target}`"
+        )
     return scores
-
-
-def _check_kernels(path: Path, accept: bool) -> None:
-    """ReproducibilityError naming the flag if the run's episodes would compute otherwise here than
-    when it was trained; with ``accept``, record in its config.json what they are computed with."""
-    config, here = read_config(path), kernels.record()
-    try:
-        kernels.check_same(path, config.get("kernels"), here, kernels.EPISODE_KEYS, verb="score")
-    except ReproducibilityError:
-        if not accept:
-            raise
-        lock = RunLock(path)
-        lock.acquire()
-        try:
-            RunStore(path).write_config({**read_config(path), kernels.SCORED_WITH: here})
-        finally:
-            lock.release()

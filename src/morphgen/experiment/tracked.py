@@ -26,8 +26,8 @@ def of_run(settings: tracking.Settings, spec: Spec, run: RunSpec) -> tracking.Tr
 def final_scores(rows: pd.DataFrame, aggregate: str) -> dict[str, float]:
     """A run's score per scoring mode and set, as the report aggregates it: each morphology's mean
     over its episodes, then the ``aggregate`` (mean or median) over the set's morphologies."""
-    per_morphology = rows.groupby(["scoring", "set", "morph_index"])["score"].mean()
-    per_set = per_morphology.groupby(level=["scoring", "set"]).agg(aggregate)
+    per_morphology = rows.groupby(["mode", "set", "morph_index"])["score"].mean()
+    per_set = per_morphology.groupby(level=["mode", "set"]).agg(aggregate)
     return {f"score/{mode}/{name}": float(value) for (mode, name), value in per_set.items()}
 
 

@@ -1,9 +1,10 @@
 """Scoring: a finished generalist on a task's training and test sets, after training.
 
 ``episodes`` runs one run's scoring episodes (``score_run``, the modes ``MODES``); ``blocks`` says
-which rows of an experiment's ``scores.csv`` make a complete block of a run (torch- and
-simulator-free, for the report). The experiment layer (``experiment.score``) decides which runs to
-score and writes the file (``store.scores_file``).
+which rows of a ``scores.csv`` make a complete block of a run (torch- and simulator-free, for the
+report); ``scores`` scores the finished, unscored runs it is given into the file, under its lock
+(``score_runs``). Which runs, sets and modes is the experiment's (``experiment.score``); the file's
+format is the store's (``store.scores_file``), as every file's is.
 """
 
 from morphgen.core import lazy
@@ -16,6 +17,7 @@ _HOMES = {
     "ScoredRun": "blocks",
     "complete_blocks": "blocks",
     "expected": "blocks",
+    "score_runs": "scores",
 }
 __all__ = sorted(_HOMES)
 

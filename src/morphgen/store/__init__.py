@@ -54,6 +54,7 @@ from morphgen.store.reader import (
     read_config,
     read_generalists,
     run_settings,
+    run_state,
 )
 from morphgen.store.scores_file import SCORE_COLUMNS, SCORE_KEYS, read_scores, write_scores
 from morphgen.store.spec_file import damaged_spec, read_spec, write_spec
@@ -100,6 +101,7 @@ __all__ = [
     "read_spec",
     "run_path",
     "run_settings",
+    "run_state",
     "scores_lock",
     "tail_of",
     "temporary_dir",

@@ -17,7 +17,7 @@ from morphgen.core.renames import current_names
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.store.generalists import GeneralistSet
 from morphgen.store.layout import CHECKPOINT, CONFIG, GENERALISTS, TABLE
-from morphgen.store.table import check_table, complete_lines, tail_of
+from morphgen.store.table import checked_rows, complete_lines, tail_of
 
 CONFIG_KEYS = ("task", "seed", "generations", "schedule", "rollout")
 """Settings every ``config.json`` morphgen wrote holds (resolved, so never left out)."""
@@ -98,7 +98,7 @@ def load_run(path: str | Path) -> Run:
     config = read_config(path)
     table = path / TABLE
     lines = complete_lines(table) if table.exists() else []
-    check_table(table, lines)
+    checked_rows(table, lines)
     frame = pd.read_csv(io.StringIO("".join(lines))) if len(lines) > 1 else pd.DataFrame()
     generalists = read_generalists(path)
     if len(frame) and not generalists:  # G is written before the generation's row
@@ -136,3 +136,16 @@ def progress_of(path: str | Path) -> Progress | None:
         checkpoint = 0
     lost_g = tail.rows > 0 and not (path / GENERALISTS).exists()
     return Progress(tail.rows, checkpoint, tail.damaged or lost_g, tail.recent)
+
+
+def run_state(path: Path, generations: int) -> tuple[str, int]:
+    """("done" | "started" | "damaged" | "pending", generations done) of one run directory, in time
+    independent of its table's length (``progress_of``)."""
+    progress = progress_of(path)
+    if progress is None:
+        return "pending", 0
+    if progress.damaged:
+        return "damaged", progress.rows
+    if progress.checkpoint >= generations:  # a finished run whose table lost rows is not done: resuming it says why
+        return ("done" if progress.rows >= generations else "damaged"), progress.rows
+    return "started", progress.rows

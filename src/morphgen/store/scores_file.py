@@ -9,16 +9,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from morphgen.core import renames
 from morphgen.errors import RunDirError
 from morphgen.store.layout import write_atomic
 from morphgen.store.spec_file import has_check
 
-SCORE_KEYS = ("task", "variant", "seed", "scoring")
+SCORE_KEYS = ("task", "variant", "seed", "mode")
 """What one run's block of an experiment's ``scores.csv`` rows is keyed by."""
 
 
 SCORE_COLUMNS = ("task", "variant", "schedule", "seed", "set", "morph_index", "episode", "score", "steps")
-"""The columns every ``scores.csv`` has (beside ``scoring``, ``reset_seed`` and the parameters)."""
+"""The columns every ``scores.csv`` has (beside ``mode``, ``reset_seed`` and the parameters)."""
 
 
 ROW_CHECK = "check"
@@ -75,7 +76,8 @@ def read_scores(path: str | Path) -> pd.DataFrame:
     """An experiment's ``scores.csv`` (empty if there is none), checked as ``load_run`` checks a table:
     rows whose check fails are left out (scoring them again restores them); RunDirError naming the
     file (and line) if it cannot be read, lacks a column or holds a score or seed that is not a
-    finite number. Rows written before scoring modes existed are ``scoring = "fresh"``; before reset
+    finite number. Columns under their old names are read as today's (``core.renames.SCORE_COLUMNS``);
+    rows written before scoring modes existed are ``mode = "fresh"``; before reset
     seeds were kept, their ``reset_seed`` is empty."""
     path = Path(path)
     if not path.exists():
@@ -100,6 +102,7 @@ def read_scores(path: str | Path) -> pd.DataFrame:
                 "delete the file (or that run's rows) and `morphgen score`"
             )
         scores[column] = values.astype(float if column == "score" else np.int64)
-    if "scoring" not in scores:
-        scores.insert(scores.columns.get_loc("seed") + 1, "scoring", "fresh")
+    scores = scores.rename(columns=renames.SCORE_COLUMNS)
+    if "mode" not in scores:
+        scores.insert(scores.columns.get_loc("seed") + 1, "mode", "fresh")
     return scores

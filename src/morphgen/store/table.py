@@ -52,9 +52,9 @@ def header_of(table: Path) -> list[str]:
     return next(csv.reader([complete_lines(table)[0]]))
 
 
-def check_table(table: Path, lines: list[str], require: int | None = None) -> list[int]:
-    """Check a generations table: a header starting with ``generation``, then rows with every field,
-    generations 0, 1, 2, ... in order. Returns each generation's line index.
+def checked_rows(table: Path, lines: list[str], require: int | None = None) -> list[int]:
+    """Each generation's line index in a generations table, once it is checked: a header starting with
+    ``generation``, then rows with every field, generations 0, 1, 2, ... in order (RunDirError otherwise).
 
     ``require``: at least that many generations must be present (a resume from checkpoint
     ``require``); rows past them are not checked, since the resume cuts them off.
@@ -115,7 +115,7 @@ class Tail:
 
 def tail_of(table: Path) -> Tail:
     """The end of a generations table in time independent of its length. A last line cut short by a
-    kill mid-write is left out, as everywhere; rows before the tail are not checked (``check_table``
+    kill mid-write is left out, as everywhere; rows before the tail are not checked (``checked_rows``
     does that where a table is read whole)."""
     try:
         with open(table, "rb") as fh:

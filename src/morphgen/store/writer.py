@@ -39,7 +39,7 @@ from morphgen.store.layout import (
     write_atomic,
 )
 from morphgen.store.lock import RunLock, alive
-from morphgen.store.table import check_table, complete_lines, header_of
+from morphgen.store.table import checked_rows, complete_lines, header_of
 
 RUN_ENTRIES = (
     CONFIG, TABLE, GENERALISTS, CHECKPOINT, SCHEDULE, SETS, DESIGNS, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK, TENSORBOARD
@@ -210,7 +210,7 @@ class RunStore:
             self._columns = None
             return
         lines = complete_lines(table) if table.exists() else []
-        rows = check_table(table, lines, require=n)
+        rows = checked_rows(table, lines, require=n)
         write_atomic(table, "".join(lines[: rows[n - 1] + 1]).encode())
         self._columns = None
 
