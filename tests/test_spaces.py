@@ -626,3 +626,27 @@ def test_gym_make_refuses_a_paper_parameter_beside_both_its_followers_as_a_space
     one = gym.make("morphgen/Walker2d-v0", morphology={"thigh": 0.3, "thigh_left": 0.4})
     assert one.unwrapped.morphology[list(tasks.get("walker2d").all_names).index("thigh_right")] == 0.3
     one.close()
+
+
+def test_a_space_is_its_own_simulator_free_thing_and_a_task_answers_for_it():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from morphgen.space.space import Param, Space\n"
+        "p = [Param(n, 1.0, 'm', (0.5, 1.5), (0.2, 1.8), 0.1, (0.01, 5.0)) for n in ('a', 'b', 'c')]\n"
+        "space = Space('mine', tuple(p), ('a', 'c'))\n"
+        "assert space.param_names == ('a', 'c') and len(space.validation_set()) == 36\n"
+        "wide = space.with_space({'b': {}, 'c': {}})\n"
+        "assert wide.param_names == ('b', 'c') and wide.full([0.7, 0.9]).tolist() == [1.0, 0.7, 0.9]\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('mujoco', 'Box2D', 'torch')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out
+    task = tasks.get("walker2d").with_space({"foot": {}, "thigh_left": {}})
+    assert isinstance(task.morphologies, tasks.base.Space) and task.morphologies.owner == "walker2d"
+    assert task.validation_set().tobytes() == task.morphologies.validation_set().tobytes()
+    assert task.with_space("paper") is task and task.with_train_box({}) is task
+    with pytest.raises(AttributeError, match="'Task' object has no attribute 'nothing'"):
+        task.nothing  # noqa: B018

@@ -64,7 +64,7 @@ class Clip:
 def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode: int = 0) -> int:
     """The reset seed the run used for ``morphology``: its validation seed at ``generation`` if it is a
     validation morphology, else its scoring seed (training grid first, then test set), else 0."""
-    task = _spaced(config)
+    task = tasks.of_run(config)
     rollout = config["rollout"]
     played = seedmod.validation_seed_of(
         rollout.get("validation_seeds", "fixed"),
@@ -83,11 +83,6 @@ def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode:
     return 0
 
 
-def _spaced(config: dict) -> tasks.Task:
-    """The task of a run's config, varying its space over its training box."""
-    return tasks.spaced(config["task"], config.get("space", "paper"), config.get("train_box", {}))
-
-
 def rollout_frames(
     config: dict,
     weights: np.ndarray,
@@ -100,7 +95,7 @@ def rollout_frames(
     tiled, labelled frame per step."""
     from PIL import Image, ImageDraw
 
-    task = _spaced(config)
+    task = tasks.of_run(config)
     bodies = [task.full(m) for m in morphologies]
     cap = min(steps or config["rollout"]["max_steps"], config["rollout"]["max_steps"])
     controller = _controller(config)
@@ -270,7 +265,7 @@ def render(
                     f"--generation {generation} added nothing to G; members: {', '.join(map(str, members))}"
                 )
             weights = members[generation]
-    task_obj = _spaced(config)
+    task_obj = tasks.of_run(config)
     weights = _checked_weights(weights, config)
     if episode is not None:
         morphs, seeds = _score_row(Path(run_or_weights), config, task_obj, episode)

@@ -118,8 +118,7 @@ def _first_config(exp: Path, spec: Spec, task: str | None = None) -> dict:
 
 def _task(exp: Path, spec: Spec, name: str) -> tasks.Task:
     """The task with the space and training box its runs used."""
-    config = _first_config(exp, spec, name)
-    return tasks.spaced(name, config.get("space", "paper"), config.get("train_box", {}))
+    return tasks.of_run({**_first_config(exp, spec, name), "task": name})
 
 
 def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list[str]:

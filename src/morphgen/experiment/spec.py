@@ -19,6 +19,7 @@ from morphgen.core.renames import SCORING_SETTINGS, SPEC_TABLES
 from morphgen.errors import ConfigError, PluginError
 from morphgen.presets import paper_comparisons
 from morphgen.scoring.episodes import MODES
+from morphgen.space.space import SPLITS
 from morphgen.store import (
     current_names,
     damaged_spec,
@@ -26,7 +27,6 @@ from morphgen.store import (
     run_path,
     warn_old,
 )
-from morphgen.tasks.base import SPLITS
 
 SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "scoring", "report")
 

@@ -8,6 +8,7 @@ of episodes, so a user's task runs in worker processes and Ray tasks too.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -92,6 +93,12 @@ def spaced(name: str, space: Any = "paper", train_box: dict[str, Any] | None = N
                 "a training range the space gives, never widens it; change one of them"
             )
     return task.with_train_box(train_box or {})
+
+
+def of_run(settings: Mapping[str, Any]) -> Task:
+    """The task a run's settings describe (``config.json``'s, a spec's): ``spaced`` over their space
+    and training box. The one reading of those keys, for the layers that hold settings as a dict."""
+    return spaced(settings["task"], settings.get("space", "paper"), settings.get("train_box", {}))
 
 
 for _env_id, _entry in _GYM_IDS.items():
