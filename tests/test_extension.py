@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 import pytest
-from configs import straight_and_resumed, tiny_run
+from helpers import straight_and_resumed, tiny_run
 
 import morphgen
 from morphgen import schedules, tasks

@@ -8,7 +8,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from configs import tiny_run
+from helpers import tiny_run
 
 import morphgen
 from morphgen import config as cfgmod

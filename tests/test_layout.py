@@ -193,3 +193,13 @@ def test_the_code_keeps_the_glossarys_rules_check_returns_nothing_and_no_name_sa
     assert not old_words, old_words
     set_grids = [name for name, _ in definitions if re.fullmatch(r"(validation|train|test)_grids?", name.split(":")[1])]
     assert not set_grids, f"names that call a set that may be a design a grid: {set_grids}"
+
+
+def test_the_tests_mirror_the_package_a_folder_per_package():
+    tests = ROOT / "tests"
+    packages = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").exists()} - {"presets"}
+    folders = {p.name for p in tests.iterdir() if p.is_dir() and p.name not in ("fixtures", "__pycache__")}
+    assert folders <= packages, f"test folders that are no package: {sorted(folders - packages)}"
+    assert all(list(folder.glob("test_*.py")) for folder in map(tests.joinpath, folders)), "an empty test folder"
+    names = [p.name for p in tests.rglob("test_*.py")]
+    assert len(names) == len(set(names)), "two test files of one name (pytest would refuse the second)"

@@ -4,7 +4,7 @@ import re
 
 import numpy as np
 import pytest
-from configs import tiny_run, tiny_spec
+from helpers import tiny_run, tiny_spec
 from PIL import Image
 
 import morphgen

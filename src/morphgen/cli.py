@@ -250,7 +250,7 @@ def _backend(parser: argparse.ArgumentParser, what: str, default: str | None = "
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's parser; its lists of names come from the registries, so they cannot drift."""
-    from morphgen import profiles, schedules, tasks, tracking
+    from morphgen import schedules, tasks, tracking
     from morphgen.optimizer import ALGORITHMS
 
     parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
@@ -259,7 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--task", help=", ".join(tasks.names()) + " (default bipedal)")
     tr.add_argument(
         "--profile",
-        help=f"{' or '.join(profiles.SETTINGS)}: whose bodies, network and validation (default gymnasium)",
+        help=f"{' or '.join(tasks.PROFILES)}: whose bodies, network and validation (default gymnasium)",
     )
     tr.add_argument("--schedule", help=", ".join(schedules.names()))
     tr.add_argument("--seed", type=int)

@@ -13,10 +13,10 @@ from typing import Any
 from morphgen import schedules, tasks
 from morphgen.core.checks import one_of
 
-# What each profile sets beside the tasks' own settings (Task.profiles, Task.profile_settings), with
-# the authors' file each comes from. A schedule entry applies only when that schedule is chosen.
+# What each profile of tasks.PROFILES sets beside the tasks' own settings (Task.profiles,
+# Task.profile_settings), with the authors' file each comes from ("gymnasium" sets nothing of its
+# own). A schedule entry applies only when that schedule is chosen.
 SETTINGS: dict[str, dict[str, Any]] = {
-    "gymnasium": {},
     "authors": {
         "controller.hidden_activation": "identity",  # nn.py: no activation on the hidden layer
         "controller.output_bias_input": math.tanh(1.0),  # nn.py: the bias unit is tanh(ones)
@@ -31,7 +31,7 @@ SETTINGS: dict[str, dict[str, Any]] = {
 def apply(data: dict[str, Any]) -> dict[str, Any]:
     """A copy of ``data`` with every setting its profile sets and ``data`` leaves out filled in."""
     profile = data.get("profile", "gymnasium")
-    one_of("profile", profile, tuple(SETTINGS))
+    one_of("profile", profile, tasks.PROFILES)
     out = {key: dict(value) if isinstance(value, dict) else value for key, value in data.items()}
     schedule = out.get("schedule", {})
     try:
@@ -43,7 +43,7 @@ def apply(data: dict[str, Any]) -> dict[str, Any]:
     except ValueError:
         task = None  # check() names the unknown task
     own = dict(task.profile_settings.get(profile, {})) if task else {}
-    for dotted, value in {**SETTINGS[profile], **own}.items():
+    for dotted, value in {**SETTINGS.get(profile, {}), **own}.items():
         section, *rest = dotted.split(".")
         if section == "schedule":
             if rest[0] != name:

@@ -15,7 +15,7 @@ import gymnasium as gym
 
 from morphgen.core.registry import Registry, check_call, load_entry
 from morphgen.errors import ConfigError, PluginError
-from morphgen.tasks.base import RENDERERS, Morphology, Param, Task
+from morphgen.tasks.base import PROFILES, RENDERERS, Morphology, Param, Task
 from morphgen.tasks.stepping import check_stepper
 
 MAX_EPISODE_STEPS = 1000
@@ -105,4 +105,15 @@ for _env_id, _entry in _GYM_IDS.items():
     if _env_id not in gym.registry:
         gym.register(id=_env_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS)
 
-__all__ = ["MAX_EPISODE_STEPS", "Morphology", "Param", "Task", "get", "names", "register", "spaced"]
+__all__ = [
+    "MAX_EPISODE_STEPS",
+    "PROFILES",
+    "Morphology",
+    "Param",
+    "Task",
+    "get",
+    "names",
+    "of_run",
+    "register",
+    "spaced",
+]

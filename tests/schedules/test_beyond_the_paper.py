@@ -3,7 +3,7 @@
 import numpy as np
 import pandas as pd
 import pytest
-from configs import straight_and_resumed, tiny_run
+from helpers import straight_and_resumed, tiny_run
 from scipy import stats
 
 from morphgen import config as cfgmod

@@ -14,7 +14,7 @@ from morphgen import tasks
 from morphgen.errors import ConfigError
 from morphgen.store import read_config
 
-PAPER = Path(__file__).parent / "fixtures" / "paper-space"
+PAPER = Path(__file__).parents[1] / "fixtures" / "paper-space"
 
 
 def _made_with():
@@ -409,7 +409,7 @@ def test_a_run_in_a_wider_space_resumes_to_what_a_straight_run_gives_and_keeps_i
 
 
 def test_the_spaces_page_lists_every_parameter_of_every_task():
-    text = (Path(__file__).parent.parent / "docs" / "spaces.md").read_text()
+    text = (Path(__file__).parents[2] / "docs" / "spaces.md").read_text()
     for name in tasks.names():
         for p in tasks.get(name).params:
             listed = f"`{p.name}`" in text or (

@@ -1,8 +1,15 @@
-"""Settings and helpers shared by the tests."""
+"""Settings and helpers shared by the tests: tiny runs and specs, the command's one-line answers, run
+directories made, snapshotted and trained in a subprocess to be killed."""
 
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pandas as pd
+
+import morphgen
+from morphgen.cli import main as cli_main
 
 
 def tiny_run(**extra) -> dict:
@@ -47,3 +54,40 @@ def straight_and_resumed(tmp_path, data: dict, stop: int):
     morphgen.train({**data, "generations": stop}, out=tmp_path / "resumed", progress=False)
     morphgen.train(resume=tmp_path / "resumed", generations=data["generations"], progress=False)
     return table(tmp_path / "straight"), table(tmp_path / "resumed")
+
+
+FLAGS = ["--max-steps", "30", "--popsize", "4", "--backend", "serial", "--quiet", "--checkpoint-every", "2"]
+
+
+def cli(capsys, *args):
+    code = cli_main(list(args))
+    return code, capsys.readouterr().err
+
+
+def run_dir(tmp_path, name="run", generations=4):
+    out = tmp_path / name
+    morphgen.train(tiny_run(generations=generations), out=out, progress=False)
+    return out
+
+
+def snapshot(path):
+    return {p.relative_to(path): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
+
+
+def spawn_train(out, generations=400, backend="serial"):
+    cmd = [sys.executable, "-m", "morphgen.cli", "train", "--out", str(out), "--generations", str(generations)]
+    cmd += ["--max-steps", "200", "--popsize", "6", "--backend", backend, "--quiet", "--checkpoint-every", "1"]
+    if backend == "processes":
+        cmd += ["--workers", "2"]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def wait_rows(out, n, proc, timeout=120):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        table = out / "generations.csv"
+        if (out / "checkpoint.json").exists() and table.exists() and len(table.read_text().splitlines()) > n:
+            return
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.2)
+    raise AssertionError("the run did not get going")

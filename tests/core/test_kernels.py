@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from configs import tiny_run
+from helpers import tiny_run
 
 import morphgen
 from morphgen.core import fixedmath, kernels

@@ -18,7 +18,7 @@ from morphgen.analysis import report
 from morphgen.cli import main as cli_main
 from morphgen.errors import ConfigError, ReproducibilityError
 
-OLD = Path(__file__).parent / "fixtures" / "pre-restructure"
+OLD = Path(__file__).parents[1] / "fixtures" / "pre-restructure"
 
 
 def test_an_old_run_directory_loads_and_resumes_to_what_a_straight_run_gives(tmp_path):

@@ -12,7 +12,7 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 import pytest
-from configs import table
+from helpers import table
 
 import morphgen
 from morphgen import tasks

@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pandas as pd
 import pytest
-from configs import tiny_spec
+from helpers import tiny_spec
 from PIL import Image
 from scipy import stats as sps
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from configs import table, tiny_spec
+from helpers import table, tiny_spec
 
 import morphgen
 from morphgen import experiment, store
@@ -263,7 +263,7 @@ def test_status_and_presets(tmp_path, capsys):
 def test_the_docs_spec_example_is_a_valid_experiment():
     import tomllib
 
-    page = (Path(__file__).parent.parent / "docs" / "experiments.md").read_text()
+    page = (Path(__file__).parents[2] / "docs" / "experiments.md").read_text()
     block = next(b.split("```", 1)[0] for b in page.split("```toml\n")[1:] if "[variants." in b)
     spec = experiment.spec_from_dict(tomllib.loads(block))
     assert spec.tasks == ["bipedal", "walker2d", "ant"] and len(spec.seeds) == 30

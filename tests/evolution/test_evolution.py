@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from configs import table, tiny_run
+from helpers import table, tiny_run
 
 import morphgen
 from morphgen import config as cfgmod
@@ -233,7 +233,7 @@ def test_cli_config_file_flags_and_set(tmp_path, capsys):
 
 
 def test_the_docs_toml_example_is_a_valid_config_that_trains(tmp_path):
-    page = (Path(__file__).parent.parent / "docs" / "training.md").read_text()
+    page = (Path(__file__).parents[2] / "docs" / "training.md").read_text()
     block = page.split("```toml\n", 1)[1].split("```", 1)[0]
     data = tomllib.loads(block)
     cfg = cfgmod.plan(data)

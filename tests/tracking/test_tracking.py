@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from configs import table, tiny_run, tiny_spec
+from helpers import table, tiny_run, tiny_spec
 
 import morphgen
 from morphgen import experiment, tracking
