@@ -307,7 +307,8 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str, a
     )
     both = " (the paper's claims are judged under both, labelled)" if criterion == "paper" else ""
     families = sorted(set(pairs["correction"])) if not pairs.empty else []
-    if families == [st.correction_of(1)]:
+    one_each = families == [st.correction_of(1)]  # one comparison per task and set: nothing to correct
+    if one_each:
         holm = "p_holm beside it is uncorrected (one comparison per task and set: nothing to correct)"
     else:
         holm = "Holm-corrected p over the pairs of each task and set beside it (correction says per row)"
@@ -319,11 +320,7 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str, a
         if criterion == "paper"
         else (
             f"Stars: Holm-corrected {st.TEST_METHOD} over the pairs of a task and set, * p < 0.05, ** p < 0.01"
-            + (
-                " (one comparison per task and set: uncorrected, nothing to correct)."
-                if families == [st.correction_of(1)]
-                else "."
-            )
+            + (" (one comparison per task and set: uncorrected, nothing to correct)." if one_each else ".")
         ),
         f"Intervals: percentile bootstrap, {st.RESAMPLES:,} resamples; none below {st.MIN_RUNS_FOR_INTERVAL} runs.",
     ]
@@ -592,7 +589,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
         arms = figures.bandit_arms(st.arm_frequencies(arm_counts, len(task.validation_set())), task, out)
         if arms is not None:
             images.append((f"{task_name}: how often the bandit chose each morphology", arms))
-        film = _filmstrip(exp, spec, shown_summary, shown_scores, task, out, problems)
+        film = _filmstrip(exp, shown_summary, runs, task, out, problems)
         if film is not None:
             images.append(film)
         if not generations.empty:
@@ -631,19 +628,16 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     return write_page(Page(spec.name, status, problems, answers, sections, images, spec.to_dict(), versions), out)
 
 
-def _filmstrip(
-    exp: Path, spec: Spec, summary: pd.DataFrame, scores: pd.DataFrame, task: tasks.Task, out: Path, notes: list[str]
-):
-    """The best variant's generalist (its run closest to the variant's median, each run scored by the
-    spec's aggregate) on one training and one test morphology; None, with a line in ``notes`` saying
-    why, where it cannot be made."""
+def _filmstrip(exp: Path, summary: pd.DataFrame, runs: pd.DataFrame, task: tasks.Task, out: Path, notes: list[str]):
+    """The best variant's generalist (its run closest to the variant's median over all scored
+    morphologies, each run's value the summary's, ``runs``) on one training and one test morphology;
+    None, with a line in ``notes`` saying why, where it cannot be made."""
     from morphgen import render
 
     cell = summary[(summary["task"] == task.name) & (summary["set"] == "all")]
     best = cell.sort_values("median").iloc[0]
-    cell_scores = scores[(scores["task"] == task.name) & (scores["variant"] == best.variant)]
-    per_morphology = cell_scores.groupby(["seed", "morph_index"])["score"].mean()
-    per_seed = per_morphology.groupby("seed").agg(spec.report["aggregate"])  # each run as the summary scores it
+    mine = (runs["task"] == task.name) & (runs["variant"] == best.variant) & (runs["set"] == "all")
+    per_seed = runs[mine].set_index("seed")["score"]
     seed = (per_seed - best["median"]).abs().idxmin()
     train, test = task.train_set(), task.test_set()
     morphs = [train[len(train) // 2], test[0]]

@@ -298,8 +298,6 @@ def cell_text(value: object, column: str = "") -> str:
     if isinstance(value, float | np.floating):
         if column in P_COLUMNS:
             return format_p(float(value))
-        if np.isinf(value):
-            return "inf" if value > 0 else "-inf"
         if value != 0 and round(float(value), 2) == 0:
             return f"{float(value):.1g}"  # -0.004, not "-0.00": a small number keeps its sign and size
         return f"{float(value) + 0.0:.2f}"  # + 0.0: a negative zero prints as 0.00
