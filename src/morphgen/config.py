@@ -282,7 +282,7 @@ def check(cfg: RunConfig) -> None:
         if not isinstance(bounds, list | tuple) or len(bounds) != 2:
             raise ConfigError(f"train_box.{key} must be [low, high], got {bounds!r}")
     try:
-        task = tasks.spaced(cfg.task, cfg.space, cfg.train_box)
+        task = cfg.spaced  # resolved here once: the controller's check below and the plan reuse it
         schedules.make(
             cfg.schedule.name, task.train_low, task.train_high, task.validation_set(), **cfg.schedule.settings
         )
@@ -385,13 +385,12 @@ def flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def _resolved(cfg: RunConfig) -> RunConfig:
     """``cfg`` (checked) with the per-task and computed defaults filled in and the schedule name canonical."""
-    task = tasks.get(cfg.task)
-    generations = cfg.generations if cfg.generations is not None else task.generations
+    spaced = cfg.spaced  # resolved by check already
+    generations = cfg.generations if cfg.generations is not None else spaced.generations
     settings = {**schedules.default_settings(cfg.schedule.name), **cfg.schedule.settings}
     if settings.get("horizon", 0) is None:
         settings["horizon"] = generations
     n = controller_of(cfg).n_weights
-    spaced = tasks.spaced(cfg.task, cfg.space, cfg.train_box)
     out = dataclasses.replace(
         cfg,
         generations=generations,
@@ -399,7 +398,7 @@ def _resolved(cfg: RunConfig) -> RunConfig:
         optimizer=dataclasses.replace(
             cfg.optimizer,
             popsize=cfg.optimizer.popsize or default_popsize(n),
-            stdev_init=cfg.optimizer.stdev_init or task.stdev_init,
+            stdev_init=cfg.optimizer.stdev_init or spaced.stdev_init,
         ),
         space=cfg.space if cfg.space == "paper" else spaced.space_table(),
         train_box={p.name: list(p.train) for p in spaced.varied},

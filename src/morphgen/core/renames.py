@@ -24,8 +24,8 @@ SCORING_SETTINGS = {"scoring": "modes"}
 """The settings of a spec's [scoring] table."""
 
 SCORE_COLUMNS = {"scoring": "mode"}
-"""The columns of ``scores.csv`` (and of the report's tables read back): the scoring mode's column
-was ``scoring``; a file written so is read as today's, and written anew under today's names."""
+"""The columns of ``scores.csv``: the scoring mode's column was ``scoring``; a file written so is
+read as today's, and written anew under today's names."""
 
 FINGERPRINT_TABLES = {"rollout": "evaluation"}
 """Today's table name: the name a checkpoint's config fingerprint hashes it under. The fingerprint is
@@ -132,6 +132,9 @@ class _MovedModules(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     """Finds each old module name of ``MODULE_RENAMES`` and loads it as its new module, the same object
     (so one module's state is never loaded twice), warning once per name."""
 
+    def __init__(self) -> None:
+        self._own_specs: dict[str, importlib.machinery.ModuleSpec] = {}
+
     def find_spec(self, name: str, path: Any = None, target: Any = None) -> importlib.machinery.ModuleSpec | None:
         if name not in MODULE_RENAMES:
             return None
@@ -141,11 +144,11 @@ class _MovedModules(importlib.abc.MetaPathFinder, importlib.abc.Loader):
         new = MODULE_RENAMES[spec.name]
         warnings.warn(f"module {spec.name} is now {new}", DeprecationWarning, stacklevel=2)
         module = importlib.import_module(new)
-        self._own_spec = module.__spec__  # the import system sets the old name's spec on it next
+        self._own_specs[spec.name] = module.__spec__  # the import system sets the old name's on it next
         return module
 
     def exec_module(self, module: ModuleType) -> None:
-        module.__spec__ = self._own_spec
+        module.__spec__ = self._own_specs.pop(module.__spec__.name)  # keyed by name: imports may nest
 
 
 def install_module_renames() -> None:

@@ -48,10 +48,11 @@ def score_experiment(
     run = ScoredRun.of(config, config["schedule"]["name"], target)
     how = {"episodes": episodes or 1, "modes": ["fresh"], "split": "box"}
     scores = score_runs(target, [run], **how, **where)
-    state, done = run_state(target, config["generations"])
-    if scores.empty and state != "done":
-        raise RunDirError(
-            f"{target} is {state} ({done} of {config['generations']} generations), so it has no final generalist "
-            f"to score yet; finish it with `morphgen train --resume {target}`"
-        )
+    if scores.empty:
+        state, done = run_state(target, config["generations"])
+        if state != "done":
+            raise RunDirError(
+                f"{target} is {state} ({done} of {config['generations']} generations), so it has no final "
+                f"generalist to score yet; finish it with `morphgen train --resume {target}`"
+            )
     return scores

@@ -37,7 +37,7 @@ class ScoredRun:
 
     @property
     def task_obj(self) -> tasks.Task:
-        return tasks.of_run({"task": self.task, "space": self.space, "train_box": self.train_box})
+        return tasks.spaced(self.task, self.space, self.train_box)
 
     @property
     def key(self) -> tuple[str, str, int]:
