@@ -3,6 +3,10 @@ tier, which still runs code of every module of the package. Markers: ``slow`` (w
 subprocesses under faults), ``ray`` (starts a Ray cluster), ``render`` (simulator renderers), ``kernels``
 (math-kernel checks, most in subprocesses). After the suite, the quick tests' time is printed.
 
+The tests run on every core (pytest-xdist, ``-n auto`` in pyproject.toml), the slow ones first;
+the tests that start a Ray cluster run one after another on one worker, so that two clusters never
+start at once.
+
 ``pytest -m "not slow" --touched`` checks the quick tier's reach: it traces which modules' functions
 the quick tests call and fails naming any module none of them ran. It is an option, not the default,
 because tracing slows every test it watches (by a sixth or so here)."""
@@ -84,9 +88,21 @@ def _whole_quick_tier(config: pytest.Config) -> bool:
     )
 
 
+@pytest.hookimpl(tryfirst=True)
 def pytest_configure(config: pytest.Config) -> None:
-    if config.getoption("touched") and not _whole_quick_tier(config):
-        raise pytest.UsageError("--touched judges the whole quick tier: run it without paths, -k or -x")
+    if config.getoption("touched"):
+        if not _whole_quick_tier(config):
+            raise pytest.UsageError("--touched judges the whole quick tier: run it without paths, -k or -x")
+        config.option.numprocesses, config.option.dist = 0, "no"  # the tracer sees this process only
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The slow tests first, so that no worker is left with a long test once the rest are done; the
+    Ray tests on one worker."""
+    items.sort(key=lambda item: "slow" not in item.keywords)
+    for item in items:
+        if "ray" in item.keywords:
+            item.add_marker(pytest.mark.xdist_group("ray"))
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:

@@ -1,8 +1,11 @@
 """Settings and helpers shared by the tests: tiny runs and specs, the command's one-line answers, run
 directories made, snapshotted and trained in a subprocess to be killed."""
 
+import atexit
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -64,9 +67,19 @@ def cli(capsys, *args):
     return code, capsys.readouterr().err
 
 
+_TRAINED: dict[int, Path] = {}
+
+
 def run_dir(tmp_path, name="run", generations=4):
+    """A finished ``tiny_run`` of ``generations`` in ``tmp_path/name``, for a test to read or damage:
+    trained once per test process and length, then copied (a run directory names no path of its own)."""
+    if generations not in _TRAINED:
+        cache = Path(tempfile.mkdtemp(prefix="morphgen-tests-"))
+        atexit.register(shutil.rmtree, cache, ignore_errors=True)
+        morphgen.train(tiny_run(generations=generations), out=cache / "run", progress=False)
+        _TRAINED[generations] = cache / "run"
     out = tmp_path / name
-    morphgen.train(tiny_run(generations=generations), out=out, progress=False)
+    shutil.copytree(_TRAINED[generations], out)
     return out
 
 

@@ -195,12 +195,12 @@ def test_scoring_an_unfinished_run_says_why_nothing_was_scored(tmp_path, capsys)
 
 
 def test_render_refuses_weights_that_are_not_the_networks(tmp_path):
-    from morphgen import render
+    from morphgen import videos
 
     with pytest.raises(ConfigError, match="weights must be 584 finite numbers .the bipedal network's., got shape .3,"):
-        render.render(np.zeros(3), [[8, 34]], out=tmp_path / "a.gif", task="bipedal", steps=2)
+        videos.render(np.zeros(3), [[8, 34]], out=tmp_path / "a.gif", task="bipedal", steps=2)
     with pytest.raises(ConfigError, match="with values that are not finite"):
-        render.render(np.full(584, np.nan), [[8, 34]], out=tmp_path / "a.gif", task="bipedal", steps=2)
+        videos.render(np.full(584, np.nan), [[8, 34]], out=tmp_path / "a.gif", task="bipedal", steps=2)
 
 
 def test_backend_takes_the_registrys_names_in_every_command_with_one_error_for_a_wrong_one(tmp_path, capsys):

@@ -8,6 +8,8 @@ importing the package stays cheap. It also pins the math kernels torch and MKL w
 
 from __future__ import annotations
 
+from typing import Any
+
 from morphgen.core import kernels, lazy, renames
 
 kernels.pin()
@@ -23,9 +25,14 @@ _HOMES = {
     "train": "evolution.training",
     "load_run": "store",
     "load_experiment": "experiment",
-    "render": "render",  # the module, callable as its render()
 }
+_attribute = lazy.attributes(__name__, _HOMES)
 
-__getattr__ = lazy.attributes(__name__, _HOMES)
+
+def __getattr__(name: str) -> Any:
+    if name == "render":  # morphgen.videos.render, called; until 0.3.0 also the old module's names
+        return renames.called_module("morphgen.render")
+    return _attribute(name)
+
 
 __all__ = ["__version__", "load_experiment", "load_run", "render", "tasks", "train"]

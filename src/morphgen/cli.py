@@ -42,41 +42,21 @@ def _parse_value(text: str) -> Any:
         return text
 
 
-def _config_file(path: str) -> dict[str, Any]:
-    """A ``--config`` file's settings under today's names: each source is translated on its own, so
-    an old name in the file and the flags' new ones never count as one source giving both."""
-    from morphgen import config as cfgmod
-    from morphgen.store import current_names, warn_old
-
-    found: list[str] = []
-    try:
-        data = current_names(cfgmod.load_toml(path), found=found)
-    except ConfigError as exc:
-        raise ConfigError(f"config file {path}: {exc}") from None
-    warn_old(f"config file {path}", found)
-    return data
-
-
-def _sets(items: list[str]) -> list[tuple[str, Any]]:
-    """``--set KEY=VALUE`` items as (dotted key under today's names, value)."""
-    from morphgen.store import current_keys, warn_old
-
-    pairs = []
+def _sets(items: list[str]) -> dict[str, Any]:
+    """``--set KEY=VALUE`` items as {dotted key: value}, in the order given."""
+    out: dict[str, Any] = {}
     for item in items:
         key, sep, text = item.partition("=")
         if not sep:
             raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
-        pairs.append((key.strip(), _parse_value(text.strip())))
-    found: list[str] = []
-    keys = current_keys([key for key, _ in pairs], where="--set ", found=found)
-    warn_old("command line", found)
-    return [(key, value) for key, (_, value) in zip(keys, pairs, strict=True)]
+        out[key.strip()] = _parse_value(text.strip())
+    return out
 
 
 def _train(args: argparse.Namespace) -> int:
     from morphgen import config as cfgmod
     from morphgen import tracking
-    from morphgen.evolution.training import train
+    from morphgen.evolution import training
 
     if args.resume:
         allowed = ("generations", *cfgmod.PLACEMENT)
@@ -86,13 +66,12 @@ def _train(args: argparse.Namespace) -> int:
                 "--resume takes only --generations, --backend, --workers, --ray-address and --accept-kernel-change; "
                 f"drop {' '.join(given) or '--config/--set/--out'}"
             )
-        placement = {key: getattr(args, key) for key in cfgmod.PLACEMENT if getattr(args, key) is not None}
-        summary = train(
-            resume=args.resume,
+        summary = training.resume_run(
+            args.resume,
+            placement={key: getattr(args, key) for key in cfgmod.PLACEMENT if getattr(args, key) is not None},
             generations=args.generations,
-            rollout=placement,
-            progress=not args.quiet,
             accept_kernel_change=args.accept_kernel_change,
+            progress=not args.quiet,
             track=tracking.settings(args.track, "--track"),
         )
     else:
@@ -100,17 +79,19 @@ def _train(args: argparse.Namespace) -> int:
             raise ConfigError("--out DIR is required (or --resume DIR)")
         if args.accept_kernel_change:
             raise ConfigError("--accept-kernel-change goes with --resume DIR (a new run has no kernels to change)")
-        data = _config_file(args.config) if args.config else {}
-        for flag, key in _FLAGS.items():
-            value = getattr(args, flag)
-            if value is not None:
-                cfgmod.set_dotted(data, key, value)
-        for key, value in _sets(args.set):
-            cfgmod.set_dotted(data, key, value)
+        flags = {key: getattr(args, flag) for flag, key in _FLAGS.items() if getattr(args, flag) is not None}
         if args.track:  # the tracker; where and under which group stay the file's and --set's
-            cfgmod.set_dotted(data, "tracking.tracker", args.track)
-        data, track = tracking.split(data, "")
-        summary = train(cfgmod.plan(data), out=args.out, force=args.force, progress=not args.quiet, track=track)
+            flags["tracking.tracker"] = args.track
+        given = [args.config] if args.config else []
+        data, track = tracking.split(
+            cfgmod.layered(
+                *given, cfgmod.Source("command line", flags), cfgmod.Source("command line", _sets(args.set))
+            ),
+            "",
+        )
+        summary = training.start_run(
+            cfgmod.plan(data), args.out, force=args.force, progress=not args.quiet, track=track
+        )
     print(summary.line())
     return 0
 
@@ -211,7 +192,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _render(args: argparse.Namespace) -> int:
-    from morphgen import render
+    from morphgen import videos
 
     if args.morphology and args.grid:
         raise ConfigError("give --morphology or --grid, not both")
@@ -221,7 +202,7 @@ def _render(args: argparse.Namespace) -> int:
             morphologies = [[float(v) for v in m.split(",")] for m in args.morphology]
         except ValueError:
             raise ConfigError(f"--morphology takes numbers like 8,34; got {args.morphology!r}") from None
-    clip = render.render(
+    clip = videos.render(
         args.run,
         morphologies,
         out=args.out,

@@ -14,6 +14,7 @@ import contextvars
 import copy
 import dataclasses
 import json
+import os
 import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -23,7 +24,7 @@ from typing import Any
 from morphgen import profiles, schedules, tasks
 from morphgen.controller import Controller
 from morphgen.core.checks import int_at_least, one_of, positive
-from morphgen.core.renames import current_names, renamed_attribute
+from morphgen.core.renames import current_keys, renamed_attribute, warn_old
 from morphgen.core.seeds import VALIDATION_SEEDS
 from morphgen.errors import ConfigError, PluginError
 from morphgen.optimizer import check_name, check_options, check_size, default_popsize
@@ -146,17 +147,32 @@ def _making() -> Iterator[None]:
         _PLANNING.reset(token)
 
 
-def plan(data: dict[str, Any] | RunConfig) -> RunConfig:
-    """The run's plan from its settings as nested dicts (a TOML file, ``--set``, flags, keywords, a
-    spec's run and variant, a ``config.json``), old names read as today's: checked, then resolved.
-    A RunConfig is a plan already, and is returned as it is."""
-    if isinstance(data, RunConfig):
-        return data
-    data = current_names(data)
+@dataclass(frozen=True)
+class Source:
+    """Settings from one place, under that place's names: ``origin`` names the place in the one
+    warning its old names earn ("config file run.toml", "command line"). Keys may be dotted
+    (``optimizer.popsize``), as flags and ``--set`` give them."""
+
+    origin: str
+    settings: dict[str, Any]
+
+
+Layer = Source | dict[str, Any] | str | os.PathLike | RunConfig
+"""One source of settings for ``plan``: a Source; a dict (stored settings, read quietly); a TOML
+file's path (``--config``); a RunConfig (its settings)."""
+
+
+def plan(*layers: Layer) -> RunConfig:
+    """The run's plan from its settings, laid over each other in the order given (a file, then
+    flags, then ``--set``; a config, then keywords; a spec's run, then its variant), each read under
+    today's names on its own: checked, then resolved. A RunConfig alone is a plan already, and is
+    returned as it is, as is one with only empty layers beside it."""
+    given = [layer for layer in layers if not isinstance(layer, Source | dict) or _settings(layer)]
+    if len(given) == 1 and isinstance(given[0], RunConfig):
+        return given[0]
+    data = layered(*layers)
     top = {f.name for f in dataclasses.fields(RunConfig)}
     _reject_unknown(data, top, "the top level")
-    if isinstance(data.get("schedule"), str):
-        data["schedule"] = {"name": data["schedule"]}
     data = profiles.apply(data)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
@@ -170,6 +186,44 @@ def plan(data: dict[str, Any] | RunConfig) -> RunConfig:
         given = RunConfig(**kwargs)
         check(given)
         return _resolved(given)
+
+
+def layered(*layers: Layer) -> dict[str, Any]:
+    """The settings of ``layers`` as one dict of nested tables: each layer under today's names on its
+    own (an old name in one and the new in another is fine), laid over the ones before it, a dotted
+    key or a schedule's name as ``set_dotted`` sets it, a table as ``merge`` lays it."""
+    out: dict[str, Any] = {}
+    for layer in layers:
+        for key, value in _current(layer).items():
+            if "." in key or (key == "schedule" and isinstance(value, str)):
+                set_dotted(out, key if "." in key else "schedule.name", copy.deepcopy(value))
+            else:
+                merge(out, {key: value})
+    return out
+
+
+def _settings(layer: Source | dict[str, Any]) -> dict[str, Any]:
+    settings = layer.settings if isinstance(layer, Source) else layer
+    if not isinstance(settings, dict):
+        raise ConfigError(f"settings must be a table of settings, got {settings!r}")
+    return settings
+
+
+def _current(layer: Layer) -> dict[str, Any]:
+    """One layer's settings under today's names, warning once for the old names a user's source used."""
+    if isinstance(layer, RunConfig):
+        return layer.to_dict()
+    if isinstance(layer, str | os.PathLike):
+        layer = Source(f"config file {layer}", load_toml(layer))
+    source = layer if isinstance(layer, Source) else Source("", _settings(layer))
+    found: list[str] = []
+    try:
+        keys = current_keys(list(source.settings), found=found)
+    except ConfigError as exc:
+        raise ConfigError(f"{source.origin}: {exc}" if source.origin else str(exc)) from None
+    if source.origin:
+        warn_old(source.origin, found)
+    return dict(zip(keys, source.settings.values(), strict=True))
 
 
 def derived(cfg: RunConfig, *, seed: int | None = None, placement: dict[str, Any] | None = None) -> RunConfig:

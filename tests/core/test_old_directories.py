@@ -114,7 +114,7 @@ PLACEMENTS = [
 @pytest.mark.parametrize(("flags", "placement"), PLACEMENTS, ids=lambda v: " ".join(v) if isinstance(v, list) else "")
 def test_an_old_name_in_one_source_combines_with_every_placement_flag(tmp_path, monkeypatch, source, flags, placement):
     built = []
-    monkeypatch.setattr("morphgen.evolution.training.train", lambda cfg, **kw: built.append(cfg) or _Done())
+    monkeypatch.setattr("morphgen.evolution.training.start_run", lambda cfg, out, **kw: built.append(cfg) or _Done())
     (tmp_path / "old.toml").write_text(OLD_FILE)
     old = ["--config", str(tmp_path / "old.toml")] if source == "config file" else ["--set", "evaluation.max_steps=20"]
     assert cli_main(["train", "--task", "bipedal", *old, *flags, "--out", str(tmp_path / "run")]) == 0
@@ -134,7 +134,7 @@ def test_one_source_giving_both_names_is_refused_naming_the_source(tmp_path, cap
     assert cli_main(["train", "--config", str(tmp_path / "both.toml"), "--out", out]) == 2
     assert f"config file {tmp_path / 'both.toml'}: evaluation and rollout" in capsys.readouterr().err
     assert cli_main(["train", "--set", "evaluation.max_steps=5", "--set", "rollout.backend=serial", "--out", out]) == 2
-    assert "--set evaluation and --set rollout name the same settings" in capsys.readouterr().err
+    assert "command line: evaluation and rollout name the same settings" in capsys.readouterr().err
     with pytest.raises(ConfigError, match="evaluation and rollout name the same settings"):
         morphgen.train({"rollout": {}, "evaluation": {}}, out=out)
     with pytest.raises(ConfigError, match="evaluation and rollout name the same settings"):
@@ -303,17 +303,26 @@ def test_run_stores_drop_replaced_is_confirm_start_for_a_release_with_a_warning(
 def test_old_setting_names_warn_once_per_source_naming_the_new_one_and_old_directories_read_quietly(tmp_path):
     import warnings
 
-    from morphgen import cli
-    from morphgen.evolution import training
-
     old_file = tmp_path / "old.toml"
     old_file.write_text('task = "bipedal"\n[evaluation]\nmax_steps = 20\n')
     with pytest.warns(FutureWarning, match=r"config file .*old.toml: evaluation is now rollout \(the old names"):
-        assert "rollout" in cli._config_file(str(old_file))
-    with pytest.warns(FutureWarning, match=r"command line: --set evaluation is now --set rollout"):
-        assert cli._sets(["evaluation.max_steps=20"]) == [("rollout.max_steps", 20)]
+        assert cfgmod.layered(old_file)["rollout"] == {"max_steps": 20}
+    with pytest.warns(FutureWarning, match=r"command line: evaluation is now rollout") as said:
+        data = cfgmod.layered(
+            old_file, {"rollout.workers": 1}, cfgmod.Source("command line", {"evaluation.max_steps": 9})
+        )
+    assert data["rollout"] == {"max_steps": 9, "workers": 1}, "each source under today's names on its own"
+    assert len([w for w in said if issubclass(w.category, FutureWarning)]) == 2, "one warning per source"
+    with pytest.raises(ConfigError, match="command line: evaluation and rollout name the same settings"):
+        cfgmod.layered(cfgmod.Source("command line", {"evaluation.max_steps": 9, "rollout.workers": 1}))
     with pytest.warns(FutureWarning, match=r"train\(config=...\): evaluation is now rollout"):
-        training._build({"task": "bipedal", "evaluation": {"max_steps": 20}}, {}, 2)
+        morphgen.train(
+            {"task": "bipedal", "evaluation": {"max_steps": 20}},
+            rollout={"backend": "serial"},
+            out=tmp_path / "r",
+            generations=1,
+            progress=False,
+        )
     spec = {
         "name": "x", "tasks": ["bipedal"], "seeds": 1, "run": {"evaluation": {"max_steps": 20}},
         "variants": {"r": {"schedule": "random", "evaluation": {"max_steps": 20}}}, "scoring": {"scoring": ["fresh"]},

@@ -130,7 +130,8 @@ def test_a_run_process_stopped_between_runs_leaves_nothing_for_the_resource_trac
 
 @pytest.mark.slow
 def test_ctrl_c_sigterm_and_sigkill_mid_grid_then_rerun_equal_straight_runs_scoring_every_episode_once(tmp_path):
-    spec_path = write_spec(tmp_path / "tiny.toml", {**TINY, "run": {**TINY["run"], "generations": 5}})
+    # one seed of each variant: two runs, trained side by side (--jobs 2), are what a stop interrupts
+    spec_path = write_spec(tmp_path / "tiny.toml", {**TINY, "seeds": [1], "run": {**TINY["run"], "generations": 5}})
     exp = tmp_path / "exp"
     cmd = [sys.executable, "-m", "morphgen.cli", "experiment", "run", str(spec_path), "--out", str(exp), "--jobs", "2"]
     for sig, code, checkpoint in ((signal.SIGINT, 130, 1), (signal.SIGTERM, 143, 2)):
@@ -158,7 +159,7 @@ def test_ctrl_c_sigterm_and_sigkill_mid_grid_then_rerun_equal_straight_runs_scor
     scores = loaded.scores
     keys = ["task", "variant", "seed", "set", "morph_index", "episode"]
     assert not scores.duplicated(keys).any()
-    assert len(scores) == 2 * 2 * (36 + 64)
+    assert len(scores) == 2 * 1 * (36 + 64)
     assert set(scores["set"]) == {"train", "test"} and set(scores["schedule"]) == {"random", "bandit"}
     assert {"leg_width", "leg_height", "score", "steps"} <= set(scores.columns)
     assert loaded.run("bipedal", "random", 1).config["seed"] == 1

@@ -632,7 +632,7 @@ def _filmstrip(exp: Path, summary: pd.DataFrame, runs: pd.DataFrame, task: tasks
     """The best variant's generalist (its run closest to the variant's median over all scored
     morphologies, each run's value the summary's, ``runs``) on one training and one test morphology;
     None, with a line in ``notes`` saying why, where it cannot be made."""
-    from morphgen import render
+    from morphgen import videos
 
     cell = summary[(summary["task"] == task.name) & (summary["set"] == "all")]
     best = cell.sort_values("median").iloc[0]
@@ -643,7 +643,7 @@ def _filmstrip(exp: Path, summary: pd.DataFrame, runs: pd.DataFrame, task: tasks
     morphs = [train[len(train) // 2], test[0]]
     run = run_path(task.name, best.variant, seed)
     try:
-        path = render.filmstrip(exp / run, morphs, out / f"film-{task.name}.png")
+        path = videos.filmstrip(exp / run, morphs, out / f"film-{task.name}.png")
     except (RenderUnavailable, RunDirError) as exc:
         notes.append(f"No filmstrip of {task.name} ({best.variant}, seed {seed}): {exc}")
         return None

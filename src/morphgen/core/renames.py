@@ -122,10 +122,44 @@ MODULE_RENAMES = {
     "morphgen.training": "morphgen.evolution.training",
     "morphgen.decomposition": "morphgen.space.decomposition",
     "morphgen.tasks.designs": "morphgen.space.designs",
+    "morphgen.render": "morphgen.videos",
 }
 """Modules moved into the layer folders since 0.1.0, old: new; ``import`` of an old one gives the new
 module itself, with a DeprecationWarning, for one release (CHANGELOG.md). ``morphgen.evolution``, a
 module before, is the evolution package: its ``Trainer`` and ``fingerprint`` load from it still."""
+
+CALLED_MODULES = {"morphgen.render": "render"}
+"""Old module names that were also, called, a function of their module: ``morphgen.render(...)``
+was the module ``morphgen.render`` called as its ``render``. The package's attribute, and the old
+module name imported, is one object that is both (``called_module``), so each old use still works."""
+
+
+class _CalledModule(ModuleType):
+    """A moved module under its old name that is also, called, one of its functions: the call is
+    today's API; its other names are the old module's, each read with a DeprecationWarning."""
+
+    def __init__(self, old: str, module: ModuleType, function: str) -> None:
+        super().__init__(old, module.__doc__)
+        self._module, self._function = module, function
+
+    def __getattr__(self, name: str) -> Any:
+        if not name.startswith("__"):
+            new = self._module.__name__
+            warnings.warn(f"{self.__name__}.{name} is now {new}.{name}", DeprecationWarning, stacklevel=2)
+        return getattr(self._module, name)
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return getattr(self._module, self._function)(*args, **kwargs)
+
+
+_CALLED: dict[str, _CalledModule] = {}
+
+
+def called_module(old: str) -> ModuleType:
+    """The one object that is the old module ``old`` of ``CALLED_MODULES``, callable as its function."""
+    if old not in _CALLED:
+        _CALLED[old] = _CalledModule(old, importlib.import_module(MODULE_RENAMES[old]), CALLED_MODULES[old])
+    return _CALLED[old]
 
 
 class _MovedModules(importlib.abc.MetaPathFinder, importlib.abc.Loader):
@@ -144,11 +178,14 @@ class _MovedModules(importlib.abc.MetaPathFinder, importlib.abc.Loader):
         new = MODULE_RENAMES[spec.name]
         warnings.warn(f"module {spec.name} is now {new}", DeprecationWarning, stacklevel=2)
         module = importlib.import_module(new)
+        if spec.name in CALLED_MODULES:
+            return called_module(spec.name)
         self._own_specs[spec.name] = module.__spec__  # the import system sets the old name's on it next
         return module
 
     def exec_module(self, module: ModuleType) -> None:
-        module.__spec__ = self._own_specs.pop(module.__spec__.name)  # keyed by name: imports may nest
+        if not isinstance(module, _CalledModule):
+            module.__spec__ = self._own_specs.pop(module.__spec__.name)  # keyed by name: imports may nest
 
 
 def install_module_renames() -> None:

@@ -20,7 +20,7 @@ from morphgen.core.stopping import stop_on_signals
 from morphgen.errors import ConfigError, RunDirError, Stopped
 from morphgen.evolution.trainer import Trainer
 from morphgen.rollout import backends
-from morphgen.store import RunLock, RunStore, current_names, read_config, run_settings, warn_old
+from morphgen.store import RunLock, RunStore, read_config, run_settings
 
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
 
@@ -75,9 +75,6 @@ def train(
     ``track``: "mlflow", "tensorboard" or a ``[tracking]`` table, to watch the run live
     (``morphgen.tracking``; a config's own ``[tracking]`` otherwise); it changes nothing of the run.
     """
-    found: list[str] = []
-    overrides = current_names(overrides, found=found)
-    warn_old("train() keywords", found)
     for name, value in (("out", out), ("resume", resume)):
         if value is not None and not isinstance(value, str | os.PathLike):
             raise ConfigError(f"{name} must be a directory path (str or Path), got {value!r}")
@@ -95,7 +92,11 @@ def train(
         if out is None:
             raise ConfigError("out: a run directory is required (or resume=DIR)")
         RunStore(Path(out)).recover_replaced()  # a run an interrupted --force replaced is put back first
-        return start_run(_build(config, overrides, generations), out, force=force, progress=progress, track=asked)
+        given = cfgmod.Source("train(config=...)", config) if isinstance(config, dict) else config
+        more = {} if generations is None else {"generations": generations}
+        plan = cfgmod.plan(given or {}, cfgmod.Source("train() keywords", overrides), more)
+        return start_run(plan, out, force=force, progress=progress, track=asked)
+    overrides = cfgmod.layered(cfgmod.Source("train() keywords", overrides))
     if config is not None or out is not None or set(overrides) - {"rollout"}:
         raise ConfigError("resume takes only the run directory, generations and where episodes run")
     return resume_run(
@@ -114,9 +115,10 @@ def start_run(
     *,
     force: bool = False,
     progress: bool = True,
-    track: tracking.Tracked | None = None,
+    track: Any = None,
 ) -> Summary:
-    """A new run of the plan ``cfg`` in ``out`` (replacing the run there with ``force``)."""
+    """A new run of the plan ``cfg`` in ``out`` (replacing the run there with ``force``), watched live
+    if ``track`` names a tracker (anything ``tracking.tracked`` takes)."""
     store = RunStore(Path(out))
     store.recover_replaced()
     store.refuse_existing(force)
@@ -127,7 +129,7 @@ def start_run(
         lock.acquire()
         store.record_sets(trainer.task.sets_csv(), trainer.task.designs_csv())
 
-    return _run(cfg, store, start, progress, track, new=True)
+    return _run(cfg, store, start, progress, tracking.tracked(track), new=True)
 
 
 def resume_run(
@@ -137,7 +139,7 @@ def resume_run(
     generations: int | None = None,
     accept_kernel_change: bool = False,
     progress: bool = True,
-    track: tracking.Tracked | None = None,
+    track: Any = None,
 ) -> Summary:
     """The run in ``path`` continued from its newest checkpoint (to ``generations``, where episodes
     run as ``placement`` says), under this machine's kernels only if they are the run's or accepted."""
@@ -173,7 +175,7 @@ def resume_run(
             records[kernels.SCORED_WITH] = previous[kernels.SCORED_WITH]
         store.write_config({**_stored(cfg, here), **records})
 
-    return _run(cfg, store, start, progress, track, new=False)
+    return _run(cfg, store, start, progress, tracking.tracked(track), new=False)
 
 
 def _pinned_record() -> dict[str, Any]:
@@ -234,25 +236,6 @@ def _stopped_message(trainer: Trainer | None, store: RunStore, new: bool) -> str
     found = store.load_checkpoint()
     generation = 0 if found is None else found[0]
     return f"stopped at generation {generation}; continue with `morphgen train --resume {store.path}`"
-
-
-def _build(config: Any, overrides: dict[str, Any], generations: int | None) -> cfgmod.RunConfig:
-    """The config ``train`` was given, with its keyword overrides laid over it table by table; each of
-    the two is under today's names on its own (an old name in one and the new in the other is fine).
-    A plan (RunConfig) with nothing laid over it is taken as it is."""
-    if isinstance(config, cfgmod.RunConfig) and not overrides and generations is None:
-        return config
-    found: list[str] = []
-    data = config.to_dict() if isinstance(config, cfgmod.RunConfig) else current_names(dict(config or {}), found=found)
-    warn_old("train(config=...)", found)
-    for key, value in overrides.items():
-        if key == "schedule" and isinstance(value, str):
-            cfgmod.set_dotted(data, "schedule.name", value)
-        else:
-            cfgmod.merge(data, {key: value})
-    if generations is not None:
-        data["generations"] = generations
-    return cfgmod.plan(data)
 
 
 def _loop(trainer: Trainer, progress: bool, lock: RunLock, tracker: tracking.Guarded | None) -> Summary:

@@ -111,9 +111,7 @@ class Spec:
 
     def run_of(self, task: str, label: str, seed: int) -> RunSpec:
         """The run of ``task``, variant ``label`` and ``seed``: the spec's [run] with the variant's overrides."""
-        data = cfgmod.merge(copy.deepcopy(self.run), self.variants[label])
-        data.update(task=task, seed=seed)
-        return RunSpec(task, label, seed, data)
+        return RunSpec(task, label, seed, cfgmod.layered(self.run, self.variants[label], {"task": task, "seed": seed}))
 
 
 def presets() -> dict[str, str]:
@@ -221,7 +219,7 @@ def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()"
                 raise
             except ConfigError as exc:
                 try:  # whose setting it is: [run]'s own, or the variant's
-                    cfgmod.plan({**copy.deepcopy(spec.run), "task": task, "seed": spec.seeds[0]})
+                    cfgmod.plan(spec.run, {"task": task, "seed": spec.seeds[0]})
                 except ConfigError as of_run:
                     raise ConfigError(f"run on {task}: {of_run}") from None
                 raise ConfigError(f"variants.{label} on {task}: {exc}") from None

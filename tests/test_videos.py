@@ -1,6 +1,8 @@
 """Videos: real frames for every task, the episode the run scored, and clear errors that write nothing."""
 
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -8,14 +10,14 @@ from helpers import tiny_run, tiny_spec
 from PIL import Image
 
 import morphgen
-from morphgen import render, tasks
+from morphgen import tasks, videos
 from morphgen.cli import main as cli_main
 from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
 
 pytestmark = pytest.mark.render  # videos and filmstrips through the simulators' renderers
 
 try:
-    render.choose_gl()
+    videos.choose_gl()
     GL = True
 except RenderUnavailable:
     GL = False
@@ -38,7 +40,7 @@ def test_a_clip_shows_the_episode_the_run_scored(tmp_path, task):
     generation = loaded.generalists[-1].generation
     grid = tasks.get(task).validation_set()
     picks = [0, 35]
-    clip = render.render(run, [grid[k] for k in picks], out=tmp_path / "clip.gif", generation=generation)
+    clip = videos.render(run, [grid[k] for k in picks], out=tmp_path / "clip.gif", generation=generation)
     row = loaded.generations.iloc[generation]
     for k, ret in zip(picks, clip.returns, strict=True):
         assert ret == -row[f"val_{k:02d}"], "the clip must replay the validation episode exactly"
@@ -56,7 +58,7 @@ def test_a_clip_shows_the_episode_the_run_scored(tmp_path, task):
 
 def test_one_morphology_has_a_frame_per_step(tmp_path):
     run = short_run(tmp_path, "bipedal", max_steps=30)
-    clip = render.render(run, [[8, 34]], out=tmp_path / "one.gif", steps=12)
+    clip = videos.render(run, [[8, 34]], out=tmp_path / "one.gif", steps=12)
     assert len(clip.frames) == clip.lengths[0] <= 12
 
 
@@ -82,34 +84,34 @@ def test_episode_replays_a_row_of_scores_csv(tmp_path):
     scores = experiment.run_experiment(spec, tmp_path / "exp", jobs=1, progress=False)
     row = int(np.flatnonzero((scores["set"] == "test").to_numpy())[5])
     run = tmp_path / "exp/runs/bipedal/random/seed-0"
-    clip = render.render(run, out=tmp_path / "e.gif", episode=row)
+    clip = videos.render(run, out=tmp_path / "e.gif", episode=row)
     assert clip.returns[0] == -scores.loc[row, "score"] and clip.lengths[0] == scores.loc[row, "steps"]
 
 
 def test_bad_requests_are_clear_and_write_nothing(tmp_path):
     run = short_run(tmp_path, "bipedal", max_steps=10)
     with pytest.raises(ConfigError, match="leg_width"):
-        render.render(run, [[99, 34]], out=tmp_path / "x.gif")
+        videos.render(run, [[99, 34]], out=tmp_path / "x.gif")
     with pytest.raises(ConfigError, match="must end in .gif or .mp4"):
-        render.render(run, out=tmp_path / "x.avi")
+        videos.render(run, out=tmp_path / "x.avi")
     with pytest.raises(ConfigError, match=r"--out .*p.gif: its directory .*nowhere/dir does not exist"):
-        render.render(run, out=tmp_path / "nowhere" / "dir" / "p.gif")
+        videos.render(run, out=tmp_path / "nowhere" / "dir" / "p.gif")
     assert not (tmp_path / "nowhere").exists(), "no directory made unasked"
     empty = tmp_path / "empty"
     empty.mkdir()
     (empty / "config.json").write_text((run / "config.json").read_text())
     with pytest.raises(RunDirError, match="has no generalist yet"):
-        render.render(empty, out=tmp_path / "x.gif")
+        videos.render(empty, out=tmp_path / "x.gif")
     assert not list(tmp_path.glob("x.*")) and not list(tmp_path.glob(".x.*"))
 
 
 def test_render_takes_raw_weights_with_a_task(tmp_path):
     run = short_run(tmp_path, "bipedal", max_steps=20)
     weights = morphgen.load_run(run).final
-    clip = render.render(weights, [[8, 34]], task="bipedal", out=tmp_path / "w.gif", steps=15)
+    clip = videos.render(weights, [[8, 34]], task="bipedal", out=tmp_path / "w.gif", steps=15)
     assert len(clip.frames) == clip.lengths[0] <= 15 and (tmp_path / "w.gif").exists()
     with pytest.raises(ConfigError, match="needs task="):
-        render.render(weights, out=tmp_path / "v.gif")
+        videos.render(weights, out=tmp_path / "v.gif")
 
 
 def test_morphgen_render_can_be_called_again_and_again(tmp_path):
@@ -117,7 +119,32 @@ def test_morphgen_render_can_be_called_again_and_again(tmp_path):
     for k in range(3):
         clip = morphgen.render(weights, [[8, 34]], task="bipedal", out=tmp_path / f"w{k}.gif", steps=4)
         assert len(clip.frames) == 4 and (tmp_path / f"w{k}.gif").exists()
-    assert morphgen.render.filmstrip is render.filmstrip
+
+
+def test_the_old_module_morphgen_render_still_works_as_a_module_and_as_a_call_with_warnings(tmp_path):
+    code = (
+        "import warnings, numpy as np, morphgen\n"
+        "from morphgen import videos\n"
+        "with warnings.catch_warnings(record=True) as said:\n"
+        "    warnings.simplefilter('always')\n"
+        "    from morphgen import render\n"
+        "    assert render.choose_gl is videos.choose_gl\n"  # the module's names, as before
+        "    from morphgen.render import filmstrip\n"
+        "    import morphgen.render as old\n"
+        "    assert filmstrip is videos.filmstrip and old is render is morphgen.render\n"
+        "    clip = morphgen.render(np.zeros(584), [[8, 34]], task='bipedal', out='w.gif', steps=2)\n"
+        "assert len(clip.frames) == 2\n"
+        "print(sorted({str(w.message) for w in said if 'morphgen' in str(w.message)}))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == str(
+        [
+            "module morphgen.render is now morphgen.videos",
+            "morphgen.render.choose_gl is now morphgen.videos.choose_gl",
+            "morphgen.render.filmstrip is now morphgen.videos.filmstrip",
+        ]
+    ), "the call warns of nothing; each of the old module's names warns"
 
 
 @pytest.mark.parametrize(
@@ -187,11 +214,11 @@ def _body_mask(env) -> np.ndarray:
 @pytest.mark.skipif(not GL, reason="no offscreen OpenGL (apt-get install libosmesa6)")
 @pytest.mark.parametrize("task", ["walker2d", "ant"])
 def test_every_corner_body_is_whole_in_its_tile_and_the_walker_is_filmed_from_the_side(task):
-    width, height = render.TILE
+    width, height = videos.TILE
     label = 26  # rows the frame's label covers
     t = tasks.get(task)
-    for morphology in render._morphologies(t, "corners"):
-        env = render.filming_env(t, morphology, render.TILE, {})
+    for morphology in videos._morphologies(t, "corners"):
+        env = videos.filming_env(t, morphology, videos.TILE, {})
         env.reset(seed=0)
         if task == "walker2d":  # mid-stride: one thigh forward, the other back
             qpos = env.unwrapped.data.qpos.copy()

@@ -14,8 +14,6 @@ import ctypes.util
 import io
 import itertools
 import os
-import sys
-import types
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -335,14 +333,3 @@ def filmstrip(
     Image.fromarray(np.concatenate(rows, axis=0)).save(buf, format="PNG")
     write_atomic(Path(out), buf.getvalue())
     return Path(out)
-
-
-class _CallableModule(types.ModuleType):
-    """This module, callable as ``render``: ``morphgen.render(...)`` then works however often it is
-    called, though importing ``morphgen.render`` makes the package's attribute this module."""
-
-    def __call__(self, *args, **kwargs):
-        return render(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
