@@ -18,7 +18,7 @@ from evotorch.distributions import Distribution
 
 from morphgen.core import kernels
 from morphgen.core.renames import renamed_attribute
-from morphgen.optimizer import ALGORITHMS, check_name, searcher_class
+from morphgen.optimizer import ALGORITHMS, searcher_class
 
 logging.getLogger("evotorch").setLevel(logging.WARNING)
 
@@ -39,7 +39,6 @@ class Searcher:
         seed: int,
         options: dict[str, Any] | None = None,
     ):
-        check_name(name)
         kernels.pinned_torch()
         cls, defaults = searcher_class(name), ALGORITHMS[name][1]
         self._rollouts: Rollouts | None = None

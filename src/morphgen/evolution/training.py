@@ -200,7 +200,7 @@ def _run(
     """Train ``cfg`` in ``store`` once ``start`` has made (or restored) the run under its lock; a stop
     or failure puts back what the start replaced and ends the workers (and the tracked run)."""
     rollout = cfg.rollout
-    backend = backends.make(rollout.backend, rollout.workers, rollout.ray_address)
+    backend = backends.start(rollout.backend, rollout.workers, rollout.ray_address)
     lock = RunLock(store.path)
     trainer: Trainer | None = None
     tracker: tracking.Guarded | None = None

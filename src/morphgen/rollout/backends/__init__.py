@@ -111,8 +111,13 @@ def default_workers() -> int:
 
 
 def make(name: str, workers: int | None = None, ray_address: str | None = None) -> Backend:
-    """Start backend ``name`` with ``workers`` workers (default: every core)."""
+    """Start backend ``name`` with ``workers`` workers (default: every core), checked first."""
     check(name, workers, ray_address)
+    return start(name, workers, ray_address)
+
+
+def start(name: str, workers: int | None = None, ray_address: str | None = None) -> Backend:
+    """Start the backend a plan places its episodes on (``config.plan`` checked the placement)."""
     return REGISTRY.load(name)(workers=workers or default_workers(), address=ray_address)
 
 
