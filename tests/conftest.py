@@ -97,9 +97,11 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The slow tests first, so that no worker is left with a long test once the rest are done; the
-    Ray tests on one worker."""
-    items.sort(key=lambda item: "slow" not in item.keywords)
+    """The modules holding slow tests first, so that no worker is left with a long test once the rest
+    are done, each module's tests still side by side (a module's shared fixture is made once per
+    worker, not again when the worker comes back to it); the Ray tests on one worker."""
+    slow = {item.path for item in items if "slow" in item.keywords}
+    items.sort(key=lambda item: item.path not in slow)
     for item in items:
         if "ray" in item.keywords:
             item.add_marker(pytest.mark.xdist_group("ray"))

@@ -2,14 +2,17 @@
 directories made, snapshotted and trained in a subprocess to be killed."""
 
 import atexit
+import os
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
+from filelock import FileLock
 
 import morphgen
 from morphgen.cli import main as cli_main
@@ -67,20 +70,40 @@ def cli(capsys, *args):
     return code, capsys.readouterr().err
 
 
-_TRAINED: dict[int, Path] = {}
+_CACHE: list[Path] = []
+
+
+def built_once(into: Path, key: str, build: Callable[[Path], object], name: str | None = None) -> Path:
+    """``into / name`` (``key`` by default): a copy of the directory ``build(path)`` makes, made once
+    per test session for each ``key`` however many workers ask (the first builds it under a lock, the
+    others wait), so that a test may change its copy. ``into`` is a new folder directly in pytest's
+    base folder (``tmp_path``, ``tmp_path_factory.mktemp``); a run or experiment directory names no
+    path of its own."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = into.parent.parent  # the session's folder, above each worker's own
+    else:
+        if not _CACHE:
+            _CACHE.append(Path(tempfile.mkdtemp(prefix="morphgen-tests-")))
+            atexit.register(shutil.rmtree, _CACHE[0], ignore_errors=True)
+        root = _CACHE[0]
+    made = root / f"built-{key}"
+    with FileLock(f"{made}.lock"):
+        if not made.exists():
+            building = root / f"building-{key}"
+            shutil.rmtree(building, ignore_errors=True)
+            build(building)
+            building.rename(made)
+    shutil.copytree(made, into / (name or key))
+    return into / (name or key)
 
 
 def run_dir(tmp_path, name="run", generations=4):
-    """A finished ``tiny_run`` of ``generations`` in ``tmp_path/name``, for a test to read or damage:
-    trained once per test process and length, then copied (a run directory names no path of its own)."""
-    if generations not in _TRAINED:
-        cache = Path(tempfile.mkdtemp(prefix="morphgen-tests-"))
-        atexit.register(shutil.rmtree, cache, ignore_errors=True)
-        morphgen.train(tiny_run(generations=generations), out=cache / "run", progress=False)
-        _TRAINED[generations] = cache / "run"
-    out = tmp_path / name
-    shutil.copytree(_TRAINED[generations], out)
-    return out
+    """A finished ``tiny_run`` of ``generations`` in ``tmp_path/name``, for a test to read or damage."""
+
+    def train(out):
+        morphgen.train(tiny_run(generations=generations), out=out, progress=False)
+
+    return built_once(tmp_path, f"run-{generations}", train, name)
 
 
 def snapshot(path):

@@ -58,7 +58,22 @@ def _train(args: argparse.Namespace) -> int:
     from morphgen import tracking
     from morphgen.evolution import training
 
-    if args.resume:
+    if not args.resume:
+        if not args.out:
+            raise ConfigError("--out DIR is required (or --resume DIR)")
+        if args.accept_kernel_change:
+            raise ConfigError("--accept-kernel-change goes with --resume DIR (a new run has no kernels to change)")
+        flags = {key: getattr(args, flag) for flag, key in _FLAGS.items() if getattr(args, flag) is not None}
+        if args.track:  # the tracker; where and under which group stay the file's and --set's
+            flags["tracking.tracker"] = args.track
+        sets = cfgmod.Source("command line", _sets(args.set))
+        layers = [args.config] if args.config else []
+        settings = cfgmod.layered(*layers, cfgmod.Source("command line", flags), sets)
+        data, track = tracking.split(settings, "")
+        summary = training.start_run(
+            cfgmod.plan(data), args.out, force=args.force, progress=not args.quiet, track=track
+        )
+    else:
         allowed = ("generations", *cfgmod.PLACEMENT)
         given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k not in allowed and getattr(args, k) is not None]
         if given or args.config or args.set or args.out:
@@ -72,25 +87,7 @@ def _train(args: argparse.Namespace) -> int:
             generations=args.generations,
             accept_kernel_change=args.accept_kernel_change,
             progress=not args.quiet,
-            track=tracking.settings(args.track, "--track"),
-        )
-    else:
-        if not args.out:
-            raise ConfigError("--out DIR is required (or --resume DIR)")
-        if args.accept_kernel_change:
-            raise ConfigError("--accept-kernel-change goes with --resume DIR (a new run has no kernels to change)")
-        flags = {key: getattr(args, flag) for flag, key in _FLAGS.items() if getattr(args, flag) is not None}
-        if args.track:  # the tracker; where and under which group stay the file's and --set's
-            flags["tracking.tracker"] = args.track
-        given = [args.config] if args.config else []
-        data, track = tracking.split(
-            cfgmod.layered(
-                *given, cfgmod.Source("command line", flags), cfgmod.Source("command line", _sets(args.set))
-            ),
-            "",
-        )
-        summary = training.start_run(
-            cfgmod.plan(data), args.out, force=args.force, progress=not args.quiet, track=track
+            track=args.track,
         )
     print(summary.line())
     return 0

@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import tiny_spec
+from helpers import built_once, tiny_spec
 from PIL import Image
 from scipy import stats as sps
 
@@ -51,9 +51,12 @@ def test_bootstrap_interval_is_reproducible_from_its_seed():
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    exp = tmp_path_factory.mktemp("report") / "exp"
-    experiment.run_experiment(experiment.spec_from_dict(SPEC), exp, jobs=2, progress=False)
-    return exp
+    spec = experiment.spec_from_dict(SPEC)
+
+    def run(exp):
+        experiment.run_experiment(spec, exp, jobs=2, progress=False)
+
+    return built_once(tmp_path_factory.mktemp("report"), "report-exp", run, "exp")
 
 
 def _check_pngs(folder):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from helpers import table, tiny_spec
+from helpers import built_once, table, tiny_spec
 
 import morphgen
 from morphgen import experiment, store
@@ -344,10 +344,12 @@ def test_more_jobs_than_cores_still_scores_and_an_unanswered_ray_address_fails_b
 
 @pytest.fixture(scope="module")
 def scored_once(tmp_path_factory):
-    exp = tmp_path_factory.mktemp("scored") / "exp"
     spec = experiment.spec_from_dict({**TINY, "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}})
-    experiment.run_experiment(spec, exp, jobs=2, progress=False)
-    return exp
+
+    def run(exp):
+        experiment.run_experiment(spec, exp, jobs=2, progress=False)
+
+    return built_once(tmp_path_factory.mktemp("scored"), "scored-exp", run, "exp")
 
 
 def without_checks(text: str) -> str:

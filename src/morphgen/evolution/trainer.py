@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,9 +20,12 @@ from morphgen.core import seeds as seedmod
 from morphgen.core.renames import fingerprinted
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.evolution.searcher import Searcher
-from morphgen.rollout import EpisodeBatch, backends
+from morphgen.rollout import EpisodeBatch
 from morphgen.store import CHECKPOINT, TABLE, RunStore, tail_of
 from morphgen.store.generalists import GeneralistSet
+
+if TYPE_CHECKING:
+    from morphgen.rollout.backends import Backend
 
 
 def fingerprint(cfg: cfgmod.RunConfig) -> str:
@@ -37,19 +40,16 @@ def fingerprint(cfg: cfgmod.RunConfig) -> str:
 class Trainer:
     """The state of one run between generations."""
 
-    def __init__(self, cfg: cfgmod.RunConfig, store: RunStore, backend: backends.Backend):
+    def __init__(self, cfg: cfgmod.RunConfig, store: RunStore, backend: Backend):
         self.cfg, self.store, self.backend = cfg, store, backend
         self.task = cfg.spaced
         self.controller = cfgmod.controller_of(cfg)
         self.validation = self.task.validation_set()
         self._validation_bodies = self.task.full(self.validation)
-        self.schedule = schedules.make(
-            cfg.schedule.name,
-            self.task.train_low,
-            self.task.train_high,
-            self.validation,
-            **cfg.schedule.settings,
+        schedule = schedules.make(
+            cfg.schedule.name, self.task.train_low, self.task.train_high, self.validation, **cfg.schedule.settings
         )
+        self.schedule = schedules.Checked(cfg.schedule.name, schedule, self.task)
         opt = cfg.optimizer
         opt_seed = int(seedmod.stream(cfg.seed, seedmod.OPTIMIZER).generate_state(1)[0])
         self.optimizer = Searcher(
@@ -82,7 +82,7 @@ class Trainer:
         """Run one generation of Algorithm 1, write its row (and G if it grew), and return the row."""
         i, start = self.generation, time.perf_counter()
         rng = np.random.default_rng(seedmod.stream(self.cfg.seed, seedmod.SCHEDULE, i))
-        morphology = schedules.checked_proposal(self.cfg.schedule.name, self.task, self.schedule.propose(i, rng), i)
+        morphology = self.schedule.propose(i, rng)
         population, scores, steps = self._optimise(i, morphology)
         best = population[int(np.argmin(scores))]
         val_scores, val_steps = self.validate(best, i)
@@ -90,10 +90,7 @@ class Trainer:
         grew = self.generalists.offer(i, f, best)
         if grew:
             self.store.write_generalists(self.generalists, self.controller.n_weights)
-        observe_validation = getattr(self.schedule, "observe_validation", None)
-        if observe_validation is not None:
-            observe_validation(i, val_scores)
-        self.schedule.observe(i, morphology, f, float(scores.min()))
+        self.schedule.observe(i, morphology, f, float(scores.min()), val_scores)
         self.generation += 1
         row = self._row(i, morphology, scores, val_scores, f, grew, steps + val_steps, time.perf_counter() - start)
         self.store.append_row(row)
@@ -142,7 +139,7 @@ class Trainer:
             }
         )
         row.update({f"val_{k:02d}": float(s) for k, s in enumerate(val_scores)})
-        row.update(schedules.checked_record(self.cfg.schedule.name, self.schedule.record(), set(row), generation))
+        row.update(self.schedule.columns(set(row), generation))
         return row
 
     def checkpoint(self) -> None:

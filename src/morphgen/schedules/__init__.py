@@ -16,7 +16,21 @@ import numpy as np
 
 from morphgen.core.registry import Registry, check_methods
 from morphgen.core.renames import renamed_attribute
-from morphgen.errors import ConfigError, PluginError
+from morphgen.errors import ConfigError
+from morphgen.schedules.checked import Checked, checked_proposal, checked_record
+
+__all__ = [
+    "REGISTRY",
+    "Checked",
+    "Schedule",
+    "canonical",
+    "checked_proposal",
+    "checked_record",
+    "default_settings",
+    "make",
+    "names",
+    "register",
+]
 
 
 class Schedule(Protocol):
@@ -110,7 +124,10 @@ def canonical(name: str) -> str:
 
 def default_settings(name: str) -> dict[str, Any]:
     """The settings a schedule takes, with their defaults."""
-    cls = REGISTRY.load(canonical(name))
+    return _settings_of(REGISTRY.load(canonical(name)))
+
+
+def _settings_of(cls: type) -> dict[str, Any]:
     return {f.name: f.default for f in dataclasses.fields(cls) if f.init and f.name not in _GIVEN}
 
 
@@ -119,64 +136,15 @@ def make(name: str, low: np.ndarray, high: np.ndarray, grid: np.ndarray, **setti
 
     Unknown or invalid settings raise ValueError naming ``schedule.<setting>``.
     """
-    allowed = default_settings(name)
+    name = canonical(name)
+    cls = REGISTRY.load(name)
+    allowed = _settings_of(cls)
     for key in settings:
         if key not in allowed:
             raise ConfigError(
-                f"schedule.{key}: unknown setting for schedule {canonical(name)!r}; "
-                f"allowed: {', '.join(allowed) or '(none)'}"
+                f"schedule.{key}: unknown setting for schedule {name!r}; allowed: {', '.join(allowed) or '(none)'}"
             )
-    cls = REGISTRY.load(canonical(name))
     return cls(low=np.asarray(low, float), high=np.asarray(high, float), grid=np.asarray(grid, float), **settings)
-
-
-def checked_proposal(name: str, task: Any, proposal: Any, generation: int) -> np.ndarray:
-    """Schedule ``name``'s proposal as a morphology of ``task``; PluginError naming the schedule if it
-    is not one value per parameter, all finite and inside the training box (beyond it lie test
-    morphologies)."""
-    try:
-        morphology = np.asarray(proposal, dtype=float)
-    except (TypeError, ValueError):
-        morphology = None
-    if morphology is None or morphology.shape != (len(task.varied),) or not np.isfinite(morphology).all():
-        raise PluginError(
-            f"schedule {name!r} proposed {proposal!r} at generation {generation}: "
-            f"a morphology is {len(task.varied)} finite numbers ({', '.join(task.param_names)})"
-        )
-    slack = 1e-9 * np.maximum(1.0, np.abs(task.train_high))
-    if np.any(morphology < task.train_low - slack) or np.any(morphology > task.train_high + slack):
-        box = ", ".join(f"{p.name} {list(p.train)}" for p in task.varied)
-        raise PluginError(
-            f"schedule {name!r} proposed {morphology.tolist()} at generation {generation}, outside the "
-            f"training box ({box}): the run would train on test-set morphologies"
-        )
-    return morphology
-
-
-def checked_record(name: str, record: Any, own: set[str], generation: int) -> dict[str, Any]:
-    """Schedule ``name``'s ``record()`` as columns of ``generations.csv``; PluginError naming the
-    schedule if it is not a table of named numbers and one-line texts (a newline or an empty value
-    would break the table's whole-line rows), or names one of morphgen's own columns."""
-    if not isinstance(record, dict):
-        raise PluginError(
-            f"schedule {name!r}: record() returned {record!r} at generation {generation}; it returns a dict "
-            "of column name: number or text (an empty dict for none)"
-        )
-    for key, value in record.items():
-        text = isinstance(value, str) and value and "\n" not in value and "\r" not in value
-        number = isinstance(value, bool | int | float | np.integer | np.floating)
-        if not isinstance(key, str) or not key.isprintable() or not key or not (text or number):
-            raise PluginError(
-                f"schedule {name!r}: record() returned {key!r}: {value!r} at generation {generation}; a column "
-                "is a printable name with a number or a non-empty one-line text"
-            )
-    clash = sorted(set(record) & own)
-    if clash:
-        raise PluginError(
-            f"schedule {name!r}: record() returns {', '.join(clash)}, morphgen's own columns of "
-            "generations.csv; the schedule must name its columns otherwise"
-        )
-    return record
 
 
 def __getattr__(name: str) -> Any:
