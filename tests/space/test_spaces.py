@@ -296,9 +296,9 @@ def test_validation_holds_36_morphologies_in_any_dimension_and_a_design_is_repro
     for space, size in (({"torso": {}}, 6), ({"upper_leg": {}, "torso": {}}, 36), (eight, 36)):
         assert len(tasks.spaced("ant", space).validation_set()) == size
     for design in ("sobol", "lhs"):
-        a = tasks.spaced("ant", {**eight, "design": design})
-        b = tasks.spaced("ant", {**eight, "design": design})
-        c = tasks.spaced("ant", {**eight, "design": design, "design_seed": 1})
+        a = tasks.spaced("ant", {**eight, "design": design, "set_size": 16})
+        b = tasks.spaced("ant", {**eight, "design": design, "set_size": 16})  # in another process: the N-D run test
+        c = tasks.spaced("ant", {**eight, "design": design, "set_size": 16, "design_seed": 1})
         assert a.sets_csv() == b.sets_csv() != c.sets_csv()
         val, train, test = a.validation_set(), a.train_set(), a.test_set()
         size = 36 if design == "lhs" else 32  # Sobol's balance needs a power of two
