@@ -213,6 +213,34 @@ def _render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_body(args: argparse.Namespace) -> int:
+    from morphgen import tasks
+    from morphgen.store import read_config
+    from morphgen.tasks import export
+
+    if bool(args.task) == bool(args.run):
+        raise ConfigError("give --task NAME or --run DIR (one of them): a task, or a run's task, space and [env]")
+    if args.of and args.morphology:
+        raise ConfigError("give --morphology name=value or --of SET, not both")
+    settings = read_config(args.run) if args.run else {"task": args.task}
+    task, env = tasks.of_run(settings), settings.get("env", {})
+    if args.of:
+        index = export.write_set(task, args.of, args.out, env)
+        print(f"{len(index.read_text().splitlines()) - 1} bodies of the {args.of} set; index {index}")
+        return 0
+    values: dict[str, float] = {}
+    for item in args.morphology or []:
+        name, sep, value = item.partition("=")
+        try:
+            values[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise ConfigError(f"--morphology takes one name=value, e.g. thigh=0.3; got {item!r}")
+    print(f"body: {export.write_body(task, values, args.out, env)}")
+    return 0
+
+
 def _accept_kernel_change(parser: argparse.ArgumentParser, help: str) -> None:
     parser.add_argument(kernels.ACCEPT_FLAG, dest="accept_kernel_change", action="store_true", help=help)
 
@@ -230,6 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The command's parser; its lists of names come from the registries, so they cannot drift."""
     from morphgen import schedules, tasks, tracking
     from morphgen.optimizer import ALGORITHMS
+    from morphgen.space.designs import STREAMS
+    from morphgen.tasks.export import mujoco_names
 
     parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -310,6 +340,14 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--fps", type=int, default=30)
     rd.add_argument("--out", required=True, help="FILE.gif or FILE.mp4")
     rd.set_defaults(func=_render, after_disk_full="render again", after_stop="no video was written")
+
+    eb = sub.add_parser("export-body", help="a body (or a whole set of them) as an MJCF file MuJoCo loads")
+    eb.add_argument("--task", help=f"a MuJoCo task: {', '.join(mujoco_names())} (the paper's space, default settings)")
+    eb.add_argument("--run", help="a run directory: its task, space and [env] settings")
+    eb.add_argument("--morphology", action="append", help="one parameter, name=value (repeat; the rest: defaults)")
+    eb.add_argument("--of", choices=STREAMS, help="every body of this set of the space: one file each, and an index")
+    eb.add_argument("--out", required=True, help="FILE.xml, or a folder with --of")
+    eb.set_defaults(func=_export_body, after_disk_full="export again", after_stop="files already written are whole")
     return parser
 
 

@@ -1,0 +1,107 @@
+"""Bodies out: an exported MJCF file compiles to the model the environment simulates."""
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pandas as pd
+import pytest
+from helpers import cli
+
+import morphgen
+from morphgen import tasks
+from morphgen.tasks import export
+
+FIELDS = (
+    "geom_size",
+    "geom_pos",
+    "geom_quat",
+    "geom_friction",
+    "body_pos",
+    "body_quat",
+    "body_mass",
+    "body_inertia",
+    "jnt_pos",
+    "jnt_range",
+    "actuator_gear",
+)
+RTOL = 1e-5  # MuJoCo writes its XML numbers to six significant digits
+
+
+def assert_same_model(a: mujoco.MjModel, b: mujoco.MjModel) -> None:
+    assert (a.nq, a.nv, a.nu, a.ngeom, a.nbody) == (b.nq, b.nv, b.nu, b.ngeom, b.nbody)
+    for field in (*FIELDS, "opt.gravity"):
+        x, y = (m.opt.gravity if field == "opt.gravity" else getattr(m, field) for m in (a, b))
+        np.testing.assert_allclose(x, y, rtol=RTOL, atol=1e-9, err_msg=field)
+
+
+def model_of(task, morphology, env=None):
+    made = task.make_env(morphology, **(env or {}))
+    try:
+        return made.model
+    finally:
+        made.close()
+
+
+@pytest.mark.parametrize(("name", "gym_id"), [("walker2d", "Walker2d-v5"), ("ant", "Ant-v5")])
+def test_an_exported_body_compiles_to_the_environments_model_and_the_default_to_gymnasiums(tmp_path, name, gym_id):
+    task = tasks.get(name)
+    changed = {p.name: p.outer[1] for p in task.varied} | {"friction": 1.5, "gravity": 7.0}
+    out = export.write_body(task, changed, tmp_path / "body.xml")
+    written = mujoco.MjModel.from_xml_path(str(out))
+    assert_same_model(written, model_of(task, changed))
+    assert written.opt.gravity[2] == pytest.approx(-7.0)
+    assert not np.allclose(written.body_mass, model_of(task, None).body_mass), "the body changed"
+    default = mujoco.MjModel.from_xml_path(str(export.write_body(task, None, tmp_path / "default.xml")))
+    env = gym.make(gym_id)
+    assert_same_model(default, env.unwrapped.model)
+    env.close()
+
+
+def test_a_set_is_one_file_per_body_with_an_index_of_its_values(tmp_path, capsys):
+    code, err = cli(capsys, "export-body", "--task", "walker2d", "--of", "test", "--out", str(tmp_path / "test"))
+    assert code == 0, err
+    task = tasks.get("walker2d")
+    index = pd.read_csv(tmp_path / "test" / export.INDEX)
+    expected = task.full(task.test_set())
+    assert len(index) == len(expected) and list(index.columns) == ["file", "set", "index", *task.all_names]
+    np.testing.assert_array_equal(index[list(task.all_names)].to_numpy(), expected)
+    for row in index.itertuples():
+        model = mujoco.MjModel.from_xml_path(str(tmp_path / "test" / row.file))
+        assert_same_model(model, model_of(task, expected[row.index]))
+    assert sorted(p.name for p in (tmp_path / "test").iterdir()) == sorted([export.INDEX, *index["file"]])
+
+
+def test_a_runs_body_carries_its_env_settings_and_one_parameter_per_flag(tmp_path, capsys):
+    run = tmp_path / "run"
+    settings = {"task": "walker2d", "generations": 1, "optimizer": {"popsize": 2}, "rollout": {"max_steps": 5}}
+    morphgen.train(
+        {**settings, "env": {"foot_friction": 0.9}, "rollout": {"backend": "serial", "max_steps": 5}},
+        out=run,
+        progress=False,
+    )
+    args = ["export-body", "--run", str(run), "--morphology", "thigh=0.4", "--morphology", "foot=0.15"]
+    code, err = cli(capsys, *args, "--out", str(tmp_path / "body.xml"))
+    assert code == 0, err
+    written = mujoco.MjModel.from_xml_path(str(tmp_path / "body.xml"))
+    task = tasks.get("walker2d")
+    assert_same_model(written, model_of(task, {"thigh": 0.4, "foot": 0.15}, {"foot_friction": 0.9}))
+    foot = mujoco.mj_name2id(written, mujoco.mjtObj.mjOBJ_GEOM, "foot_geom")
+    assert written.geom_friction[foot, 0] == pytest.approx(0.9)
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (["--task", "bipedal"], "task 'bipedal' is not a MuJoCo body; bodies are written for walker2d, ant"),
+        (["--task", "ant", "--morphology", "torso"], "--morphology takes one name=value, e.g. thigh=0.3; got 'torso'"),
+        (["--task", "ant", "--morphology", "torsoo=0.3"], "unknown morphology parameter 'torsoo' for task 'ant'"),
+        (["--task", "ant", "--morphology", "torso=-1"], "morphology parameter 'torso' must be finite, positive"),
+        (["--task", "ant", "--run", "x"], "give --task NAME or --run DIR (one of them)"),
+        (["--task", "ant", "--of", "test", "--morphology", "torso=0.3"], "give --morphology name=value or --of SET"),
+        (["--run", "nowhere"], "nowhere is not a morphgen run directory"),
+    ],
+)
+def test_a_bad_export_is_one_line_naming_what_to_change_and_writes_nothing(tmp_path, capsys, args, said):
+    code, err = cli(capsys, "export-body", *args, "--out", str(tmp_path / "out.xml"))
+    assert code == 2 and said in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out.xml").exists()
