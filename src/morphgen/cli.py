@@ -216,14 +216,17 @@ def _render(args: argparse.Namespace) -> int:
 def _export_body(args: argparse.Namespace) -> int:
     from morphgen import tasks
     from morphgen.store import read_config
-    from morphgen.tasks import export
 
     if bool(args.task) == bool(args.run):
         raise ConfigError("give --task NAME or --run DIR (one of them): a task, or a run's task, space and [env]")
     if args.of and args.morphology:
         raise ConfigError("give --morphology name=value or --of SET, not both")
     settings = read_config(args.run) if args.run else {"task": args.task}
-    task, env = tasks.of_run(settings), settings.get("env", {})
+    task, env = tasks.of_run(settings), settings.get("env", {})  # a simulator that cannot load: one line
+    try:
+        from morphgen.tasks import export
+    except RuntimeError as exc:  # MuJoCo refuses to import (an unusable MUJOCO_GL, say)
+        raise ConfigError(f"MuJoCo cannot be loaded here: {exc}") from None
     if args.of:
         index = export.write_set(task, args.of, args.out, env)
         print(f"{len(index.read_text().splitlines()) - 1} bodies of the {args.of} set; index {index}")
@@ -259,7 +262,6 @@ def build_parser() -> argparse.ArgumentParser:
     from morphgen import schedules, tasks, tracking
     from morphgen.optimizer import ALGORITHMS
     from morphgen.space.designs import STREAMS
-    from morphgen.tasks.export import mujoco_names
 
     parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -342,7 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd.set_defaults(func=_render, after_disk_full="render again", after_stop="no video was written")
 
     eb = sub.add_parser("export-body", help="a body (or a whole set of them) as an MJCF file MuJoCo loads")
-    eb.add_argument("--task", help=f"a MuJoCo task: {', '.join(mujoco_names())} (the paper's space, default settings)")
+    eb.add_argument("--task", help="a task whose bodies are MuJoCo models (the paper's space, default settings)")
     eb.add_argument("--run", help="a run directory: its task, space and [env] settings")
     eb.add_argument("--morphology", action="append", help="one parameter, name=value (repeat; the rest: defaults)")
     eb.add_argument("--of", choices=STREAMS, help="every body of this set of the space: one file each, and an index")
