@@ -37,7 +37,7 @@ def mujoco_names() -> list[str]:
 
 def spec_of(task: Task, morphology: Morphology = None, env: Mapping[str, Any] | None = None) -> mujoco.MjSpec:
     """The model ``task``'s environment simulates at ``morphology`` with the settings ``env`` (a run's
-    ``[env]`` and ``profile``), as the env edits it: gymnasium's file, then the task's own edit."""
+    ``[env]``, which its profile filled in), as the env edits it: gymnasium's file, then the task's edit."""
     if not is_mujoco(task):
         names = ", ".join(mujoco_names())
         raise ConfigError(f"task {task.name!r} is not a MuJoCo body; bodies are written for {names}")
