@@ -233,13 +233,11 @@ def _export_body(args: argparse.Namespace) -> int:
         return 0
     values: dict[str, float] = {}
     for item in args.morphology or []:
-        name, sep, value = item.partition("=")
+        name, _, value = item.partition("=")  # no "=": no value, which float refuses
         try:
             values[name.strip()] = float(value)
         except ValueError:
-            sep = ""
-        if not sep:
-            raise ConfigError(f"--morphology takes one name=value, e.g. thigh=0.3; got {item!r}")
+            raise ConfigError(f"--morphology takes one name=value, e.g. thigh=0.3; got {item!r}") from None
     print(f"body: {export.write_body(task, values, args.out, env)}")
     return 0
 

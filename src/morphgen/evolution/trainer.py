@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -20,12 +20,9 @@ from morphgen.core import seeds as seedmod
 from morphgen.core.renames import fingerprinted
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.evolution.searcher import Searcher
-from morphgen.rollout import EpisodeBatch
+from morphgen.rollout import EpisodeBatch, backends
 from morphgen.store import CHECKPOINT, TABLE, RunStore, tail_of
 from morphgen.store.generalists import GeneralistSet
-
-if TYPE_CHECKING:
-    from morphgen.rollout.backends import Backend
 
 
 def fingerprint(cfg: cfgmod.RunConfig) -> str:
@@ -40,7 +37,7 @@ def fingerprint(cfg: cfgmod.RunConfig) -> str:
 class Trainer:
     """The state of one run between generations."""
 
-    def __init__(self, cfg: cfgmod.RunConfig, store: RunStore, backend: Backend):
+    def __init__(self, cfg: cfgmod.RunConfig, store: RunStore, backend: backends.Backend):
         self.cfg, self.store, self.backend = cfg, store, backend
         self.task = cfg.spaced
         self.controller = cfgmod.controller_of(cfg)

@@ -210,10 +210,9 @@ def _run(
             trainer = Trainer(cfg, store, backend)
             start(trainer, lock)
             if track is not None:
-                settings = cfgmod.flatten(cfg.to_dict())
                 info = track.info(store.path, cfg.task, cfg.schedule.name, cfg.seed)
                 tracker = tracking.Guarded(track.settings, info, trainer.generation)
-                tracker.params(settings)
+                tracker.params(cfgmod.flatten(cfg.to_dict()))
             summary = _loop(trainer, progress, lock, tracker)
             status = "FINISHED"
             return summary
@@ -221,8 +220,7 @@ def _run(
         store.abandon()
         if isinstance(exc, Stopped):
             status = "KILLED"
-            message = _stopped_message(trainer, store, new)
-            raise Stopped(message, exc.signal) from None
+            raise Stopped(_stopped_message(trainer, store, new), exc.signal) from None
         raise
     finally:
         lock.release()

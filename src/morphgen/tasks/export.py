@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 import mujoco
-import numpy as np
 
 from morphgen import tasks
 from morphgen.errors import ConfigError
@@ -64,8 +63,7 @@ def write_set(task: Task, name: str, out: str | Path, env: Mapping[str, Any] | N
     if name not in STREAMS:
         raise ConfigError(f"the set to export must be one of {', '.join(STREAMS)}, got {name!r}")
     out = Path(out)
-    points = {"validation": task.validation_set, "train": task.train_set, "test": task.test_set}[name]()
-    full = task.full(np.asarray(points, float))
+    full = task.full(task.sets()[name])
     table = io.StringIO()
     rows = csv.writer(table, lineterminator="\n")
     rows.writerow(["file", "set", "index", *task.all_names])
