@@ -29,9 +29,9 @@ RTOL = 1e-5  # MuJoCo writes its XML numbers to six significant digits
 
 def assert_same_model(a: mujoco.MjModel, b: mujoco.MjModel) -> None:
     assert (a.nq, a.nv, a.nu, a.ngeom, a.nbody) == (b.nq, b.nv, b.nu, b.ngeom, b.nbody)
-    for field in (*FIELDS, "opt.gravity"):
-        x, y = (m.opt.gravity if field == "opt.gravity" else getattr(m, field) for m in (a, b))
-        np.testing.assert_allclose(x, y, rtol=RTOL, atol=1e-9, err_msg=field)
+    for field in FIELDS:
+        np.testing.assert_allclose(getattr(a, field), getattr(b, field), rtol=RTOL, atol=1e-9, err_msg=field)
+    np.testing.assert_allclose(a.opt.gravity, b.opt.gravity, rtol=RTOL, err_msg="gravity")
 
 
 def model_of(task, morphology, env=None):
@@ -73,12 +73,8 @@ def test_a_set_is_one_file_per_body_with_an_index_of_its_values(tmp_path, capsys
 
 def test_a_runs_body_carries_its_env_settings_and_one_parameter_per_flag(tmp_path, capsys):
     run = tmp_path / "run"
-    settings = {"task": "walker2d", "generations": 1, "optimizer": {"popsize": 2}, "rollout": {"max_steps": 5}}
-    morphgen.train(
-        {**settings, "env": {"foot_friction": 0.9}, "rollout": {"backend": "serial", "max_steps": 5}},
-        out=run,
-        progress=False,
-    )
+    settings = {"task": "walker2d", "generations": 1, "optimizer": {"popsize": 2}, "env": {"foot_friction": 0.9}}
+    morphgen.train({**settings, "rollout": {"backend": "serial", "max_steps": 5}}, out=run, progress=False)
     args = ["export-body", "--run", str(run), "--morphology", "thigh=0.4", "--morphology", "foot=0.15"]
     code, err = cli(capsys, *args, "--out", str(tmp_path / "body.xml"))
     assert code == 0, err
