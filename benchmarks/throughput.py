@@ -2,7 +2,7 @@
 
 Per task, at the default morphology (the population phase of (d) at the training box's centre):
   (a) raw_steps_per_s           a bare loop over the task's own gymnasium environment (BipedalWalker-v3,
-                                Walker2d-v5, Ant-v5, as at morphgen's default morphology) with random
+                                Walker2d-v5, Ant-v5, Hopper-v5, ..., as at morphgen's default morphology) with random
                                 actions, one core
   (b) batched_steps_per_s       morphgen's batched rollout on one worker (a population per core, lock-step);
                                 batched_over_raw = b / a; for the MuJoCo tasks also floor_over_raw, a bare
@@ -56,6 +56,7 @@ from morphgen.rollout import EnvPool, EpisodeBatch, run_batch
 from morphgen.rollout.backends import default_workers
 from morphgen.rollout.backends.processes import ProcessBackend
 from morphgen.rollout.backends.threads import ThreadBackend
+from morphgen.tasks import mujoco_lockstep
 
 MUJOCO_LOCKSTEP = "morphgen.tasks.mujoco_lockstep:MujocoLockstep"
 
@@ -63,6 +64,10 @@ GYMNASIUM = {
     "bipedal": ("BipedalWalker-v3", {}),
     "walker2d": ("Walker2d-v5", {"healthy_reward": 0.0, "healthy_z_range": (0.8, 6.0)}),
     "ant": ("Ant-v5", {"healthy_reward": 0.0, "healthy_z_range": (0.2, 5.0), "include_cfrc_ext_in_observation": False}),
+    "hopper": ("Hopper-v5", {}),
+    "halfcheetah": ("HalfCheetah-v5", {}),
+    "swimmer": ("Swimmer-v5", {}),
+    "humanoid": ("Humanoid-v5", {f"include_{part}_in_observation": False for part in ("cinert", "cvel", "cfrc_ext")}),
 }
 """Each task's gymnasium environment with the settings that make it equal morphgen's at the default
 morphology (tests/test_tasks.py): the bare baseline of (a)."""
@@ -181,6 +186,8 @@ def bench_task(
     controller = Controller(task.obs_dim, task.act_dim)
     k = default_popsize(controller.n_weights)
     default = task.defaults[None, :]
+    # the lock-step computes this task's step on its arrays (else each env's own step: nothing to dissect)
+    arrays = task.lockstep == MUJOCO_LOCKSTEP and mujoco_lockstep.reading_of(task.make_env()) is not None
 
     raw = [raw_steps_per_s(task, raw_steps, cap, seed=r) for r in range(reps)]
     floor = [mj_step_floor_per_s(task, raw_steps, cap, seed=r) for r in range(reps)]
@@ -209,7 +216,7 @@ def bench_task(
             batched.append(sum(res.lengths.sum() for res in res_b) / dt_b)
             parallel.append(sum(res.lengths.sum() for res in res_c) / dt_c)
             threaded.append(sum(res.lengths.sum() for res in res_t) / dt_t)
-            if task.lockstep == MUJOCO_LOCKSTEP:
+            if arrays:
                 anatomies.append(anatomy(group, pool_envs))
 
     centre = (task.train_low + task.train_high) / 2

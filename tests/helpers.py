@@ -17,6 +17,22 @@ from filelock import FileLock
 import morphgen
 from morphgen.cli import main as cli_main
 
+GYMNASIUM = {
+    "bipedal": ("BipedalWalker-v3", {}),
+    "walker2d": ("Walker2d-v5", {"healthy_reward": 0.0, "healthy_z_range": (0.8, 6.0)}),
+    "ant": (
+        "Ant-v5",
+        {"healthy_reward": 0.0, "healthy_z_range": (0.2, 5.0), "include_cfrc_ext_in_observation": False},
+    ),
+    "hopper": ("Hopper-v5", {}),
+    "halfcheetah": ("HalfCheetah-v5", {}),
+    "swimmer": ("Swimmer-v5", {}),
+    "humanoid": ("Humanoid-v5", {f"include_{part}_in_observation": False for part in ("cinert", "cvel", "cfrc_ext")}),
+}
+"""Each built-in task's gymnasium environment and the settings that make it the task's default body
+(the task's own episode settings): at the default morphology the two step alike."""
+MUJOCO = tuple(name for name in GYMNASIUM if name != "bipedal")
+
 
 def tiny_run(**extra) -> dict:
     """A short real bipedal run: 4 generations of 4 candidates, 30-step episodes, checkpoints every 2."""

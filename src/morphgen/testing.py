@@ -150,25 +150,35 @@ def check_task(name: str, steps: int = 60) -> None:
 
 def check_joints(name: str, values: int = 5) -> None:
     """Every hinge of task ``name`` sits on the two limbs it joins (``tasks.limbs``) at ``values``
-    evenly spaced values of each parameter across its whole range (its limits), one at a time."""
-    from morphgen.tasks import limbs
+    evenly spaced values of each parameter across its whole range (its limits), one at a time; a
+    hinge the default body's own model leaves off its limbs (gymnasium's humanoid's abdomen and
+    shoulders) may sit no farther off than it does there."""
 
     task = tasks.get(name)
+    own, tolerance = _joint_gaps(task, {})
+    allowed = {joint: max(tolerance, *gap) + tolerance for joint, gap in own.items()}
     for p in task.params:
         for value in np.linspace(*p.limits, values).tolist():
-            env = task.make_env(morphology={p.name: value})
-            try:
-                env.reset(seed=0)
-                found, tolerance = limbs.gaps(env)
-                off = {j: g for j, g in found.items() if max(g) > tolerance}
-            finally:
-                env.close()
+            found, _ = _joint_gaps(task, {p.name: value})
+            off = {j: g for j, g in found.items() if max(g) > allowed.get(j, tolerance)}
             if off:
-                joint, (own, parent) = next(iter(off.items()))
+                joint, (child, parent) = next(iter(off.items()))
                 raise PluginError(
-                    f"task {name!r} at {p.name} = {value:g}: joint {joint} lies {max(own, parent):.3g} off "
-                    f"the limbs it joins (child {own:.3g}, parent {parent:.3g}); off: {', '.join(off)}"
+                    f"task {name!r} at {p.name} = {value:g}: joint {joint} lies {max(child, parent):.3g} off "
+                    f"the limbs it joins (child {child:.3g}, parent {parent:.3g}); off: {', '.join(off)}"
                 )
+
+
+def _joint_gaps(task: Any, morphology: dict[str, float]) -> tuple[dict[str, tuple[float, float]], float]:
+    """``limbs.gaps`` of ``task``'s body at ``morphology``, reset with seed 0."""
+    from morphgen.tasks import limbs
+
+    env = task.make_env(morphology=morphology)
+    try:
+        env.reset(seed=0)
+        return limbs.gaps(env)
+    finally:
+        env.close()
 
 
 def check_backend(name: str, task: str = "walker2d", workers: int = 2) -> None:

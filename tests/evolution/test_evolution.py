@@ -26,7 +26,7 @@ def small(task="bipedal", schedule="random", generations=3, **extra):
     return tiny_run(task=task, schedule={"name": schedule}, generations=generations, **extra)
 
 
-@pytest.mark.parametrize("task", ["bipedal", "walker2d", "ant"])
+@pytest.mark.parametrize("task", morphgen.tasks.names())
 def test_short_run_writes_every_file(tmp_path, task):
     out = tmp_path / task
     summary = morphgen.train(small(task, "bandit"), out=out, progress=False)
@@ -169,7 +169,7 @@ def test_existing_run_directory_needs_force(tmp_path, capsys):
     ("change", "match"),
     [
         ({"schedule": {"name": "zigzag"}}, "schedule.name: unknown schedule 'zigzag'; allowed: random"),
-        ({"task": "hopper"}, "task: unknown task 'hopper'; allowed: bipedal, walker2d, ant"),
+        ({"task": "hoppper"}, "task: unknown task 'hoppper'; allowed: bipedal, walker2d, ant, hopper"),
         ({"schedule": {"name": "gaussian", "sigma_fraction": 0}}, "schedule.sigma_fraction"),
         ({"generations": 0}, "generations must be an integer >= 1"),
         ({"train_box": {"leg_width": [17, 7]}}, "train_box.leg_width: low .* must be below high"),

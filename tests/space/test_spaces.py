@@ -280,7 +280,11 @@ def test_every_parameter_a_task_offers_is_listed_with_its_default_ranges():
         assert task.param_names == task.space and len(task.params) > len(task.space)
         for p in task.params:
             assert p.limits[0] <= p.outer[0] <= p.train[0] < p.train[1] <= p.outer[1] <= p.limits[1]
-            assert (p.follows is None or p.follows in task.space) and p.role in ("body", "world")
+            followed = task.params[task.all_names.index(p.follows)] if p.follows else None
+            assert (followed is None or followed.follows is None and followed.role == p.role) and p.role in (
+                "body",
+                "world",
+            )
     assert {"leg_width_1", "leg_height_2", "terrain_roughness"} <= set(tasks.get("bipedal").all_names)
     assert {"thigh_left", "shin_right", "foot", "friction", "gravity"} <= set(tasks.get("walker2d").all_names)
     ant = set(tasks.get("ant").all_names)
@@ -486,7 +490,7 @@ def test_the_authors_split_is_refused_for_a_space_of_designs_before_any_run():
     experiment.spec_from_dict({**spec, "run": {}})  # the paper's space takes it
 
 
-@pytest.mark.parametrize("name", ["bipedal", "walker2d", "ant"])
+@pytest.mark.parametrize("name", tasks.names())
 def test_every_joint_sits_on_the_limbs_it_joins_across_each_parameter_s_whole_range(name):
     from morphgen import testing
 

@@ -1,11 +1,12 @@
-"""walker2d's and the ant's lock-step path, through mujoco.batch and through a loop over each env's
-own MjData: bit for bit what one env (and gymnasium) returns, either way."""
+"""The MuJoCo tasks' lock-step path, through mujoco.batch and through a loop over each env's own
+MjData: bit for bit what one env (and gymnasium) returns, either way."""
 
 import dataclasses
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import GYMNASIUM, MUJOCO
 
 from morphgen import tasks
 from morphgen.controller import Controller
@@ -14,18 +15,13 @@ from morphgen.rollout import EnvPool, EpisodeBatch, run_batch
 from morphgen.tasks.mujoco_lockstep import PHYSICS_VARIABLE, MujocoLockstep
 from morphgen.tasks.stepping import OneByOne
 
-MUJOCO = ("walker2d", "ant")
-GYMNASIUM = {
-    "walker2d": ("Walker2d-v5", {"healthy_reward": 0.0, "healthy_z_range": (0.8, 6.0)}),
-    "ant": (
-        "Ant-v5",
-        {"healthy_reward": 0.0, "healthy_z_range": (0.2, 5.0), "include_cfrc_ext_in_observation": False},
-    ),
-}
+ONE_ENDING = {"halfcheetah": "cap", "swimmer": "cap", "humanoid": "fall"}
+"""Tasks whose test episodes all end one way: gymnasium's cheetah and swimmer never terminate, and
+no humanoid stands for 120 steps without a trained controller."""
 
 ONE_BY_ONE = {name: dataclasses.replace(tasks.get(name), name=f"{name}-one-by-one", lockstep=None) for name in MUJOCO}
 """The MuJoCo tasks stepped one env at a time, as before the lock-step path existed."""
-WALKER2D_ONE_BY_ONE, ANT_ONE_BY_ONE = ONE_BY_ONE["walker2d"], ONE_BY_ONE["ant"]
+globals().update({f"{name.upper()}_ONE_BY_ONE": task for name, task in ONE_BY_ONE.items()})  # entry points
 
 
 @pytest.fixture(params=["batch", "loop"])
@@ -75,8 +71,10 @@ def trace(stepper, task, morphs, env_kwargs, weights, seeds, cap):
     return steps, lengths
 
 
-@pytest.mark.parametrize("profile", ["gymnasium", "authors"])
-@pytest.mark.parametrize("name", MUJOCO)
+@pytest.mark.parametrize(
+    ("name", "profile"),
+    [(name, profile) for name in MUJOCO for profile in ("gymnasium", *tasks.get(name).profiles)],
+)
 def test_lockstep_equals_one_env_at_a_time_over_whole_episodes(name, profile, physics):
     task = tasks.get(name)
     morphs = np.repeat(morphologies(task), 2, axis=0)
@@ -91,7 +89,8 @@ def test_lockstep_equals_one_env_at_a_time_over_whole_episodes(name, profile, ph
     for t, (a, b) in enumerate(zip(one, lock, strict=True)):
         assert a == b, f"{name} ({profile}) differs at step {t}"
     assert np.array_equal(lengths, lock_lengths)
-    assert (lengths < cap).any() and (lengths == cap).any(), lengths  # early falls and full episodes both
+    ends = {"fall": (lengths < cap).any(), "cap": (lengths == cap).any()}
+    assert all(seen or ONE_ENDING.get(name, ending) != ending for ending, seen in ends.items()), lengths
 
 
 @pytest.mark.parametrize("name", MUJOCO)

@@ -7,21 +7,13 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from helpers import GYMNASIUM, MUJOCO
 
 import morphgen  # noqa: F401  (registers the ids)
 from morphgen import tasks
 from morphgen.tasks import ant as ant_task
 from morphgen.tasks import mujoco_model
 from morphgen.testing import check_task
-
-REFERENCE = {
-    "bipedal": ("BipedalWalker-v3", {}),
-    "walker2d": ("Walker2d-v5", {"healthy_reward": 0.0, "healthy_z_range": (0.8, 6.0)}),
-    "ant": (
-        "Ant-v5",
-        {"healthy_reward": 0.0, "healthy_z_range": (0.2, 5.0), "include_cfrc_ext_in_observation": False},
-    ),
-}
 
 
 def corners(task):
@@ -37,7 +29,7 @@ def box_centre(task):
 @pytest.mark.parametrize("name", tasks.names())
 def test_default_morphology_reproduces_gymnasium(name, dtype):
     task = tasks.get(name)
-    ref_id, ref_kwargs = REFERENCE[name]
+    ref_id, ref_kwargs = GYMNASIUM[name]
     rng = np.random.default_rng(123)
     compared, episode = 0, 0
     every = {p.name: p.default for p in task.params}  # every parameter named, at its default
@@ -65,14 +57,14 @@ def test_default_morphology_reproduces_gymnasium(name, dtype):
 MODEL_ARRAYS = ("body_pos", "geom_size", "geom_pos", "jnt_pos", "qpos0", "body_mass", "body_inertia", "geom_friction")
 
 
-def test_default_mujoco_models_are_bitwise_gymnasiums():
-    for name in ("walker2d", "ant"):
-        task = tasks.get(name)
-        ref = gym.make(REFERENCE[name][0]).unwrapped.model
-        for ours in (task.make_env().model, task.make_env({p.name: p.default for p in task.params}).model):
-            for attr in MODEL_ARRAYS:
-                assert np.array_equal(getattr(ours, attr), getattr(ref, attr)), (name, attr)
-            assert np.array_equal(ours.opt.gravity, ref.opt.gravity)
+@pytest.mark.parametrize("name", MUJOCO)
+def test_default_mujoco_models_are_bitwise_gymnasiums(name):
+    task = tasks.get(name)
+    ref = gym.make(GYMNASIUM[name][0]).unwrapped.model
+    for ours in (task.make_env().model, task.make_env({p.name: p.default for p in task.params}).model):
+        for attr in MODEL_ARRAYS:
+            assert np.array_equal(getattr(ours, attr), getattr(ref, attr)), (name, attr)
+        assert np.array_equal(ours.opt.gravity, ref.opt.gravity)
 
 
 @pytest.mark.parametrize("name", tasks.names())
@@ -90,7 +82,11 @@ def test_corners_start_above_floor_and_survive_zero_action(name):
         if name == "bipedal":
             assert not raw.game_over and raw.hull.position.y > raw.legs[1].position.y
         else:
-            assert raw.data.ncon == 0, f"{morph}: body starts inside the floor"
+            built = mujoco.MjData(raw.model)  # the pose the model builds, before the reset's noise
+            mujoco.mj_forward(raw.model, built)
+            floor = {raw.model.geom("floor").id}
+            touching = [c for c in built.contact[: built.ncon] if {c.geom1, c.geom2} & floor]
+            assert not touching, f"{morph}: body starts inside the floor"
         for _ in range(10):
             _, _, terminated, _, _ = env.step(np.zeros(task.act_dim, dtype=np.float32))
             assert not terminated, f"{name} {morph} terminated in its first 10 steps"
@@ -157,6 +153,71 @@ def test_ant_segments_follow_morphology():
     assert ant_task.torso_height(0.2, 0.4) == 0.75
 
 
+RESIZED_AND_MOVED = {
+    ("hopper", "thigh"): ({"thigh_geom"}, {"torso", "leg"}),
+    ("hopper", "leg"): ({"leg_geom"}, {"torso", "foot"}),
+    ("hopper", "foot"): ({"foot_geom"}, set()),
+    ("hopper", "torso"): ({"torso_geom"}, set()),
+    ("halfcheetah", "bthigh"): ({"bthigh"}, {"torso", "bshin"}),
+    ("halfcheetah", "bshin"): ({"bshin"}, {"torso", "bfoot"}),
+    ("halfcheetah", "bfoot"): ({"bfoot"}, {"torso"}),
+    ("halfcheetah", "fthigh"): ({"fthigh"}, {"torso", "fshin"}),
+    ("halfcheetah", "fshin"): ({"fshin"}, {"torso", "ffoot"}),
+    ("halfcheetah", "ffoot"): ({"ffoot"}, {"torso"}),
+    ("halfcheetah", "torso"): ({"torso"}, {"bthigh", "fthigh"}),
+    ("swimmer", "front"): ({1}, set()),
+    ("swimmer", "mid"): ({2}, {"back"}),
+    ("swimmer", "back"): ({3}, set()),
+    ("humanoid", "thigh_right"): ({"right_thigh1"}, {"torso", "right_shin"}),
+    ("humanoid", "shin_left"): ({"left_shin1"}, {"torso", "left_foot"}),
+    ("humanoid", "upper_arm_right"): ({"right_uarm1"}, {"right_lower_arm"}),
+    ("humanoid", "lower_arm_left"): ({"left_larm"}, set()),
+}
+"""A body parameter at the top of its outer range: the geoms it resizes and the bodies it moves (the
+torso where the start height follows the legs), and nothing else."""
+
+
+@pytest.mark.parametrize(("name", "param"), RESIZED_AND_MOVED)
+def test_each_limb_parameter_resizes_its_own_geoms_and_moves_only_what_hangs_from_them(name, param):
+    task = tasks.get(name)
+    default = task.make_env().model
+    model = task.make_env({param: task.params[task.all_names.index(param)].outer[1]}).model
+
+    def named(kind, i):
+        return mujoco.mj_id2name(model, kind, i) or i
+
+    resized = {
+        named(mujoco.mjtObj.mjOBJ_GEOM, g)
+        for g in range(model.ngeom)
+        if not np.allclose(model.geom_size[g], default.geom_size[g])
+    }
+    moved = {
+        named(mujoco.mjtObj.mjOBJ_BODY, b)
+        for b in range(model.nbody)
+        if not np.allclose(model.body_pos[b], default.body_pos[b])
+    }
+    assert (resized, moved) == RESIZED_AND_MOVED[name, param]
+    assert np.array_equal(model.jnt_range, default.jnt_range) and np.array_equal(
+        model.geom_friction, default.geom_friction
+    )
+
+
+@pytest.mark.parametrize(
+    ("name", "world", "field"),
+    [("hopper", "gravity", "gravity"), ("humanoid", "friction", None), ("swimmer", "viscosity", "viscosity")],
+)
+def test_a_world_parameter_changes_its_own_setting_and_no_body(name, world, field):
+    task = tasks.get(name)
+    default = task.make_env().model
+    model = task.make_env({world: task.params[task.all_names.index(world)].outer[1]}).model
+    for attr in ("body_pos", "geom_size", "body_mass"):
+        assert np.array_equal(getattr(model, attr), getattr(default, attr)), attr
+    if field is None:
+        assert np.allclose(model.geom_friction[:, 0], 2.0 * default.geom_friction[:, 0])
+    else:
+        assert not np.array_equal(getattr(model.opt, field), getattr(default.opt, field))
+
+
 def test_compiled_models_are_cached_per_morphology_but_private():
     task = tasks.get("walker2d")
     a, b = task.make_env(morphology=(0.3, 0.5)), task.make_env(morphology=(0.3, 0.5))
@@ -165,7 +226,15 @@ def test_compiled_models_are_cached_per_morphology_but_private():
     assert b.model.opt.timestep == 0.002
 
 
-EXPECTED_SIZES = {"bipedal": (36, 64, 100), "walker2d": (36, 108, 144), "ant": (121, 203, 324)}
+EXPECTED_SIZES = {
+    "bipedal": (36, 64, 100),
+    "walker2d": (36, 108, 144),
+    "ant": (121, 203, 324),
+    "hopper": (36, 108, 144),
+    "halfcheetah": (36, 108, 144),
+    "swimmer": (36, 85, 121),
+    "humanoid": (36, 108, 144),
+}
 
 
 @pytest.mark.parametrize("name", tasks.names())
@@ -217,8 +286,10 @@ def test_bad_mujoco_morphology_builds_nothing():
 
 
 def test_unknown_task_lists_allowed_names():
-    with pytest.raises(ValueError, match="unknown task 'hopper'; allowed: bipedal, walker2d, ant"):
-        tasks.get("hopper")
+    with pytest.raises(
+        ValueError, match="unknown task 'hoper'; allowed: bipedal, walker2d, ant, hopper, .*did you mean 'hopper'"
+    ):
+        tasks.get("hoper")
 
 
 def test_episode_settings_are_overridable():

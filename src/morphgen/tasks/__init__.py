@@ -24,11 +24,19 @@ _BUILTINS = {
     "bipedal": "morphgen.tasks.bipedal:TASK",
     "walker2d": "morphgen.tasks.walker2d:TASK",
     "ant": "morphgen.tasks.ant:TASK",
+    "hopper": "morphgen.tasks.hopper:TASK",
+    "halfcheetah": "morphgen.tasks.halfcheetah:TASK",
+    "swimmer": "morphgen.tasks.swimmer:TASK",
+    "humanoid": "morphgen.tasks.humanoid:TASK",
 }
 _GYM_IDS = {
     "morphgen/BipedalWalker-v0": "morphgen.tasks.bipedal:MorphBipedalWalker",
     "morphgen/Walker2d-v0": "morphgen.tasks.walker2d:MorphWalker2d",
     "morphgen/Ant-v0": "morphgen.tasks.ant:MorphAnt",
+    "morphgen/Hopper-v0": "morphgen.tasks.hopper:MorphHopper",
+    "morphgen/HalfCheetah-v0": "morphgen.tasks.halfcheetah:MorphHalfCheetah",
+    "morphgen/Swimmer-v0": "morphgen.tasks.swimmer:MorphSwimmer",
+    "morphgen/Humanoid-v0": "morphgen.tasks.humanoid:MorphHumanoid",
 }
 
 

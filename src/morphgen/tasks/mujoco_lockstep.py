@@ -10,12 +10,19 @@ whose state the batch then takes over.
 
 from __future__ import annotations
 
+import functools
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
 import numpy as np
+from gymnasium.envs.mujoco.ant_v5 import AntEnv
+from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
+from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
+from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv
+from gymnasium.envs.mujoco.walker2d_v5 import Walker2dEnv
 from mujoco import batch as mjbatch
 
 from morphgen.errors import ConfigError
@@ -46,30 +53,40 @@ def physics(contact: bool) -> str:
 
 
 class MujocoLockstep:
-    """Steps MorphWalker2d or MorphAnt environments together, returning exactly what their own
+    """Steps MuJoCo environments of one gymnasium class together, returning exactly what their own
     ``step`` returns.
 
-    Rendering to a window and the ant's contact forces in the observation go through ``OneByOne``.
-    MuJoCo's own handling of an unstable body (a warning and a reset of that simulation, as in one
-    env) stays with that episode; an error MuJoCo raises in a simulation names its morphology.
+    A class in ``READINGS`` (walker2d, hopper, half-cheetah, swimmer, ant) has its observations,
+    rewards and termination computed on the batch's arrays; any other (the humanoid, whose step
+    reads the whole ``MjData``) runs its own ``step`` on each simulation the batch advanced.
+    Rendering to a window, the ant's contact forces in the observation and an observation that
+    keeps the x position go through ``OneByOne``. MuJoCo's own handling of an unstable body (a
+    warning and a reset of that simulation, as in one env) stays with that episode; an error
+    MuJoCo raises in a simulation names its morphology.
     """
 
     def __init__(self, envs: list[Any]):
         self._loop = OneByOne(envs)
         self.envs = self._loop.envs
         first = self.envs[0] if self.envs else None
-        self._ant = first is not None and hasattr(first, "height_offset")
+        self._reading = reading_of(first) if first is not None else None
+        self._contact = any(getattr(env, "_contact_cost_weight", 0.0) for env in self.envs)
         self._exact_only = not self.envs or any(
-            env.render_mode == "human" or getattr(env, "_include_cfrc_ext_in_observation", False) for env in self.envs
+            env.render_mode == "human"
+            or (getattr(env, "_include_cfrc_ext_in_observation", False) and self._reading is not None)
+            or not getattr(env, "_exclude_current_positions_from_observation", True)
+            for env in self.envs
         )
+        own = self._reading is None
+        if own and not self._exact_only and physics(self._contact) == "loop":
+            self._exact_only = True  # each env's own step on its own MjData: what OneByOne does
         if self._exact_only:
             return
         # The contact cost reads cfrc_ext, which mj_step leaves uncomputed: the env runs
         # mj_rnePostConstraint after each step, on each simulation's whole MjData.
-        self._contact = any(getattr(env, "_contact_cost_weight", 0.0) for env in self.envs)
-        self._main = first.model.body(first._main_body).id if self._ant else None
-        kind = _BatchPhysics if physics(self._contact) == "batch" else _LoopPhysics
-        self._physics = kind(first.model, len(self.envs), self._contact, self._main)
+        self._main = first.model.body(first._main_body).id if self._reading is _ANT else None
+        kind = _BatchPhysics if own or physics(self._contact) == "batch" else _LoopPhysics
+        self._physics = kind(first.model, len(self.envs), self._contact or own, self._main)
         self._before = np.zeros(len(self.envs))  # the torso's x before the step, as the ant reads it
 
     def reset(self, seeds: Sequence[int], obs: np.ndarray) -> None:
@@ -79,7 +96,7 @@ class MujocoLockstep:
         self._sim = np.arange(len(self.envs))  # the simulation each slot's episode runs in
         self._settings = _Settings(self.envs)  # by simulation
         self._physics.take_over(self.envs)  # simulation i runs slot i's body, in today's order
-        if self._ant:
+        if self._main is not None:
             self._before[:] = [env.data.xpos[self._main, 0] for env in self.envs]
 
     def swap(self, a: int, b: int) -> None:
@@ -91,37 +108,49 @@ class MujocoLockstep:
         if self._exact_only:
             return self._loop.step(actions, obs)
         sims = self._sim[: len(actions)]
-        s, physics = self._settings, self._physics
-        before = self._before[sims] if self._ant else physics.qpos[sims, 0]
+        s, physics, reading = self._settings, self._physics, self._reading
+        if reading is None:
+            return self._own_step(sims, actions, obs)
+        before = self._before[sims] if reading.x_of_body else physics.qpos[sims, 0]
         failed = physics.advance(sims, actions, s.frame_skip)
         if failed:
             self._fail(*failed)
         qpos, qvel = physics.qpos[sims], physics.qvel[sims]
         n = len(sims)
-        if self._ant:
+        if reading.x_of_body:
             after = physics.main_x(sims)
             self._before[sims] = after
-            x_velocity = (after - before) / s.dt[sims]
         else:
-            x_velocity = (qpos[:, 0] - before) / s.dt[sims]
+            after = qpos[:, 0]
+        x_velocity = (after - before) / s.dt[sims]
         ctrl_cost = s.ctrl_weight[sims] * np.sum(np.square(actions), axis=1)
-        if self._ant:
-            healthy = _ant_healthy(qpos, qvel, s.z_range[sims], s.height_offset[sims])
-            costs = ctrl_cost + s.contact_cost(physics.contact_forces(sims), sims) if self._contact else ctrl_cost
-            forward = x_velocity * s.forward_weight[sims]
-            obs[:n, : qpos.shape[1] - 2] = qpos[:, 2:]
-            obs[:n, qpos.shape[1] - 2 :] = qvel
+        costs = ctrl_cost + s.contact_cost(physics.contact_forces(sims), sims) if self._contact else ctrl_cost
+        forward = s.forward_weight[sims] * x_velocity
+        start = reading.skipped
+        obs[:n, : qpos.shape[1] - start] = qpos[:, start:]
+        obs[:n, qpos.shape[1] - start :] = qvel if reading.clip is None else np.clip(qvel, -reading.clip, reading.clip)
+        if reading.healthy is None:
+            return forward - costs, np.zeros(n, dtype=bool)
+        if reading is _ANT:
             obs[:n, 0] -= s.height_offset[sims]
-        else:
-            z, angle = qpos[:, 1], qpos[:, 2]
-            healthy = (s.z_range[sims, 0] < z) & (z < s.z_range[sims, 1])
-            healthy &= (s.angle_range[sims, 0] < angle) & (angle < s.angle_range[sims, 1])
-            costs = ctrl_cost
-            forward = s.forward_weight[sims] * x_velocity
-            obs[:n, : qpos.shape[1] - 1] = qpos[:, 1:]
-            obs[:n, qpos.shape[1] - 1 :] = np.clip(qvel, -10, 10)
+        healthy = reading.healthy(qpos, qvel, s, sims)
         rewards = forward + healthy * s.healthy_reward[sims] - costs
         return rewards, ~healthy & s.terminate[sims]
+
+    def _own_step(self, sims: np.ndarray, actions: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each env's own ``step`` on the simulation the batch advanced: its ``do_simulation`` takes the
+        batch's result (the whole MjData, then ``mj_rnePostConstraint`` as gymnasium runs it)."""
+        failed = self._physics.advance(sims, actions, self._settings.frame_skip)
+        if failed:
+            self._fail(*failed)
+        envs = self.envs[: len(sims)]
+        for env, sim in zip(envs, sims.tolist(), strict=True):
+            env._step_mujoco_simulation = functools.partial(self._physics.hand_over, sim, env)
+        try:
+            return self._loop.step(actions, obs)
+        finally:
+            for env in envs:
+                del env._step_mujoco_simulation
 
     def _fail(self, sims: list[int], message: str) -> None:
         """RuntimeError naming the morphologies of the simulations MuJoCo raised in."""
@@ -130,6 +159,55 @@ class MujocoLockstep:
         bodies = [self.envs[slot].morphology for slot in slots]
         named = "; ".join(f"({task.describe(body) if task else ', '.join(f'{v:g}' for v in body)})" for body in bodies)
         raise RuntimeError(f"MuJoCo failed stepping the bodies at morphologies {named}: {message}")
+
+
+@dataclass(frozen=True)
+class Reading:
+    """How one gymnasium class's ``step`` reads a simulation's state: where its x comes from (the
+    main body's, else ``qpos[0]``), how many leading ``qpos`` its observation skips, the clip of its
+    velocities, and its healthy check (None: never unhealthy, no alive bonus)."""
+
+    x_of_body: bool
+    skipped: int
+    clip: float | None
+    healthy: Callable[[np.ndarray, np.ndarray, _Settings, np.ndarray], np.ndarray] | None
+
+
+def _upright(qpos: np.ndarray, qvel: np.ndarray, s: _Settings, sims: np.ndarray) -> np.ndarray:
+    """Walker2d-v5: torso height and angle inside their ranges."""
+    z, angle = qpos[:, 1], qpos[:, 2]
+    healthy = (s.z_range[sims, 0] < z) & (z < s.z_range[sims, 1])
+    return healthy & (s.angle_range[sims, 0] < angle) & (angle < s.angle_range[sims, 1])
+
+
+def _upright_and_bounded(qpos: np.ndarray, qvel: np.ndarray, s: _Settings, sims: np.ndarray) -> np.ndarray:
+    """Hopper-v5: upright as the walker, and every state value after the first two inside its range."""
+    low, high = s.state_range[sims, 0, None], s.state_range[sims, 1, None]
+    bounded = ((low < qpos[:, 2:]) & (qpos[:, 2:] < high)).all(axis=1) & ((low < qvel) & (qvel < high)).all(axis=1)
+    return bounded & _upright(qpos, qvel, s, sims)
+
+
+def _ant_healthy(qpos: np.ndarray, qvel: np.ndarray, s: _Settings, sims: np.ndarray) -> np.ndarray:
+    height = qpos[:, 2] - s.height_offset[sims]
+    finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+    return finite & (s.z_range[sims, 0] <= height) & (height <= s.z_range[sims, 1])
+
+
+_ANT = Reading(x_of_body=True, skipped=2, clip=None, healthy=_ant_healthy)
+READINGS: dict[type, Reading] = {
+    Walker2dEnv: Reading(x_of_body=False, skipped=1, clip=10.0, healthy=_upright),
+    HopperEnv: Reading(x_of_body=False, skipped=1, clip=10.0, healthy=_upright_and_bounded),
+    HalfCheetahEnv: Reading(x_of_body=False, skipped=1, clip=None, healthy=None),
+    SwimmerEnv: Reading(x_of_body=False, skipped=2, clip=None, healthy=None),
+    AntEnv: _ANT,
+}
+"""The gymnasium classes whose step the lock-step computes on the batch's arrays."""
+
+
+def reading_of(env: Any) -> Reading | None:
+    """How the lock-step reads ``env``'s class (the nearest gymnasium class it derives from); None:
+    it runs the env's own step."""
+    return next((READINGS[cls] for cls in type(env).__mro__ if cls in READINGS), None)
 
 
 class _BatchPhysics:
@@ -161,6 +239,12 @@ class _BatchPhysics:
         except mjbatch.SimulationError as exc:  # MuJoCo raised in some simulations; the others ran on
             return exc.ids.tolist(), str(exc)
         return None
+
+    def hand_over(self, sim: int, env: Any, ctrl: np.ndarray, n_frames: int) -> None:
+        """Simulation ``sim``'s whole MjData into ``env.data``, as its own step would leave it (stands in
+        for gymnasium's ``_step_mujoco_simulation``)."""
+        self._batch.get_data(sim, env.data)
+        mujoco.mj_rnePostConstraint(env.model, env.data)
 
     def contact_forces(self, sims: np.ndarray) -> np.ndarray:
         """cfrc_ext of each simulation as the env computes it after its step (mj_rnePostConstraint)."""
@@ -210,12 +294,6 @@ class _LoopPhysics:
         return self._cfrc[sims]
 
 
-def _ant_healthy(qpos: np.ndarray, qvel: np.ndarray, z_range: np.ndarray, offset: np.ndarray) -> np.ndarray:
-    height = qpos[:, 2] - offset
-    finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
-    return finite & (z_range[:, 0] <= height) & (height <= z_range[:, 1])
-
-
 class _Settings:
     """Each simulation's reward and termination settings, read from its environment at reset."""
 
@@ -225,9 +303,10 @@ class _Settings:
         self.dt = np.array([env.dt for env in envs])
         self.forward_weight = np.array([env._forward_reward_weight for env in envs])
         self.ctrl_weight = np.array([env._ctrl_cost_weight for env in envs])
-        self.healthy_reward = np.array([env._healthy_reward for env in envs])
-        self.terminate = np.array([env._terminate_when_unhealthy for env in envs])
-        self.z_range = np.array([env._healthy_z_range for env in envs], dtype=float)
+        self.healthy_reward = np.array([getattr(env, "_healthy_reward", 0.0) for env in envs])
+        self.terminate = np.array([getattr(env, "_terminate_when_unhealthy", False) for env in envs])
+        self.z_range = np.array([getattr(env, "_healthy_z_range", (0.0, 0.0)) for env in envs], dtype=float)
+        self.state_range = np.array([getattr(env, "_healthy_state_range", (0.0, 0.0)) for env in envs], dtype=float)
         self.angle_range = np.array([getattr(env, "_healthy_angle_range", (0.0, 0.0)) for env in envs], dtype=float)
         self.height_offset = np.array([getattr(env, "height_offset", 0.0) for env in envs])
         self.contact_weight = np.array([getattr(env, "_contact_cost_weight", 0.0) for env in envs])
