@@ -264,7 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="morphgen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     tr = sub.add_parser("train", help="evolve one generalist controller (Algorithm 1)")
-    tr.add_argument("--task", help=", ".join(tasks.names()) + " (default bipedal)")
+    tr.add_argument("--task", help=", ".join(tasks.names()) + ", or a body file NAME.toml (default bipedal)")
     tr.add_argument(
         "--profile",
         help=f"{' or '.join(tasks.PROFILES)}: whose bodies, network and validation (default gymnasium)",
@@ -342,7 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
     rd.set_defaults(func=_render, after_disk_full="render again", after_stop="no video was written")
 
     eb = sub.add_parser("export-body", help="a body (or a whole set of them) as an MJCF file MuJoCo loads")
-    eb.add_argument("--task", help="a task whose bodies are MuJoCo models (the paper's space, default settings)")
+    eb.add_argument(
+        "--task", help="a task whose bodies are MuJoCo models, or a body file (its default space and settings)"
+    )
     eb.add_argument("--run", help="a run directory: its task, space and [env] settings")
     eb.add_argument("--morphology", action="append", help="one parameter, name=value (repeat; the rest: defaults)")
     eb.add_argument("--of", choices=STREAMS, help="every body of this set of the space: one file each, and an index")

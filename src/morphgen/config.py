@@ -98,6 +98,9 @@ class RunConfig:
     """Training ranges to replace, e.g. {"leg_width": [8, 16]}."""
     env: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments for the environments (episode settings)."""
+    body: dict[str, str] = field(default_factory=dict)
+    """A body file's task: ``file``, where it is read from (the run's own copy once the run is made),
+    and ``sha256``, its digest (``tasks.body_file``); empty for a registered task."""
 
     @property
     def spaced(self) -> tasks.Task:
@@ -123,6 +126,8 @@ class RunConfig:
         out = dataclasses.asdict(self)
         if out["space"] == "paper":
             del out["space"]
+        if not out["body"]:
+            del out["body"]
         return out
 
 
@@ -173,7 +178,7 @@ def plan(*layers: Layer) -> RunConfig:
     data = layered(*layers)
     top = {f.name for f in dataclasses.fields(RunConfig)}
     _reject_unknown(data, top, "the top level")
-    data = profiles.apply(data)
+    data = profiles.apply(tasks.with_body(data))
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key in _SECTIONS:

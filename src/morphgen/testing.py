@@ -25,17 +25,16 @@ from morphgen.tasks.stepping import OneByOne, Stepper, stepper_for
 
 
 def _drive(schedule: Any, name: str, task: tasks.Task, start: int, generations: int) -> list[tuple[list[float], str]]:
-    """Propose and observe ``generations`` generations with made-up scores; what it proposed and recorded."""
+    """Propose and observe ``generations`` generations with made-up scores, the schedule held as a run
+    holds it (``schedules.Checked``: each proposal and record checked as a run checks it); what it
+    proposed and recorded."""
+    checked, spread = schedules.Checked(name, schedule, task), 0.01 * np.arange(len(task.validation_set()))
     rows = []
     for g in range(start, start + generations):
-        m = schedules.checked_proposal(name, task, schedule.propose(g, np.random.default_rng([0, g])), g)
+        m = checked.propose(g, np.random.default_rng([0, g]))
         f = float(np.sin(g) * 10 + m.sum())
-        schedule.observe(g, m, f, f - 1.0)
-        record = schedule.record()
-        if not isinstance(record, dict) or not all(isinstance(k, str) for k in record):
-            raise PluginError(
-                f"schedule {name!r}: record() returned {record!r} at generation {g}, not a dict of columns"
-            )
+        checked.observe(g, m, f, f - 1.0, f + spread)
+        record = checked.columns(set(), g)
         rows.append((m.tolist(), json.dumps(record, sort_keys=True, default=float)))
     return rows
 

@@ -53,7 +53,7 @@ def run_table(exp: Path, run: experiment.RunSpec) -> pd.DataFrame:
 @pytest.mark.parametrize(
     "change,match",
     [
-        ({"tasks": ["hopper"]}, "tasks: unknown task 'hopper'"),
+        ({"tasks": ["hoppr"]}, "tasks: unknown task 'hoppr'"),
         ({"variants": {"x": {"schedule": "sideways"}}}, "variants.x on bipedal: schedule.name: unknown schedule"),
         ({"variants": {"x": {"schedule": "random", "colour": 1}}}, "variants.x on bipedal: unknown key 'colour'"),
         ({"run": {"generations": 0}}, "run on bipedal: generations must be an integer >= 1"),
@@ -81,9 +81,9 @@ def test_spec_errors_fail_before_any_work_naming_the_key(tmp_path, change, match
 
 
 def test_cli_spec_error_is_one_line_and_creates_nothing(tmp_path, capsys):
-    spec = write_spec(tmp_path / "s.toml", {**TINY, "tasks": ["hopper"]})
+    spec = write_spec(tmp_path / "s.toml", {**TINY, "tasks": ["hoppr"]})
     assert cli_main(["experiment", "run", str(spec), "--out", str(tmp_path / "exp"), "--quiet"]) == 2
-    assert "tasks: unknown task 'hopper'" in capsys.readouterr().err
+    assert "tasks: unknown task 'hoppr'" in capsys.readouterr().err
     assert not (tmp_path / "exp").exists()
 
 

@@ -281,7 +281,7 @@ def test_every_parameter_a_task_offers_is_listed_with_its_default_ranges():
         for p in task.params:
             assert p.limits[0] <= p.outer[0] <= p.train[0] < p.train[1] <= p.outer[1] <= p.limits[1]
             followed = task.params[task.all_names.index(p.follows)] if p.follows else None
-            assert (followed is None or followed.follows is None and followed.role == p.role) and p.role in (
+            assert (followed is None or (followed.follows is None and followed.role == p.role)) and p.role in (
                 "body",
                 "world",
             )
@@ -414,7 +414,7 @@ def test_a_run_in_a_wider_space_resumes_to_what_a_straight_run_gives_and_keeps_i
 
 def test_the_spaces_page_lists_every_parameter_of_every_task():
     text = (Path(__file__).parents[2] / "docs" / "spaces.md").read_text()
-    for name in tasks.names():
+    for name in set(tasks.names()) - set(tasks.REGISTRY.user_entries()):  # the built-ins, not tests' own
         for p in tasks.get(name).params:
             listed = f"`{p.name}`" in text or (
                 p.name[-1].isdigit() and f"`{p.name[:-1]}1` ... `{p.name[:-1]}4`" in text

@@ -88,7 +88,10 @@ def test_a_runs_body_carries_its_env_settings_and_one_parameter_per_flag(tmp_pat
 @pytest.mark.parametrize(
     ("args", "said"),
     [
-        (["--task", "bipedal"], "task 'bipedal' is not a MuJoCo body; bodies are written for walker2d, ant, hopper, halfcheetah, swimmer, humanoid"),
+        (
+            ["--task", "bipedal"],
+            "task 'bipedal' is not a MuJoCo body; bodies are written for walker2d, ant, hopper, halfcheetah",
+        ),
         (["--task", "ant", "--morphology", "torso"], "--morphology takes one name=value, e.g. thigh=0.3; got 'torso'"),
         (["--task", "ant", "--morphology", "torsoo=0.3"], "unknown morphology parameter 'torsoo' for task 'ant'"),
         (["--task", "ant", "--morphology", "torso=-1"], "morphology parameter 'torso' must be finite, positive"),

@@ -347,3 +347,54 @@ def test_tasks_declare_their_renderer_and_two_parameter_tools_refuse_other_count
     with pytest.raises(ConfigError, match="'param2-fastest' names two parameters; this space has 3"):
         schedules.make("incremental", low, high, grid, order="param2-fastest")
     assert schedules.make("incremental", low, high, grid).propose(1, None).tolist() == [1.0, 0.0, 0.0]
+
+
+TERRAIN = {"terrain_roughness": 0.1, "hill_height": 1.0}
+
+
+def test_the_ant_s_terrain_changes_the_ground_and_nothing_else_and_is_drawn_from_the_reset_seed():
+    task = tasks.get("ant")
+    flat, rough = task.make_env(), task.make_env(TERRAIN)
+    floor = flat.model.geom("floor").id
+    others = np.arange(flat.model.ngeom) != floor
+    for attr in ("body_pos", "body_quat", "body_mass", "body_inertia", "jnt_pos", "jnt_range", "actuator_gear"):
+        assert np.array_equal(getattr(flat.model, attr), getattr(rough.model, attr)), attr
+    for attr in ("geom_size", "geom_pos", "geom_friction", "geom_type"):
+        assert np.array_equal(getattr(flat.model, attr)[others], getattr(rough.model, attr)[others]), attr
+    assert (flat.model.nhfield, rough.model.nhfield) == (0, 1) and rough.model.geom_type[
+        floor
+    ] == mujoco.mjtGeom.mjGEOM_HFIELD
+    o_flat, o_rough = flat.reset(seed=7)[0], rough.reset(seed=7)[0]
+    assert np.array_equal(o_flat, o_rough), "the same reset noise: the terrain draws from its own stream"
+    ground = rough.model.hfield_data.copy()
+    assert 0.9 < ground.max() <= 1.0 and ground.min() == 0.0
+    rough.reset(seed=8)
+    assert not np.array_equal(ground, rough.model.hfield_data)
+    rough.reset(seed=7)
+    assert np.array_equal(ground, rough.model.hfield_data), (
+        "a seeded episode's ground is fixed: validation stays noise-free"
+    )
+    n = rough.model.hfield_nrow[0]
+    centre = ground.reshape(n, n)[n // 2 - 2 : n // 2 + 2, n // 2 - 2 : n // 2 + 2]
+    assert not centre.any(), "the body starts on flat ground"
+    for env in (flat, rough):
+        env.close()
+
+
+@pytest.mark.parametrize("name", ["walker2d", "hopper", "halfcheetah", "humanoid"])
+def test_every_walking_task_takes_the_terrain_and_steps_it_in_the_lockstep_bit_for_bit(name):
+    from morphgen.tasks.mujoco_lockstep import MujocoLockstep
+    from morphgen.tasks.stepping import OneByOne
+
+    task = tasks.get(name)
+    morph = {
+        k: p.outer[1] for k, p in zip(TERRAIN, (task.params[task.all_names.index(k)] for k in TERRAIN), strict=True)
+    }
+    runs = []
+    for stepper in (OneByOne, MujocoLockstep):
+        stepping = stepper([task.make_env(morph), task.make_env(morph)])
+        obs = np.zeros((2, task.obs_dim))
+        stepping.reset([3, 4], obs)
+        actions = np.random.default_rng(0).uniform(-1, 1, (40, 2, task.act_dim))
+        runs.append([bits for a in actions for bits in (obs.tobytes(), *(x.tobytes() for x in stepping.step(a, obs)))])
+    assert runs[0] == runs[1]

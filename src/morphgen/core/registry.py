@@ -36,7 +36,9 @@ class Registry:
     """Names -> entry points for one kind of plugin (``kind``: "schedule", "task", "backend").
 
     ``check(name, obj)``, if given, runs once on each object as it is first loaded and raises
-    PluginError if the object cannot be used as morphgen will use it (``check_call``).
+    PluginError if the object cannot be used as morphgen will use it (``check_call``). ``files``,
+    (suffix, loader): an entry that is a file's path with that suffix (optionally ``#`` and more)
+    is loaded by ``loader(entry)`` instead of imported (the task registry's body files).
     """
 
     def __init__(
@@ -46,9 +48,11 @@ class Registry:
         builtins: dict[str, str],
         aliases: dict[str, str] | None = None,
         check: Callable[[str, Any], None] | None = None,
+        files: tuple[str, Callable[[str], Any]] | None = None,
     ):
         _ALL[kind] = self
         self._check, self._checked = check, set()
+        self._files = files
         self.kind, self.group = kind, group
         self._entries = dict(builtins)
         self._builtins = frozenset(builtins)
@@ -72,7 +76,7 @@ class Registry:
                 "'module:attr' (only a class or function knows where it is defined)"
             )
         entry = target if isinstance(target, str) else f"{target.__module__}:{target.__qualname__}"
-        if ":" not in entry:
+        if ":" not in entry and not self._is_file(entry):
             raise ConfigError(f"{self.kind} {name!r}: an entry point is 'module:attr', got {entry!r}")
         self._read_plugins()
         for key in (name, *aliases):
@@ -86,6 +90,9 @@ class Registry:
         if not isinstance(target, str):
             self._loaded[name] = target
         return target
+
+    def _is_file(self, entry: str) -> bool:
+        return self._files is not None and entry.partition("#")[0].endswith(self._files[0])
 
     def _read_plugins(self) -> None:
         if self._plugins_read:
@@ -134,7 +141,7 @@ class Registry:
         if name not in self._loaded:
             entry = self._entries[name]
             try:
-                self._loaded[name] = load_entry(entry)
+                self._loaded[name] = self._files[1](entry) if self._is_file(entry) else load_entry(entry)
             except Exception as exc:  # a plugin's module may fail in any way; name it, in one line
                 reason = f"{type(exc).__name__}: {exc}".splitlines()[0]
                 raise PluginError(

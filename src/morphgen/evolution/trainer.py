@@ -31,6 +31,8 @@ def fingerprint(cfg: cfgmod.RunConfig) -> str:
     data.pop("generations")
     for key in cfgmod.PLACEMENT:
         data["rollout"].pop(key)
+    if "body" in data:
+        data["body"] = {"sha256": data["body"]["sha256"]}  # where the body file is read from is no setting
     return hashlib.sha256(json.dumps(fingerprinted(data), sort_keys=True, default=repr).encode()).hexdigest()
 
 

@@ -126,6 +126,10 @@ def start_run(
 
     def start(trainer: Trainer, lock: RunLock) -> None:
         store.create(_stored(cfg, here), force=force)
+        if cfg.body:
+            from morphgen.tasks import body_file
+
+            store.keep_body(body_file.files_of(cfg.body["file"]))
         lock.acquire()
         store.record_sets(trainer.task.sets_csv(), trainer.task.designs_csv())
 

@@ -29,6 +29,8 @@ from morphgen.experiment.score import score_experiment
 from morphgen.experiment.spec import Spec, stored_spec
 from morphgen.rollout import backends
 from morphgen.store import (
+    BODIES,
+    BODY,
     CHECKPOINT,
     CONFIG,
     REPORT,
@@ -36,7 +38,9 @@ from morphgen.store import (
     SCORES,
     SCORES_LOCK,
     SPEC,
+    body_home,
     is_temporary,
+    keep_files,
     read_scores,
     scores_lock,
     write_scores,
@@ -48,7 +52,7 @@ Todo = dict[str, tuple[cfgmod.RunConfig, tracking.Tracked | None]]
 """The runs to train: their resolved configs and how each is tracked, by relative path."""
 
 # What an experiment directory holds beside its spec: a directory holding only these lost its spec.
-_EXPERIMENT_ENTRIES = (RUNS, SCORES, SCORES_LOCK, REPORT)
+_EXPERIMENT_ENTRIES = (RUNS, SCORES, SCORES_LOCK, REPORT, BODY)
 
 
 def plan(spec: Spec, out: str | Path) -> Spec:
@@ -78,6 +82,14 @@ def plan(spec: Spec, out: str | Path) -> Spec:
                 f"{exp} holds an experiment whose {changed[0]}; a spec may grow (tasks, seeds, variants) but not "
                 "change: use another --out"
             )
+        for task in set(old.bodies) & set(spec.bodies):
+            if old.bodies[task]["sha256"] != spec.bodies[task]["sha256"]:
+                raise ConfigError(
+                    f"{exp} holds an experiment whose task {task!r} is another body: its body file "
+                    f"{spec.bodies[task]['file']} changed since (digest {old.bodies[task]['sha256'][:12]} there, "
+                    f"{spec.bodies[task]['sha256'][:12]} now); a run keeps the body it started with: use another --out"
+                )
+        spec.bodies = {**spec.bodies, **old.bodies}
         spec.tasks = [*old.tasks, *[t for t in spec.tasks if t not in old.tasks]]
         spec.seeds = [*old.seeds, *[s for s in spec.seeds if s not in old.seeds]]
         spec.variants = {**old.variants, **{k: v for k, v in spec.variants.items() if k not in old.variants}}
@@ -113,7 +125,15 @@ def _open(exp: Path, spec: Spec) -> Spec:
     if (exp / SCORES).exists() and is_unchecked(exp / SCORES):
         with scores_lock(exp):  # a checked spec means checked rows: give an old file its checks first
             write_scores(exp / SCORES, read_scores(exp / SCORES))
-    write_spec(exp, spec.to_dict())
+    data = spec.to_dict()
+    if spec.bodies:
+        from morphgen.tasks import body_file
+
+        for task, body in spec.bodies.items():
+            home = body_home(exp, task)
+            keep_files(home, body_file.files_of(body["file"]))
+            data[BODIES][task] = {**body, "file": str((home / Path(body["file"]).name).relative_to(exp))}
+    write_spec(exp, data)
     return spec
 
 

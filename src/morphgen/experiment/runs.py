@@ -12,8 +12,8 @@ from morphgen.store import CONFIG, read_config, run_path, run_settings, run_stat
 __all__ = ["check_run_matches", "lengths_of", "run_state"]
 
 # Settings a run of an experiment may hold otherwise than its spec: its length grows with the spec,
-# and where episodes run is the launcher's choice.
-_RUN_MAY_DIFFER = ("generations", *(f"rollout.{key}" for key in cfgmod.PLACEMENT))
+# where episodes run is the launcher's choice, and a body file is read from the run's own copy.
+_RUN_MAY_DIFFER = ("generations", "body.file", *(f"rollout.{key}" for key in cfgmod.PLACEMENT))
 
 
 def check_run_matches(path: Path, run: RunSpec, wanted: cfgmod.RunConfig) -> None:

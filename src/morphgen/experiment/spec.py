@@ -21,6 +21,7 @@ from morphgen.presets import paper_comparisons
 from morphgen.scoring.episodes import MODES
 from morphgen.space.space import SPLITS
 from morphgen.store import (
+    BODIES,
     current_names,
     damaged_spec,
     read_spec,
@@ -79,13 +80,18 @@ class Spec:
     aggregates a run over morphologies (``aggregate``); never what a run computes, so it may change."""
     tracking: tracking_.Settings | None = dataclasses.field(default=None, compare=False)
     """Where its runs are watched live (the spec's ``[tracking]``): never stored, so it may change."""
+    bodies: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)
+    """The body-file tasks among ``tasks``, by name: each one's ``file`` and ``sha256`` (a run's ``body``)."""
     _resolved: dict[str, cfgmod.RunConfig] = dataclasses.field(
         default_factory=dict, init=False, repr=False, compare=False
     )
     """Resolved configs by their settings less the seed: one validation per task and variant."""
 
     def to_dict(self) -> dict[str, Any]:
-        return {"format": _FORMAT, **{key: copy.deepcopy(getattr(self, key)) for key in SPEC_KEYS}}
+        out = {"format": _FORMAT, **{key: copy.deepcopy(getattr(self, key)) for key in SPEC_KEYS}}
+        if self.bodies:
+            out[BODIES] = copy.deepcopy(self.bodies)
+        return out
 
     def config_of(self, run: RunSpec) -> cfgmod.RunConfig:
         """The resolved, checked config of ``run``: validated once for all the seeds of its task and
@@ -111,7 +117,15 @@ class Spec:
 
     def run_of(self, task: str, label: str, seed: int) -> RunSpec:
         """The run of ``task``, variant ``label`` and ``seed``: the spec's [run] with the variant's overrides."""
-        return RunSpec(task, label, seed, cfgmod.layered(self.run, self.variants[label], {"task": task, "seed": seed}))
+        own = {"task": task, "seed": seed, **({"body": self.bodies[task]} if task in self.bodies else {})}
+        return RunSpec(task, label, seed, cfgmod.layered(self.run, self.variants[label], own))
+
+
+def _bodies(stored: Any) -> dict[str, dict[str, str]]:
+    """A stored spec's body-file tasks, each registered from its file, which must be the body it names."""
+    if not isinstance(stored, dict):
+        raise ConfigError(f"{BODIES} must be a table of body files by task name, got {stored!r}")
+    return {name: tasks.with_body({"task": name, "body": body})["body"] for name, body in stored.items()}
 
 
 def presets() -> dict[str, str]:
@@ -132,15 +146,20 @@ def load_spec(path: str | Path | None = None, preset: str | None = None) -> Spec
         data = tomllib.loads(resources.files("morphgen.presets").joinpath(f"{preset}.toml").read_text())
     else:
         data = cfgmod.load_toml(path)
-    return spec_from_dict(data, f"spec {path}" if preset is None else f"preset {preset}")
+    return spec_from_dict(
+        data, f"spec {path}" if preset is None else f"preset {preset}", Path(path).parent if preset is None else None
+    )
 
 
-def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()") -> Spec:
+def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()", base: Path | None = None) -> Spec:
     """Check every key of an experiment spec and every run it makes, before any work. Old setting
     names are read as today's, with one FutureWarning naming ``source`` (None: a stored spec, read
-    quietly, since an old experiment directory holds the names of its day)."""
+    quietly, since an old experiment directory holds the names of its day). A task that is a body
+    file's path is read relative to ``base`` (the spec file's folder) and registered."""
     found: list[str] | None = [] if source is not None else None
-    data = current_names({k: v for k, v in data.items() if k != "format"}, SPEC_TABLES, found=found)
+    data = {k: v for k, v in data.items() if k != "format"}
+    bodies = _bodies(data.pop(BODIES, {}) if source is None else {})
+    data = current_names(data, SPEC_TABLES, found=found)
     data, watch = tracking_.split(data, "")
     for key in data:
         if key not in SPEC_KEYS:
@@ -155,9 +174,18 @@ def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()"
         task_names = [task_names]
     if not isinstance(task_names, list) or not task_names:
         raise ConfigError(f"tasks must be a non-empty list of {', '.join(tasks.names())}, got {task_names!r}")
+    named = []
     for task in task_names:
+        if isinstance(task, str) and task.endswith(".toml"):
+            file = Path(task) if base is None or Path(task).is_absolute() else base / task
+            resolved = tasks.with_body({"task": str(file)})
+            bodies[resolved["task"]], task = resolved["body"], resolved["task"]
         if task not in tasks.names():
-            raise ConfigError(f"tasks: unknown task {task!r}; allowed: {', '.join(tasks.names())}")
+            raise ConfigError(
+                f"tasks: unknown task {task!r}; allowed: {', '.join(tasks.names())}, or a body file (NAME.toml)"
+            )
+        named.append(task)
+    task_names = named
     if len(set(task_names)) != len(task_names):
         raise ConfigError(f"tasks: each task once, got {task_names!r}")
     seeds = data.get("seeds", 1)
@@ -208,6 +236,7 @@ def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()"
     spec = Spec(
         name, list(task_names), [int(s) for s in seeds], run, variants, scoring, _report(data.get("report")), watch
     )
+    spec.bodies = {task: bodies[task] for task in task_names if task in bodies}
     size = len(spec.tasks) * len(spec.variants) * len(spec.seeds)
     if size > MAX_RUNS:
         raise ConfigError(f"the grid has {size:,} runs (tasks x variants x seeds); at most {MAX_RUNS:,}")

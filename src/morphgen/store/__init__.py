@@ -23,6 +23,7 @@ from typing import Any
 
 from morphgen.core.renames import current_keys, current_names, renamed_attribute, warn_old
 from morphgen.store.layout import (
+    BODY,
     CHECKPOINT,
     CHECKPOINTS,
     CONFIG,
@@ -57,11 +58,13 @@ from morphgen.store.reader import (
     run_state,
 )
 from morphgen.store.scores_file import SCORE_COLUMNS, SCORE_KEYS, read_scores, write_scores
-from morphgen.store.spec_file import damaged_spec, read_spec, write_spec
+from morphgen.store.spec_file import BODIES, body_home, damaged_spec, read_spec, write_spec
 from morphgen.store.table import Tail, complete_lines, tail_of
-from morphgen.store.writer import RunStore, is_run_dir
+from morphgen.store.writer import RunStore, is_run_dir, keep_files
 
 __all__ = [
+    "BODIES",
+    "BODY",
     "CHECKPOINT",
     "CHECKPOINTS",
     "CONFIG",
@@ -87,12 +90,14 @@ __all__ = [
     "RunLock",
     "RunStore",
     "Tail",
+    "body_home",
     "complete_lines",
     "current_keys",
     "current_names",
     "damaged_spec",
     "is_run_dir",
     "is_temporary",
+    "keep_files",
     "load_run",
     "progress_of",
     "read_config",

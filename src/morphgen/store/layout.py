@@ -34,6 +34,11 @@ DESIGNS = "designs.csv"
 SCHEDULE = "schedule.json"
 
 
+BODY = "body"
+"""A body-file task's own copy of its body file and the MJCF it names, in a run (or experiment)
+directory: ``config.json``'s ``body.file`` names it relative to the directory."""
+
+
 CHECKPOINTS = "checkpoints"
 
 CHECKPOINT_GLOB = "gen-*.npz"

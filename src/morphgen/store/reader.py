@@ -47,6 +47,9 @@ def read_config(path: str | Path) -> dict[str, Any]:
         config = current_names(config)
     except ConfigError as exc:
         raise RunDirError(f"{path / CONFIG} is damaged ({exc})") from None
+    body = config.get("body")
+    if isinstance(body, dict) and isinstance(body.get("file"), str):
+        config["body"] = {**body, "file": str(path / body["file"])}  # the run's own copy
     missing = [key for key in CONFIG_KEYS if key not in config]
     if missing or not isinstance(config["schedule"], dict) or "name" not in config["schedule"]:
         what = f"no {', '.join(missing)}" if missing else "schedule is not a table with a name"

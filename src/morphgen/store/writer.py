@@ -18,6 +18,7 @@ from morphgen.core.renames import renamed_method
 from morphgen.errors import RunDirError
 from morphgen.store.generalists import GeneralistSet
 from morphgen.store.layout import (
+    BODY,
     CHECKPOINT,
     CHECKPOINT_GLOB,
     CHECKPOINTS,
@@ -42,7 +43,8 @@ from morphgen.store.lock import RunLock, alive
 from morphgen.store.table import checked_rows, complete_lines, header_of
 
 RUN_ENTRIES = (
-    CONFIG, TABLE, GENERALISTS, CHECKPOINT, SCHEDULE, SETS, DESIGNS, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK, TENSORBOARD
+    CONFIG, TABLE, GENERALISTS, CHECKPOINT, SCHEDULE, SETS, DESIGNS, CHECKPOINTS, LOCK, SCORES, SCORES_LOCK,
+    TENSORBOARD, BODY,
 )  # fmt: skip
 """What a run directory holds (its own scores when scored alone)."""
 
@@ -66,6 +68,16 @@ def _check_writable_target(path: Path) -> None:
         raise RunDirError(f"--out {path}: {parent} is a file, so no directory can be made under it")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise RunDirError(f"--out {path}: {parent} is not writable")
+
+
+def keep_files(home: Path, files: list[Path]) -> None:
+    """Copy ``files`` (a body file first, then the files it names, each relative to its folder) into
+    ``home``, keeping their places relative to the first; nothing when they are that copy already."""
+    root = files[0].resolve().parent
+    if root == home.resolve():
+        return
+    for file in files:
+        write_atomic(home / file.resolve().relative_to(root), file.read_bytes())
 
 
 class RunStore:
@@ -158,7 +170,15 @@ class RunStore:
                 tmp.unlink(missing_ok=True)
 
     def write_config(self, config: dict[str, Any]) -> None:
+        """``config.json``; a body file's ``body.file`` written as the run's own copy (``keep_body``)."""
+        body = config.get("body")
+        if body:
+            config = {**config, "body": {**body, "file": f"{BODY}/{Path(body['file']).name}"}}
         write_atomic(self.path / CONFIG, json_bytes(config))
+
+    def keep_body(self, files: list[Path]) -> None:
+        """Copy a body file and the files it names into the run's ``body/`` (``keep_files``)."""
+        keep_files(self.path / BODY, files)
 
     def record_sets(self, sets: bytes, quality: bytes | None = None) -> None:
         """Write the run's ``sets.csv`` (and ``designs.csv``, the designs' ``quality``, where given), or,

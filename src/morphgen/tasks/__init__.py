@@ -55,7 +55,13 @@ def _check_task(name: str, task: Any) -> None:
         check_stepper(what, load_entry(task.lockstep) if isinstance(task.lockstep, str) else task.lockstep)
 
 
-REGISTRY = Registry("task", "morphgen.tasks", _BUILTINS, check=_check_task)
+def _load_body_file(entry: str) -> Task:
+    from morphgen.tasks import body_file
+
+    return body_file.load(entry)
+
+
+REGISTRY = Registry("task", "morphgen.tasks", _BUILTINS, check=_check_task, files=(".toml", _load_body_file))
 
 
 def register(name: str, target: str) -> Any:
@@ -103,9 +109,24 @@ def spaced(name: str, space: Any = "paper", train_box: dict[str, Any] | None = N
     return task.with_train_box(train_box or {})
 
 
+def with_body(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """``settings`` with a body file's task registered (``task`` a body file's path, or a run's
+    ``body``): ``task`` its name, ``body`` its file and digest (``tasks.body_file.resolved``). Settings
+    of a registered task come back as they are, and load no simulator."""
+    settings = dict(settings)
+    task = settings.get("task")
+    if not settings.get("body") and not (isinstance(task, str) and task.endswith(".toml")):
+        return settings
+    from morphgen.tasks import body_file
+
+    return body_file.resolved(settings)
+
+
 def of_run(settings: Mapping[str, Any]) -> Task:
     """The task a run's settings describe (``config.json``'s, a spec's): ``spaced`` over their space
-    and training box. The one reading of those keys, for the layers that hold settings as a dict."""
+    and training box, a body file's task registered from the run's own copy. The one reading of
+    those keys, for the layers that hold settings as a dict."""
+    settings = with_body(settings)
     return spaced(settings["task"], settings.get("space", "paper"), settings.get("train_box", {}))
 
 
@@ -124,4 +145,5 @@ __all__ = [
     "of_run",
     "register",
     "spaced",
+    "with_body",
 ]

@@ -35,7 +35,7 @@ from gymnasium.utils import EzPickle
 
 from morphgen.core.checks import one_of, positive
 from morphgen.tasks.base import Morphology, Param, Task
-from morphgen.tasks.mujoco_model import MorphologyModelMixin, scale_friction, set_gravity
+from morphgen.tasks.mujoco_model import MorphologyModelMixin, RelativeHeightMixin, apply_world, world_params
 
 UPPER0, LOWER0, TORSO0 = 0.2, 0.4, 0.25
 START0 = 0.75
@@ -80,7 +80,7 @@ def legs_of(m: dict[str, float]) -> list[tuple[float, float]]:
     return [(m[f"upper_leg_{k}"], m[f"lower_leg_{k}"]) for k in range(1, 5)]
 
 
-class MorphAnt(MorphologyModelMixin, AntEnv):
+class MorphAnt(RelativeHeightMixin, MorphologyModelMixin, AntEnv):
     """Ant-v5 at a given (upper_leg, lower_leg) morphology; gymnasium's env at the default.
 
     ``start_height`` (default: ``torso_height`` of the morphology) sets the torso's initial z;
@@ -119,20 +119,13 @@ class MorphAnt(MorphologyModelMixin, AntEnv):
             spec.geom(ankle_geom).fromto[3:5] *= lower / LOWER0
         longest = max(reach(upper, lower, m["torso"]) for upper, lower in legs)
         spec.camera("track").pos *= longest / reach(UPPER0, LOWER0)  # films it whole
-        scale_friction(spec, m["friction"])
-        set_gravity(spec, m["gravity"])
+        apply_world(spec, m)
 
     @property
     def is_healthy(self) -> bool:
         state = self.state_vector()
         min_z, max_z = self._healthy_z_range
         return bool(np.isfinite(state).all() and min_z <= state[2] - self.height_offset <= max_z)
-
-    def _get_obs(self) -> np.ndarray:
-        obs = super()._get_obs()
-        if self.height_offset and self._exclude_current_positions_from_observation:
-            obs[0] -= self.height_offset
-        return obs
 
 
 TASK = Task(
@@ -150,8 +143,7 @@ TASK = Task(
             )
         ),
         Param("torso", TORSO0, "m", train=(0.2, 0.4), outer=(0.15, 0.5), step=0.05, limits=(0.05, 1.0)),
-        Param("friction", 1.0, "x gymnasium's", (0.5, 1.5), (0.25, 2.0), 0.25, (0.01, 10.0), role="world"),
-        Param("gravity", 9.81, "m/s^2", (7.0, 12.0), (4.0, 15.0), 1.0, (0.1, 100.0), role="world"),
+        *world_params(terrain=(((0.0, 0.1), (0.0, 0.2)), ((0.0, 0.5), (0.0, 1.0)))),
     ),
     space=("upper_leg", "lower_leg"),
     obs_dim=27,

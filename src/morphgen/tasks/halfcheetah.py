@@ -20,7 +20,7 @@ from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 from gymnasium.utils import EzPickle
 
 from morphgen.tasks.base import Morphology, Param, Task
-from morphgen.tasks.mujoco_model import MorphologyModelMixin, reference, scale_friction, set_gravity, stretch_limb
+from morphgen.tasks.mujoco_model import MorphologyModelMixin, apply_world, reference, stretch_limb, world_params
 
 SEGMENTS = {"bthigh": 0.145, "bshin": 0.15, "bfoot": 0.094, "fthigh": 0.133, "fshin": 0.106, "ffoot": 0.07}
 """Each leg segment's geom (and body) name, and its capsule half-length in gymnasium's model."""
@@ -53,8 +53,7 @@ class MorphHalfCheetah(MorphologyModelMixin, HalfCheetahEnv):
                 spec.body(hip).pos[0] *= torso
             spec.geom("head").pos[0] += (torso - 1.0) * TORSO0
         spec.camera("track").pos[1] *= max(torso, 1.0)  # films it whole
-        scale_friction(spec, m["friction"])
-        set_gravity(spec, m["gravity"])
+        apply_world(spec, m)
 
 
 def _feet_heights(model: mujoco.MjModel) -> list[float]:
@@ -84,8 +83,7 @@ TASK = Task(
     params=(
         *(_segment(part, default) for part, default in SEGMENTS.items()),
         Param("torso", TORSO0, "m", train=(0.4, 0.7), outer=(0.3, 0.8), step=0.05, limits=(0.2, 1.5)),
-        Param("friction", 1.0, "x gymnasium's", (0.5, 1.5), (0.25, 2.0), 0.25, (0.01, 10.0), role="world"),
-        Param("gravity", 9.81, "m/s^2", (7.0, 12.0), (4.0, 15.0), 1.0, (0.1, 100.0), role="world"),
+        *world_params(terrain=(((0.0, 0.05), (0.0, 0.1)), ((0.0, 0.25), (0.0, 0.5)))),
     ),
     space=("bthigh", "fthigh"),
     obs_dim=17,

@@ -20,7 +20,7 @@ from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
 from gymnasium.utils import EzPickle
 
 from morphgen.tasks.base import Morphology, Param, Task
-from morphgen.tasks.mujoco_model import MorphologyModelMixin, reference, scale_friction, set_gravity, stretch_limb
+from morphgen.tasks.mujoco_model import MorphologyModelMixin, apply_world, reference, stretch_limb, world_params
 
 THIGH0, LEG0, FOOT0, TORSO0 = 0.225, 0.25, 0.195, 0.2
 START0 = 1.25
@@ -47,8 +47,7 @@ class MorphHopper(MorphologyModelMixin, HopperEnv):
             spec.joint(root).pos[2] += drop
         tall = START0 - drop + 2 * (m["torso"] - TORSO0)
         spec.camera("track").pos *= max(tall, 0.5) / (START0 + TORSO0)  # films it whole
-        scale_friction(spec, m["friction"])
-        set_gravity(spec, m["gravity"])
+        apply_world(spec, m)
 
 
 TASK = Task(
@@ -59,8 +58,7 @@ TASK = Task(
         Param("leg", LEG0, "m", train=(0.4, 0.65), outer=(0.25, 0.8), step=0.05, limits=(0.05, 1.4)),
         Param("foot", FOOT0, "m", train=(0.15, 0.3), outer=(0.1, 0.35), step=0.05, limits=(0.07, 0.6)),
         Param("torso", TORSO0, "m", train=(0.15, 0.3), outer=(0.1, 0.4), step=0.05, limits=(0.05, 0.8)),
-        Param("friction", 1.0, "x gymnasium's", (0.5, 1.5), (0.25, 2.0), 0.25, (0.01, 10.0), role="world"),
-        Param("gravity", 9.81, "m/s^2", (7.0, 12.0), (4.0, 15.0), 1.0, (0.1, 100.0), role="world"),
+        *world_params(terrain=(((0.0, 0.05), (0.0, 0.1)), ((0.0, 0.25), (0.0, 0.5)))),
     ),
     space=("thigh", "leg"),
     obs_dim=11,

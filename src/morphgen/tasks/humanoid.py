@@ -21,12 +21,18 @@ from __future__ import annotations
 from typing import Any
 
 import mujoco
-import numpy as np
 from gymnasium.envs.mujoco.humanoid_v5 import HumanoidEnv
 from gymnasium.utils import EzPickle
 
 from morphgen.tasks.base import Morphology, Param, Task
-from morphgen.tasks.mujoco_model import MorphologyModelMixin, reference, scale_friction, set_gravity, stretch_limb
+from morphgen.tasks.mujoco_model import (
+    MorphologyModelMixin,
+    RelativeHeightMixin,
+    apply_world,
+    reference,
+    stretch_limb,
+    world_params,
+)
 
 LIMBS = {"thigh": ("thigh1", 0.34), "shin": ("shin1", 0.3), "upper_arm": ("uarm1", 0.277), "lower_arm": ("larm", 0.277)}
 """Each limb parameter: its capsule's name after ``right_`` / ``left_``, and its length in gymnasium's model."""
@@ -45,7 +51,7 @@ def start_raise(m: dict[str, float]) -> float:
     )
 
 
-class MorphHumanoid(MorphologyModelMixin, HumanoidEnv):
+class MorphHumanoid(RelativeHeightMixin, MorphologyModelMixin, HumanoidEnv):
     """Humanoid-v5 at a given (thigh, shin) morphology; gymnasium's env at the default."""
 
     def __init__(self, morphology: Morphology = None, profile: str = "gymnasium", **kwargs: Any):
@@ -63,19 +69,12 @@ class MorphHumanoid(MorphologyModelMixin, HumanoidEnv):
             for side in SIDES:
                 stretch_limb(spec, unedited, _geom(part, side), m[f"{part}_{side}"] / length)
         spec.body("torso").pos[2] += start_raise(m)
-        scale_friction(spec, m["friction"])
-        set_gravity(spec, m["gravity"])
+        apply_world(spec, m)
 
     @property
     def is_healthy(self) -> bool:
         min_z, max_z = self._healthy_z_range
         return bool(min_z < self.data.qpos[2] - self.height_offset < max_z)
-
-    def _get_obs(self) -> np.ndarray:
-        obs = super()._get_obs()
-        if self.height_offset and self._exclude_current_positions_from_observation:
-            obs[0] -= self.height_offset
-        return obs
 
 
 TASK = Task(
@@ -101,8 +100,7 @@ TASK = Task(
             for side in SIDES
             for part in ("upper_arm", "lower_arm")
         ),
-        Param("friction", 1.0, "x gymnasium's", (0.5, 1.5), (0.25, 2.0), 0.25, (0.01, 10.0), role="world"),
-        Param("gravity", 9.81, "m/s^2", (7.0, 12.0), (4.0, 15.0), 1.0, (0.1, 100.0), role="world"),
+        *world_params(terrain=(((0.0, 0.05), (0.0, 0.1)), ((0.0, 0.2), (0.0, 0.4)))),
     ),
     space=("thigh", "shin"),
     obs_dim=62,

@@ -16,6 +16,8 @@ import mujoco
 import numpy as np
 from gymnasium.envs.mujoco.mujoco_env import expand_model_path
 
+from morphgen.tasks.base import Param
+
 Body = tuple[tuple[str, Any], ...]
 """Settings that change the model itself (friction, start height), as sorted (name, value) pairs."""
 SpecEditor = Callable[[mujoco.MjSpec, tuple[float, ...], dict[str, Any]], None]
@@ -110,9 +112,109 @@ def stretch_limb(spec: mujoco.MjSpec, reference: mujoco.MjModel, geom: str, fact
     return shift
 
 
+TERRAIN = ("terrain_roughness", "hill_height")
+"""The MuJoCo tasks' ground parameters (``terrain_params``): flat at 0, the model's own floor."""
+TERRAIN_CELLS = 160
+"""Height-field samples per side: 0.5 m apart on a 80 m square."""
+TERRAIN_CLEAR = (1.5, 3.0)
+"""Within the first radius of the start the ground stays flat, beyond the second it has its full
+height (a body starts on flat ground, never inside a hill)."""
+TERRAIN_HILLS = 40
+"""Hills per episode: Gaussian bumps ``HILL_WIDTH`` wide (their standard deviation) at uniform places."""
+HILL_WIDTH = 2.0
+TERRAIN_STREAM = 0x7E44A1
+"""Keys the terrain's generator beside the episode's reset seed: its own stream, so the reset's
+noise is the flat ground's."""
+
+
+def world_params(
+    terrain: tuple[tuple[tuple[float, float], tuple[float, float]], tuple[tuple[float, float], tuple[float, float]]]
+    | None = None,
+    unit: str = "x gymnasium's",
+) -> tuple[Param, ...]:
+    """The MuJoCo tasks' world parameters: ``friction`` (a factor of every geom's sliding friction,
+    ``unit`` naming whose), ``gravity`` (m/s^2) and, given their (train, outer) ranges, the ground's
+    (``terrain_params``). ``apply_world`` applies them."""
+    return (
+        Param("friction", 1.0, unit, (0.5, 1.5), (0.25, 2.0), 0.25, (0.01, 10.0), role="world"),
+        Param("gravity", 9.81, "m/s^2", (7.0, 12.0), (4.0, 15.0), 1.0, (0.1, 100.0), role="world"),
+        *(terrain_params(*terrain) if terrain else ()),
+    )
+
+
+def apply_world(spec: mujoco.MjSpec, m: dict[str, float]) -> None:
+    """The world parameters of ``world_params`` at their values in ``m`` (the ground where it has them)."""
+    scale_friction(spec, m["friction"])
+    set_gravity(spec, m["gravity"])
+    if TERRAIN[0] in m:
+        add_terrain(spec, m)
+
+
+def terrain_params(
+    roughness: tuple[tuple[float, float], tuple[float, float]], hills: tuple[tuple[float, float], tuple[float, float]]
+) -> tuple[Param, Param]:
+    """The two ground parameters with their (train, outer) ranges in m: ``terrain_roughness`` (each
+    height sample up to that much above the floor, at random) and ``hill_height`` (smooth hills up
+    to that high)."""
+    return (
+        Param("terrain_roughness", 0.0, "m", roughness[0], roughness[1], roughness[0][1] / 5, (0.0, 1.0), role="world"),
+        Param("hill_height", 0.0, "m", hills[0], hills[1], hills[0][1] / 5, (0.0, 5.0), role="world"),
+    )
+
+
+def add_terrain(spec: mujoco.MjSpec, m: dict[str, float], floor: str = "floor") -> None:
+    """The floor geom ``floor`` as a height field of its size where ``m`` asks for rough ground or
+    hills (``TERRAIN``), its heights drawn at each reset (``terrain_heights``); nothing otherwise, so
+    flat ground is the model itself."""
+    roughness, hills = (m[name] for name in TERRAIN)
+    if roughness == 0.0 and hills == 0.0:
+        return
+    geom = spec.geom(floor)
+    half = float(min(geom.size[0], geom.size[1], 40.0))
+    n = TERRAIN_CELLS
+    spec.add_hfield(name="terrain", size=[half, half, roughness + hills, 0.1], nrow=n, ncol=n, userdata=[0.0] * n * n)
+    geom.type = mujoco.mjtGeom.mjGEOM_HFIELD
+    geom.hfieldname = "terrain"
+
+
+def terrain_heights(rng: np.random.Generator, model: mujoco.MjModel, roughness: float, hills: float) -> np.ndarray:
+    """One episode's ground (``model``'s height field "terrain"), as MuJoCo's normalised samples."""
+    field = model.hfield("terrain")
+    n, half = int(field.nrow[0]), float(field.size[0])
+    axis = np.linspace(-half, half, n)
+    rough = rng.uniform(0.0, roughness, (n, n)) if roughness else np.zeros((n, n))
+    bumps = np.zeros((n, n))
+    if hills:
+        centres, heights = rng.uniform(-half, half, (TERRAIN_HILLS, 2)), rng.uniform(0.5, 1.0, TERRAIN_HILLS)
+        spacing, reach = axis[1] - axis[0], 3 * HILL_WIDTH  # beyond three widths a hill adds < 1.2%
+        for (cx, cy), h in zip(centres, heights, strict=True):
+            cols = slice(max(0, int((cx - reach + half) / spacing)), int((cx + reach + half) / spacing) + 2)
+            rows = slice(max(0, int((cy - reach + half) / spacing)), int((cy + reach + half) / spacing) + 2)
+            dx, dy = axis[cols] - cx, axis[rows] - cy
+            bumps[rows, cols] += h * np.exp(-(dy[:, None] ** 2 + dx[None, :] ** 2) / (2 * HILL_WIDTH**2))
+        bumps = hills * np.minimum(bumps, 1.0)
+    near, far = TERRAIN_CLEAR
+    ramp = np.clip((np.hypot(axis[None, :], axis[:, None]) - near) / (far - near), 0.0, 1.0)
+    return (ramp * (rough + bumps) / (roughness + hills)).ravel()
+
+
 def set_gravity(spec: mujoco.MjSpec, gravity: float) -> None:
     """Gravity pulling down with ``gravity`` m/s^2 (gymnasium's models: 9.81)."""
     spec.option.gravity[2] = -gravity
+
+
+class RelativeHeightMixin:
+    """For an env whose observation starts with the torso's world height (``qpos[2]``): that height
+    less ``height_offset``, how much higher this body stands than gymnasium's, so the reading does
+    not tell the controller its size. The class sets ``height_offset`` before the env's constructor."""
+
+    height_offset: float = 0.0
+
+    def _get_obs(self) -> np.ndarray:
+        obs = super()._get_obs()  # type: ignore[misc]
+        if self.height_offset and self._exclude_current_positions_from_observation:  # type: ignore[attr-defined]
+            obs[0] -= self.height_offset
+        return obs
 
 
 class MorphologyModelMixin:
@@ -139,4 +241,21 @@ class MorphologyModelMixin:
         model = compiled_model(self.fullpath, type(self)._spec_editor, self.morphology, self.body)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        self._terrain_rng = np.random.default_rng()
+        self._terrain = None  # (roughness, hills) where the model's floor is a height field it draws
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, "terrain") >= 0:
+            m = dict(zip(type(self).task.all_names, self.morphology.tolist(), strict=True))
+            self._terrain = tuple(m[k] for k in TERRAIN)
         return model, mujoco.MjData(model)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        """gymnasium's reset, on a new ground where the model has a height field: drawn from the reset
+        seed (and, without one, the next draw of the last), so a seeded episode's ground is fixed."""
+        if self._terrain is not None:
+            if seed is not None:
+                self._terrain_rng = np.random.default_rng([TERRAIN_STREAM, seed])
+            self.model.hfield_data[:] = terrain_heights(self._terrain_rng, self.model, *self._terrain)
+            for viewer in getattr(getattr(self, "mujoco_renderer", None), "_viewers", {}).values():
+                viewer.make_context_current()  # a renderer holds the ground it drew last: give it this one
+                mujoco.mjr_uploadHField(self.model, viewer.con, 0)
+        return super().reset(seed=seed, options=options)

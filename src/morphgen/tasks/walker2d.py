@@ -23,7 +23,7 @@ from gymnasium.utils import EzPickle
 
 from morphgen.core.checks import positive
 from morphgen.tasks.base import Morphology, Param, Task
-from morphgen.tasks.mujoco_model import MorphologyModelMixin, scale_friction, set_gravity
+from morphgen.tasks.mujoco_model import MorphologyModelMixin, apply_world, world_params
 
 THIGH0, SHIN0, FOOT0 = 0.225, 0.25, 0.1
 SIDES = (("", "right"), ("_left", "left"))
@@ -80,8 +80,7 @@ class MorphWalker2d(MorphologyModelMixin, Walker2dEnv):
         if "foot_friction" in body:
             for foot_geom in FEET:
                 spec.geom(foot_geom).friction[0] = body["foot_friction"]
-        scale_friction(spec, m["friction"])
-        set_gravity(spec, m["gravity"])
+        apply_world(spec, m)
 
 
 TASK = Task(
@@ -99,8 +98,7 @@ TASK = Task(
             )
         ),
         Param("foot", FOOT0, "m", train=(0.075, 0.15), outer=(0.05, 0.2), step=0.025, limits=(0.02, 0.5)),
-        Param("friction", 1.0, "x gymnasium's", (0.5, 1.5), (0.25, 2.0), 0.25, (0.01, 10.0), role="world"),
-        Param("gravity", 9.81, "m/s^2", (7.0, 12.0), (4.0, 15.0), 1.0, (0.1, 100.0), role="world"),
+        *world_params(terrain=(((0.0, 0.05), (0.0, 0.1)), ((0.0, 0.25), (0.0, 0.5)))),
     ),
     space=("thigh", "shin"),
     obs_dim=17,
