@@ -64,7 +64,7 @@ def walker(tmp_path, request):
 
 
 def test_a_body_file_at_its_default_is_its_gymnasium_environment_step_for_step_and_in_the_lockstep(walker):
-    ours, ref = walker.make_env(), gym.make("Walker2d-v5").unwrapped
+    ours, ref = gym.make(walker.env_id).unwrapped, gym.make("Walker2d-v5").unwrapped
     assert np.array_equal(ours.model.geom_size, ref.model.geom_size)
     assert np.array_equal(ours.reset(seed=4)[0], ref.reset(seed=4)[0])
     for t, action in enumerate(np.random.default_rng(0).uniform(-1, 1, (200, 6))):

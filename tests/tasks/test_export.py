@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import cli
+from helpers import GYMNASIUM, MUJOCO, cli
 
 import morphgen
 from morphgen import tasks
@@ -42,14 +42,15 @@ def model_of(task, morphology, env=None):
         made.close()
 
 
-@pytest.mark.parametrize(("name", "gym_id"), [("walker2d", "Walker2d-v5"), ("ant", "Ant-v5")])
+@pytest.mark.parametrize(("name", "gym_id"), [(name, GYMNASIUM[name][0]) for name in MUJOCO])
 def test_an_exported_body_compiles_to_the_environments_model_and_the_default_to_gymnasiums(tmp_path, name, gym_id):
     task = tasks.get(name)
-    changed = {p.name: p.outer[1] for p in task.varied} | {"friction": 1.5, "gravity": 7.0}
+    world = {k: v for k, v in {"friction": 1.5, "gravity": 7.0, "viscosity": 0.2}.items() if k in task.all_names}
+    changed = {p.name: p.outer[1] for p in task.varied} | world
     out = export.write_body(task, changed, tmp_path / "body.xml")
     written = mujoco.MjModel.from_xml_path(str(out))
     assert_same_model(written, model_of(task, changed))
-    assert written.opt.gravity[2] == pytest.approx(-7.0)
+    assert written.opt.gravity[2] == pytest.approx(-world.get("gravity", 9.81))
     assert not np.allclose(written.body_mass, model_of(task, None).body_mass), "the body changed"
     default = mujoco.MjModel.from_xml_path(str(export.write_body(task, None, tmp_path / "default.xml")))
     env = gym.make(gym_id)

@@ -127,6 +127,8 @@ def register(path: str | Path) -> tuple[str, str]:
             "with it is another body; restore it, or give it another name"
         )
     tasks.register(task.name, f"{path}#{sha}")
+    if task.env_id not in gym.registry:  # gym.make(task.env_id) as for the built-ins
+        gym.register(id=task.env_id, entry_point=task.env_factory, max_episode_steps=tasks.MAX_EPISODE_STEPS)
     return task.name, sha
 
 
@@ -205,7 +207,7 @@ def _task(path: Path, raw: dict[str, Any]) -> Task:
     camera = "track" if any(c.name == "track" for c in spec.cameras) else None
     task = Task(
         name=name,
-        env_id=f"morphgen/body/{name}",
+        env_id=f"morphgen/{name}-v0",
         params=tuple(params),
         obs_dim=0,
         act_dim=0,
@@ -218,7 +220,7 @@ def _task(path: Path, raw: dict[str, Any]) -> Task:
     env = cls()
     try:
         task = dataclasses.replace(task, obs_dim=env.observation_space.shape[0], act_dim=env.action_space.shape[0])
-        _say_how_it_steps(name, env)
+        _say_how_it_steps(name, env, env_cls)
     finally:
         env.close()
     cls.task = task
@@ -412,7 +414,7 @@ def _env_class(name: str, env_cls: type, env_kwargs: dict[str, Any], editor: Cal
 _SAID: set[str] = set()
 
 
-def _say_how_it_steps(name: str, env: Any) -> None:
+def _say_how_it_steps(name: str, env: Any, env_cls: type) -> None:
     """Once per body, in the main process: a class the lock-step does not read runs one env at a time."""
     from morphgen.tasks import mujoco_lockstep
 
@@ -421,7 +423,7 @@ def _say_how_it_steps(name: str, env: Any) -> None:
     _SAID.add(name)
     known = ", ".join(cls.__name__ for cls in mujoco_lockstep.READINGS)
     warnings.warn(
-        f"body {name!r} ({type(env).__mro__[2].__name__}) runs one env at a time: the lock-step batch "
+        f"body {name!r} ({env_cls.__name__}) runs one env at a time: the lock-step batch "
         f"computes the steps of {known} only",
         UserWarning,
         stacklevel=2,
