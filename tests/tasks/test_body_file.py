@@ -117,12 +117,15 @@ def test_each_change_edits_what_it_names_and_nothing_else(walker):
          r"gymnasium = 'Walker2d-v9' is not a gymnasium environment id; did you mean 'Walker2d-v5'\?"),
         ('gymnasium = "Walker2d-v5"\nxml = "broken.xml"\n[params.a]\ngeom = "x"\nchange = "length"\nrange = [0.5, 1]',
          r"body.toml: xml .*broken.xml does not compile: .*size 0 must be positive"),
+        ('gymnasium = "Walker2d-v5"\nxml = "garbled.xml"\n[params.a]\ngeom = "x"\nchange = "length"\nrange = [0.5, 1]',
+         r"body.toml: xml .*garbled.xml does not compile: "),
         ('gymnasium = "Walker2d-v5"\nxml = "../else.xml"\n[params.a]\ngeom = "x"\nchange = "length"\nrange = [0.5, 1]',
          r"xml '../else.xml' must lie in the body file's folder"),
     ],
 )  # fmt: skip
 def test_a_bad_body_file_is_one_line_naming_the_file_and_key_and_trains_nothing(tmp_path, text, match):
     (tmp_path / "broken.xml").write_text('<mujoco><worldbody><geom type="capsule" size="-1"/></worldbody></mujoco>')
+    (tmp_path / "garbled.xml").write_text("<mujoco><worldbody>")
     path = body(tmp_path, f'name = "bad"\n{text}\n')
     with pytest.raises(ConfigError, match=match) as caught:
         morphgen.train(task=str(path), generations=1, out=tmp_path / "run", progress=False)

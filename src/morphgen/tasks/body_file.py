@@ -184,9 +184,9 @@ def _task(path: Path, raw: dict[str, Any]) -> Task:
         raise ConfigError(f"{where}: name must be a word of letters, digits, '_', '-' or '.', got {name!r}")
     env_cls, env_kwargs = _environment(where, raw.get("gymnasium"))
     xml = _model_file(where, path, raw.get("xml"), env_cls, env_kwargs)
-    spec = mujoco.MjSpec.from_file(xml)
     try:
-        model = compile_quietly(spec)
+        spec = mujoco.MjSpec.from_file(xml)
+        compile_quietly(spec)
     except ValueError as exc:
         raise ConfigError(f"{where}: xml {xml} does not compile: {' '.join(str(exc).split())}") from None
     params_raw = raw.get("params", {})
@@ -194,11 +194,10 @@ def _task(path: Path, raw: dict[str, Any]) -> Task:
         raise ConfigError(f"{where}: params must be a table of parameter tables ([params.NAME]), got {params_raw!r}")
     params, edits = [], []
     for pname, table in params_raw.items():
-        param, edit = _param(where, pname, table, spec, model)
+        param, edit = _param(where, pname, table, spec)
         params.append(param)
         edits.append(edit)
-    own = {p.name for p in params}
-    params += [p for p in WORLD if p.name not in own]
+    params += WORLD
     space = raw.get("space", [p.name for p in params if p.role == "body"])
     if not isinstance(space, list) or not space or any(s not in {p.name for p in params} for s in space):
         raise ConfigError(f"{where}: space must list parameters of [params], got {space!r}")
@@ -259,7 +258,7 @@ def _model_file(where: str, path: Path, xml: Any, env_cls: type, env_kwargs: dic
     return str(file)
 
 
-def _param(where: str, pname: str, table: Any, spec: mujoco.MjSpec, model: mujoco.MjModel) -> tuple[Param, Edit]:
+def _param(where: str, pname: str, table: Any, spec: mujoco.MjSpec) -> tuple[Param, Edit]:
     at = f"{where}: params.{pname}"
     if not isinstance(table, dict):
         raise ConfigError(f"{at} must be a table, got {table!r}")
