@@ -23,9 +23,11 @@ except RenderUnavailable:
     GL = False
 
 
-def short_run(tmp_path, task, generations=2, max_steps=40):
+def short_run(tmp_path, task, generations=2, max_steps=40, **extra):
     out = tmp_path / task
-    data = tiny_run(task=task, seed=2, generations=generations, rollout={"backend": "serial", "max_steps": max_steps})
+    data = tiny_run(
+        task=task, seed=2, generations=generations, rollout={"backend": "serial", "max_steps": max_steps}, **extra
+    )
     morphgen.train(data, out=out, progress=False)
     return out
 
@@ -35,7 +37,7 @@ def short_run(tmp_path, task, generations=2, max_steps=40):
 def test_a_clip_shows_the_episode_the_run_scored(tmp_path, task):
     if task != "bipedal" and not GL:
         pytest.skip("no offscreen OpenGL (apt-get install libosmesa6)")
-    run = short_run(tmp_path, task)
+    run = short_run(tmp_path, task, controller={"hidden": 8})  # the humanoid's update at the default 20 takes seconds
     loaded = morphgen.load_run(run)
     generation = loaded.generalists[-1].generation
     grid = tasks.get(task).validation_set()

@@ -29,7 +29,8 @@ def small(task="bipedal", schedule="random", generations=3, **extra):
 @pytest.mark.parametrize("task", morphgen.tasks.names())
 def test_short_run_writes_every_file(tmp_path, task):
     out = tmp_path / task
-    summary = morphgen.train(small(task, "bandit"), out=out, progress=False)
+    hidden = 8  # the humanoid's full-covariance update at the default 20 (1,617 weights) takes seconds
+    summary = morphgen.train(small(task, "bandit", controller={"hidden": hidden}), out=out, progress=False)
     for name in ("config.json", "generations.csv", "generalists.npz", "checkpoint.json", "schedule.json"):
         assert (out / name).exists(), name
     run = morphgen.load_run(out)
@@ -47,12 +48,8 @@ def test_short_run_writes_every_file(tmp_path, task):
     assert df["g_grew"].iloc[0]
     assert len(run.generalists) == df["g_grew"].sum() == summary.generalists
     assert run.generalists[0].generation == 0 and run.generalists[0].f == df.loc[0, "f"]
-    assert run.final.shape == (
-        morphgen.tasks.get(task).obs_dim * 20
-        + 20
-        + 20 * morphgen.tasks.get(task).act_dim
-        + morphgen.tasks.get(task).act_dim,
-    )
+    spaces = morphgen.tasks.get(task)
+    assert run.final.shape == (spaces.obs_dim * hidden + hidden + hidden * spaces.act_dim + spaces.act_dim,)
     assert summary.final_f == pytest.approx(df["best_f"].iloc[-1])
     state = json.loads((out / "schedule.json").read_text())
     assert sum(state["counts"]) == 3
