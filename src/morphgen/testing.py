@@ -155,7 +155,7 @@ def check_joints(name: str, values: int = 5) -> None:
 
     task = tasks.get(name)
     own, tolerance = _joint_gaps(task, {})
-    allowed = {joint: max(tolerance, *gap) + tolerance for joint, gap in own.items()}
+    allowed = {joint: max(tolerance, max(gap) + tolerance) for joint, gap in own.items()}
     for p in task.params:
         for value in np.linspace(*p.limits, values).tolist():
             found, _ = _joint_gaps(task, {p.name: value})

@@ -314,3 +314,27 @@ def test_main_and_total_effects_on_a_design_are_the_same_bits_under_every_kernel
         for name, extra in KERNEL_CHOICES.items()
     }
     assert len(set(outs.values())) == 1, outs
+
+
+TERRAIN_GROUND = """
+from morphgen import tasks
+env = tasks.get("ant").make_env({"terrain_roughness": 0.1, "hill_height": 1.0})
+env.reset(seed=11)
+print(env.model.hfield_data.tobytes().hex())
+"""
+
+
+@pytest.mark.slow
+def test_the_terrain_s_ground_is_the_same_bits_under_every_kernel_choice():
+    """A seeded episode's ground is part of its numbers: no SIMD variant may draw another."""
+    outs = {
+        name: subprocess.run(
+            [sys.executable, "-c", TERRAIN_GROUND],
+            env=_environment(**extra),
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        for name, extra in KERNEL_CHOICES.items()
+    }
+    assert len(set(outs.values())) == 1 and len(next(iter(outs.values()))) > 1000

@@ -41,6 +41,7 @@ from morphgen.store import (
     body_home,
     is_temporary,
     keep_files,
+    kept_body,
     read_scores,
     scores_lock,
     write_scores,
@@ -82,13 +83,7 @@ def plan(spec: Spec, out: str | Path) -> Spec:
                 f"{exp} holds an experiment whose {changed[0]}; a spec may grow (tasks, seeds, variants) but not "
                 "change: use another --out"
             )
-        for task in set(old.bodies) & set(spec.bodies):
-            if old.bodies[task]["sha256"] != spec.bodies[task]["sha256"]:
-                raise ConfigError(
-                    f"{exp} holds an experiment whose task {task!r} is another body: its body file "
-                    f"{spec.bodies[task]['file']} changed since (digest {old.bodies[task]['sha256'][:12]} there, "
-                    f"{spec.bodies[task]['sha256'][:12]} now); a run keeps the body it started with: use another --out"
-                )
+        # a task whose body file changed since is refused before this: the registry holds the stored body
         spec.bodies = {**spec.bodies, **old.bodies}
         spec.tasks = [*old.tasks, *[t for t in spec.tasks if t not in old.tasks]]
         spec.seeds = [*old.seeds, *[s for s in spec.seeds if s not in old.seeds]]
@@ -130,9 +125,8 @@ def _open(exp: Path, spec: Spec) -> Spec:
         from morphgen.tasks import body_file
 
         for task, body in spec.bodies.items():
-            home = body_home(exp, task)
-            keep_files(home, body_file.files_of(body["file"]))
-            data[BODIES][task] = {**body, "file": str((home / Path(body["file"]).name).relative_to(exp))}
+            keep_files(exp / body_home(task), body_file.files_of(body["file"]))
+            data[BODIES][task] = kept_body(body, body_home(task))
     write_spec(exp, data)
     return spec
 

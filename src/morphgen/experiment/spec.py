@@ -176,7 +176,7 @@ def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()"
         raise ConfigError(f"tasks must be a non-empty list of {', '.join(tasks.names())}, got {task_names!r}")
     named = []
     for task in task_names:
-        if isinstance(task, str) and task.endswith(".toml"):
+        if tasks.is_body_file(task):
             file = Path(task) if base is None or Path(task).is_absolute() else base / task
             resolved = tasks.with_body({"task": str(file)})
             bodies[resolved["task"]], task = resolved["body"], resolved["task"]

@@ -40,7 +40,9 @@ from morphgen.store.layout import (
     SPEC,
     TABLE,
     TENSORBOARD,
+    body_home,
     is_temporary,
+    kept_body,
     run_path,
     temporary_dir,
     write_atomic,
@@ -58,7 +60,7 @@ from morphgen.store.reader import (
     run_state,
 )
 from morphgen.store.scores_file import SCORE_COLUMNS, SCORE_KEYS, read_scores, write_scores
-from morphgen.store.spec_file import BODIES, body_home, damaged_spec, read_spec, write_spec
+from morphgen.store.spec_file import BODIES, damaged_spec, read_spec, write_spec
 from morphgen.store.table import Tail, complete_lines, tail_of
 from morphgen.store.writer import RunStore, is_run_dir, keep_files
 
@@ -98,6 +100,7 @@ __all__ = [
     "is_run_dir",
     "is_temporary",
     "keep_files",
+    "kept_body",
     "load_run",
     "progress_of",
     "read_config",

@@ -39,6 +39,24 @@ BODY = "body"
 directory: ``config.json``'s ``body.file`` names it relative to the directory."""
 
 
+def body_home(task: str | None = None) -> str:
+    """Where a directory keeps its copy of a body file, relative to it: a run's ``body``, an
+    experiment's ``body/TASK``."""
+    return BODY if task is None else f"{BODY}/{task}"
+
+
+def kept_body(body: dict[str, Any], home: str) -> dict[str, Any]:
+    """A body (``file`` and ``sha256``) as stored: its ``file`` the copy in ``home`` (``body_home``)."""
+    return {**body, "file": f"{home}/{Path(body['file']).name}"}
+
+
+def located_body(directory: str | Path, body: Any) -> Any:
+    """A stored body as read back: its ``file`` the copy in ``directory``; anything else as it is."""
+    if isinstance(body, dict) and isinstance(body.get("file"), str):
+        return {**body, "file": str(Path(directory) / body["file"])}
+    return body
+
+
 CHECKPOINTS = "checkpoints"
 
 CHECKPOINT_GLOB = "gen-*.npz"

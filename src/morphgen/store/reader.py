@@ -16,7 +16,7 @@ from morphgen.core import kernels
 from morphgen.core.renames import current_names
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.store.generalists import GeneralistSet
-from morphgen.store.layout import CHECKPOINT, CONFIG, GENERALISTS, TABLE
+from morphgen.store.layout import CHECKPOINT, CONFIG, GENERALISTS, TABLE, located_body
 from morphgen.store.table import checked_rows, complete_lines, tail_of
 
 CONFIG_KEYS = ("task", "seed", "generations", "schedule", "rollout")
@@ -47,9 +47,8 @@ def read_config(path: str | Path) -> dict[str, Any]:
         config = current_names(config)
     except ConfigError as exc:
         raise RunDirError(f"{path / CONFIG} is damaged ({exc})") from None
-    body = config.get("body")
-    if isinstance(body, dict) and isinstance(body.get("file"), str):
-        config["body"] = {**body, "file": str(path / body["file"])}  # the run's own copy
+    if "body" in config:
+        config["body"] = located_body(path, config["body"])  # the run's own copy
     missing = [key for key in CONFIG_KEYS if key not in config]
     if missing or not isinstance(config["schedule"], dict) or "name" not in config["schedule"]:
         what = f"no {', '.join(missing)}" if missing else "schedule is not a table with a name"

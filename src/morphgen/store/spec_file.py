@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from morphgen.errors import RunDirError
-from morphgen.store.layout import BODY, SPEC, json_bytes, write_atomic
+from morphgen.store.layout import SPEC, json_bytes, located_body, write_atomic
 
 BODIES = "bodies"
 """The key of ``experiment.json`` holding its body-file tasks: each one's ``file`` (the experiment's
@@ -42,10 +42,7 @@ def read_spec(exp: str | Path) -> dict[str, Any]:
     if stored is not None and stored != _spec_check(data):
         raise damaged_spec(exp, f"its {SPEC_CHECK} does not match its settings: it was edited or garbled")
     if isinstance(data.get(BODIES), dict):
-        data[BODIES] = {
-            task: {**body, "file": str(Path(exp) / body["file"])} if isinstance(body, dict) and "file" in body else body
-            for task, body in data[BODIES].items()
-        }
+        data[BODIES] = {task: located_body(exp, body) for task, body in data[BODIES].items()}
     return data
 
 
@@ -61,11 +58,6 @@ def has_check(exp: str | Path) -> bool:
 def write_spec(exp: str | Path, data: dict[str, Any]) -> None:
     """Store an experiment's resolved spec in ``experiment.json`` with a checksum of its settings."""
     write_atomic(Path(exp) / SPEC, json_bytes({**data, SPEC_CHECK: _spec_check(data)}))
-
-
-def body_home(exp: str | Path, task: str) -> Path:
-    """Where an experiment keeps its own copy of task ``task``'s body file (``keep_files``)."""
-    return Path(exp) / BODY / task
 
 
 def damaged_spec(exp: str | Path, reason: str) -> RunDirError:

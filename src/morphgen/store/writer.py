@@ -33,9 +33,11 @@ from morphgen.store.layout import (
     TABLE,
     TENSORBOARD,
     TMP_GLOB,
+    body_home,
     checkpoint_file,
     is_temporary,
     json_bytes,
+    kept_body,
     npz_bytes,
     write_atomic,
 )
@@ -171,14 +173,13 @@ class RunStore:
 
     def write_config(self, config: dict[str, Any]) -> None:
         """``config.json``; a body file's ``body.file`` written as the run's own copy (``keep_body``)."""
-        body = config.get("body")
-        if body:
-            config = {**config, "body": {**body, "file": f"{BODY}/{Path(body['file']).name}"}}
+        if config.get("body"):
+            config = {**config, "body": kept_body(config["body"], body_home())}
         write_atomic(self.path / CONFIG, json_bytes(config))
 
     def keep_body(self, files: list[Path]) -> None:
         """Copy a body file and the files it names into the run's ``body/`` (``keep_files``)."""
-        keep_files(self.path / BODY, files)
+        keep_files(self.path / body_home(), files)
 
     def record_sets(self, sets: bytes, quality: bytes | None = None) -> None:
         """Write the run's ``sets.csv`` (and ``designs.csv``, the designs' ``quality``, where given), or,

@@ -8,6 +8,7 @@ of episodes, so a user's task runs in worker processes and Ray tasks too.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from typing import Any
 
@@ -19,6 +20,8 @@ from morphgen.tasks.base import PROFILES, RENDERERS, Morphology, Param, Task
 from morphgen.tasks.stepping import check_stepper
 
 MAX_EPISODE_STEPS = 1000
+BODY_FILE_SUFFIX = ".toml"
+"""What a task setting that names a body file ends with (``is_body_file``)."""
 
 _BUILTINS = {
     "bipedal": "morphgen.tasks.bipedal:TASK",
@@ -61,7 +64,7 @@ def _load_body_file(entry: str) -> Task:
     return body_file.load(entry)
 
 
-REGISTRY = Registry("task", "morphgen.tasks", _BUILTINS, check=_check_task, files=(".toml", _load_body_file))
+REGISTRY = Registry("task", "morphgen.tasks", _BUILTINS, check=_check_task, files=(BODY_FILE_SUFFIX, _load_body_file))
 
 
 def register(name: str, target: str) -> Any:
@@ -109,13 +112,17 @@ def spaced(name: str, space: Any = "paper", train_box: dict[str, Any] | None = N
     return task.with_train_box(train_box or {})
 
 
+def is_body_file(task: Any) -> bool:
+    """Whether a task setting names a body file (``tasks.body_file``) rather than a registered task."""
+    return isinstance(task, str | os.PathLike) and os.fspath(task).endswith(BODY_FILE_SUFFIX)
+
+
 def with_body(settings: Mapping[str, Any]) -> dict[str, Any]:
     """``settings`` with a body file's task registered (``task`` a body file's path, or a run's
     ``body``): ``task`` its name, ``body`` its file and digest (``tasks.body_file.resolved``). Settings
     of a registered task come back as they are, and load no simulator."""
     settings = dict(settings)
-    task = settings.get("task")
-    if not settings.get("body") and not (isinstance(task, str) and task.endswith(".toml")):
+    if not settings.get("body") and not is_body_file(settings.get("task")):
         return settings
     from morphgen.tasks import body_file
 
@@ -141,6 +148,7 @@ __all__ = [
     "Param",
     "Task",
     "get",
+    "is_body_file",
     "names",
     "of_run",
     "register",

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import hashlib
 import inspect
 import re
@@ -40,6 +41,7 @@ import numpy as np
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv, expand_model_path
 from gymnasium.envs.registration import load_env_creator
 
+from morphgen import tasks
 from morphgen.errors import ConfigError, PluginError
 from morphgen.tasks.base import Morphology, Param, Task
 from morphgen.tasks.mujoco_model import (
@@ -51,7 +53,6 @@ from morphgen.tasks.mujoco_model import (
     world_params,
 )
 
-SUFFIX = ".toml"
 CHANGES: dict[str, tuple[str, ...]] = {
     "geom": ("length", "radius", "mass", "density", "friction"),
     "body": ("mass",),
@@ -80,11 +81,6 @@ class Edit:
     change: str
 
 
-def is_body_file(task: Any) -> bool:
-    """Whether a task setting names a body file rather than a registered task."""
-    return isinstance(task, str | Path) and str(task).endswith(SUFFIX)
-
-
 def digest(path: str | Path) -> str:
     """SHA-256 of a body file and the MJCF it names: what a run records of its body."""
     path = Path(path)
@@ -105,12 +101,11 @@ def files_of(path: str | Path) -> list[Path]:
 def register(path: str | Path) -> tuple[str, str]:
     """Register the body file ``path`` as a task; its (name, digest). A name another body file or a
     task holds already is refused, unless it is the same body (the same digest)."""
-    from morphgen import tasks
-
     path = Path(path).resolve()
     if not path.is_file():
         raise ConfigError(f"task: body file {path} not found")
-    task, sha = load(str(path)), digest(path)
+    sha = digest(path)
+    task = load(f"{path}#{sha}")
     registered = tasks.REGISTRY.names()
     if task.name in registered:
         entry = tasks.REGISTRY.entry(task.name)
@@ -136,9 +131,17 @@ def load(entry: str) -> Task:
     """The task of body file entry ``"path#digest"`` (or a bare path); PluginError if the file is
     no longer the one registered (its digest changed)."""
     file, _, sha = entry.partition("#")
+    now = digest(file)
+    if sha and now != sha:
+        raise PluginError(f"body file {file} changed since it was registered (its digest is no longer {sha[:12]})")
+    return _built(file, now)
+
+
+@functools.lru_cache(maxsize=64)
+def _built(file: str, sha: str) -> Task:
+    """The task of body file ``file`` with digest ``sha``: built (its model compiled, its env made)
+    once per process, however often ``register`` and the registry ask."""
     path = Path(file)
-    if sha and digest(path) != sha:
-        raise PluginError(f"body file {path} changed since it was registered (its digest is no longer {sha[:12]})")
     return _task(path, _read(path))
 
 
@@ -147,7 +150,7 @@ def resolved(data: dict[str, Any]) -> dict[str, Any]:
     registered: ``task`` its name, ``body`` its file and digest. ConfigError if a run's body file
     is not the body it was made with."""
     body = data.get("body")
-    if is_body_file(data.get("task")):
+    if tasks.is_body_file(data.get("task")):
         path = Path(data["task"]).resolve()
         name, sha = register(path)
         return {**data, "task": name, "body": {"file": str(path), "sha256": sha}}

@@ -44,11 +44,9 @@ def _geom(part: str, side: str) -> str:
 
 
 def start_raise(m: dict[str, float]) -> float:
-    """How much higher than gymnasium's the torso starts: the longer leg's extra length downwards."""
-    return max(
-        (m[f"thigh_{side}"] / LIMBS["thigh"][1] - 1.0) * 0.34 + (m[f"shin_{side}"] / LIMBS["shin"][1] - 1.0) * 0.3
-        for side in SIDES
-    )
+    """How much higher than gymnasium's the torso starts: the longer leg's extra length downwards
+    (gymnasium's thigh and shin hang straight down, so their length is their depth)."""
+    return max(m[f"thigh_{side}"] - LIMBS["thigh"][1] + m[f"shin_{side}"] - LIMBS["shin"][1] for side in SIDES)
 
 
 class MorphHumanoid(RelativeHeightMixin, MorphologyModelMixin, HumanoidEnv):

@@ -78,14 +78,16 @@ class MujocoLockstep:
             for env in self.envs
         )
         own = self._reading is None
-        if own and not self._exact_only and physics(self._contact) == "loop":
-            self._exact_only = True  # each env's own step on its own MjData: what OneByOne does
         if self._exact_only:
+            return
+        path = physics(self._contact)
+        if own and path == "loop":
+            self._exact_only = True  # each env's own step on its own MjData: what OneByOne does
             return
         # The contact cost reads cfrc_ext, which mj_step leaves uncomputed: the env runs
         # mj_rnePostConstraint after each step, on each simulation's whole MjData.
-        self._main = first.model.body(first._main_body).id if self._reading is _ANT else None
-        kind = _BatchPhysics if own or physics(self._contact) == "batch" else _LoopPhysics
+        self._main = first.model.body(first._main_body).id if not own and self._reading.x_of_body else None
+        kind = _BatchPhysics if own or path == "batch" else _LoopPhysics
         self._physics = kind(first.model, len(self.envs), self._contact or own, self._main)
         self._before = np.zeros(len(self.envs))  # the torso's x before the step, as the ant reads it
 
@@ -131,7 +133,7 @@ class MujocoLockstep:
         obs[:n, qpos.shape[1] - start :] = qvel if reading.clip is None else np.clip(qvel, -reading.clip, reading.clip)
         if reading.healthy is None:
             return forward - costs, np.zeros(n, dtype=bool)
-        if reading is _ANT:
+        if reading.relative_height:
             obs[:n, 0] -= s.height_offset[sims]
         healthy = reading.healthy(qpos, qvel, s, sims)
         rewards = forward + healthy * s.healthy_reward[sims] - costs
@@ -165,12 +167,14 @@ class MujocoLockstep:
 class Reading:
     """How one gymnasium class's ``step`` reads a simulation's state: where its x comes from (the
     main body's, else ``qpos[0]``), how many leading ``qpos`` its observation skips, the clip of its
-    velocities, and its healthy check (None: never unhealthy, no alive bonus)."""
+    velocities, its healthy check (None: never unhealthy, no alive bonus), and whether its first
+    observation is the torso's height less the env's ``height_offset`` (``RelativeHeightMixin``)."""
 
     x_of_body: bool
     skipped: int
     clip: float | None
     healthy: Callable[[np.ndarray, np.ndarray, _Settings, np.ndarray], np.ndarray] | None
+    relative_height: bool = False
 
 
 def _upright(qpos: np.ndarray, qvel: np.ndarray, s: _Settings, sims: np.ndarray) -> np.ndarray:
@@ -193,13 +197,12 @@ def _ant_healthy(qpos: np.ndarray, qvel: np.ndarray, s: _Settings, sims: np.ndar
     return finite & (s.z_range[sims, 0] <= height) & (height <= s.z_range[sims, 1])
 
 
-_ANT = Reading(x_of_body=True, skipped=2, clip=None, healthy=_ant_healthy)
 READINGS: dict[type, Reading] = {
     Walker2dEnv: Reading(x_of_body=False, skipped=1, clip=10.0, healthy=_upright),
     HopperEnv: Reading(x_of_body=False, skipped=1, clip=10.0, healthy=_upright_and_bounded),
     HalfCheetahEnv: Reading(x_of_body=False, skipped=1, clip=None, healthy=None),
     SwimmerEnv: Reading(x_of_body=False, skipped=2, clip=None, healthy=None),
-    AntEnv: _ANT,
+    AntEnv: Reading(x_of_body=True, skipped=2, clip=None, healthy=_ant_healthy, relative_height=True),
 }
 """The gymnasium classes whose step the lock-step computes on the batch's arrays."""
 

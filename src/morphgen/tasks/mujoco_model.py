@@ -120,8 +120,10 @@ TERRAIN_CLEAR = (1.5, 3.0)
 """Within the first radius of the start the ground stays flat, beyond the second it has its full
 height (a body starts on flat ground, never inside a hill)."""
 TERRAIN_HILLS = 40
-"""Hills per episode: Gaussian bumps ``HILL_WIDTH`` wide (their standard deviation) at uniform places."""
-HILL_WIDTH = 2.0
+"""Hills per episode, at uniform places: smooth bumps ``(1 - d^2 / HILL_RADIUS^2)^2`` of the distance
+d to their centre, nothing beyond it. Built from + - * / alone (and the ramp from sqrt), which IEEE
+754 rounds the same on every CPU: numpy's exp has SIMD variants that differ in the last bit."""
+HILL_RADIUS = 5.0
 TERRAIN_STREAM = 0x7E44A1
 """Keys the terrain's generator beside the episode's reset seed: its own stream, so the reset's
 noise is the flat ground's."""
@@ -186,15 +188,18 @@ def terrain_heights(rng: np.random.Generator, model: mujoco.MjModel, roughness: 
     bumps = np.zeros((n, n))
     if hills:
         centres, heights = rng.uniform(-half, half, (TERRAIN_HILLS, 2)), rng.uniform(0.5, 1.0, TERRAIN_HILLS)
-        spacing, reach = axis[1] - axis[0], 3 * HILL_WIDTH  # beyond three widths a hill adds < 1.2%
+        spacing = axis[1] - axis[0]
         for (cx, cy), h in zip(centres, heights, strict=True):
-            cols = slice(max(0, int((cx - reach + half) / spacing)), int((cx + reach + half) / spacing) + 2)
-            rows = slice(max(0, int((cy - reach + half) / spacing)), int((cy + reach + half) / spacing) + 2)
+            cols = slice(max(0, int((cx - HILL_RADIUS + half) / spacing)), int((cx + HILL_RADIUS + half) / spacing) + 2)
+            rows = slice(max(0, int((cy - HILL_RADIUS + half) / spacing)), int((cy + HILL_RADIUS + half) / spacing) + 2)
             dx, dy = axis[cols] - cx, axis[rows] - cy
-            bumps[rows, cols] += h * np.exp(-(dy[:, None] ** 2 + dx[None, :] ** 2) / (2 * HILL_WIDTH**2))
+            inside = np.maximum(1.0 - (dy[:, None] * dy[:, None] + dx[None, :] * dx[None, :]) / HILL_RADIUS**2, 0.0)
+            bumps[rows, cols] += h * (inside * inside)
         bumps = hills * np.minimum(bumps, 1.0)
     near, far = TERRAIN_CLEAR
-    ramp = np.clip((np.hypot(axis[None, :], axis[:, None]) - near) / (far - near), 0.0, 1.0)
+    ramp = np.clip(
+        (np.sqrt(axis[None, :] * axis[None, :] + axis[:, None] * axis[:, None]) - near) / (far - near), 0.0, 1.0
+    )
     return (ramp * (rough + bumps) / (roughness + hills)).ravel()
 
 
@@ -243,7 +248,8 @@ class MorphologyModelMixin:
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
         self._terrain_rng = np.random.default_rng()
         self._terrain = None  # (roughness, hills) where the model's floor is a height field it draws
-        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, "terrain") >= 0:
+        self._terrain_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, "terrain")
+        if self._terrain_id >= 0:
             m = dict(zip(type(self).task.all_names, self.morphology.tolist(), strict=True))
             self._terrain = tuple(m[k] for k in TERRAIN)
         return model, mujoco.MjData(model)
@@ -257,5 +263,5 @@ class MorphologyModelMixin:
             self.model.hfield_data[:] = terrain_heights(self._terrain_rng, self.model, *self._terrain)
             for viewer in getattr(getattr(self, "mujoco_renderer", None), "_viewers", {}).values():
                 viewer.make_context_current()  # a renderer holds the ground it drew last: give it this one
-                mujoco.mjr_uploadHField(self.model, viewer.con, 0)
+                mujoco.mjr_uploadHField(self.model, viewer.con, self._terrain_id)
         return super().reset(seed=seed, options=options)
