@@ -107,7 +107,7 @@ def _trainer(tmp_path, mode):
         "rollout": {"backend": "serial", "max_steps": 60, "validation_seeds": mode},
     }
     cfg = cfgmod.plan(data)
-    return Trainer(cfg, RunStore(tmp_path), backends.make("serial"))
+    return Trainer(cfg, RunStore(tmp_path), backends.start("serial"))
 
 
 def test_fixed_validation_seeds_make_f_the_same_at_every_generation(tmp_path):
@@ -288,13 +288,13 @@ AUTHORS_NETWORKS = {"bipedal": (24, 20, 4), "walker2d": (17, 10, 6), "ant": (27,
 @pytest.mark.parametrize("task", sorted(AUTHORS_NETWORKS))
 def test_authors_profile_reproduces_each_tasks_network_episode_length_and_bandit_rule(task):
     authors = cfgmod.plan({"task": task, "profile": "authors", "schedule": {"name": "bandit"}})
-    net = cfgmod.controller_of(authors)
+    net = authors.network
     assert (net.obs_dim, net.hidden, net.act_dim) == AUTHORS_NETWORKS[task]
     assert authors.optimizer.popsize == {"bipedal": 23, "walker2d": 20, "ant": 23}[task]
     assert authors.rollout.max_steps == 1001, "the authors' loop breaks once s > nStep"
     assert authors.schedule.settings["reward_rule"] == "authors"
     paper = cfgmod.plan({"task": task, "schedule": {"name": "bandit"}})
-    assert cfgmod.controller_of(paper).hidden == 20 and paper.rollout.max_steps == 1000
+    assert paper.network.hidden == 20 and paper.rollout.max_steps == 1000
     assert paper.schedule.settings["reward_rule"] == "paper"
     kept = cfgmod.plan(
         {

@@ -70,9 +70,8 @@ def _train(args: argparse.Namespace) -> int:
         layers = [args.config] if args.config else []
         settings = cfgmod.layered(*layers, cfgmod.Source("command line", flags), sets)
         data, track = tracking.split(settings, "")
-        summary = training.start_run(
-            cfgmod.plan(data), args.out, force=args.force, progress=not args.quiet, track=track
-        )
+        plan = cfgmod.plan(data)
+        prepared = training.prepare_new(plan, args.out, force=args.force)
     else:
         allowed = ("generations", *cfgmod.PLACEMENT)
         given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k not in allowed and getattr(args, k) is not None]
@@ -81,14 +80,14 @@ def _train(args: argparse.Namespace) -> int:
                 "--resume takes only --generations, --backend, --workers, --ray-address and --accept-kernel-change; "
                 f"drop {' '.join(given) or '--config/--set/--out'}"
             )
-        summary = training.resume_run(
+        prepared = training.prepare_resume(
             args.resume,
             placement={key: getattr(args, key) for key in cfgmod.PLACEMENT if getattr(args, key) is not None},
             generations=args.generations,
             accept_kernel_change=args.accept_kernel_change,
-            progress=not args.quiet,
-            track=args.track,
         )
+        track = args.track
+    summary = training.run(prepared, progress=not args.quiet, track=track)
     print(summary.line())
     return 0
 

@@ -16,6 +16,7 @@ import dataclasses
 import json
 import os
 import tomllib
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -109,6 +110,17 @@ class RunConfig:
         if "_spaced" not in self.__dict__:
             object.__setattr__(self, "_spaced", tasks.spaced(self.task, self.space, self.train_box))
         return self.__dict__["_spaced"]
+
+    @property
+    def network(self) -> Controller:
+        """The network the plan describes: the task's observation and action sizes, ``[controller]``'s layers."""
+        return Controller(self.spaced.obs_dim, self.spaced.act_dim, **dataclasses.asdict(self.controller))
+
+    def new_schedule(self, validation: Any) -> Any:
+        """A fresh schedule as ``[schedule]`` sets it, over the plan's training box, validating on
+        ``validation`` (the task's validation set)."""
+        task = self.spaced
+        return schedules.make(self.schedule.name, task.train_low, task.train_high, validation, **self.schedule.settings)
 
     def __getstate__(self) -> dict[str, Any]:
         return {k: v for k, v in self.__dict__.items() if k != "_spaced"}
@@ -248,8 +260,9 @@ def derived(cfg: RunConfig, *, seed: int | None = None, placement: dict[str, Any
 
 
 def controller_of(cfg: RunConfig) -> Controller:
-    """The network a run's config describes."""
-    return Controller(cfg.spaced.obs_dim, cfg.spaced.act_dim, **dataclasses.asdict(cfg.controller))
+    """``cfg.network``'s old name (it goes in 0.3.0)."""
+    warnings.warn("morphgen.config.controller_of(cfg) is now cfg.network", DeprecationWarning, stacklevel=2)
+    return cfg.network
 
 
 def _section(name: str, value: dict[str, Any]) -> Any:
@@ -342,9 +355,7 @@ def check(cfg: RunConfig) -> None:
             raise ConfigError(f"train_box.{key} must be [low, high], got {bounds!r}")
     try:
         task = cfg.spaced  # resolved here once: the controller's check below and the plan reuse it
-        schedules.make(
-            cfg.schedule.name, task.train_low, task.train_high, task.validation_set(), **cfg.schedule.settings
-        )
+        cfg.new_schedule(task.validation_set())
         _check_placement(cfg.rollout)
     except PluginError:
         raise
@@ -364,7 +375,7 @@ def check(cfg: RunConfig) -> None:
                 f"optimizer.{key} must be in (0, {MAX_INIT:g}], got {value!r} (wider starts only saturate "
                 "every unit, and far wider ones overflow the network to NaN)"
             )
-    n_weights = controller_of(cfg).n_weights
+    n_weights = cfg.network.n_weights
     check_size(opt.name, n_weights, opt.popsize or default_popsize(n_weights))
     rollout = cfg.rollout
     int_at_least("rollout.max_steps", rollout.max_steps, 1)
@@ -449,7 +460,7 @@ def _resolved(cfg: RunConfig) -> RunConfig:
     settings = {**schedules.default_settings(cfg.schedule.name), **cfg.schedule.settings}
     if settings.get("horizon", 0) is None:
         settings["horizon"] = generations
-    n = controller_of(cfg).n_weights
+    n = cfg.network.n_weights
     out = dataclasses.replace(
         cfg,
         generations=generations,

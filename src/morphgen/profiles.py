@@ -30,6 +30,10 @@ SETTINGS: dict[str, dict[str, Any]] = {
 
 def apply(data: dict[str, Any]) -> dict[str, Any]:
     """A copy of ``data`` with every setting its profile sets and ``data`` leaves out filled in."""
+    try:
+        task = tasks.get(data.get("task", "bipedal"))
+    except ValueError:
+        task = None  # check() names the unknown task
     profile = data.get("profile", "gymnasium")
     one_of("profile", profile, tasks.PROFILES)
     out = {key: dict(value) if isinstance(value, dict) else value for key, value in data.items()}
@@ -38,10 +42,6 @@ def apply(data: dict[str, Any]) -> dict[str, Any]:
         name = schedules.canonical(schedule.get("name", "random")) if isinstance(schedule, dict) else None
     except ValueError:
         name = None  # check() names the unknown schedule
-    try:
-        task = tasks.get(out.get("task", "bipedal"))
-    except ValueError:
-        task = None  # check() names the unknown task
     own = dict(task.profile_settings.get(profile, {})) if task else {}
     for dotted, value in {**SETTINGS.get(profile, {}), **own}.items():
         section, *rest = dotted.split(".")

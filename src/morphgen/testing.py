@@ -195,7 +195,7 @@ def check_backend(name: str, task: str = "walker2d", workers: int = 2) -> None:
         60,
     )
     expected = run_batch(batch, EnvPool())
-    backend = backends.make(name, workers)
+    backend = backends.start(name, workers)
     try:
         got = backend.run(batch)
     finally:

@@ -10,12 +10,14 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from helpers import tiny_run
 
 import morphgen
 from morphgen import config as cfgmod
 from morphgen import experiment, store
 from morphgen.analysis import report
 from morphgen.cli import main as cli_main
+from morphgen.core.renames import API_RENAMES
 from morphgen.errors import ConfigError, ReproducibilityError
 
 OLD = Path(__file__).parents[1] / "fixtures" / "pre-restructure"
@@ -114,7 +116,7 @@ PLACEMENTS = [
 @pytest.mark.parametrize(("flags", "placement"), PLACEMENTS, ids=lambda v: " ".join(v) if isinstance(v, list) else "")
 def test_an_old_name_in_one_source_combines_with_every_placement_flag(tmp_path, monkeypatch, source, flags, placement):
     built = []
-    monkeypatch.setattr("morphgen.evolution.training.start_run", lambda cfg, out, **kw: built.append(cfg) or _Done())
+    monkeypatch.setattr("morphgen.evolution.training.run", lambda ready, **kw: built.append(ready.plan) or _Done())
     (tmp_path / "old.toml").write_text(OLD_FILE)
     old = ["--config", str(tmp_path / "old.toml")] if source == "config file" else ["--set", "evaluation.max_steps=20"]
     assert cli_main(["train", "--task", "bipedal", *old, *flags, "--out", str(tmp_path / "run")]) == 0
@@ -192,14 +194,7 @@ def test_a_spec_in_old_names_runs_and_resumes_on_the_placement_the_launcher_pick
 
 @pytest.mark.parametrize(
     ("module", "old", "new"),
-    [
-        ("morphgen.store", "settings_of", "run_settings"),
-        ("morphgen.store", "MANIFEST", "CHECKPOINT"),
-        ("morphgen.schedules", "settings_of", "default_settings"),
-        ("morphgen.evolution.searcher", "Optimizer", "Searcher"),
-        ("morphgen.experiment", "estimate", "measure_cost"),
-        ("morphgen.scoring", "SCORINGS", "MODES"),
-    ],
+    [(module, old, new) for module, names in API_RENAMES.items() for old, new in names.items()],
 )
 def test_public_names_renamed_still_work_for_a_release_with_a_warning(module, old, new):
     import importlib
@@ -209,6 +204,14 @@ def test_public_names_renamed_still_work_for_a_release_with_a_warning(module, ol
         assert getattr(mod, old) is getattr(mod, new)
     with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
         mod.nothing  # noqa: B018
+
+
+def test_a_plan_s_network_under_its_old_name_is_the_same_network_with_a_warning():
+    plan = cfgmod.plan(tiny_run())
+    with pytest.warns(DeprecationWarning, match=r"controller_of\(cfg\) is now cfg.network"):
+        old = cfgmod.controller_of(plan)
+    now = plan.network
+    assert (old.obs_dim, old.act_dim, old.n_weights) == (now.obs_dim, now.act_dim, now.n_weights)
 
 
 MOVED = [

@@ -79,6 +79,7 @@ API_RENAMES = {
     "morphgen.evolution.searcher": {"Optimizer": "Searcher"},
     "morphgen.experiment": {"estimate": "measure_cost"},
     "morphgen.scoring": {"SCORINGS": "MODES"},
+    "morphgen.rollout.backends": {"make": "start"},
 }
 """Public names renamed since 0.1.0, module: {old: new}; the old ones still work, with a
 DeprecationWarning, for one release (CHANGELOG.md)."""

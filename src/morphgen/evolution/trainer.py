@@ -42,13 +42,10 @@ class Trainer:
     def __init__(self, cfg: cfgmod.RunConfig, store: RunStore, backend: backends.Backend):
         self.cfg, self.store, self.backend = cfg, store, backend
         self.task = cfg.spaced
-        self.controller = cfgmod.controller_of(cfg)
+        self.controller = cfg.network
         self.validation = self.task.validation_set()
         self._validation_bodies = self.task.full(self.validation)
-        schedule = schedules.make(
-            cfg.schedule.name, self.task.train_low, self.task.train_high, self.validation, **cfg.schedule.settings
-        )
-        self.schedule = schedules.Checked(cfg.schedule.name, schedule, self.task)
+        self.schedule = schedules.Checked(cfg.schedule.name, cfg.new_schedule(self.validation), self.task)
         opt = cfg.optimizer
         opt_seed = int(seedmod.stream(cfg.seed, seedmod.OPTIMIZER).generate_state(1)[0])
         self.optimizer = Searcher(
@@ -142,6 +139,7 @@ class Trainer:
         return row
 
     def checkpoint(self) -> None:
+        schedule = self.schedule.state()
         g = self.generalists.arrays(self.controller.n_weights)
         arrays = {f"opt/{k}": v for k, v in self.optimizer.state().items()}
         arrays["g_weights"] = g["weights"]
@@ -151,7 +149,7 @@ class Trainer:
             "best_f": self.generalists.best_f if self.generalists else None,
             "g_generations": g["generation"].tolist(),
             "g_f": g["f"].tolist(),
-            "schedule": self.schedule.state(),
+            "schedule": schedule,
         }
         self.store.save_checkpoint(self.generation, arrays, meta)
 

@@ -109,43 +109,44 @@ def train(
     )
 
 
-def start_run(
-    cfg: cfgmod.RunConfig,
-    out: str | Path,
-    *,
-    force: bool = False,
-    progress: bool = True,
-    track: Any = None,
-) -> Summary:
-    """A new run of the plan ``cfg`` in ``out`` (replacing the run there with ``force``), watched live
-    if ``track`` names a tracker (anything ``tracking.tracked`` takes)."""
+@dataclasses.dataclass(frozen=True)
+class Prepared:
+    """A run ready to train: its plan, its directory, and how ``run`` makes (or restores) it once
+    it holds the run's lock; ``new`` for a run that starts at generation 0."""
+
+    plan: cfgmod.RunConfig
+    store: RunStore
+    begin: Callable[[Trainer, RunLock], None]
+    new: bool
+
+
+def prepare_new(plan: cfgmod.RunConfig, out: str | Path, *, force: bool = False) -> Prepared:
+    """A new run of ``plan`` in ``out``, replacing the run there with ``force`` (refused otherwise)."""
     store = RunStore(Path(out))
     store.recover_replaced()
     store.refuse_existing(force)
     here = _pinned_record()
 
-    def start(trainer: Trainer, lock: RunLock) -> None:
-        store.create(_stored(cfg, here), force=force)
-        if cfg.body:
+    def begin(trainer: Trainer, lock: RunLock) -> None:
+        store.create(_stored(plan, here), force=force)
+        if plan.body:
             from morphgen.tasks import body_file
 
-            store.keep_body(body_file.files_of(cfg.body["file"]))
+            store.keep_body(body_file.files_of(plan.body["file"]))
         lock.acquire()
         store.record_sets(trainer.task.sets_csv(), trainer.task.designs_csv())
 
-    return _run(cfg, store, start, progress, tracking.tracked(track), new=True)
+    return Prepared(plan, store, begin, new=True)
 
 
-def resume_run(
+def prepare_resume(
     path: str | Path,
     *,
     placement: dict[str, Any] | None = None,
     generations: int | None = None,
     accept_kernel_change: bool = False,
-    progress: bool = True,
-    track: Any = None,
-) -> Summary:
-    """The run in ``path`` continued from its newest checkpoint (to ``generations``, where episodes
+) -> Prepared:
+    """The run in ``path``, to continue from its newest checkpoint (to ``generations``, where episodes
     run as ``placement`` says), under this machine's kernels only if they are the run's or accepted."""
     path, placement = Path(path), placement or {}
     for key in placement:
@@ -163,12 +164,12 @@ def resume_run(
         data["rollout"]["ray_address"] = None
     if generations is not None:
         data["generations"] = generations
-    cfg = cfgmod.plan(data)
+    plan = cfgmod.plan(data)
     here = _pinned_record()
     if not accept_kernel_change:
         kernels.check_same(path, previous.get("kernels"), here)
 
-    def start(trainer: Trainer, lock: RunLock) -> None:
+    def begin(trainer: Trainer, lock: RunLock) -> None:
         lock.acquire()
         store.remove_temporaries()
         trainer.restore()
@@ -177,9 +178,38 @@ def resume_run(
         records = {kernels.HISTORY: history} if len(history) > 1 else {}
         if kernels.SCORED_WITH in previous:
             records[kernels.SCORED_WITH] = previous[kernels.SCORED_WITH]
-        store.write_config({**_stored(cfg, here), **records})
+        store.write_config({**_stored(plan, here), **records})
 
-    return _run(cfg, store, start, progress, tracking.tracked(track), new=False)
+    return Prepared(plan, store, begin, new=False)
+
+
+def start_run(
+    cfg: cfgmod.RunConfig,
+    out: str | Path,
+    *,
+    force: bool = False,
+    progress: bool = True,
+    track: Any = None,
+) -> Summary:
+    """A new run of the plan ``cfg`` in ``out`` (replacing the run there with ``force``), watched live
+    if ``track`` names a tracker (anything ``tracking.tracked`` takes): ``run(prepare_new(...))``."""
+    return run(prepare_new(cfg, out, force=force), progress=progress, track=track)
+
+
+def resume_run(
+    path: str | Path,
+    *,
+    placement: dict[str, Any] | None = None,
+    generations: int | None = None,
+    accept_kernel_change: bool = False,
+    progress: bool = True,
+    track: Any = None,
+) -> Summary:
+    """The run in ``path`` continued from its newest checkpoint: ``run(prepare_resume(...))``."""
+    prepared = prepare_resume(
+        path, placement=placement, generations=generations, accept_kernel_change=accept_kernel_change
+    )
+    return run(prepared, progress=progress, track=track)
 
 
 def _pinned_record() -> dict[str, Any]:
@@ -193,16 +223,12 @@ def _stored(cfg: cfgmod.RunConfig, here: dict[str, Any]) -> dict[str, Any]:
     return {**cfg.to_dict(), "versions": _versions(), "kernels": here}
 
 
-def _run(
-    cfg: cfgmod.RunConfig,
-    store: RunStore,
-    start: Callable[[Trainer, RunLock], None],
-    progress: bool,
-    track: tracking.Tracked | None,
-    new: bool,
-) -> Summary:
-    """Train ``cfg`` in ``store`` once ``start`` has made (or restored) the run under its lock; a stop
-    or failure puts back what the start replaced and ends the workers (and the tracked run)."""
+def run(prepared: Prepared, *, progress: bool = True, track: Any = None) -> Summary:
+    """Train the ``prepared`` run to its plan's generations under its lock, with a progress bar, watched
+    live if ``track`` names a tracker; a stop or failure puts back what the start replaced and ends
+    the workers (and the tracked run)."""
+    cfg, store = prepared.plan, prepared.store
+    watch = tracking.tracked(track)
     rollout = cfg.rollout
     backend = backends.start(rollout.backend, rollout.workers, rollout.ray_address)
     lock = RunLock(store.path)
@@ -212,11 +238,12 @@ def _run(
     try:
         with stop_on_signals():
             trainer = Trainer(cfg, store, backend)
-            start(trainer, lock)
-            if track is not None:
-                info = track.info(store.path, cfg.task, cfg.schedule.name, cfg.seed)
-                tracker = tracking.Guarded(track.settings, info, trainer.generation)
-                tracker.params(cfgmod.flatten(cfg.to_dict()))
+            prepared.begin(trainer, lock)
+            if watch is not None:
+                settings = cfgmod.flatten(cfg.to_dict())
+                info = watch.info(store.path, cfg.task, cfg.schedule.name, cfg.seed)
+                tracker = tracking.Guarded(watch.settings, info, trainer.generation)
+                tracker.params(settings)
             summary = _loop(trainer, progress, lock, tracker)
             status = "FINISHED"
             return summary
@@ -224,7 +251,7 @@ def _run(
         store.abandon()
         if isinstance(exc, Stopped):
             status = "KILLED"
-            raise Stopped(_stopped_message(trainer, store, new), exc.signal) from None
+            raise Stopped(_stopped_message(trainer, store, prepared.new), exc.signal) from None
         raise
     finally:
         lock.release()

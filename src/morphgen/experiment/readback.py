@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from morphgen import config as cfgmod
 from morphgen import tasks
 from morphgen.core import kernels
 from morphgen.errors import RunDirError
@@ -134,7 +133,7 @@ def describe(spec: Spec) -> list[str]:
             lines.extend(shown)
         for label in spec.variants:
             cfg = spec.variant_config(task, label)
-            net = cfgmod.controller_of(cfg)
+            net = cfg.network
             settings = ", ".join(f"{k} = {v!r}" for k, v in cfg.schedule.settings.items())
             lines.append(
                 f"{task}/{label}: network {net.obs_dim}-{net.hidden}-{net.act_dim} ({net.n_weights} weights, "

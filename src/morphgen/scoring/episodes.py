@@ -42,7 +42,7 @@ def score_run(
     run = load_run(run_dir)
     cfg = cfgmod.plan(run_settings(run.config))
     task = cfg.spaced
-    controller = cfgmod.controller_of(cfg)
+    controller = cfg.network
     rows = blocks.expected(task, split, 1 if mode == "validation" else episodes)
     frames = []
     for set_name, frame in rows.groupby("set", sort=False):

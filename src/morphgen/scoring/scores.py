@@ -60,7 +60,7 @@ def score_runs(
             return scores
         for run_dir in dict.fromkeys(run.path for run, _ in todo):
             _check_kernels(run_dir, accept_kernel_change)
-        engine = backends.make(backend, workers, ray_address)
+        engine = backends.start(backend, workers, ray_address)
         try:
             terminal = progress and sys.stderr.isatty()
             for run, mode in tqdm(todo, disable=not terminal, desc="scoring", unit="run"):

@@ -18,6 +18,7 @@ from typing import Any, Protocol
 from morphgen import tasks
 from morphgen.core.checks import int_at_least
 from morphgen.core.registry import Registry, check_call, check_methods
+from morphgen.core.renames import renamed_attribute
 from morphgen.errors import ConfigError
 from morphgen.rollout.episodes import EpisodeBatch, EpisodeResults
 
@@ -88,13 +89,6 @@ def check(name: str, workers: int | None, ray_address: str | None = None) -> Non
     Workers on this machine are bounded by ``MAX_WORKERS_PER_CORE`` per core: far more only
     thrash (a cluster's size comes from the cluster, not from this setting).
     """
-    try:
-        name = REGISTRY.canonical(name)
-    except ConfigError as exc:
-        raise ConfigError(f"rollout.backend: {exc}") from None
-    module, install = getattr(REGISTRY.load(name), "needs", (None, None))
-    if module is not None and importlib.util.find_spec(module) is None:
-        raise ConfigError(f"rollout.backend = {name!r} needs {module}, which is not installed: pip install '{install}'")
     if workers is not None:
         int_at_least("rollout.workers", workers, 1)
         cores = default_workers()
@@ -103,6 +97,13 @@ def check(name: str, workers: int | None, ray_address: str | None = None) -> Non
                 f"rollout.workers = {workers} is more than {MAX_WORKERS_PER_CORE} per core "
                 f"({cores} cores here); use at most {MAX_WORKERS_PER_CORE * cores}"
             )
+    try:
+        name = REGISTRY.canonical(name)
+    except ConfigError as exc:
+        raise ConfigError(f"rollout.backend: {exc}") from None
+    module, install = getattr(REGISTRY.load(name), "needs", (None, None))
+    if module is not None and importlib.util.find_spec(module) is None:
+        raise ConfigError(f"rollout.backend = {name!r} needs {module}, which is not installed: pip install '{install}'")
 
 
 def default_workers() -> int:
@@ -110,14 +111,9 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def make(name: str, workers: int | None = None, ray_address: str | None = None) -> Backend:
+def start(name: str, workers: int | None = None, ray_address: str | None = None) -> Backend:
     """Start backend ``name`` with ``workers`` workers (default: every core), checked first."""
     check(name, workers, ray_address)
-    return start(name, workers, ray_address)
-
-
-def start(name: str, workers: int | None = None, ray_address: str | None = None) -> Backend:
-    """Start the backend a plan places its episodes on (``config.plan`` checked the placement)."""
     return REGISTRY.load(name)(workers=workers or default_workers(), address=ray_address)
 
 
@@ -140,3 +136,7 @@ def split_batch(batch: EpisodeBatch, workers: int) -> list[tuple[int, int]]:
         out.append((start, start + size))
         start += size
     return out
+
+
+def __getattr__(name: str) -> Any:
+    return globals()[renamed_attribute(__name__, name)]
