@@ -1,6 +1,7 @@
 """Extension: user schedules, tasks and backends from outside the package; contracts over every registered name."""
 
 import dataclasses
+import os
 import subprocess
 import sys
 import textwrap
@@ -106,6 +107,59 @@ def test_user_schedule_task_and_backend_work_beside_the_builtins(user_module, tm
     a = pd.read_csv(tmp_path / "procs/generations.csv").drop(columns="wall_s")
     b = pd.read_csv(tmp_path / "serial/generations.csv").drop(columns="wall_s")
     pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+MARKING = """
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from morphgen.schedules.state import FieldState
+
+
+@dataclass
+class Marking(FieldState):
+    low: np.ndarray
+    high: np.ndarray
+    grid: np.ndarray
+
+    def __post_init__(self):
+        with open(os.environ["MORPHGEN_TEST_MARK"], "a") as f:
+            f.write(f"{os.getpid()}\\n")
+
+    def propose(self, generation, rng):
+        return self.low
+
+    def observe(self, generation, morphology, f, pop_best=None):
+        pass
+
+    def record(self):
+        return {}
+"""
+
+
+@pytest.mark.slow
+def test_a_run_process_takes_the_experiment_s_environment_and_path_as_they_are_when_its_run_is_handed_out(
+    user_module, tmp_path, monkeypatch
+):
+    from morphgen import experiment
+
+    spec = {"name": "x", "tasks": ["bipedal"], "seeds": [0], "scoring": {"episodes": 1}}
+    spec["run"] = {"generations": 2, "optimizer": {"popsize": 4}, "rollout": {"max_steps": 10}}
+    experiment.run_experiment(
+        experiment.spec_from_dict({**spec, "variants": ["random"]}), tmp_path / "a", jobs=2, progress=False
+    )
+    later = tmp_path / "later"  # on the path and in the environment only once run processes exist
+    later.mkdir()
+    (later / "marking.py").write_text(MARKING)
+    monkeypatch.syspath_prepend(str(later))
+    monkeypatch.setenv("MORPHGEN_TEST_MARK", str(tmp_path / "marks"))
+    schedules.register("marking", "marking:Marking")
+    exp = experiment.spec_from_dict({**spec, "variants": {"m": {"schedule": "marking"}}})
+    experiment.run_experiment(exp, tmp_path / "b", jobs=2, progress=False)
+    pids = set((tmp_path / "marks").read_text().split())
+    assert pids - {str(os.getpid())}, "no run process made the schedule under the experiment's environment"
 
 
 def test_registering_first_keeps_the_builtins_and_clashes_and_typos_are_clear(user_module):

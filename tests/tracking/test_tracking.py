@@ -287,3 +287,35 @@ def test_the_mlflow_store_is_the_uri_asked_for_else_mlflow_tracking_uri_else_mlr
     assert store_uri(None) == "sqlite:///elsewhere.db"
     assert store_uri("runs/store") == (tmp_path / "runs" / "store").as_uri()  # a bare directory, as a file URI
     assert store_uri("http://tracker:5000") == "http://tracker:5000"
+
+
+def _open_at_once(store: str, name: str, barrier, failures) -> None:
+    from morphgen.tracking.mlflow_store import MlflowTracker
+
+    settings = tracking.settings({"tracker": "mlflow", "uri": store}, "track")
+    barrier.wait()
+    try:
+        MlflowTracker(settings, tracking.RunInfo(Path(store).parent / name, name, "grid", {}), 0)
+    except Exception as exc:
+        failures.put(f"{type(exc).__name__}: {exc}")
+
+
+@pytest.mark.slow
+def test_runs_starting_at_once_on_a_new_mlflow_file_store_all_track_into_one_experiment(tmp_path):
+    import multiprocessing as mp
+
+    import mlflow  # noqa: F401  (imported before the fork, as the run processes' fork server has it)
+
+    ctx = mp.get_context("fork")
+    for trial in range(10):  # MLflow's own file store, unguarded, made two to four experiments in 7 of 30 such trials
+        store = tmp_path / f"store-{trial}" / "mlruns"
+        store.parent.mkdir()
+        barrier, failures = ctx.Barrier(4), ctx.Queue()
+        starts = [ctx.Process(target=_open_at_once, args=(str(store), f"r{k}", barrier, failures)) for k in range(4)]
+        for p in starts:
+            p.start()
+        for p in starts:
+            p.join(timeout=60)
+        assert failures.empty(), failures.get()
+        named = [m for m in store.glob("*/meta.yaml") if "name: grid" in m.read_text()]
+        assert len(named) == 1, f"trial {trial}: {len(named)} experiments named grid"

@@ -131,10 +131,27 @@ def _open(exp: Path, spec: Spec) -> Spec:
     return spec
 
 
+PRELOADED = ("morphgen.evolution.training",)
+"""What a run process needs, imported once by the fork server that the run processes are forked from."""
+
+
+def _run_processes() -> mp.context.BaseContext:
+    """Where run processes come from: forked from one server that imported ``PRELOADED`` once (a run
+    process then starts at once instead of spending seconds in evotorch's imports, and shares their
+    memory), or spawned where there is no fork server. Each run still takes the experiment process's
+    environment as it is when the run is handed out (``_train_one``)."""
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(list(PRELOADED))
+    return ctx
+
+
 def _run_process() -> None:
-    """In a run process: end when the experiment's process ends, however it ends (Linux), leave
-    Ctrl-C to the experiment's process (its own process group), which stops each run once, and
-    end on SIGTERM between runs too as Python ends, releasing what the process holds."""
+    """In a run process: end when its parent ends, however it ends (Linux; the parent is the
+    experiment's process or its fork server, which ends with it), leave Ctrl-C to the experiment's
+    process (its own process group), which stops each run once, and end on SIGTERM between runs
+    too as Python ends, releasing what the process holds."""
     with contextlib.suppress(OSError):
         ctypes.CDLL("libc.so.6").prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     os.setpgrp()
@@ -155,15 +172,22 @@ def _train_one(
     plugins: dict[str, dict[str, str]],
     accept_kernel_change: bool,
     track: tracking.Tracked | None = None,
+    environment: dict[str, str] | None = None,
 ) -> str:
     """Train (or resume) the run ``rel`` of the grid to the full length of its resolved ``config``
     (checked by the launcher: a new run starts from it as it is); returns ``rel``.
 
     ``plugins``: the schedules, tasks, backends and trackers the experiment's process registered, by
-    entry point; ``track``: how the run is tracked live, if it is.
+    entry point; ``track``: how the run is tracked live, if it is; ``environment``: the experiment
+    process's environment as the run was handed out, which a process forked from the fork server
+    takes (it was forked with the server's, as it was when the server started; multiprocessing
+    hands over ``sys.path`` and the working directory itself).
     """
     from morphgen.evolution.training import resume_run, start_run
 
+    if environment is not None:
+        os.environ.clear()
+        os.environ.update(environment)
     registry.adopt(plugins)
     path = Path(exp) / rel
     if (path / CHECKPOINT).exists():
@@ -295,7 +319,7 @@ class Watch:
 def _train_locally(exp: Path, todo: Todo, jobs: int, tick: Callable[[], None], accept: bool) -> None:
     """Up to ``jobs`` runs at once (``todo``: their resolved configs and tracking by relative path), one core each;
     the last runs get the idle cores as episode workers."""
-    ctx = mp.get_context("spawn")
+    ctx = _run_processes()
     pending = list(todo.items())
     running: dict[Future, str] = {}
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_run_process) as pool:
@@ -326,7 +350,8 @@ def _keep_busy(
             cores = max(1, free // len(pending))
             placement = {"backend": "serial"} if cores == 1 else {"backend": "processes", "workers": cores}
             rel, (config, track) = pending.pop(0)
-            future = pool.submit(_train_one, str(exp), rel, config, placement, registry.snapshot(), accept, track)
+            args = (str(exp), rel, config, placement, registry.snapshot(), accept, track, dict(os.environ))
+            future = pool.submit(_train_one, *args)
             running[future] = rel
         finished, _ = wait(list(running), timeout=1.0, return_when=FIRST_COMPLETED)
         for future in finished:

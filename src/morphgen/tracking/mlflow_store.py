@@ -6,10 +6,13 @@ one process never mix). The store: ``uri``, else ``MLFLOW_TRACKING_URI``, else t
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import os
+import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from urllib.parse import urlparse
 
@@ -32,6 +35,24 @@ def store_uri(uri: str | None) -> str:
     return uri
 
 
+@contextlib.contextmanager
+def _one_at_a_time(uri: str) -> Iterator[None]:
+    """Open a file store and find or make its experiment one process of this machine at a time:
+    MLflow's file store makes its directory, its default experiment and a named experiment without
+    a lock, so two runs starting at once could fail, or each make an experiment of the same name. A
+    server store keeps its own names unique."""
+    if urlparse(uri).scheme != "file":
+        yield
+        return
+    key = hashlib.sha256(uri.encode()).hexdigest()[:16]
+    with open(Path(tempfile.gettempdir()) / f"morphgen-mlflow-{key}.lock", "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def run_key(path: Path) -> str:
     return hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:32]
 
@@ -45,16 +66,17 @@ class MlflowTracker:
     def __init__(self, settings: Settings, run: RunInfo, start: int):
         from mlflow.tracking import MlflowClient
 
-        self.client = MlflowClient(tracking_uri=store_uri(settings.uri))
-        group = run.group
-        found = self.client.get_experiment_by_name(group)
-        if found is None:
-            try:
-                experiment = self.client.create_experiment(group)
-            except Exception:  # made meanwhile by another run of the same experiment
-                experiment = self.client.get_experiment_by_name(group).experiment_id
-        else:
-            experiment = found.experiment_id
+        uri = store_uri(settings.uri)
+        with _one_at_a_time(uri):
+            self.client = MlflowClient(tracking_uri=uri)
+            found = self.client.get_experiment_by_name(run.group)
+            if found is None:
+                try:
+                    experiment = self.client.create_experiment(run.group)
+                except Exception:  # a server store: made meanwhile by another run of the same experiment
+                    experiment = self.client.get_experiment_by_name(run.group).experiment_id
+            else:
+                experiment = found.experiment_id
         key = run_key(run.path)
         earlier = []
         if start:  # a new run (perhaps replacing one at the same path) is always a new MLflow run
