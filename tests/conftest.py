@@ -99,12 +99,30 @@ def pytest_configure(config: pytest.Config) -> None:
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The modules holding slow tests first, so that no worker is left with a long test once the rest
     are done, each module's tests still side by side (a module's shared fixture is made once per
-    worker, not again when the worker comes back to it); the Ray tests on one worker."""
+    worker, not again when the worker comes back to it); the Ray tests on one worker, and the tests
+    sharing a module's fixture on one worker, so that it is made once and no worker waits for
+    another to make it."""
     slow = {item.path for item in items if "slow" in item.keywords}
     items.sort(key=lambda item: item.path not in slow)
     for item in items:
         if "ray" in item.keywords:
             item.add_marker(pytest.mark.xdist_group("ray"))
+            continue
+        shared = sorted(_module_fixtures(item))
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(f"{item.path.stem}:{shared[0]}"))
+
+
+def _module_fixtures(item: pytest.Item) -> set[str]:
+    """The module-scoped fixtures of the test's own module that ``item`` uses."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return set()
+    return {
+        name
+        for name, defs in info.name2fixturedefs.items()
+        if defs and defs[-1].scope == "module" and Path(defs[-1].baseid.split("::")[0]).name == item.path.name
+    }
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:

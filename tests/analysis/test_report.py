@@ -487,7 +487,7 @@ def test_the_replication_interval_covers_bimodal_scores_as_often_as_the_page_say
     assert abs(hits / trials - expected) <= 0.03, (hits / trials, expected)
 
 
-def test_report_out_writes_only_into_a_new_empty_or_report_owned_directory_never_a_run_s(tiny, tmp_path):
+def test_report_out_refuses_a_directory_of_other_files_or_inside_a_run_and_writes_nothing_there(tiny, tmp_path):
     from morphgen.errors import ConfigError
 
     mine = tmp_path / "u"
@@ -502,6 +502,10 @@ def test_report_out_writes_only_into_a_new_empty_or_report_owned_directory_never
         with pytest.raises(ConfigError, match="is inside the run directory"):
             report.build(tiny, inside)
     assert sorted(p.name for p in run.iterdir()) == before, "nothing written into the run directory"
+
+
+@pytest.mark.slow
+def test_report_out_may_be_new_or_an_earlier_report_s_and_the_experiment_s_own_report_needs_no_marker(tiny, tmp_path):
     fresh = tmp_path / "fresh"
     report.build(tiny, fresh)
     assert (fresh / store.REPORT_MARKER).exists()

@@ -52,8 +52,9 @@ SPACES = {
 }
 
 
-@pytest.mark.parametrize("n", [pytest.param(n, marks=[] if n == 3 else pytest.mark.slow) for n in sorted(SPACES)])
-def test_a_space_of_n_parameters_trains_scores_and_reports(tmp_path, n):  # 3 in the quick tier, 1 and 8 in the whole
+@pytest.mark.slow
+@pytest.mark.parametrize("n", sorted(SPACES))
+def test_a_space_of_n_parameters_trains_scores_and_reports(tmp_path, n):
     from morphgen import experiment
     from morphgen.analysis import report
 
