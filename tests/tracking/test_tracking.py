@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from helpers import table, tiny_run, tiny_spec
+from helpers import run_dir, table, tiny_run, tiny_spec
 
 import morphgen
 from morphgen import experiment, tracking
@@ -77,13 +77,13 @@ def test_a_plugin_tracker_sees_settings_every_generation_and_the_end_and_its_fai
 ):
     import json
 
-    morphgen.train(tiny_run(), out=tmp_path / "plain", progress=False)
+    plain = run_dir(tmp_path, "plain")  # tiny_run(), trained once per test session
     track = {"tracker": "recorder", "uri": str(recorder)}
     morphgen.train(tiny_run(), out=tmp_path / "watched", progress=False, track=track)
     seen = json.loads(recorder.read_text())
     rows = table(tmp_path / "watched")
-    assert rows.equals(table(tmp_path / "plain"))  # tracking changes no number
-    assert _untracked_files(tmp_path / "watched") == _untracked_files(tmp_path / "plain")
+    assert rows.equals(table(plain))  # tracking changes no number
+    assert _untracked_files(tmp_path / "watched") == _untracked_files(plain)
     assert seen["name"] == "watched" and seen["group"] == "morphgen" and seen["status"] == "FINISHED"
     assert seen["tags"] == {"task": "bipedal", "schedule": "random", "seed": "3"}
     assert seen["params"]["schedule.name"] == "random" and seen["params"]["optimizer.popsize"] == "4"
