@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import difflib
 import math
-from collections.abc import Collection
+from collections.abc import Collection, Iterable
 from typing import Any
 
 from morphgen.errors import ConfigError
@@ -35,3 +36,9 @@ def one_of(name: str, value: Any, allowed: Collection[str]) -> Any:
     if value not in allowed:
         raise ConfigError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
     return value
+
+
+def did_you_mean(name: Any, names: Iterable[str]) -> str:
+    """``"; did you mean 'x'?"`` naming the closest of ``names`` to ``name``, or "" where none is close."""
+    close = difflib.get_close_matches(str(name), list(names), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""

@@ -9,13 +9,13 @@ run processes: anything registered from an importable module is found there too.
 
 from __future__ import annotations
 
-import difflib
 import importlib
 import inspect
 from collections.abc import Callable
 from importlib import metadata
 from typing import Any
 
+from morphgen.core.checks import did_you_mean
 from morphgen.errors import ConfigError, PluginError
 
 _ALL: dict[str, Registry] = {}
@@ -122,9 +122,9 @@ class Registry:
         name = self._aliases.get(name, name)
         if name not in self._entries:
             choices = [*self._entries, *self._aliases]
-            close = difflib.get_close_matches(str(name), choices, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ConfigError(f"unknown {self.kind} {name!r}; allowed: {', '.join(choices)}{hint}")
+            raise ConfigError(
+                f"unknown {self.kind} {name!r}; allowed: {', '.join(choices)}{did_you_mean(name, choices)}"
+            )
         return name
 
     def entry(self, name: str) -> str:

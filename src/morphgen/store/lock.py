@@ -130,11 +130,16 @@ class RunLock:
 
 
 @contextlib.contextmanager
-def scores_lock(exp: str | Path) -> Iterator[None]:
-    """Hold the experiment's scoring lock: two scorers at once would each write only their own rows."""
-    with open(Path(exp) / SCORES_LOCK, "a+") as fh:
+def held(file: str | Path) -> Iterator[None]:
+    """Hold the lock file ``file`` (made if missing), waiting for any process of this machine that holds it."""
+    with open(file, "a+") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
             yield
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def scores_lock(exp: str | Path) -> contextlib.AbstractContextManager[None]:
+    """Hold the experiment's scoring lock: two scorers at once would each write only their own rows."""
+    return held(Path(exp) / SCORES_LOCK)

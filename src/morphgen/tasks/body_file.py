@@ -22,7 +22,6 @@ of the built-ins. A length change lengthens a limb from its joint and moves what
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import functools
 import hashlib
 import inspect
@@ -42,6 +41,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv, expand_model_path
 from gymnasium.envs.registration import load_env_creator
 
 from morphgen import tasks
+from morphgen.core.checks import did_you_mean
 from morphgen.errors import ConfigError, PluginError
 from morphgen.tasks.base import Morphology, Param, Task
 from morphgen.tasks.mujoco_model import (
@@ -236,8 +236,7 @@ def _environment(where: str, env_id: Any) -> tuple[type, dict[str, Any]]:
     try:
         spec = gym.spec(env_id)
     except gym.error.Error:
-        close = difflib.get_close_matches(env_id, list(gym.registry), n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
+        hint = did_you_mean(env_id, gym.registry)
         raise ConfigError(f"{where}: gymnasium = {env_id!r} is not a gymnasium environment id{hint}") from None
     creator = load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) else spec.entry_point
     if not (isinstance(creator, type) and issubclass(creator, MujocoEnv)):
@@ -310,8 +309,7 @@ def _element(at: str, kind: str, name: Any, spec: mujoco.MjSpec) -> str:
         names += [a.target for a in spec.actuators if not a.name]
     if isinstance(name, str) and name in names:
         return name
-    close = difflib.get_close_matches(str(name), names, n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
+    hint = did_you_mean(name, names)
     raise ConfigError(f"{at}.{kind}: the model has no {kind} {name!r}{hint} (its {kind}s: {', '.join(names)})")
 
 
@@ -337,8 +335,7 @@ def _bounds(at: str, value: Any, change: str) -> tuple[float, float]:
 def _refuse_unknown(where: str, table: Mapping[str, Any], allowed: tuple[str, ...], prefix: str) -> None:
     for key in table:
         if key not in allowed:
-            close = difflib.get_close_matches(key, allowed, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
+            hint = did_you_mean(key, allowed)
             raise ConfigError(f"{where}: unknown key {prefix}{key}{hint} (allowed: {', '.join(allowed)})")
 
 

@@ -7,7 +7,6 @@ one process never mix). The store: ``uri``, else ``MLFLOW_TRACKING_URI``, else t
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import hashlib
 import os
 import tempfile
@@ -16,6 +15,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from urllib.parse import urlparse
 
+from morphgen.store.lock import held
 from morphgen.tracking import RunInfo, Settings
 
 DEFAULT_STORE = "mlruns"
@@ -45,12 +45,8 @@ def _one_at_a_time(uri: str) -> Iterator[None]:
         yield
         return
     key = hashlib.sha256(uri.encode()).hexdigest()[:16]
-    with open(Path(tempfile.gettempdir()) / f"morphgen-mlflow-{key}.lock", "a+") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+    with held(Path(tempfile.gettempdir()) / f"morphgen-mlflow-{key}.lock"):
+        yield
 
 
 def run_key(path: Path) -> str:
