@@ -116,12 +116,6 @@ class RunConfig:
         """The network the plan describes: the task's observation and action sizes, ``[controller]``'s layers."""
         return Controller(self.spaced.obs_dim, self.spaced.act_dim, **dataclasses.asdict(self.controller))
 
-    def new_schedule(self, validation: Any) -> Any:
-        """A fresh schedule as ``[schedule]`` sets it, over the plan's training box, validating on
-        ``validation`` (the task's validation set)."""
-        task = self.spaced
-        return schedules.make(self.schedule.name, task.train_low, task.train_high, validation, **self.schedule.settings)
-
     def __getstate__(self) -> dict[str, Any]:
         return {k: v for k, v in self.__dict__.items() if k != "_spaced"}
 
@@ -190,7 +184,8 @@ def plan(*layers: Layer) -> RunConfig:
     data = layered(*layers)
     top = {f.name for f in dataclasses.fields(RunConfig)}
     _reject_unknown(data, top, "the top level")
-    data = profiles.apply(tasks.with_body(data))
+    data, task = tasks.named(data)
+    data = profiles.apply(data, task)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key in _SECTIONS:
@@ -344,6 +339,7 @@ def check(cfg: RunConfig) -> None:
         raise
     except ValueError as exc:
         raise ConfigError(f"task: {exc}") from None
+    one_of("profile", cfg.profile, tasks.PROFILES)
     _check_seed(cfg.seed)
     if cfg.generations is not None:
         int_at_least("generations", cfg.generations, 1)
@@ -355,7 +351,7 @@ def check(cfg: RunConfig) -> None:
             raise ConfigError(f"train_box.{key} must be [low, high], got {bounds!r}")
     try:
         task = cfg.spaced  # resolved here once: the controller's check below and the plan reuse it
-        cfg.new_schedule(task.validation_set())
+        schedules.for_task(cfg.schedule.name, task, task.validation_set(), cfg.schedule.settings)
         _check_placement(cfg.rollout)
     except PluginError:
         raise

@@ -11,7 +11,6 @@ import math
 from typing import Any
 
 from morphgen import schedules, tasks
-from morphgen.core.checks import one_of
 
 # What each profile of tasks.PROFILES sets beside the tasks' own settings (Task.profiles,
 # Task.profile_settings), with the authors' file each comes from ("gymnasium" sets nothing of its
@@ -28,15 +27,13 @@ SETTINGS: dict[str, dict[str, Any]] = {
 }
 
 
-def apply(data: dict[str, Any]) -> dict[str, Any]:
-    """A copy of ``data`` with every setting its profile sets and ``data`` leaves out filled in."""
-    try:
-        task = tasks.get(data.get("task", "bipedal"))
-    except ValueError:
-        task = None  # check() names the unknown task
-    profile = data.get("profile", "gymnasium")
-    one_of("profile", profile, tasks.PROFILES)
+def apply(data: dict[str, Any], task: tasks.Task | None) -> dict[str, Any]:
+    """A copy of ``data`` with every setting its profile sets for ``task`` (the task ``data`` names;
+    None if it names none) and ``data`` leaves out filled in."""
     out = {key: dict(value) if isinstance(value, dict) else value for key, value in data.items()}
+    profile = data.get("profile", "gymnasium")
+    if profile not in tasks.PROFILES:
+        return out  # check() names the unknown profile
     schedule = out.get("schedule", {})
     try:
         name = schedules.canonical(schedule.get("name", "random")) if isinstance(schedule, dict) else None

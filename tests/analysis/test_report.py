@@ -116,6 +116,19 @@ def test_a_report_holds_every_table_and_figure(tiny, capsys):
     assert all(f"]({n})" in md for n in names) and "3 of 3" not in md and "6 of 6 runs scored" in md
 
 
+def test_a_figure_drawn_again_a_day_later_from_the_same_numbers_is_the_same_bytes_as_png_and_pdf(tmp_path, monkeypatch):
+    from morphgen.analysis import figures
+
+    rows = pd.DataFrame({"generation": [0, 1, 2] * 2, "f": [3.0, 2.0, 1.5, 2.5, 2.0, 1.0], "task": "bipedal"})
+    rows["variant"], rows["seed"] = "random", [0, 0, 0, 1, 1, 1]
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")  # the clock matplotlib reads, where it reads one
+    first = figures.curves(rows, "bipedal", tmp_path / "a")
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", str(1700000000 + 86400))
+    again = figures.curves(rows, "bipedal", tmp_path / "b")
+    for suffix in (".png", ".pdf"):
+        assert first.with_suffix(suffix).read_bytes() == again.with_suffix(suffix).read_bytes(), suffix
+
+
 def test_a_partial_experiment_with_one_variant_still_reports_and_says_so(tiny, tmp_path):
     exp = tmp_path / "partial"
     shutil.copytree(tiny, exp)

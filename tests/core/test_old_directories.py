@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from helpers import tiny_run
+from helpers import tiny_run, tiny_spec
 
 import morphgen
 from morphgen import config as cfgmod
@@ -212,6 +212,16 @@ def test_a_plan_s_network_under_its_old_name_is_the_same_network_with_a_warning(
         old = cfgmod.controller_of(plan)
     now = plan.network
     assert (old.obs_dim, old.act_dim, old.n_weights) == (now.obs_dim, now.act_dim, now.n_weights)
+
+
+def test_a_grid_run_s_plan_asked_of_its_spec_the_old_way_is_the_run_s_plan_with_a_warning():
+    from morphgen import experiment
+
+    spec = experiment.spec_from_dict(tiny_spec())
+    run = spec.runs()[-1]
+    with pytest.warns(DeprecationWarning, match=r"Spec.config_of\(run\) is now run.plan"):
+        old = spec.config_of(run)
+    assert old is run.plan and old.seed == run.seed == 1 and old.to_dict() == cfgmod.plan(run.config).to_dict()
 
 
 MOVED = [

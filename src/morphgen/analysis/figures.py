@@ -28,7 +28,7 @@ plt.rcParams.update({"font.size": 7, "axes.titlesize": 7, "axes.labelsize": 7, "
 def _save(fig: plt.Figure, out: Path, name: str) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     fig.savefig(out / f"{name}.png", dpi=200, bbox_inches="tight")
-    fig.savefig(out / f"{name}.pdf", bbox_inches="tight")
+    fig.savefig(out / f"{name}.pdf", bbox_inches="tight", metadata={"CreationDate": None})  # the same bytes each time
     plt.close(fig)
     return out / f"{name}.png"
 

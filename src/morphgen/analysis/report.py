@@ -8,6 +8,7 @@ paper's reported medians and claims beside ours, scored and starred as the paper
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 from collections.abc import Iterator
@@ -41,9 +42,23 @@ from morphgen.store import (
 )
 
 
-def _load(exp: Path) -> tuple[Spec, pd.DataFrame, pd.DataFrame, pd.DataFrame, list[str]]:
-    """The spec, the scores, every run's generations table, the bandit's arm counts, and a line for
-    each run left out of the tables for a reason the reader should know."""
+@dataclasses.dataclass(frozen=True)
+class _Loaded:
+    """What the report reads of an experiment, read once: the spec, the scores, every run's
+    generations table, the bandit's arm counts, each scored task as its runs used it, the package
+    versions, and a line for each run left out of the tables for a reason the reader should know."""
+
+    spec: Spec
+    scores: pd.DataFrame
+    generations: pd.DataFrame
+    arm_counts: pd.DataFrame
+    tasks: dict[str, tasks.Task]
+    versions: dict[str, str]
+    notes: list[str]
+
+
+def _load(exp: Path) -> _Loaded:
+    """The experiment ``exp`` as the report reads it (``_Loaded``); RunDirError if nothing is scored."""
     spec = stored_spec(exp)
     runs = [
         ScoredRun.of(spec.run_of(task, variant, seed).config, variant, path)
@@ -98,7 +113,9 @@ def _load(exp: Path) -> tuple[Spec, pd.DataFrame, pd.DataFrame, pd.DataFrame, li
     arm_counts = (
         pd.concat(arms, ignore_index=True) if arms else pd.DataFrame(columns=["task", "variant", "arm", "count"])
     )
-    return spec, scores, generations, arm_counts, notes
+    spaced = {name: _task(exp, spec, name) for name in dict.fromkeys(scores["task"])}
+    versions = _first_config(exp, spec).get("versions", {})
+    return _Loaded(spec, scores, generations, arm_counts, spaced, versions, notes)
 
 
 def _run_dirs(exp: Path, spec: Spec, task: str | None = None) -> Iterator[tuple[str, str, int, Path]]:
@@ -154,12 +171,13 @@ def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list
     return lines
 
 
-def _variance_table(scores: pd.DataFrame, exp: Path, spec: Spec) -> pd.DataFrame:
+def _variance_table(scores: pd.DataFrame, spaced: dict[str, tasks.Task]) -> pd.DataFrame:
     """Per task and variant: how much of the variance of the mean score per morphology over the outer
-    grid each parameter's main effect and their interaction explain (``decomposition``)."""
+    grid each parameter's main effect and their interaction explain (``decomposition``); ``spaced``:
+    each task as its runs used it."""
     rows = []
     for (task_name, variant), cell in scores.groupby(["task", "variant"], sort=False):
-        task = _task(exp, spec, task_name)
+        task = spaced[task_name]
         means = cell.groupby(list(task.param_names))["score"].mean()
         try:
             grid = decomposition.as_grid(means.index.to_frame().to_numpy(), means.to_numpy())
@@ -186,7 +204,7 @@ EFFECT_COLUMNS = [
 
 
 def _effects_table(
-    scores: pd.DataFrame, exp: Path, spec: Spec
+    scores: pd.DataFrame, spaced: dict[str, tasks.Task]
 ) -> tuple[pd.DataFrame, dict[tuple[str, str], decomposition.Chaos | None]]:
     """Per task whose space is not the paper's shape, per variant and parameter: its main and total
     effect on the mean score per scored morphology (train and test sets together) with their 95%
@@ -194,7 +212,7 @@ def _effects_table(
     that is reliable, and the estimator; and per (task, variant) the fitted chaos (None: exact)."""
     rows, surrogates = [], {}
     for (task_name, variant), cell in scores.groupby(["task", "variant"], sort=False):
-        task = _task(exp, spec, task_name)
+        task = spaced[task_name]
         if _is_paper_shaped(task):
             continue
         means = cell.groupby(list(task.param_names))["score"].mean()
@@ -271,13 +289,13 @@ def _heat_pairs(effects: pd.DataFrame, task: tasks.Task, asked: list[list[str]])
     return pairs
 
 
-def _in_sample(exp: Path, spec: Spec, names: list[str]) -> set[tuple[str, str]]:
-    """The (task, set) cells whose every scored morphology was in the validation set: where scoring
-    on the validation episodes is in-sample, so that minus fresh scoring is a selection bias."""
+def _in_sample(spaced: dict[str, tasks.Task], split: str) -> set[tuple[str, str]]:
+    """The (task, set) cells whose every scored morphology (under ``split``) was in the validation
+    set: where scoring on the validation episodes is in-sample, so that minus fresh scoring is a
+    selection bias."""
     out = set()
-    for name in names:
-        task = _task(exp, spec, name)
-        for set_name, points in task.split(spec.scoring["split"]).items():
+    for name, task in spaced.items():
+        for set_name, points in task.split(split).items():
             if paper.in_validation(points, task.validation_set()):
                 out.add((name, set_name))
     return out
@@ -511,7 +529,14 @@ def _check_out(exp: Path, out: Path) -> None:
 
 
 def _build(exp: Path, out: Path, seed: int) -> Path:
-    spec, scores, generations, arm_counts, problems = _load(exp)
+    loaded = _load(exp)
+    spec, scores, generations, arm_counts, problems = (
+        loaded.spec,
+        loaded.scores,
+        loaded.generations,
+        loaded.arm_counts,
+        loaded.notes,
+    )
     out.mkdir(parents=True)
     compare, aggregate = spec.report["compare"], spec.report["aggregate"]
     by_aggregate = {name: st.per_run(scores, name) for name in st.AGGREGATES}
@@ -520,10 +545,10 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     pairs = st.pairwise(chosen)
     mode = _shown_mode(spec, chosen)
     criterion = "paper" if compare is not None else "holm"
-    task_names = list(dict.fromkeys(scores["task"]))
-    reported = paper.median_table(compare, means, medians, generations, seed, _in_sample(exp, spec, task_names))
-    variance = _variance_table(scores[scores["mode"] == mode], exp, spec)
-    effects, surrogates = _effects_table(scores[scores["mode"] == mode], exp, spec)
+    in_sample = _in_sample(loaded.tasks, spec.scoring["split"])
+    reported = paper.median_table(compare, means, medians, generations, seed, in_sample)
+    variance = _variance_table(scores[scores["mode"] == mode], loaded.tasks)
+    effects, surrogates = _effects_table(scores[scores["mode"] == mode], loaded.tasks)
     judged = {}  # the paper's claims under both aggregates, the chosen one first
     for name, runs in sorted(by_aggregate.items(), key=lambda item: item[0] != aggregate):
         table = pairs if name == aggregate or compare is None else st.pairwise(runs)
@@ -548,8 +573,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     paper_by_cell = paper.reported_medians(compare)
     star_column = "stars_paper" if criterion == "paper" else "stars"
     images: list[tuple[str, Path]] = []
-    for task_name in task_names:
-        task = _task(exp, spec, task_name)
+    for task_name, task in loaded.tasks.items():
         for set_name in st.REPORTED_SETS:
             marks = paper_by_cell[(paper_by_cell["task"] == task_name) & (paper_by_cell["set"] == set_name)]
             box = figures.boxplot(
@@ -599,7 +623,6 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
 
     expected = len(spec.runs())
     n_scored = scores.groupby(["task", "variant", "seed"]).ngroups
-    versions = _first_config(exp, spec).get("versions", {})
     answers = _answers(shown_summary, shown_pairs, criterion) + _notes(runs, shown_pairs, mode, criterion, aggregate)
     answers += _claims_notes(claims, reported, aggregate) + _paper_notes(reported) + _effects_notes(effects)
     unfinished = (
@@ -625,7 +648,9 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
         sections.append(
             ("The paper's significance claims vs this experiment (the paper's criterion, per aggregate)", claims)
         )
-    return write_page(Page(spec.name, status, problems, answers, sections, images, spec.to_dict(), versions), out)
+    return write_page(
+        Page(spec.name, status, problems, answers, sections, images, spec.to_dict(), loaded.versions), out
+    )
 
 
 def _filmstrip(exp: Path, summary: pd.DataFrame, runs: pd.DataFrame, task: tasks.Task, out: Path, notes: list[str]):

@@ -45,7 +45,7 @@ class Trainer:
         self.controller = cfg.network
         self.validation = self.task.validation_set()
         self._validation_bodies = self.task.full(self.validation)
-        self.schedule = schedules.Checked(cfg.schedule.name, cfg.new_schedule(self.validation), self.task)
+        self.schedule = schedules.for_task(cfg.schedule.name, self.task, self.validation, cfg.schedule.settings)
         opt = cfg.optimizer
         opt_seed = int(seedmod.stream(cfg.seed, seedmod.OPTIMIZER).generate_state(1)[0])
         self.optimizer = Searcher(

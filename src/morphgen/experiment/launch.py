@@ -91,7 +91,7 @@ def plan(spec: Spec, out: str | Path) -> Spec:
     elif exp.exists() and any(p.name not in _EXPERIMENT_ENTRIES and not is_temporary(p) for p in exp.iterdir()):
         raise RunDirError(f"{exp} exists and is not an experiment directory (no {SPEC})")
     for r in spec.runs():
-        check_run_matches(exp / r.rel, r, spec.config_of(r))
+        check_run_matches(exp / r.rel, r, r.plan)
     return spec
 
 
@@ -238,7 +238,7 @@ def run_experiment(
     lengths = lengths_of(spec)
     states = {rel: run_state(exp / rel, length)[0] for rel, length in lengths.items()}
     todo = {
-        r.rel: (spec.config_of(r), tracked.of_run(track_with, spec, r) if track_with else None)
+        r.rel: (r.plan, tracked.of_run(track_with, spec, r) if track_with else None)
         for r in spec.runs()
         if states[r.rel] != "done"
     }

@@ -38,7 +38,7 @@ def score_experiment(
         spec = stored_spec(target)
         grid = spec.runs()
         for r in grid:
-            check_run_matches(target / r.rel, r, spec.config_of(r))
+            check_run_matches(target / r.rel, r, r.plan)
         runs = [ScoredRun.of(r.config, r.variant, target / r.rel) for r in grid]
         how = {**spec.scoring, "episodes": episodes or spec.scoring["episodes"]}
         return score_runs(target, runs, **how, **where)

@@ -7,6 +7,7 @@ import dataclasses
 import json
 import tomllib
 import unicodedata
+import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -53,12 +54,14 @@ MAX_RUNS = 100_000
 
 @dataclasses.dataclass(frozen=True)
 class RunSpec:
-    """One run of the grid: where it lives and the run config that makes it."""
+    """One run of the grid: where it lives, its settings as the spec gives them, and its plan."""
 
     task: str
     variant: str
     seed: int
     config: dict[str, Any]
+    plan: cfgmod.RunConfig = dataclasses.field(repr=False, compare=False)
+    """``config`` checked and resolved: what the launcher trains, status measures and scoring scores."""
 
     @property
     def rel(self) -> str:
@@ -94,17 +97,14 @@ class Spec:
         return out
 
     def config_of(self, run: RunSpec) -> cfgmod.RunConfig:
-        """The resolved, checked config of ``run``: validated once for all the seeds of its task and
-        variant, so the launcher, status and scoring never validate it again."""
-        key = json.dumps({**run.config, "seed": None}, sort_keys=True, default=repr)
-        if key not in self._resolved:
-            self._resolved[key] = cfgmod.plan(run.config)
-        return cfgmod.derived(self._resolved[key], seed=run.seed)
+        """``run.plan``'s old way (it goes in 0.3.0)."""
+        warnings.warn("Spec.config_of(run) is now run.plan", DeprecationWarning, stacklevel=2)
+        return run.plan
 
     def variant_config(self, task: str, label: str) -> cfgmod.RunConfig:
-        """The resolved config every run of ``task`` and variant ``label`` shares but for its seed
-        (the first seed's): their length, network and costs."""
-        return self.config_of(self.run_of(task, label, self.seeds[0]))
+        """The plan every run of ``task`` and variant ``label`` shares but for its seed (the first
+        seed's): their length, network and costs."""
+        return self.run_of(task, label, self.seeds[0]).plan
 
     def space_of(self, task: str) -> tasks.Task:
         """``task`` varying the parameters its variants share (``spec_from_dict`` checks they do), over
@@ -118,7 +118,11 @@ class Spec:
     def run_of(self, task: str, label: str, seed: int) -> RunSpec:
         """The run of ``task``, variant ``label`` and ``seed``: the spec's [run] with the variant's overrides."""
         own = {"task": task, "seed": seed, **({"body": self.bodies[task]} if task in self.bodies else {})}
-        return RunSpec(task, label, seed, cfgmod.layered(self.run, self.variants[label], own))
+        settings = cfgmod.layered(self.run, self.variants[label], own)
+        key = json.dumps({**settings, "seed": None}, sort_keys=True, default=repr)
+        if key not in self._resolved:  # one check for all the seeds of a task and variant
+            self._resolved[key] = cfgmod.plan(settings)
+        return RunSpec(task, label, seed, settings, cfgmod.derived(self._resolved[key], seed=seed))
 
 
 def _bodies(stored: Any) -> dict[str, dict[str, str]]:

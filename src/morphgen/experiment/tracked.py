@@ -39,7 +39,7 @@ def record_scores(exp: Path, spec: Spec, settings: tracking.Settings, scores: pd
         rows = by_run.get((run.task, run.variant, run.seed))
         if rows is None:
             continue
-        config = spec.config_of(run)
+        config = run.plan
         track = of_run(settings, spec, run)
         tracker = tracking.Guarded(
             settings, track.info(exp / run.rel, run.task, config.schedule.name, run.seed), config.generations

@@ -27,6 +27,7 @@ __all__ = [
     "checked_proposal",
     "checked_record",
     "default_settings",
+    "for_task",
     "make",
     "names",
     "register",
@@ -145,6 +146,13 @@ def make(name: str, low: np.ndarray, high: np.ndarray, grid: np.ndarray, **setti
                 f"schedule.{key}: unknown setting for schedule {name!r}; allowed: {', '.join(allowed) or '(none)'}"
             )
     return cls(low=np.asarray(low, float), high=np.asarray(high, float), grid=np.asarray(grid, float), **settings)
+
+
+def for_task(name: str, task: Any, validation: np.ndarray, settings: dict[str, Any]) -> Checked:
+    """A fresh schedule ``name`` with ``settings`` over ``task``'s training box, validating on
+    ``validation`` (the task's validation set), held as Algorithm 1 holds it (``Checked``, its
+    errors naming the schedule as ``name`` does)."""
+    return Checked(name, make(name, task.train_low, task.train_high, validation, **settings), task)
 
 
 def __getattr__(name: str) -> Any:

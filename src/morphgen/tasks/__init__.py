@@ -61,7 +61,7 @@ def _check_task(name: str, task: Any) -> None:
 def _load_body_file(entry: str) -> Task:
     from morphgen.tasks import body_file
 
-    return body_file.load(entry)
+    return body_file.from_entry(entry)
 
 
 REGISTRY = Registry("task", "morphgen.tasks", _BUILTINS, check=_check_task, files=(BODY_FILE_SUFFIX, _load_body_file))
@@ -129,6 +129,16 @@ def with_body(settings: Mapping[str, Any]) -> dict[str, Any]:
     return body_file.resolved(settings)
 
 
+def named(settings: Mapping[str, Any]) -> tuple[dict[str, Any], Task | None]:
+    """``settings`` with a body file's task registered (``with_body``), and the task they name
+    (``bipedal`` if none; None if no task has that name, for the plan's check to name)."""
+    settings = with_body(settings)
+    try:
+        return settings, get(settings.get("task", "bipedal"))
+    except ValueError:
+        return settings, None
+
+
 def of_run(settings: Mapping[str, Any]) -> Task:
     """The task a run's settings describe (``config.json``'s, a spec's): ``spaced`` over their space
     and training box, a body file's task registered from the run's own copy. The one reading of
@@ -149,6 +159,7 @@ __all__ = [
     "Task",
     "get",
     "is_body_file",
+    "named",
     "names",
     "of_run",
     "register",

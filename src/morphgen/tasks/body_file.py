@@ -105,7 +105,7 @@ def register(path: str | Path) -> tuple[str, str]:
     if not path.is_file():
         raise ConfigError(f"task: body file {path} not found")
     sha = digest(path)
-    task = load(f"{path}#{sha}")
+    task = from_entry(f"{path}#{sha}")
     registered = tasks.REGISTRY.names()
     if task.name in registered:
         entry = tasks.REGISTRY.entry(task.name)
@@ -127,7 +127,7 @@ def register(path: str | Path) -> tuple[str, str]:
     return task.name, sha
 
 
-def load(entry: str) -> Task:
+def from_entry(entry: str) -> Task:
     """The task of body file entry ``"path#digest"`` (or a bare path); PluginError if the file is
     no longer the one registered (its digest changed)."""
     file, _, sha = entry.partition("#")
