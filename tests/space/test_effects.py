@@ -154,8 +154,8 @@ def test_designs_are_optimised_latin_hypercubes_or_sobol_sets_of_a_power_of_two_
     lhs = tasks.spaced("ant", eight)
     assert lhs.design == "lhs" and len(lhs.validation_set()) == 36
     plain = [qmc.discrepancy(qmc.LatinHypercube(8, seed=np.random.default_rng([0, k])).random(36)) for k in range(20)]
-    quality = {row["set"]: row for row in lhs.set_quality()}
-    assert quality["validation"]["discrepancy"] < min(plain), "random-cd beats every plain Latin hypercube"
+    ours = designs.discrepancy(lhs.validation_set(), lhs.train_low, lhs.train_high)  # as set_quality says it
+    assert ours < min(plain), "random-cd beats every plain Latin hypercube"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sobol = tasks.spaced("ant", {**eight, "design": "sobol"})

@@ -59,7 +59,7 @@ def load_experiment(path: str | Path) -> Experiment:
         if state != "pending" and kept.exists():
             key = (r.task, r.variant)
             if key not in drawn:
-                drawn[key] = spec.variant_config(r.task, r.variant).spaced.sets_csv()
+                drawn[key] = r.plan.spaced.sets_csv()
             if kept.read_bytes() != drawn[key]:
                 state = "damaged"  # resuming it says which line differs and what to do
         rows.append(
