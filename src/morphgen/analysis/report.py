@@ -530,13 +530,7 @@ def _check_out(exp: Path, out: Path) -> None:
 
 def _build(exp: Path, out: Path, seed: int) -> Path:
     loaded = _load(exp)
-    spec, scores, generations, arm_counts, problems = (
-        loaded.spec,
-        loaded.scores,
-        loaded.generations,
-        loaded.arm_counts,
-        loaded.notes,
-    )
+    spec, scores, generations, problems = loaded.spec, loaded.scores, loaded.generations, loaded.notes
     out.mkdir(parents=True)
     compare, aggregate = spec.report["compare"], spec.report["aggregate"]
     by_aggregate = {name: st.per_run(scores, name) for name in st.AGGREGATES}
@@ -610,7 +604,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
                     (f"{task_name}: mean score over {names}, the others averaged (training box in red)", heat)
                 )
             pair = heat_pairs[0] if heat_pairs else pair
-        arms = figures.bandit_arms(st.arm_frequencies(arm_counts, len(task.validation_set())), task, out)
+        arms = figures.bandit_arms(st.arm_frequencies(loaded.arm_counts, len(task.validation_set())), task, out)
         if arms is not None:
             images.append((f"{task_name}: how often the bandit chose each morphology", arms))
         film = _filmstrip(exp, shown_summary, runs, task, out, problems)
