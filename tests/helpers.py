@@ -4,6 +4,7 @@ directories made, snapshotted and trained in a subprocess to be killed."""
 import atexit
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -12,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
+import pytest
 from filelock import FileLock
 
 import morphgen
@@ -126,12 +128,29 @@ def snapshot(path):
     return {p.relative_to(path): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
 
 
+STACKS_ON_ABORT = {**os.environ, "PYTHONFAULTHANDLER": "1"}
+"""The environment of a command a test stops: on SIGABRT it prints where each thread is (``ended``)."""
+
+
 def spawn_train(out, generations=400, backend="serial"):
     cmd = [sys.executable, "-m", "morphgen.cli", "train", "--out", str(out), "--generations", str(generations)]
     cmd += ["--max-steps", "200", "--popsize", "6", "--backend", backend, "--quiet", "--checkpoint-every", "1"]
     if backend == "processes":
         cmd += ["--workers", "2"]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, env=STACKS_ON_ABORT
+    )
+
+
+def ended(proc: subprocess.Popen, timeout: float = 60) -> str:
+    """The stderr of ``proc`` (started with ``STACKS_ON_ABORT``) once it has ended after a stop; if it
+    has not ended within ``timeout`` seconds, a failure showing where each of its threads was."""
+    try:
+        return proc.communicate(timeout=timeout)[1]
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        stacks = proc.communicate(timeout=30)[1]
+        pytest.fail(f"the command did not end within {timeout} s of its stop; where its threads were:\n{stacks}")
 
 
 def wait_rows(out, n, proc, timeout=120):

@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from helpers import FLAGS, cli, run_dir, spawn_train, tiny_run, wait_rows
+from helpers import FLAGS, cli, ended, run_dir, spawn_train, tiny_run, wait_rows
 
 import morphgen
 from morphgen import store
@@ -24,7 +24,7 @@ def test_ctrl_c_and_sigterm_stop_cleanly_with_one_line(tmp_path, sig, code):
     proc = spawn_train(out, backend="processes")
     wait_rows(out, 3, proc)
     os.killpg(proc.pid, sig)  # like a terminal's Ctrl-C: the whole process group
-    _, err = proc.communicate(timeout=60)
+    err = ended(proc)
     assert proc.returncode == code, err
     assert "Traceback" not in err
     lines = [line for line in err.splitlines() if line.strip()]

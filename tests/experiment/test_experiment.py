@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from helpers import built_once, table, tiny_spec
+from helpers import STACKS_ON_ABORT, built_once, ended, table, tiny_spec
 
 import morphgen
 from morphgen import experiment, store
@@ -90,7 +90,12 @@ def test_cli_spec_error_is_one_line_and_creates_nothing(tmp_path, capsys):
 def _stop_at(cmd: list[str], exp: Path, checkpoint: int, sig: int) -> tuple[int, str]:
     """Start the experiment, send ``sig`` once a run has checkpoint ``checkpoint``; its exit status and stderr."""
     proc = subprocess.Popen(
-        [*cmd, "--quiet"], start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        [*cmd, "--quiet"],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=STACKS_ON_ABORT,
     )
     deadline = time.time() + 120
     while time.time() < deadline and not list(exp.glob(f"runs/*/*/seed-*/checkpoints/gen-{checkpoint:06d}.npz")):
@@ -100,7 +105,7 @@ def _stop_at(cmd: list[str], exp: Path, checkpoint: int, sig: int) -> tuple[int,
         proc.send_signal(sig)  # a scheduler's SIGTERM reaches the experiment's process alone
     else:
         os.killpg(proc.pid, sig)  # a terminal's Ctrl-C, or kill -9, reaches the whole process group
-    err = proc.communicate(timeout=60)[1]
+    err = ended(proc)
     return proc.returncode, err
 
 
