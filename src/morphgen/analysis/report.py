@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import shutil
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,7 @@ from morphgen.analysis import stats as st
 from morphgen.analysis.page import Page
 from morphgen.analysis.page import write as write_page
 from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
-from morphgen.experiment.spec import Spec, stored_spec
+from morphgen.experiment.spec import RunSpec, Spec, stored_spec
 from morphgen.scoring.blocks import ScoredRun, complete_blocks
 from morphgen.space import decomposition
 from morphgen.store import (
@@ -45,14 +44,15 @@ from morphgen.store import (
 @dataclasses.dataclass(frozen=True)
 class _Loaded:
     """What the report reads of an experiment, read once: the spec, the scores, every run's
-    generations table, the bandit's arm counts, each scored task as its runs used it, the package
-    versions, and a line for each run left out of the tables for a reason the reader should know."""
+    generations table, the bandit's arm counts, each scored task as its runs used it (``spaced``),
+    the package versions, and a line for each run left out of the tables for a reason the reader
+    should know."""
 
     spec: Spec
     scores: pd.DataFrame
     generations: pd.DataFrame
     arm_counts: pd.DataFrame
-    tasks: dict[str, tasks.Task]
+    spaced: dict[str, tasks.Task]
     versions: dict[str, str]
     notes: list[str]
 
@@ -60,10 +60,8 @@ class _Loaded:
 def _load(exp: Path) -> _Loaded:
     """The experiment ``exp`` as the report reads it (``_Loaded``); RunDirError if nothing is scored."""
     spec = stored_spec(exp)
-    runs = [
-        ScoredRun.of(spec.run_of(task, variant, seed).config, variant, path)
-        for task, variant, seed, path in _run_dirs(exp, spec)
-    ]
+    grid = [(run, exp / run.rel) for run in spec.runs()]  # listed once: the listing derives each run's plan
+    runs = [ScoredRun.of(run.config, run.variant, path) for run, path in grid]
     scores = complete_blocks(
         read_scores(exp / SCORES), runs, spec.scoring["split"], spec.scoring["episodes"]
     )  # only the spec's runs, and only those scored completely
@@ -72,7 +70,8 @@ def _load(exp: Path) -> _Loaded:
         raise RunDirError(f"{exp} has no scored runs yet ({held}); finish some runs, then `morphgen score {exp}`")
     scored = set(zip(scores["task"], scores["variant"], scores["seed"], strict=True))
     tables, arms, notes = [], [], []
-    for task, variant, seed, path in _run_dirs(exp, spec):
+    for run_spec, path in grid:
+        task, variant, seed = run_spec.task, run_spec.variant, run_spec.seed
         if not path.exists():
             if (task, variant, seed) in scored:
                 notes.append(f"{path.relative_to(exp)} is scored, but its run directory is gone: not in the curves")
@@ -113,29 +112,23 @@ def _load(exp: Path) -> _Loaded:
     arm_counts = (
         pd.concat(arms, ignore_index=True) if arms else pd.DataFrame(columns=["task", "variant", "arm", "count"])
     )
-    spaced = {name: _task(exp, spec, name) for name in dict.fromkeys(scores["task"])}
-    versions = _first_config(exp, spec).get("versions", {})
+    spaced = {name: _task(grid, name) for name in dict.fromkeys(scores["task"])}
+    versions = _first_config(grid).get("versions", {})
     return _Loaded(spec, scores, generations, arm_counts, spaced, versions, notes)
 
 
-def _run_dirs(exp: Path, spec: Spec, task: str | None = None) -> Iterator[tuple[str, str, int, Path]]:
-    """(task, variant, seed, run directory) of every run the spec names (of ``task`` only, if given)."""
-    for run in spec.runs():
-        if task in (None, run.task):
-            yield run.task, run.variant, run.seed, exp / run.rel
-
-
-def _first_config(exp: Path, spec: Spec, task: str | None = None) -> dict:
-    """The config.json of the first run that has one ({} if none has started)."""
-    for *_, path in _run_dirs(exp, spec, task):
-        if (path / CONFIG).exists():
+def _first_config(grid: list[tuple[RunSpec, Path]], task: str | None = None) -> dict:
+    """The config.json of the first run of ``grid`` (of ``task`` only, if given) that has one ({} if
+    none has started)."""
+    for run, path in grid:
+        if task in (None, run.task) and (path / CONFIG).exists():
             return read_config(path)
     return {}
 
 
-def _task(exp: Path, spec: Spec, name: str) -> tasks.Task:
+def _task(grid: list[tuple[RunSpec, Path]], name: str) -> tasks.Task:
     """The task with the space and training box its runs used."""
-    return tasks.of_run({**_first_config(exp, spec, name), "task": name})
+    return tasks.of_run({**_first_config(grid, name), "task": name})
 
 
 def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list[str]:
@@ -539,10 +532,10 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     pairs = st.pairwise(chosen)
     mode = _shown_mode(spec, chosen)
     criterion = "paper" if compare is not None else "holm"
-    in_sample = _in_sample(loaded.tasks, spec.scoring["split"])
+    in_sample = _in_sample(loaded.spaced, spec.scoring["split"])
     reported = paper.median_table(compare, means, medians, generations, seed, in_sample)
-    variance = _variance_table(scores[scores["mode"] == mode], loaded.tasks)
-    effects, surrogates = _effects_table(scores[scores["mode"] == mode], loaded.tasks)
+    variance = _variance_table(scores[scores["mode"] == mode], loaded.spaced)
+    effects, surrogates = _effects_table(scores[scores["mode"] == mode], loaded.spaced)
     judged = {}  # the paper's claims under both aggregates, the chosen one first
     for name, runs in sorted(by_aggregate.items(), key=lambda item: item[0] != aggregate):
         table = pairs if name == aggregate or compare is None else st.pairwise(runs)
@@ -567,7 +560,7 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     paper_by_cell = paper.reported_medians(compare)
     star_column = "stars_paper" if criterion == "paper" else "stars"
     images: list[tuple[str, Path]] = []
-    for task_name, task in loaded.tasks.items():
+    for task_name, task in loaded.spaced.items():
         for set_name in st.REPORTED_SETS:
             marks = paper_by_cell[(paper_by_cell["task"] == task_name) & (paper_by_cell["set"] == set_name)]
             box = figures.boxplot(
