@@ -30,6 +30,7 @@ from morphgen.core.seeds import VALIDATION_SEEDS
 from morphgen.errors import ConfigError, PluginError
 from morphgen.optimizer import check_name, check_options, check_size, default_popsize
 from morphgen.rollout import backends
+from morphgen.store import run_settings
 
 EPISODE_SEEDS = ("independent", "shared")
 PLACEMENT = ("backend", "workers", "ray_address")
@@ -251,6 +252,24 @@ def derived(cfg: RunConfig, *, seed: int | None = None, placement: dict[str, Any
         object.__setattr__(out, "_spaced", cfg.spaced)  # neither a seed nor a placement changes the space
     _check_seed(out.seed)
     _check_placement(out.rollout)
+    return out
+
+
+def of_run(config: dict[str, Any]) -> RunConfig:
+    """The plan a stored run's ``config.json`` describes (its records set aside), read back on any
+    machine to score or compare the run. Where its episodes ran is kept as it was and not checked
+    here: its workers may be more than this machine's cores allow, its backend one not installed
+    here. A run continued here is planned by ``plan``, its placement checked (``prepare_resume``)."""
+    data = run_settings(config)
+    rollout = data.get("rollout", {})
+    if not isinstance(rollout, dict):
+        return plan(data)
+    planned = plan({**data, "rollout": {k: v for k, v in rollout.items() if k not in PLACEMENT}})
+    with _making():
+        out = dataclasses.replace(
+            planned, rollout=dataclasses.replace(planned.rollout, **{k: rollout[k] for k in PLACEMENT if k in rollout})
+        )
+    object.__setattr__(out, "_spaced", planned.spaced)
     return out
 
 

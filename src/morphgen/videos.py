@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from morphgen import config as cfgmod
 from morphgen import tasks
-from morphgen.controller import Controller
 from morphgen.core import seeds as seedmod
 from morphgen.errors import ConfigError, RenderUnavailable, RunDirError
 from morphgen.store import SCORES, SPEC, load_run, read_scores, read_spec, run_path, write_atomic
@@ -59,17 +59,25 @@ class Clip:
     lengths: list[int]
 
 
-def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode: int = 0) -> int:
-    """The reset seed the run used for ``morphology``: its validation seed at ``generation`` if it is a
-    validation morphology, else its scoring seed (training grid first, then test set), else 0."""
-    task = tasks.of_run(config)
-    rollout = config["rollout"]
+def _plan(config: cfgmod.RunConfig | dict[str, Any]) -> cfgmod.RunConfig:
+    """A run's plan: as given, or read back from its ``config.json`` (``config.of_run``)."""
+    return config if isinstance(config, cfgmod.RunConfig) else cfgmod.of_run(config)
+
+
+def episode_seed(
+    config: cfgmod.RunConfig | dict[str, Any], generation: int, morphology: np.ndarray, episode: int = 0
+) -> int:
+    """The reset seed the run (its plan, or its ``config.json``) used for ``morphology``: its validation
+    seed at ``generation`` if it is a validation morphology, else its scoring seed (training grid
+    first, then test set), else 0."""
+    plan = _plan(config)
+    task, rollout = plan.spaced, plan.rollout
     played = seedmod.validation_seed_of(
-        rollout.get("validation_seeds", "fixed"),
-        config["seed"],
+        rollout.validation_seeds,
+        plan.seed,
         generation,
         task.validation_set(),
-        rollout.get("episode_seeds") == "shared",
+        rollout.episode_seeds == "shared",
         morphology,
     )
     if played is not None:
@@ -82,7 +90,7 @@ def episode_seed(config: dict, generation: int, morphology: np.ndarray, episode:
 
 
 def rollout_frames(
-    config: dict,
+    config: cfgmod.RunConfig | dict[str, Any],
     weights: np.ndarray,
     morphologies: Sequence[np.ndarray],
     seeds: Sequence[int],
@@ -93,12 +101,12 @@ def rollout_frames(
     tiled, labelled frame per step."""
     from PIL import Image, ImageDraw
 
-    task = tasks.of_run(config)
+    plan = _plan(config)
+    task = plan.spaced
     bodies = [task.full(m) for m in morphologies]
-    cap = min(steps or config["rollout"]["max_steps"], config["rollout"]["max_steps"])
-    controller = _controller(config)
-    policy = controller.policy(np.asarray(weights, dtype=np.float64)[None, :])
-    envs = [filming_env(task, body, size, config.get("env", {})) for body in bodies]
+    cap = min(steps or plan.rollout.max_steps, plan.rollout.max_steps)
+    policy = plan.network.policy(np.asarray(weights, dtype=np.float64)[None, :])
+    envs = [filming_env(task, body, size, plan.env) for body in bodies]
     try:
         obs = [env.reset(seed=int(s))[0] for env, s in zip(envs, seeds, strict=True)]
         _check_renders(envs[0])
@@ -245,15 +253,13 @@ def render(
     if isinstance(run_or_weights, np.ndarray):
         if task is None:
             raise ConfigError("render(weights, ...) needs task=; a run directory knows its own")
-        from morphgen import config as cfgmod
-
-        config = cfgmod.plan({"task": task}).to_dict()
+        plan = cfgmod.plan({"task": task})
         generation, weights = 0, run_or_weights
     else:
         loaded = load_run(run_or_weights)
         if not loaded.generalists:
             raise RunDirError(f"{run_or_weights} has no generalist yet (no generation has finished)")
-        config = loaded.config
+        plan = cfgmod.of_run(loaded.config)
         if generation is None:
             generation, _, weights = loaded.generalists[-1]
         else:
@@ -263,37 +269,30 @@ def render(
                     f"--generation {generation} added nothing to G; members: {', '.join(map(str, members))}"
                 )
             weights = members[generation]
-    task_obj = tasks.of_run(config)
-    weights = _checked_weights(weights, config)
+    weights = _checked_weights(weights, plan)
     if episode is not None:
-        morphs, seeds = _score_row(Path(run_or_weights), config, task_obj, episode)
+        morphs, seeds = _score_row(Path(run_or_weights), plan.spaced, episode)
     else:
-        morphs = _morphologies(task_obj, [None] if morphologies is None else morphologies)
-        seeds = [episode_seed(config, generation, m) for m in morphs]
-    clip = rollout_frames(config, weights, morphs, seeds, steps)
+        morphs = _morphologies(plan.spaced, [None] if morphologies is None else morphologies)
+        seeds = [episode_seed(plan, generation, m) for m in morphs]
+    clip = rollout_frames(plan, weights, morphs, seeds, steps)
     write_atomic(out, _encode(clip.frames, out.suffix, fps))
     return clip
 
 
-def _controller(config: dict) -> Controller:
-    """The network of a resolved config (its [controller] section)."""
-    task = tasks.get(config["task"])
-    return Controller(task.obs_dim, task.act_dim, **config["controller"])
-
-
-def _checked_weights(weights: np.ndarray, config: dict) -> np.ndarray:
+def _checked_weights(weights: np.ndarray, plan: cfgmod.RunConfig) -> np.ndarray:
     """The controller's weights as one finite vector of the run's network size; ConfigError otherwise."""
-    n = _controller(config).n_weights
+    n = plan.network.n_weights
     weights = np.asarray(weights, dtype=float)
     if weights.shape != (n,) or not np.isfinite(weights).all():
         raise ConfigError(
-            f"weights must be {n} finite numbers (the {config['task']} network's), got shape {weights.shape}"
+            f"weights must be {n} finite numbers (the {plan.task} network's), got shape {weights.shape}"
             + ("" if np.isfinite(weights).all() else " with values that are not finite")
         )
     return weights
 
 
-def _score_row(run: Path, config: dict, task: tasks.Task, row: int) -> tuple[list[np.ndarray], list[int]]:
+def _score_row(run: Path, task: tasks.Task, row: int) -> tuple[list[np.ndarray], list[int]]:
     exp = run.parent.parent.parent.parent
     scores_path = exp / SCORES
     if not (exp / SPEC).exists() or not scores_path.exists():
@@ -322,11 +321,11 @@ def filmstrip(
     from PIL import Image
 
     loaded = load_run(run)
-    config = loaded.config
+    plan = cfgmod.of_run(loaded.config)
     generation, _, weights = loaded.generalists[-1]
     rows = []
     for m in morphologies:
-        clip = rollout_frames(config, weights, [m], [episode_seed(config, generation, m)], steps, size=(200, 150))
+        clip = rollout_frames(plan, weights, [m], [episode_seed(plan, generation, m)], steps, size=(200, 150))
         picks = np.linspace(0, len(clip.frames) - 1, frames).round().astype(int)
         rows.append(np.concatenate([clip.frames[i] for i in picks], axis=1))
     buf = io.BytesIO()

@@ -124,7 +124,7 @@ class KillOneWorker(ProcessBackend):
 def test_killing_a_worker_mid_generation_changes_nothing(tmp_path, monkeypatch):
     cfg = run_cfg("processes", max_steps=300)
     morphgen.train(cfg, out=tmp_path / "clean", progress=False)
-    monkeypatch.setattr(backends, "start", lambda name, workers=None, address=None: KillOneWorker(workers or 2))
+    monkeypatch.setattr(backends, "start_checked", lambda name, workers, address: KillOneWorker(workers or 2))
     morphgen.train(cfg, out=tmp_path / "faulty", progress=False)
     assert KillOneWorker.kills_seen, "a worker was killed"
     pd.testing.assert_frame_equal(table(tmp_path / "clean"), table(tmp_path / "faulty"), check_exact=True)
@@ -231,7 +231,7 @@ class KillOneRayWorker(RayBackend):
 def test_a_ray_worker_lost_mid_generation_changes_nothing(tmp_path, monkeypatch):
     cfg = run_cfg("ray", max_steps=300)
     morphgen.train(run_cfg("serial", max_steps=300), out=tmp_path / "clean", progress=False)
-    monkeypatch.setattr(backends, "start", lambda name, workers=None, address=None: KillOneRayWorker(workers or 2))
+    monkeypatch.setattr(backends, "start_checked", lambda name, workers, address: KillOneRayWorker(workers or 2))
     morphgen.train(cfg, out=tmp_path / "faulty", progress=False)
     assert KillOneRayWorker.killed, "a Ray worker was killed while running a slice"
     pd.testing.assert_frame_equal(table(tmp_path / "clean"), table(tmp_path / "faulty"), check_exact=True)

@@ -84,6 +84,22 @@ def test_auto_order_varies_first_the_parameter_the_scores_do_not_depend_on():
         assert m[discriminative] == CENTRE[discriminative] and m[1 - discriminative] != CENTRE[1 - discriminative]
 
 
+def test_a_state_field_added_later_is_checkpointed_only_once_set():
+    sched = schedules.make("feature-curriculum", LOW, HIGH, GRID, horizon=100, decide_after=1)
+    rng = np.random.default_rng(0)
+    sched.propose(0, rng)
+    sched.observe_validation(0, 50 * GRID[:, 1])
+    sched.observe(0, CENTRE, 1.0, 0.0)
+    sched.propose(1, rng)
+    state = sched.state()
+    assert set(state) == {"first", "ranking", "phase", "seen", "sums"}, "on a grid the order is exact: no fit"
+    restored = schedules.make("feature-curriculum", LOW, HIGH, GRID, horizon=100, decide_after=1)
+    restored.load_state(state)
+    assert restored.fit_q2 is None and restored.state() == state
+    sched.fit_q2 = 0.5
+    assert sched.state() == {**state, "fit_q2": 0.5}
+
+
 def test_the_run_fills_the_curricular_horizon_and_an_extension_keeps_it():
     cfg = cfgmod.plan({"task": "walker2d", "schedule": {"name": "feature-curriculum"}})
     assert cfg.schedule.settings["horizon"] == 5000

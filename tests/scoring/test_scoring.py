@@ -1,12 +1,18 @@
 """Scoring a finished generalist: fresh episodes, the paper's own (the validation episodes), and the splits."""
 
+import os
+
 import numpy as np
 import pytest
+from helpers import tiny_run
 
 import morphgen
+from morphgen import config as cfgmod
 from morphgen import tasks
+from morphgen.errors import ConfigError
 from morphgen.rollout.backends.serial import SerialBackend
 from morphgen.scoring import score_run
+from morphgen.store import read_config, run_settings
 
 
 @pytest.mark.parametrize(
@@ -61,3 +67,21 @@ def test_validation_scoring_replays_the_episodes_that_selected_the_final_general
     assert (fresh["reset_seed"] >= 2**32).all()
     if validation_seeds == "zero":
         assert (paper["reset_seed"] == 0).all(), "the authors' test.py resets every episode with seed 0"
+
+
+def test_a_run_trained_on_more_cores_than_this_machine_has_is_scored_here(tmp_path):
+    here = os.sched_getaffinity(0)
+    if len(here) < 2:
+        pytest.skip("needs two cores to train on more than one leaves")
+    run = tmp_path / "run"
+    morphgen.train(**tiny_run(rollout={"backend": "serial", "max_steps": 30, "workers": 4 * len(here)}), out=run)
+    try:
+        os.sched_setaffinity(0, {min(here)})  # a smaller machine: the run's workers are more than 4 per core here
+        scores = score_run(run, SerialBackend(), episodes=1)
+        stored = cfgmod.of_run(read_config(run))
+        with pytest.raises(ConfigError, match=f"rollout.workers = {4 * len(here)} is more than 4 per core"):
+            cfgmod.plan(run_settings(read_config(run)))  # to run its episodes here, as a resume does
+    finally:
+        os.sched_setaffinity(0, here)
+    assert len(scores) == 100 and np.isfinite(scores["score"]).all()
+    assert stored.rollout.workers == 4 * len(here), "where it ran is kept as it was"

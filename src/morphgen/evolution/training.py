@@ -230,7 +230,7 @@ def run(prepared: Prepared, *, progress: bool = True, track: Any = None) -> Summ
     cfg, store = prepared.plan, prepared.store
     watch = tracking.tracked(track)
     rollout = cfg.rollout
-    backend = backends.start(rollout.backend, rollout.workers, rollout.ray_address)
+    backend = backends.start_checked(rollout.backend, rollout.workers, rollout.ray_address)
     lock = RunLock(store.path)
     trainer: Trainer | None = None
     tracker: tracking.Guarded | None = None

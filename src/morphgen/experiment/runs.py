@@ -7,7 +7,7 @@ from pathlib import Path
 from morphgen import config as cfgmod
 from morphgen.errors import ConfigError, RunDirError
 from morphgen.experiment.spec import RunSpec, Spec
-from morphgen.store import CONFIG, read_config, run_path, run_settings, run_state
+from morphgen.store import CONFIG, read_config, run_path, run_state
 
 __all__ = ["check_run_matches", "lengths_of", "run_state"]
 
@@ -22,7 +22,7 @@ def check_run_matches(path: Path, run: RunSpec, wanted: cfgmod.RunConfig) -> Non
     if not (path / CONFIG).exists():
         return
     try:
-        stored = cfgmod.plan(run_settings(read_config(path)))
+        stored = cfgmod.of_run(read_config(path))
     except ConfigError as exc:
         raise RunDirError(f"{path / CONFIG} is not a run config this experiment can use ({exc})") from None
     for key, have, want in cfgmod.differences(stored, wanted, _RUN_MAY_DIFFER)[:1]:

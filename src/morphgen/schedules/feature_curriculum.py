@@ -30,14 +30,13 @@ threshold ``decomposition.RELIABLE_Q2``, ``"exact"`` on a grid, ``"undecided"`` 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from morphgen.core.checks import int_at_least, one_of, unit_interval
 from morphgen.errors import ConfigError
 from morphgen.schedules import make
-from morphgen.schedules.state import FieldState, state_of
+from morphgen.schedules.state import FieldState, later
 from morphgen.space import decomposition
 
 ORDERS = ("auto", "param1-first", "param2-first")
@@ -59,8 +58,10 @@ class FeatureCurriculum(FieldState):
     phase: int = field(init=False, default=0)
     seen: int = field(init=False, default=0)
     sums: np.ndarray = field(init=False)
-    fit_q2: float | None = field(init=False, default=None)
-    """The leave-one-out Q² of the fit ``"auto"`` ranked by (None: on a grid, exact, or not decided)."""
+    fit_q2: float | None = later()
+    """The leave-one-out Q² of the fit ``"auto"`` ranked by (None: on a grid, exact, or not decided);
+    checkpointed once set, so a run on a grid (the paper's) checkpoints what it did before the fit
+    was recorded."""
 
     def __post_init__(self) -> None:
         n = len(self.low)
@@ -88,14 +89,6 @@ class FeatureCurriculum(FieldState):
             self.ranking = [self.first, 1 - self.first]
         self.sums = np.zeros(len(self.grid))
         self._within = make(self.within, self.low, self.high, self.grid)
-
-    def state(self) -> dict[str, Any]:
-        """The checkpointed fields; ``fit_q2`` only once a fit decided the order, so that a run on a
-        grid (the paper's) checkpoints what it did before the fit was recorded."""
-        out = state_of(self)
-        if out["fit_q2"] is None:
-            del out["fit_q2"]
-        return out
 
     def _order(self) -> list[int]:
         """The parameters (0-based) in the order they start varying; empty until decided."""

@@ -1,7 +1,8 @@
 """A schedule's state, for its checkpoints: the dataclass fields it does not take as settings, as JSON.
 
 ``FieldState`` gives a schedule ``state()`` / ``load_state()`` from those fields, so they cannot
-drift from what it keeps; ``Stateless`` adds the nothing-to-learn ``observe`` and ``record``.
+drift from what it keeps; ``Stateless`` adds the nothing-to-learn ``observe`` and ``record``; a
+field declared with ``later()`` joins the state only once it is set.
 """
 
 from __future__ import annotations
@@ -11,10 +12,24 @@ from typing import Any
 
 import numpy as np
 
+_LATER = "morphgen.state.later"
+
+
+def later() -> Any:
+    """A state field a schedule gained after runs were checkpointed without it: None until set, and
+    left out of the state while None, so those runs checkpoint what they did before it existed."""
+    return dataclasses.field(init=False, default=None, metadata={_LATER: True})
+
 
 def state_of(schedule: Any) -> dict[str, Any]:
-    """A schedule's state: its dataclass fields that are not settings (``init=False``), as JSON values."""
-    return {f.name: _jsonable(getattr(schedule, f.name)) for f in dataclasses.fields(schedule) if not f.init}
+    """A schedule's state: its dataclass fields that are not settings (``init=False``), as JSON values
+    (a ``later()`` field only once set)."""
+    out = {}
+    for f in dataclasses.fields(schedule):
+        if f.init or (f.metadata.get(_LATER) and getattr(schedule, f.name) is None):
+            continue
+        out[f.name] = _jsonable(getattr(schedule, f.name))
+    return out
 
 
 def load_state_into(schedule: Any, state: dict[str, Any]) -> None:

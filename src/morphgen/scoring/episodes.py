@@ -28,7 +28,7 @@ from morphgen.core import seeds
 from morphgen.core.checks import one_of
 from morphgen.rollout import EpisodeBatch, backends
 from morphgen.scoring import blocks
-from morphgen.store import load_run, run_settings
+from morphgen.store import load_run
 
 MODES = ("fresh", "validation")
 
@@ -40,7 +40,7 @@ def score_run(
     <parameter columns>, episode, reset_seed, score, steps`` (score = minus the episode return)."""
     one_of("scoring mode", mode, MODES)
     run = load_run(run_dir)
-    cfg = cfgmod.plan(run_settings(run.config))
+    cfg = cfgmod.of_run(run.config)
     task = cfg.spaced
     controller = cfg.network
     rows = blocks.expected(task, split, 1 if mode == "validation" else episodes)

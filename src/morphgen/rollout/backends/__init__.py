@@ -114,6 +114,12 @@ def default_workers() -> int:
 def start(name: str, workers: int | None = None, ray_address: str | None = None) -> Backend:
     """Start backend ``name`` with ``workers`` workers (default: every core), checked first."""
     check(name, workers, ray_address)
+    return start_checked(name, workers, ray_address)
+
+
+def start_checked(name: str, workers: int | None, ray_address: str | None) -> Backend:
+    """Start a plan's backend (its ``rollout.backend``, ``.workers``, ``.ray_address``), which the plan
+    checked on the machine it runs on (``config.plan``, ``config.derived``), without checking it again."""
     return REGISTRY.load(name)(workers=workers or default_workers(), address=ray_address)
 
 
