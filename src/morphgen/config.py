@@ -244,14 +244,20 @@ def derived(cfg: RunConfig, *, seed: int | None = None, placement: dict[str, Any
     for key in placement or {}:
         if key not in PLACEMENT:
             raise ConfigError(f"rollout.{key} is not a placement setting; allowed: {', '.join(PLACEMENT)}")
+    out = _replaced(cfg, seed, placement)
+    _check_seed(out.seed)
+    _check_placement(out.rollout)
+    return out
+
+
+def _replaced(cfg: RunConfig, seed: int | None, placement: dict[str, Any] | None) -> RunConfig:
+    """``cfg`` with another seed and/or placement, unchecked, sharing its resolved space."""
     with _making():
         out = cfg if seed is None else dataclasses.replace(cfg, seed=seed)
         if placement:
             out = dataclasses.replace(out, rollout=dataclasses.replace(cfg.rollout, **placement))
     if out is not cfg:
         object.__setattr__(out, "_spaced", cfg.spaced)  # neither a seed nor a placement changes the space
-    _check_seed(out.seed)
-    _check_placement(out.rollout)
     return out
 
 
@@ -265,12 +271,7 @@ def of_run(config: dict[str, Any]) -> RunConfig:
     if not isinstance(rollout, dict):
         return plan(data)
     planned = plan({**data, "rollout": {k: v for k, v in rollout.items() if k not in PLACEMENT}})
-    with _making():
-        out = dataclasses.replace(
-            planned, rollout=dataclasses.replace(planned.rollout, **{k: rollout[k] for k in PLACEMENT if k in rollout})
-        )
-    object.__setattr__(out, "_spaced", planned.spaced)
-    return out
+    return _replaced(planned, None, {k: rollout[k] for k in PLACEMENT if k in rollout})
 
 
 def controller_of(cfg: RunConfig) -> Controller:
