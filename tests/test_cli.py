@@ -15,6 +15,7 @@ from morphgen import store
 from morphgen.cli import main as cli_main
 from morphgen.errors import ConfigError, Stopped
 from morphgen.evolution.trainer import Trainer
+from morphgen.rollout.backends.serial import SerialBackend
 
 
 @pytest.mark.slow
@@ -233,3 +234,68 @@ def test_backend_takes_the_registrys_names_in_every_command_with_one_error_for_a
         == (f"morphgen: error: rollout.backend: unknown backend 'thread'; allowed: {names}; did you mean 'threads'?")
     )
     assert not (tmp_path / "run").exists() and not (tmp_path / "exp").exists()
+
+
+@pytest.mark.parametrize(
+    ("setting", "said"),
+    [
+        ("env.frame_skip=0", "env.frame_skip must be an integer in [1, 100] (physics steps per control step"),
+        ("env.frame_skip=1000000", "env.frame_skip must be an integer in [1, 100]"),
+        ('env.xml_file="hopper.xml"', "env.xml_file: task 'walker2d' edits its own model, so another model file"),
+    ],
+)
+def test_an_env_setting_the_task_cannot_honour_is_one_line_before_any_episode(tmp_path, capsys, setting, said):
+    code, err = cli(capsys, "train", "--task", "walker2d", "--set", setting, "--out", str(tmp_path / "r"), *FLAGS)
+    assert code == 2 and said in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert not (tmp_path / "r").exists()
+
+
+def test_the_humanoid_s_inertias_come_back_in_its_observation_and_its_network_takes_them(tmp_path):
+    settings = {"task": "humanoid", "env": {"include_cinert_in_observation": True}, "controller": {"hidden": 2}}
+    plan = morphgen.config.plan(settings)
+    assert plan.network.obs_dim == 62 + 130 and morphgen.config.plan({"task": "humanoid"}).network.obs_dim == 62
+    run = tmp_path / "run"
+    morphgen.train(**tiny_run(**settings, generations=1, rollout={"backend": "serial", "max_steps": 3}), out=run)
+    assert len(morphgen.load_run(run).generations) == 1
+
+
+def test_words_say_what_happened_a_finished_run_resumed_trains_nothing_and_one_episode_is_one(tmp_path, capsys):
+    out = run_dir(tmp_path, generations=4)
+    code = cli_main(["train", "--resume", str(out), "--quiet"])
+    said = capsys.readouterr().out
+    assert code == 0 and "nothing left to train" in said and "0 env-steps/s" not in said, said
+    from morphgen.cli import _count
+
+    assert (_count(1, "episode"), _count(576, "episode"), _count(1, "run")) == ("1 episode", "576 episodes", "1 run")
+
+
+def test_resume_takes_the_tracker_and_where_it_keeps_its_runs(tmp_path, capsys):
+    out = run_dir(tmp_path, generations=4)
+    store_dir = tmp_path / "elsewhere"
+    code = cli_main(["train", "--resume", str(out), "--generations", "5", "--track", "mlflow", "--set",
+                     f"tracking.uri={json.dumps(str(store_dir))}", "--quiet"])  # fmt: skip
+    assert code == 0 and (store_dir).is_dir(), capsys.readouterr().err
+    code, err = cli(capsys, "train", "--resume", str(out), "--set", "seed=4")
+    assert code == 2 and "--track and --set tracking.KEY=VALUE; drop --set seed" in err, err
+
+
+class Diverging(SerialBackend):
+    """The serial backend with one episode of every batch diverged: a fault injected."""
+
+    def run(self, batch):
+        res = super().run(batch)
+        res.returns[-1] = np.nan
+        return res
+
+
+def test_episodes_that_return_no_number_stop_the_run_naming_the_body(tmp_path):
+    from morphgen.errors import SimulationError
+    from morphgen.rollout import backends
+
+    backends.REGISTRY.register("diverging", Diverging)
+    with pytest.raises(
+        SimulationError, match=r"generation 0: 1 of 4 population episodes returned no number \(nan, on the body"
+    ):
+        morphgen.train(
+            **tiny_run(rollout={"backend": "diverging", "max_steps": 10}), out=tmp_path / "r", progress=False
+        )

@@ -75,18 +75,23 @@ def _train(args: argparse.Namespace) -> int:
     else:
         allowed = ("generations", *cfgmod.PLACEMENT)
         given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k not in allowed and getattr(args, k) is not None]
-        if given or args.config or args.set or args.out:
+        sets = _sets(args.set)
+        given += [f"--set {key}" for key in sets if not key.startswith("tracking.")]
+        if given or args.config or args.out:
             raise ConfigError(
-                "--resume takes only --generations, --backend, --workers, --ray-address and --accept-kernel-change; "
-                f"drop {' '.join(given) or '--config/--set/--out'}"
+                "--resume takes only --generations, --backend, --workers, --ray-address, --accept-kernel-change, "
+                f"--track and --set tracking.KEY=VALUE; drop {' '.join(given) or '--config/--out'}"
             )
+        table = {key.removeprefix("tracking."): value for key, value in sets.items()}
+        if args.track:
+            table["tracker"] = args.track
+        track = tracking.settings(table, "--set tracking") if table else None
         prepared = training.prepare_resume(
             args.resume,
             placement={key: getattr(args, key) for key in cfgmod.PLACEMENT if getattr(args, key) is not None},
             generations=args.generations,
             accept_kernel_change=args.accept_kernel_change,
         )
-        track = args.track
     summary = training.run(prepared, progress=not args.quiet, track=track)
     print(summary.line())
     return 0
@@ -117,7 +122,8 @@ def _experiment_run(args: argparse.Namespace) -> int:
         return 0
     if not args.out:
         raise ConfigError("--out EXP is required (the experiment directory)")
-    scores = experiment.run_experiment(
+    runs_before, scored_before = _done_in(args.out)
+    experiment.run_experiment(
         spec,
         args.out,
         jobs=args.jobs,
@@ -127,15 +133,51 @@ def _experiment_run(args: argparse.Namespace) -> int:
         accept_kernel_change=args.accept_kernel_change,
         track=watch,
     )
-    from morphgen.analysis import report
+    from morphgen.store import SCORES
 
     stored = experiment.stored_spec(args.out)  # it may have grown by this spec
-    print(f"{len(stored.runs())} runs trained, {len(scores)} episodes scored; files in {args.out}")
+    runs_now, scored_now = _done_in(args.out)
+    trained, scored = runs_now - runs_before, scored_now - scored_before
+    if trained or scored:
+        print(
+            f"{_count(trained, 'run')} trained and {_count(scored, 'episode')} scored now ({runs_now} of "
+            f"{len(stored.runs())} runs trained, {scored_now:,} episodes in {SCORES}); files in {args.out}"
+        )
+    else:
+        print(
+            f"nothing to train or score: all {len(stored.runs())} runs trained and scored already; files in {args.out}"
+        )
+    args.after_stop = f"the runs and scores are kept; the report is as it was (`morphgen report {args.out}` writes it)"
+    from morphgen.analysis import report
+
     built = report.build(args.out)
     print(f"report: {built}")
     if watch is not None:
         experiment.record_report(Path(args.out), stored, watch, built.parent)
     return 0
+
+
+def _done_in(exp: str) -> tuple[int, int]:
+    """The runs of the experiment in ``exp`` trained to their length and the episodes its scores hold
+    (0, 0 where it is new; a damaged scores file counts none, as scoring rescores what it lost)."""
+    from morphgen import experiment
+    from morphgen.errors import RunDirError
+    from morphgen.store import SCORES, SPEC, read_scores
+
+    path = Path(exp)
+    if not (path / SPEC).exists():
+        return 0, 0
+    runs = experiment.load_experiment(path).runs
+    try:
+        scored = len(read_scores(path / SCORES)) if (path / SCORES).exists() else 0
+    except RunDirError:
+        scored = 0
+    return int((runs["state"] == "done").sum()), scored
+
+
+def _count(n: int, word: str) -> str:
+    """``n`` and ``word``, plural unless there is one: "1 run", "4 runs", "576 episodes"."""
+    return f"{n:,} {word}{'' if n == 1 else 's'}"
 
 
 def _experiment_status(args: argparse.Namespace) -> int:
@@ -174,7 +216,7 @@ def _score(args: argparse.Namespace) -> int:
     )
     new = len(scores) - before
     if new > 0:
-        print(f"{new} episodes scored ({len(scores)} in {file})")
+        print(f"{_count(new, 'episode')} scored ({len(scores):,} in {file})")
     else:
         print(f"nothing to score: every finished run is scored already ({len(scores)} episodes in {file})")
     return 0
@@ -226,18 +268,31 @@ def _export_body(args: argparse.Namespace) -> int:
         from morphgen.tasks import export
     except RuntimeError as exc:  # MuJoCo refuses to import (an unusable MUJOCO_GL, say)
         raise ConfigError(f"MuJoCo cannot be loaded here: {exc}") from None
+    export.check_out(args.out, one_body=not args.of)
+    ground = f"; the ground is the one an episode reset with seed {args.seed} draws (--seed picks another)"
     if args.of:
-        index = export.write_set(task, args.of, args.out, env)
-        print(f"{len(index.read_text().splitlines()) - 1} bodies of the {args.of} set; index {index}")
+        index = export.write_set(task, args.of, args.out, env, args.seed)
+        drawn = export.on_drawn_ground(task, task.full(task.sets()[args.of]))
+        print(
+            f"{len(index.read_text().splitlines()) - 1} bodies of the {args.of} set; index {index}"
+            + (ground if drawn else "")
+        )
         return 0
     values: dict[str, float] = {}
     for item in args.morphology or []:
         name, _, value = item.partition("=")  # no "=": no value, which float refuses
         try:
-            values[name.strip()] = float(value)
+            number = float(value)
         except ValueError:
             raise ConfigError(f"--morphology takes one name=value, e.g. thigh=0.3; got {item!r}") from None
-    print(f"body: {export.write_body(task, values, args.out, env)}")
+        if name.strip() in values:
+            raise ConfigError(
+                f"--morphology gives {name.strip()} twice ({values[name.strip()]:g} and {number:g}); "
+                "give each parameter once"
+            )
+        values[name.strip()] = number
+    path = export.write_body(task, values, args.out, env, args.seed)
+    print(f"body: {path}" + (ground if export.on_drawn_ground(task, task.morphology(values)) else ""))
     return 0
 
 
@@ -347,7 +402,12 @@ def build_parser() -> argparse.ArgumentParser:
     eb.add_argument("--run", help="a run directory: its task, space and [env] settings")
     eb.add_argument("--morphology", action="append", help="one parameter, name=value (repeat; the rest: defaults)")
     eb.add_argument("--of", choices=STREAMS, help="every body of this set of the space: one file each, and an index")
-    eb.add_argument("--out", required=True, help="FILE.xml, or a folder with --of")
+    eb.add_argument(
+        "--out", required=True, help="a new FILE.xml, or with --of a new or empty folder (or an earlier set's)"
+    )
+    eb.add_argument(
+        "--seed", type=int, default=0, help="rough or hilly ground: the reset seed whose draw of it is written (0)"
+    )
     eb.set_defaults(func=_export_body, after_disk_full="export again", after_stop="files already written are whole")
     return parser
 

@@ -114,8 +114,11 @@ class RunConfig:
 
     @property
     def network(self) -> Controller:
-        """The network the plan describes: the task's observation and action sizes, ``[controller]``'s layers."""
-        return Controller(self.spaced.obs_dim, self.spaced.act_dim, **dataclasses.asdict(self.controller))
+        """The network the plan describes: the observation and action sizes of the task's environment
+        under the run's ``[env]`` settings (``env.include_cinert_in_observation`` on the humanoid
+        brings its 130 numbers back), ``[controller]``'s layers."""
+        obs, act = env_sizes(self.task, self.env)
+        return Controller(obs, act, **dataclasses.asdict(self.controller))
 
     def __getstate__(self) -> dict[str, Any]:
         return {k: v for k, v in self.__dict__.items() if k != "_spaced"}
@@ -377,6 +380,15 @@ def check(cfg: RunConfig) -> None:
         raise
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
+    if not isinstance(cfg.env, dict):
+        raise ConfigError(f"[env] must be a table of environment keyword arguments, got {cfg.env!r}")
+    try:
+        task.check_env_settings(cfg.env)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"env: {exc}") from None
+    _check_built(cfg.task, cfg.env)
     opt = cfg.optimizer
     check_name(opt.name)
     if not isinstance(opt.options, dict):
@@ -397,28 +409,31 @@ def check(cfg: RunConfig) -> None:
     int_at_least("rollout.max_steps", rollout.max_steps, 1)
     one_of("rollout.episode_seeds", rollout.episode_seeds, EPISODE_SEEDS)
     one_of("rollout.validation_seeds", rollout.validation_seeds, VALIDATION_SEEDS)
-    if not isinstance(cfg.env, dict):
-        raise ConfigError(f"[env] must be a table of environment keyword arguments, got {cfg.env!r}")
-    try:
-        task.check_env_settings(cfg.env)
-    except ConfigError:
-        raise
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"env: {exc}") from None
-    _check_built(cfg.task, cfg.env)
 
 
-_BUILT: set[tuple[str, int, str]] = set()
-"""The (task, its object, env settings) whose environment was built and checked in this process."""
+_BUILT: dict[tuple[str, int, str], tuple[int, int]] = {}
+"""The observation and action sizes of each (task, its object, env settings) whose environment was
+built and checked in this process."""
 
 
-def _check_built(name: str, env_settings: dict[str, Any]) -> None:
-    """Build task ``name``'s environment with ``env_settings`` and check its spaces, once per
+def env_sizes(name: str, env_settings: dict[str, Any]) -> tuple[int, int]:
+    """The observation and action sizes of task ``name``'s environment under ``env_settings``: the
+    task's declared ones where there are none, else those of the environment built with them (an
+    ``[env]`` setting may add observations, as gymnasium's ``include_*_in_observation`` do)."""
+    task = tasks.get(name)
+    if not env_settings:
+        return task.obs_dim, task.act_dim
+    return _check_built(name, env_settings)
+
+
+def _check_built(name: str, env_settings: dict[str, Any]) -> tuple[int, int]:
+    """Build task ``name``'s environment with ``env_settings``, check its spaces against the task's
+    declaration where no setting may change them (none given), and return their sizes; once per
     process: a grid's runs share a few of them, and each build costs milliseconds."""
     task = tasks.get(name)
     key = (name, id(task), json.dumps(env_settings, sort_keys=True, default=repr))
     if key in _BUILT:
-        return
+        return _BUILT[key]
     try:
         env = task.make_env(**env_settings)
     except ConfigError:
@@ -427,11 +442,31 @@ def _check_built(name: str, env_settings: dict[str, Any]) -> None:
         raise ConfigError(f"env: {exc}") from None
     except OSError as exc:  # a plugin task's own files (models, assets), not a disk full of runs
         raise PluginError(f"{tasks.REGISTRY.describe(name)}: its environment cannot be built ({exc})") from None
+    except Exception as exc:  # a setting the environment takes but cannot honour
+        shown = ", ".join(f"{k} = {v!r}" for k, v in env_settings.items()) or "its defaults"
+        raise ConfigError(
+            f"env: task {name!r} cannot build its environment with {shown} ({type(exc).__name__}: {exc})"
+        ) from None
     try:
-        tasks.check_spaces(name, env)
+        if not env_settings:
+            tasks.check_spaces(name, env)
+        sizes = _sizes(name, env)
     finally:
         env.close()
-    _BUILT.add(key)
+    _BUILT[key] = sizes
+    return sizes
+
+
+def _sizes(name: str, env: Any) -> tuple[int, int]:
+    """The flat observation and action sizes of ``env``; PluginError naming task ``name`` where a
+    space is not a flat vector, which the network cannot take."""
+    shapes = (env.observation_space.shape, env.action_space.shape)
+    if any(shape is None or len(shape) != 1 for shape in shapes):
+        raise PluginError(
+            f"{tasks.REGISTRY.describe(name)}: its environment's spaces have shapes {shapes[0]} and "
+            f"{shapes[1]}; the network takes flat vectors"
+        )
+    return int(shapes[0][0]), int(shapes[1][0])
 
 
 def _check_seed(seed: Any) -> None:

@@ -28,6 +28,10 @@ class ReproducibilityError(RunDirError):
     """This machine or process cannot compute the same numbers as the run it would continue."""
 
 
+class SimulationError(MorphgenError):
+    """Episodes whose returns are not numbers (the simulation diverged); the message names the bodies."""
+
+
 class WorkerError(MorphgenError):
     """Episode workers cannot be kept alive."""
 

@@ -11,11 +11,11 @@ from helpers import built_once, tiny_spec
 from PIL import Image
 from scipy import stats as sps
 
-from morphgen import experiment, store
-from morphgen.analysis import paper, report
+from morphgen import experiment, store, tasks
+from morphgen.analysis import figures, paper, report
 from morphgen.analysis import stats as st
 from morphgen.cli import main as cli_main
-from morphgen.errors import RunDirError
+from morphgen.errors import ConfigError, RunDirError
 
 SPEC = tiny_spec(
     name="tiny-report",
@@ -452,7 +452,7 @@ def test_power_at_a_large_effect_matches_an_independent_simulation(n, quoted):
     simulated = float((sps.mannwhitneyu(x, y, alternative="two-sided", axis=1).pvalue < 0.05).mean())
     assert abs(pw.power(n, n) - simulated) < 0.025 and abs(pw.power(n, n) - quoted) < 0.03
     assert pw.power(3, 3) == 0.0 and np.isnan(pw.detectable_a12(3, 3)), "3 vs 3 can never reach p < 0.05"
-    assert pw.runs_needed(0.71) == 30 and pw.detectable_a12(30, 30) == pytest.approx(0.70, abs=0.02)
+    assert pw.runs_needed(0.71) == 29 and pw.detectable_a12(30, 30) == pytest.approx(0.70, abs=0.02)
 
 
 def test_p_is_never_printed_at_or_past_the_threshold_it_is_under_and_no_minus_zero():
@@ -582,3 +582,117 @@ def test_the_report_opens_in_a_real_browser_offline_with_every_image_and_table_a
         assert pdf.startswith(b"%PDF") and len(pdf) > 10_000, "it prints"
     finally:
         driver.quit()
+
+
+def test_a_number_judged_against_a_level_is_never_printed_at_or_across_it_nor_as_minus_zero():
+    from morphgen.analysis import power as pw
+    from morphgen.schedules.feature_curriculum import FeatureCurriculum
+
+    pair = pd.Series({"p": 0.2, "n_a": 28, "n_b": 28})
+    assert paper.verdict(True, "a", pair, "a", 0.7954) == "inconclusive (power 0.795 at n = 28 vs 28)"
+    assert st.cell_text(0.7954, "power") == "0.795" and st.cell_text(0.8004, "power") == "0.80"
+    assert st.cell_text(0.4996, "q2") == "0.4996" and st.cell_text(-0.001, "q2") == "-0.001"
+    effects = pd.DataFrame([{**dict.fromkeys(report.EFFECT_COLUMNS, 0.1), "q2": 0.4996, "reliable": False}])
+    assert report._shown_effects(effects)["main"].iloc[0] == "withheld (Q2 0.4996 < 0.5)"
+    curriculum = FeatureCurriculum(np.zeros(3), np.ones(3), np.random.default_rng(0).uniform(size=(36, 3)))
+    curriculum.first, curriculum.fit_q2 = 0, 0.4996
+    assert curriculum._fit_words() == "Q2 0.4996 poor"
+    fit = type("Fit", (), {"q2": 0.4996})()
+    title = figures._what({("walker2d", "a"): fit}, type("T", (), {"name": "walker2d"})())
+    assert "Q2 0.4996" in title and pw.ADEQUATE == 0.8
+
+
+def test_runs_needed_is_the_fewest_runs_at_which_the_verdicts_own_power_reaches_adequate_and_reads_as_a_count():
+    from morphgen.analysis import power as pw
+
+    for a12 in (0.71, 0.8, 0.9, 0.95, 0.29):
+        n = pw.runs_needed(a12)
+        assert isinstance(n, int) and pw.power(n, n, a12) >= pw.ADEQUATE > pw.power(n - 1, n - 1, a12), a12
+    assert [pw.runs_needed(a) for a in (0.71, 0.8, 0.9, 0.95)] == [29, 14, 7, 5]
+    table = paper.claims_table(
+        "paper:mab", _claim_pairs("walker2d", "test", {"bandit": [0, 1, 2], "random": [1, 3, 4]})
+    )
+    shown = st.text_frame(table)["runs_needed"]
+    assert not any(text.endswith(".00") for text in shown), list(shown)
+
+
+def test_a_floor_note_never_says_no_difference_can_be_significant_where_tied_scores_made_one_so():
+    tied = _claim_pairs("walker2d", "test", {"bandit": [0] * 3, "random": [1] * 3})["mean"]
+    notes = report._floor_notes(tied)
+    assert tied["p"].iloc[0] < 0.05 <= tied["min_p"].iloc[0]
+    assert not any("no difference here can be significant" in line for line in notes), notes
+    assert any("Tied scores took these pairs below that floor" in line and "bandit vs random" in line for line in notes)
+    untied = _claim_pairs("walker2d", "test", {"bandit": [0, 1, 2], "random": [3, 4, 5]})["mean"]
+    assert any("no difference here can be significant at 0.05" in line for line in report._floor_notes(untied))
+
+
+@pytest.mark.parametrize("where", ["summary", "iqm", "iqm_ci", "median_interval", "shape_of"])
+def test_a_nan_score_is_refused_by_every_summary_as_by_the_tests(where):
+    runs = pd.DataFrame(
+        {
+            "mode": "fresh",
+            "task": "bipedal",
+            "variant": "a",
+            "set": "test",
+            "seed": range(6),
+            "score": [1.0, 2, 3, 4, 5, np.nan],
+        }
+    )
+    call = {
+        "summary": lambda: st.summary(runs),
+        "iqm": lambda: st.iqm(runs["score"]),
+        "iqm_ci": lambda: st.iqm_ci(runs["score"]),
+        "median_interval": lambda: st.median_interval(runs["score"]),
+        "shape_of": lambda: paper.shape_of(runs["score"]),
+    }[where]
+    with pytest.raises(ConfigError, match=rf"{where}: score nan at position 5 is not a finite number"):
+        call()
+
+
+@pytest.mark.parametrize("n", [5, 10])
+def test_the_shape_check_finds_half_learned_cells_at_small_n_as_often_as_the_page_says(n):
+    rng = np.random.default_rng([n, 8])
+    mixed = rng.normal(size=(600, n)) + 5.0 * rng.integers(0, 2, (600, n))
+    found = np.mean([paper.shape_of(cell) == "bimodal" for cell in mixed])
+    alarms = np.mean([paper.shape_of(cell) == "bimodal" for cell in rng.normal(size=(600, n))])
+    assert abs(found - paper.BIMODAL_FOUND[n]) < 0.06 and found > 0.3, found
+    assert abs(alarms - paper.SHAPE_FALSE_ALARM) < 0.04, alarms
+
+
+def test_two_variants_running_the_paper_s_bandit_are_named_as_unmatched_not_missing():
+    groups = {"bandit-a": np.arange(10.0), "bandit-b": np.arange(10.0) + 5, "random": np.arange(10.0) + 100}
+    schedules_of = {"bandit-a": "bandit", "bandit-b": "bandit", "random": "random"}
+    claims = paper.claims_table("paper:mab", _claim_pairs("walker2d", "test", groups), schedules_of)
+    verdict = claims[(claims["task"] == "walker2d") & (claims["set"] == "test")].iloc[0]["verdict"]
+    assert verdict.startswith("not matched (variants 'bandit-a' and 'bandit-b' both run bandit"), verdict
+    assert "missing" not in verdict
+    means = _claim_pairs("walker2d", "test", groups)["mean"].iloc[:0]
+    runs = pd.DataFrame(
+        [
+            {"mode": "validation", "task": "walker2d", "variant": v, "seed": k, "set": "test", "score": float(x)}
+            for v, xs in groups.items()
+            for k, x in enumerate(xs)
+        ]
+    )
+    medians = paper.median_table(
+        "paper:mab", runs, runs, pd.DataFrame(columns=["task", "variant", "seed", "generation"]), 0, set(), schedules_of
+    )
+    row = medians[(medians["task"] == "walker2d") & (medians["schedule"] == "bandit") & (medians["set"] == "test")]
+    assert row["paper_note"].iloc[0].startswith("not matched (variants 'bandit-a' and 'bandit-b'") and means.empty
+
+
+def test_a_withheld_fit_draws_no_bars_in_the_effects_figure(tmp_path, monkeypatch):
+    drawn = []
+    monkeypatch.setattr(figures, "_save", lambda fig, out, name: drawn.append(fig) or out / f"{name}.png")
+    task = tasks.spaced("walker2d", {"thigh_left": {}, "shin_left": {}, "foot": {}})
+    rows = [
+        {"task": "walker2d", "variant": v, "parameter": p, "main": 0.2, "main_low": 0.1, "main_high": 0.3,
+         "total": 0.3, "total_low": 0.2, "total_high": 0.4, "unexplained": 0.1, "q2": q2, "degree": 3, "terms": 20,
+         "reliable": q2 >= 0.5, "estimator": "chaos"}
+        for v, q2 in (("withheld", 0.40), ("fitted", 0.9))
+        for p in task.param_names
+    ]  # fmt: skip
+    figures.effects(pd.DataFrame(rows), task, tmp_path)
+    withheld, fitted = drawn[0].axes[:2]
+    assert not withheld.patches and "withheld (Q2 0.40 < 0.5)" in " ".join(t.get_text() for t in withheld.texts)
+    assert len(fitted.patches) == 2 * len(task.param_names) + 1

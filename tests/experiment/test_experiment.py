@@ -120,7 +120,9 @@ def hold_a_named_semaphore():
 
 if __name__ == "__main__":
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(1, mp_context=context, initializer=launch._run_process) as pool:
+    with concurrent.futures.ProcessPoolExecutor(
+        1, mp_context=context, initializer=launch._run_process, initargs=(os.getpid(),)
+    ) as pool:
         os.kill(pool.submit(hold_a_named_semaphore).result(), signal.SIGTERM)  # between two runs
         time.sleep(1)
 """
@@ -168,6 +170,54 @@ def test_ctrl_c_sigterm_and_sigkill_mid_grid_then_rerun_equal_straight_runs_scor
     assert set(scores["set"]) == {"train", "test"} and set(scores["schedule"]) == {"random", "bandit"}
     assert {"leg_width", "leg_height", "score", "steps"} <= set(scores.columns)
     assert loaded.run("bipedal", "random", 1).config["seed"] == 1
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` (its children, theirs, ...), read from /proc."""
+    parents = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                parents[int(entry.name)] = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {child for child, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+def test_an_experiment_killed_outright_leaves_no_process_behind_and_its_runs_resumable(tmp_path):
+    spec_path = write_spec(tmp_path / "tiny.toml", {**TINY, "run": {**TINY["run"], "generations": 400}})
+    exp = tmp_path / "exp"
+    cmd = [sys.executable, "-m", "morphgen.cli", "experiment", "run", str(spec_path), "--out", str(exp), "--quiet"]
+    proc = subprocess.Popen([*cmd, "--jobs", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(exp.glob("runs/*/*/seed-*/checkpoints/gen-000002.npz")):
+        assert proc.poll() is None
+        time.sleep(0.1)
+    below = _descendants(proc.pid)
+    assert len(below) >= 3, "the fork server and the run processes"
+    proc.kill()  # kill -9 of the experiment's process alone
+    proc.wait()
+    deadline = time.time() + 90
+    while time.time() < deadline and any(_alive(pid) for pid in below):
+        time.sleep(0.2)
+    assert not [pid for pid in below if _alive(pid)], "run processes, the fork server or the resource tracker lived on"
+    assert not list(exp.glob("runs/*/*/seed-*/run.lock")), "each run stopped and let go of its directory"
+    rows = {p: len(p.read_text().splitlines()) for p in exp.glob("runs/*/*/seed-*/generations.csv")}
+    time.sleep(1.0)
+    assert rows == {p: len(p.read_text().splitlines()) for p in rows}, "nothing trains on"
 
 
 @pytest.mark.slow
@@ -355,6 +405,30 @@ def scored_once(tmp_path_factory):
         experiment.run_experiment(spec, exp, jobs=2, progress=False)
 
     return built_once(tmp_path_factory.mktemp("scored"), "scored-exp", run, "exp")
+
+
+def test_a_finished_experiment_run_again_says_nothing_was_trained_and_a_stop_in_its_report_keeps_its_words(
+    scored_once, tmp_path, capsys, monkeypatch
+):
+    from morphgen.analysis import report
+    from morphgen.errors import Stopped
+
+    spec = write_spec(tmp_path / "tiny.toml", {**TINY, "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}})
+    exp = _copy(scored_once, tmp_path / "again")
+    assert cli_main(["experiment", "run", str(spec), "--out", str(exp), "--quiet"]) == 0
+    said = capsys.readouterr().out
+    assert "nothing to train or score: all 2 runs trained and scored already" in said and "episodes scored" not in said
+
+    def stopped(*args, **kwargs):
+        raise Stopped("stopped", signal.SIGTERM)  # a SIGTERM as the report is drawn
+
+    monkeypatch.setattr(report, "build", stopped)
+    assert cli_main(["experiment", "run", str(spec), "--out", str(exp), "--quiet"]) == 143
+    out, err = capsys.readouterr()
+    assert "nothing to train or score" in out, "the summary line comes before the report"
+    assert err.strip() == (
+        f"morphgen: stopped; the runs and scores are kept; the report is as it was (`morphgen report {exp}` writes it)"
+    )
 
 
 def without_checks(text: str) -> str:

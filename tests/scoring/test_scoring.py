@@ -1,6 +1,8 @@
 """Scoring a finished generalist: fresh episodes, the paper's own (the validation episodes), and the splits."""
 
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -85,3 +87,20 @@ def test_a_run_trained_on_more_cores_than_this_machine_has_is_scored_here(tmp_pa
         os.sched_setaffinity(0, here)
     assert len(scores) == 100 and np.isfinite(scores["score"]).all()
     assert stored.rollout.workers == 4 * len(here), "where it ran is kept as it was"
+
+
+def test_a_body_file_run_is_scored_again_and_after_it_is_extended_each_time_by_a_new_process(tmp_path):
+    path = tmp_path / "scored-strider.toml"
+    path.write_text(
+        'name = "scored-strider"\ngymnasium = "Walker2d-v5"\n[params.thigh]\ngeom = "thigh_geom"\nchange = "length"\n'
+        "range = [1.0, 1.5]\n"
+    )
+    run = tmp_path / "run"
+    morphgen.train(**tiny_run(task=str(path), rollout={"backend": "serial", "max_steps": 10}), out=run, progress=False)
+    score = [sys.executable, "-m", "morphgen.cli", "score", str(run), "--backend", "serial", "--quiet"]
+    said = [subprocess.run(score, capture_output=True, text=True, timeout=300) for _ in range(2)]
+    assert [s.returncode for s in said] == [0, 0], [s.stderr for s in said]
+    assert "nothing to score: every finished run is scored already" in said[1].stdout
+    morphgen.train(resume=run, generations=5, progress=False)
+    again = subprocess.run(score, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and again.stderr == "", again.stderr

@@ -11,6 +11,7 @@ from scipy.stats import qmc
 
 from morphgen import schedules, tasks
 from morphgen.core import fixedmath
+from morphgen.errors import ConfigError
 from morphgen.space import decomposition, designs
 
 ISHIGAMI_MAIN = np.array([0.3139, 0.4424, 0.0])
@@ -179,3 +180,54 @@ def test_incremental_over_a_design_tours_nearest_neighbours_from_the_low_corner(
     )
     assert tour < 0.6 * sorted_step.mean()
     assert np.array_equal(s.propose(len(grid), np.random.default_rng(0)), walk[0]), "it wraps around"
+
+
+def test_the_degree_search_goes_on_past_degrees_that_do_no_better_so_ishigami_at_256_points_is_fitted():
+    task = tasks.spaced("walker2d", {"thigh_left": {}, "shin_left": {}, "foot": {}, "set_size": 128})
+    points = np.concatenate([task.train_set(), task.test_set()])
+    low, high = (np.array([p.outer[k] for p in task.varied]) for k in (0, 1))
+    assert len(points) == 256
+    found = decomposition.effects(points, _ishigami((points - low) / (high - low)), low, high)
+    assert found["reliable"] and found["q2"] > 0.9 and found["degree"] >= 7, (found["degree"], found["q2"])
+    assert np.abs(found["main"] - ISHIGAMI_MAIN).max() < 0.03 and np.abs(found["total"] - ISHIGAMI_TOTAL).max() < 0.03
+
+
+def test_effect_intervals_hold_the_analytic_indices_with_noise_and_an_inert_share_reaches_zero():
+    points, low, high = _scored_set({"thigh_left": {}, "shin_left": {}, "foot": {}})
+    clean = _ishigami((points - low) / (high - low))
+    variance = 0.5 + 7**2 / 8 + 0.1 * np.pi**4 / 5 + 0.1**2 * np.pi**8 / 18
+    shrink = variance / (variance + 1.0)  # with N(0, 1) noise each share is of the noisy values' variance
+    held = {"main": np.zeros(3), "total": np.zeros(3)}
+    for seed in range(8):
+        noisy = clean + np.random.default_rng(seed).normal(size=len(clean))
+        found = decomposition.effects(points, noisy, low, high)
+        assert found["reliable"]
+        for key, truth in (("main", ISHIGAMI_MAIN * shrink), ("total", ISHIGAMI_TOTAL * shrink)):
+            held[key] += (found[f"{key}_ci"][:, 0] <= truth + 1e-12) & (truth <= found[f"{key}_ci"][:, 1] + 1e-12)
+        assert found["main_ci"][2, 0] == 0.0, "the inert x3's main effect can be 0"
+    assert held["main"].min() >= 7 and held["total"].min() >= 7, held
+    a = G_A[:4]
+    part = 1 / (3 * (1 + a) ** 2)
+    x1_total = part[0] * np.prod(1 + part[1:]) / (np.prod(1 + part) - 1)  # 0.787
+    for seed in range(3):  # the G-function's kink: what the basis misses may be x1's
+        design = qmc.LatinHypercube(4, optimization="random-cd", seed=seed).random(256)
+        values = np.prod((np.abs(4 * design - 2) + a) / (1 + a), axis=1)
+        found = decomposition.effects(design, values, np.zeros(4), np.ones(4))
+        assert found["reliable"] and found["total"][0] < x1_total, "the fit itself is low: the kink is missed"
+        assert found["total_ci"][0, 0] <= x1_total <= found["total_ci"][0, 1], found["total_ci"][0]
+
+
+def test_a_nan_or_infinite_score_is_refused_by_effects_and_by_the_auto_order():
+    points = qmc.LatinHypercube(3, seed=0).random(40)
+    for bad in (np.nan, np.inf):
+        values = points.sum(axis=1)
+        values[3] = bad
+        with pytest.raises(ConfigError, match=r"effects: score (nan|inf) at position 3 is not a finite number"):
+            decomposition.effects(points, values, np.zeros(3), np.ones(3))
+    low, high = np.zeros(5), np.ones(5)
+    curriculum = schedules.make("feature-curriculum", low, high, qmc.LatinHypercube(5, seed=1).random(36))
+    scores = np.ones(36)
+    scores[4] = np.nan
+    with pytest.raises(ConfigError, match=r"feature-curriculum.*validation: score nan at position 4"):
+        for generation in range(10):
+            curriculum.observe_validation(generation, scores)

@@ -540,13 +540,29 @@ def test_a_range_its_step_does_not_divide_or_a_train_box_wider_than_the_space_s_
         cfgmod.plan({"task": "walker2d", **settings})
 
 
+def test_a_train_box_outside_the_outer_range_or_filling_the_outer_box_is_refused():
+    with pytest.raises(
+        ConfigError, match=r"train_box.thigh \[0.1, 0.3\] must lie inside the outer range \[0.225, 0.5\]"
+    ):
+        cfgmod.plan({"task": "walker2d", "train_box": {"thigh": [0.1, 0.3]}})
+    whole = {"thigh": [0.225, 0.5], "shin": [0.25, 0.8]}
+    with pytest.raises(
+        ConfigError, match=r"train_box: the training box is the whole outer box .*no morphology is left"
+    ):
+        cfgmod.plan({"task": "walker2d", "train_box": whole})
+    with pytest.raises(ConfigError, match=r"space: the training box is the whole outer box \(foot \[0.05, 0.2\]\)"):
+        cfgmod.plan({"task": "walker2d", "space": {"foot": {"train": [0.05, 0.2], "outer": [0.05, 0.2]}}})
+    one_side = cfgmod.plan({"task": "walker2d", "train_box": {"thigh": [0.225, 0.5]}})
+    assert len(one_side.spaced.test_set()) > 0, "a box that fills one parameter's range still leaves the other's"
+
+
 def test_train_box_narrows_a_training_range_the_space_gives_and_sets_one_it_does_not():
     narrowed = cfgmod.plan(
         {"task": "walker2d", "space": {"foot": {"train": [0.075, 0.15]}}, "train_box": {"foot": [0.1, 0.125]}}
     )
     assert narrowed.space["foot"]["train"] == [0.1, 0.125] == narrowed.train_box["foot"]
-    widened = cfgmod.plan({"task": "walker2d", "space": {"foot": {}}, "train_box": {"foot": [0.05, 0.2]}})
-    assert widened.space["foot"]["train"] == [0.05, 0.2]
+    widened = cfgmod.plan({"task": "walker2d", "space": {"foot": {}}, "train_box": {"foot": [0.05, 0.175]}})
+    assert widened.space["foot"]["train"] == [0.05, 0.175]
     assert cfgmod.plan(narrowed.to_dict()).to_dict() == narrowed.to_dict()
 
 

@@ -172,9 +172,11 @@ def test_a_run_keeps_its_body_file_and_refuses_one_that_changed(tmp_path):
     assert (out / "generations.csv").read_bytes().startswith(before)
     kept = out / "body" / "body.toml"
     kept.write_text(kept.read_text().replace("[0.8, 1.2]", "[0.7, 1.2]"))  # the run's own copy edited
-    with pytest.raises(ConfigError, match=r"body file .*body.toml is not the body this run was made with"):
+    with pytest.raises(
+        ConfigError, match=r"run/body/body.toml changed since the run or experiment keeping it was made"
+    ):
         morphgen.train(resume=out, generations=4, progress=False)
-    with pytest.raises(PluginError, match=r"the body 'kept-walker' is already read from .* with other contents"):
+    with pytest.raises(PluginError, match=r"body.toml changed since the body 'kept-walker' was read from it"):
         body_file.register(path)  # the changed file is another body under a taken name
 
 
@@ -197,9 +199,20 @@ def test_a_body_file_trains_scores_and_reports_in_a_tiny_experiment_and_a_change
     scores = morphgen.load_experiment(out).scores
     assert set(scores["task"]) == {"exp-walker"} and len(scores) > 0
     assert "exp-walker" in (out / "report" / "index.html").read_text()
-    path.write_text(path.read_text().replace("[1.2, 1.6]", "[1.1, 1.6]"))
-    with pytest.raises(PluginError, match=r"the body 'exp-walker' is already read from .* with other contents"):
+    original = path.read_text()
+    path.write_text(original.replace("[1.2, 1.6]", "[1.1, 1.6]"))
+    with pytest.raises(
+        PluginError, match=r"exp-walker.toml changed since the body 'exp-walker' was (read from it|kept in)"
+    ):
         experiment.run_experiment(experiment.load_spec(spec), out, jobs=1, progress=False)
+    path.write_text(original)
+    kept = out / "body" / "exp-walker" / "exp-walker.toml"
+    kept.write_text(kept.read_text() + "# edited\n")  # the experiment's own copy, not its experiment.json
+    with pytest.raises(
+        PluginError, match=r"body/exp-walker/exp-walker.toml changed since the run or experiment"
+    ) as caught:
+        experiment.stored_spec(out)
+    assert "experiment.json" not in str(caught.value)
 
 
 def test_a_class_the_lockstep_does_not_read_runs_one_env_at_a_time_and_says_so_once(tmp_path):
@@ -218,3 +231,112 @@ def test_a_class_the_lockstep_does_not_read_runs_one_env_at_a_time_and_says_so_o
     assert model.geom("cpole").size[1] == pytest.approx(
         1.5 * mujoco.MjModel.from_xml_path(expand_model_path("inverted_pendulum.xml")).geom("cpole").size[1]
     )
+
+
+def _one_param(text: str) -> str:
+    return (
+        f'name = "steps"\ngymnasium = "Walker2d-v5"\n[params.thigh]\ngeom = "thigh_geom"\nchange = "length"\n{text}\n'
+    )
+
+
+def test_a_body_file_s_ranges_are_whole_steps_and_its_default_outer_range_is_half_the_range_wider_in_steps(tmp_path):
+    with pytest.raises(ConfigError, match=r"params.thigh.range \[1, 1.5\] is not a whole number of steps of 0.3"):
+        body_file.register(body(tmp_path, _one_param("range = [1.0, 1.5]\nstep = 0.3")))
+    with pytest.raises(ConfigError, match=r"params.thigh.outer \[0.3, 1.8\] is not a whole number of steps of 0.16"):
+        body_file.register(body(tmp_path, _one_param("range = [0.6, 1.4]\nouter = [0.3, 1.8]"), "b.toml"))
+    text = _one_param("range = [0.6, 1.4]").replace('"steps"', '"stepped"')
+    task = tasks.get(body_file.register(body(tmp_path, text, "c.toml"))[0])
+    (thigh,) = task.varied
+    assert thigh.train == (0.6, 1.4) and thigh.step == pytest.approx(0.16)
+    assert thigh.outer == pytest.approx((0.12, 1.88)), "half the range (2.5 steps) wider, rounded up to 3 steps"
+    test = task.test_set()[:, 0]
+    assert test.min() == pytest.approx(0.12) and test.max() == pytest.approx(1.88), "the grid ends on its edges"
+    assert len(np.unique(np.round(np.diff(np.sort(np.concatenate([test, task.train_set()[:, 0]]))), 9))) == 1
+    tasks.spaced(task.name, {"thigh": {"outer": list(thigh.outer)}})  # the range it gives itself is accepted
+    assert tasks.spaced(task.name, {"thigh": {}}).varied[0].outer == thigh.outer, "a [space.thigh] table of nothing"
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("range = [1.0, 1e9]", r"params.thigh.range 1000000000.0 is outside \[0.01, 100\]"),
+        ("range = [1.0, 1.5]\ndefault = 0.001", r"params.thigh.default 0.001 is outside \[0.01, 100\]"),
+        ("range = [1.0, 1.5]\nstep = 0", r"params.thigh.step must be a number in \(0, 0.5\]"),
+        ("range = [1.0, 1.5]\nstep = true", r"params.thigh.step must be a number"),
+    ],
+)
+def test_a_body_file_factor_outside_what_a_simulation_can_step_is_one_line(tmp_path, text, match):
+    with pytest.raises(ConfigError, match=match) as caught:
+        body_file.register(body(tmp_path, _one_param(text)))
+    assert "\n" not in str(caught.value)
+
+
+def test_two_parameters_making_one_change_of_one_element_are_refused_instead_of_compounding(tmp_path):
+    text = (
+        _one_param("range = [1.0, 1.5]")
+        + '[params.again]\ngeom = "thigh_geom"\nchange = "length"\nrange = [0.8, 1.5]\n'
+    )
+    with pytest.raises(
+        ConfigError, match=r"params.again changes the length of geom 'thigh_geom', as params.thigh does"
+    ):
+        body_file.register(body(tmp_path, text))
+    fine = text.replace('change = "length"\nrange = [0.8', 'change = "radius"\nrange = [0.8').replace(
+        '"steps"', '"two"'
+    )
+    assert tasks.get(body_file.register(body(tmp_path, fine, "fine.toml"))[0]).param_names == ("thigh", "again")
+
+
+def test_a_bool_is_no_morphology_value_and_a_parameter_given_twice_is_refused(capsys):
+    from helpers import cli
+
+    with pytest.raises(ConfigError, match=r"morphology parameter 'thigh' must be a number in .*got True"):
+        gym.make("morphgen/Hopper-v0", morphology={"thigh": True})
+    code, err = cli(capsys, "export-body", "--task", "hopper", "--morphology", "thigh=0.3", "--morphology", "thigh=0.4",
+                    "--out", "never.xml")  # fmt: skip
+    assert code == 2 and "--morphology gives thigh twice (0.3 and 0.4); give each parameter once" in err
+    assert not Path("never.xml").exists()
+
+
+def test_body_file_errors_say_what_they_mean(tmp_path, capsys):
+    with pytest.raises(ConfigError, match=r"name must be a word of ASCII letters, digits"):
+        body_file.register(body(tmp_path, _one_param("range = [1.0, 1.5]").replace('"steps"', '"wälker"')))
+    gear = 'name = "g"\ngymnasium = "Walker2d-v5"\n[params.a]\nactuator = "thigh_joint"\n'
+    gear += 'change = "length"\nrange = [1, 2]\n'
+    with pytest.raises(ConfigError, match=r"must be one of gear for an actuator, got 'length'"):
+        body_file.register(body(tmp_path, gear, "gear.toml"))
+    mass = 'name = "m"\ngymnasium = "Walker2d-v5"\n[params.a]\nbody = "torsoo"\nchange = "mass"\nrange = [1, 2]\n'
+    with pytest.raises(ConfigError, match=r"the model has no body 'torsoo'; did you mean 'torso'\? \(its bodies: "):
+        body_file.register(body(tmp_path, mass, "mass.toml"))
+    with pytest.raises(ConfigError, match=r"body is what a run records of its body file, not a setting: give the body"):
+        morphgen.config.plan({"task": "walker2d", "body": {"file": "x.toml"}})
+    name, sha = body_file.register(body(tmp_path, WALKER.format(name="returned")))
+    assert (name, len(sha)) == ("returned", 64), "register gives the task's name and the file's digest"
+
+
+def test_a_body_changed_beside_its_kept_copy_is_named_with_the_file_that_changed(tmp_path):
+    xml = Path(expand_model_path("walker2d_v5.xml")).read_text()
+    (tmp_path / "strider.xml").write_text(xml)
+    text = 'name = "kept-strider"\ngymnasium = "Walker2d-v5"\nxml = "strider.xml"\n'
+    text += '[params.thigh]\ngeom = "thigh_geom"\nchange = "length"\nrange = [1.0, 1.5]\n'
+    path = body(tmp_path, text, "strider.toml")
+    out = tmp_path / "run"
+    data = {
+        "task": str(path),
+        "generations": 1,
+        "optimizer": {"popsize": 4},
+        "rollout": {"backend": "serial", "max_steps": 5},
+    }
+    morphgen.train(data, out=out, progress=False)
+    (tmp_path / "strider.xml").write_text(xml.replace('name="torso"', 'name="torso" ') + "<!-- edited -->")
+    with pytest.raises(PluginError, match=r"strider.toml changed since the body 'kept-strider' was read from it"):
+        body_file.register(path)  # the user's file changed under the name it was read by
+    kept_xml = out / "body" / "strider.xml"
+    kept_xml.write_text(kept_xml.read_text() + "<!-- edited -->")
+    with pytest.raises(PluginError, match=r"run/body/strider.toml or .*run/body/strider.xml changed since the run"):
+        morphgen.train(resume=out, generations=2, progress=False)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "strider.xml").write_text(xml)
+    twin = body(other, text.replace("[1.0, 1.5]", "[1.0, 1.4]"), "strider.toml")
+    with pytest.raises(PluginError, match=r"two body files are named 'kept-strider': .* and .*other/strider.toml"):
+        body_file.register(twin)

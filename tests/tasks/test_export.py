@@ -105,3 +105,50 @@ def test_a_bad_export_is_one_line_naming_what_to_change_and_writes_nothing(tmp_p
     code, err = cli(capsys, "export-body", *args, "--out", str(tmp_path / "out.xml"))
     assert code == 2 and said in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out.xml").exists()
+
+
+def test_rough_or_hilly_ground_is_written_as_the_height_field_its_reset_seed_draws(tmp_path):
+    task = tasks.get("ant")
+    ground = {"terrain_roughness": 0.1, "hill_height": 0.5}
+    for seed in (0, 7):
+        out = export.write_body(task, ground, tmp_path / f"ground-{seed}.xml", ground_seed=seed)
+        written = mujoco.MjModel.from_xml_path(str(out))
+        env = task.make_env(ground)
+        env.reset(seed=seed)
+        heights = env.model.hfield_data * env.model.hfield_size[0, 2]
+        env.close()
+        np.testing.assert_allclose(written.hfield_data * written.hfield_size[0, 2], heights, atol=1e-5)
+        assert heights.max() > 0.1, "not the flat floor"
+    first, other = (mujoco.MjModel.from_xml_path(str(tmp_path / f"ground-{s}.xml")).hfield_data for s in (0, 7))
+    assert not np.array_equal(first, other)
+
+
+def test_an_export_never_replaces_or_mixes_with_files_it_did_not_write(tmp_path, capsys):
+    mine = tmp_path / "mine.xml"
+    mine.write_text("a user's model")
+    folder = tmp_path / "theirs"
+    folder.mkdir()
+    (folder / "bodies.csv").write_text("their own table")
+    (folder / "notes.txt").write_text("x")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text("{}")
+    cases = [
+        (["--out", str(mine)], f"export-body --out {mine} exists; give a new file name"),
+        (["--out", str(tmp_path)], f"export-body --out {tmp_path} is a folder; give a file name (FILE.xml)"),
+        (["--of", "validation", "--out", str(folder)], "holds files no export wrote (bodies.csv, notes.txt)"),
+        (["--out", str(run / "body.xml")], "that is inside the run or experiment directory"),
+        (["--of", "validation", "--out", str(run)], "that is inside the run or experiment directory"),
+    ]
+    for args, said in cases:
+        code, err = cli(capsys, "export-body", "--task", "walker2d", *args)
+        assert code == 2 and said in err and len(err.strip().splitlines()) == 1, (args, err)
+    assert mine.read_text() == "a user's model" and (folder / "bodies.csv").read_text() == "their own table"
+    assert sorted(p.name for p in run.iterdir()) == ["config.json"]
+    again = tmp_path / "again"
+    for of in ("validation", "test"):  # an earlier export's folder is written again, its old files gone
+        code, err = cli(capsys, "export-body", "--task", "walker2d", "--of", of, "--out", str(again))
+        assert code == 0, err
+    index = pd.read_csv(again / export.INDEX)
+    assert sorted(p.name for p in again.iterdir()) == sorted([export.INDEX, *index["file"]])
+    assert set(index["set"]) == {"test"}

@@ -54,7 +54,11 @@ def test_default_morphology_reproduces_gymnasium(name, dtype):
     assert compared >= 300
 
 
-MODEL_ARRAYS = ("body_pos", "geom_size", "geom_pos", "jnt_pos", "qpos0", "body_mass", "body_inertia", "geom_friction")
+def _saved(model: mujoco.MjModel) -> bytes:
+    """The model as ``mj_saveModel`` writes it: every array, option and name MuJoCo keeps."""
+    buffer = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, buffer)
+    return buffer.tobytes()
 
 
 @pytest.mark.parametrize("name", MUJOCO)
@@ -62,9 +66,13 @@ def test_default_mujoco_models_are_bitwise_gymnasiums(name):
     task = tasks.get(name)
     ref = gym.make(GYMNASIUM[name][0]).unwrapped.model
     for ours in (task.make_env().model, task.make_env({p.name: p.default for p in task.params}).model):
-        for attr in MODEL_ARRAYS:
-            assert np.array_equal(getattr(ours, attr), getattr(ref, attr)), (name, attr)
-        assert np.array_equal(ours.opt.gravity, ref.opt.gravity)
+        differ = [
+            attr
+            for attr in dir(ref)
+            if isinstance(getattr(ref, attr), np.ndarray)
+            and not np.array_equal(getattr(ours, attr), getattr(ref, attr), equal_nan=True)
+        ]
+        assert not differ and _saved(ours) == _saved(ref), (name, differ)
 
 
 @pytest.mark.parametrize("name", tasks.names())

@@ -319,3 +319,53 @@ def test_runs_starting_at_once_on_a_new_mlflow_file_store_all_track_into_one_exp
         assert failures.empty(), failures.get()
         named = [m for m in store.glob("*/meta.yaml") if "name: grid" in m.read_text()]
         assert len(named) == 1, f"trial {trial}: {len(named)} experiments named grid"
+
+
+@pytest.mark.slow
+def test_a_run_killed_between_checkpoints_and_resumed_logs_each_generation_once_in_mlflow(tmp_path):
+    import json
+    import subprocess
+    import sys
+    import time
+
+    store, out = tmp_path / "mlruns", tmp_path / "run"
+    uri = json.dumps(str(store))
+    cmd = [
+        sys.executable,
+        "-m",
+        "morphgen.cli",
+        "train",
+        "--out",
+        str(out),
+        "--generations",
+        "400",
+        "--max-steps",
+        "60",
+    ]
+    cmd += ["--popsize", "4", "--backend", "serial", "--quiet", "--checkpoint-every", "3", "--track", "mlflow"]
+    proc = subprocess.Popen([*cmd, "--set", f"tracking.uri={uri}"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        rows = (out / "generations.csv").read_text().splitlines() if (out / "generations.csv").exists() else []
+        if len(rows) - 1 >= 5:
+            break
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait()
+    code = cli_main(["train", "--resume", str(out), "--generations", "8", "--track", "mlflow", "--set",
+                     f"tracking.uri={uri}", "--quiet"])  # fmt: skip
+    assert code == 0
+    client = _mlflow(store)
+    (run,) = client.search_runs([client.get_experiment_by_name("morphgen").experiment_id])
+    steps = [m.step for m in client.get_metric_history(run.info.run_id, "f")]
+    assert steps == list(range(8)), steps
+    assert [m.step for m in client.get_metric_history(run.info.run_id, "best_f")] == list(range(8))
+
+
+def test_an_unreachable_mlflow_server_is_said_at_once_and_the_run_goes_on_untracked(tmp_path, capfd):
+    track = {"tracker": "mlflow", "uri": "http://127.0.0.1:9"}  # the discard port: nothing listens
+    summary = morphgen.train(tiny_run(generations=2), out=tmp_path / "run", progress=False, track=track)
+    err = capfd.readouterr().err
+    assert summary.generations == 2 and err.count("morphgen: tracking run with mlflow failed") == 1
+    assert "the MLflow tracking server http://127.0.0.1:9 does not answer" in err, err

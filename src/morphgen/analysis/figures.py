@@ -17,8 +17,9 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Rectangle
 
+from morphgen.core.numbers import judged
 from morphgen.errors import ConfigError
-from morphgen.space.decomposition import Chaos
+from morphgen.space.decomposition import RELIABLE_Q2, Chaos
 from morphgen.tasks import Task
 
 COLUMN = 3.4  # inches: one column of a two-column paper
@@ -243,7 +244,7 @@ def _what(surrogates: Mapping[tuple[str, str], Chaos | None] | None, task: Task)
     fits = [c for (name, _), c in (surrogates or {}).items() if name == task.name and c is not None]
     if not fits:
         return "mean over the other parameters (a full grid, every cell once)"
-    q2 = ", ".join(f"{c.q2:.2f}" for c in fits)
+    q2 = ", ".join(judged(c.q2, [RELIABLE_Q2]) for c in fits)
     return f"chaos surrogate averaged over the other parameters (leave-one-out Q2 {q2})"
 
 
@@ -347,7 +348,8 @@ def _centre_edges(centres: np.ndarray) -> np.ndarray:
 def effects(table: pd.DataFrame, task: Task, out: Path) -> Path:
     """One panel per variant (three across, as many rows as needed): each parameter's total effect
     (light) with its main effect (dark) inside it, 95% intervals as whiskers, and the share no
-    parameter explains; a variant whose fit is not reliable is drawn grey and says so."""
+    parameter explains; a variant whose fit is not reliable draws no bars, only a line saying its
+    effects are withheld, as the table withholds them."""
     cell = table[table["task"] == task.name]
     variants = list(dict.fromkeys(cell["variant"]))
     names = [*task.param_names, "unexplained"]
@@ -365,9 +367,21 @@ def effects(table: pd.DataFrame, task: Task, out: Path) -> Path:
         ax = axes[n // cols][n % cols]
         rows_v = cell[cell["variant"] == v].set_index("parameter").reindex(list(task.param_names))
         reliable = bool(rows_v["reliable"].iloc[0])
-        colour = "tab:blue" if reliable else "tab:gray"
-        ax.barh(names[:-1], rows_v["total"], color=colour, alpha=0.35, label="total effect")
-        ax.barh(names[:-1], rows_v["main"], color=colour, label="main effect")
+        q2 = rows_v["q2"].iloc[0]
+        ax.set_yticks(range(len(names)), names)
+        ax.set_ylim(-0.5, len(names) - 0.5)
+        ax.set_xlim(0, 1)
+        ax.set_xlabel("share of the variance")
+        if not reliable:
+            withheld = (
+                f"withheld (Q2 {judged(q2, [RELIABLE_Q2])} < {RELIABLE_Q2}):\n"
+                "the fit predicts too little\nto share the variance out"
+            )
+            ax.text(0.5, 0.5, withheld, transform=ax.transAxes, ha="center", va="center", fontsize=6, color="0.3")
+            ax.set_title(f"{v} (not reliable)", fontsize=7)
+            continue
+        ax.barh(names[:-1], rows_v["total"], color="tab:blue", alpha=0.35, label="total effect")
+        ax.barh(names[:-1], rows_v["main"], color="tab:blue", label="main effect")
         ax.barh(names[-1:], rows_v["unexplained"].iloc[:1], color="white", edgecolor="black", hatch="///", lw=0.5,
                 label="explained by no parameter")  # fmt: skip
         for key, y in (("main", -0.12), ("total", 0.12)):
@@ -377,18 +391,15 @@ def effects(table: pd.DataFrame, task: Task, out: Path) -> Path:
                 ax.errorbar(
                     mid, np.arange(len(mid)) + y, xerr=[mid - low, high - mid], fmt="none", ecolor="black", lw=0.6
                 )
-        ax.set_xlim(0, 1)
-        q2 = rows_v["q2"].iloc[0]
-        fit = (
-            "exact" if rows_v["degree"].iloc[0] == "exact" else f"Q2 {q2:.2f}" + ("" if reliable else ", not reliable")
-        )
+        fit = "exact" if rows_v["degree"].iloc[0] == "exact" else f"Q2 {judged(q2, [RELIABLE_Q2])}"
         ax.set_title(f"{v} ({fit})", fontsize=7)
-        ax.set_xlabel("share of the variance")
     for n in range(len(variants), rows * cols):
         axes[n // cols][n % cols].axis("off")
     for r in range(rows):
         axes[r][0].set_ylabel("parameter")
     axes[0][0].invert_yaxis()
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=3, frameon=False, fontsize=6)
+    drawn = [ax for ax in axes.flat if ax.get_legend_handles_labels()[0]]
+    if drawn:
+        handles, labels = drawn[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncols=3, frameon=False, fontsize=6)
     return _save(fig, out, f"effects-{task.name}")

@@ -4,16 +4,18 @@ computed the way it computed them. Which study, if any, is the spec's data, neve
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from importlib import resources
 
 import numpy as np
 import pandas as pd
-from scipy import stats as sps
 
 from morphgen import presets
 from morphgen.analysis import power as pw
 from morphgen.analysis import stats as st
+from morphgen.core.checks import finite_scores
+from morphgen.core.numbers import judged
 
 PAPER_RUNS = 30
 """Runs per cell behind each median the paper reports."""
@@ -42,25 +44,66 @@ REPLICATION_COVERAGE = {
 seeded simulations, per shape of the scores (``benchmarks/replication_interval.py``: 2,000 trials,
 2,000 resamples): normal, lognormal, and bimodal (half the runs learned, half failed, the modes five
 standard deviations apart), where it is far below its 95%."""
-BIMODAL = 5 / 9
-"""Sarle's bimodality coefficient above which scores look bimodal (that of a uniform distribution)."""
+SHAPE_FALSE_ALARM = 0.10
+"""How often ``shape_of`` calls normal scores bimodal: its threshold is that quantile of its statistic
+over seeded normal samples of the same size. A false alarm only makes the page quote the lower,
+bimodal coverage; a missed mix would quote a coverage the interval does not have."""
+SHAPE_NULL_SAMPLES = 20_000
+"""Seeded normal samples behind each size's threshold."""
+BIMODAL_FOUND = {
+    5: 0.370, 6: 0.469, 7: 0.550, 8: 0.640, 9: 0.706, 10: 0.769, 11: 0.827, 12: 0.861, 13: 0.899, 14: 0.914,
+    15: 0.931, 16: 0.949, 17: 0.966, 18: 0.975, 19: 0.981, 20: 0.985, 21: 0.988, 22: 0.992, 23: 0.997,
+    24: 0.995, 25: 0.996, 26: 0.999, 27: 0.998, 28: 0.997, 29: 0.999, 30: 1.000,
+}  # fmt: skip
+"""How often ``shape_of`` calls a half-learned / half-failed cell bimodal at n runs (the modes five
+standard deviations apart; ``benchmarks/replication_interval.py --shape-check``, 2,000 cells): the
+rest read normal, and there the replication interval held the replication's median only
+``BIMODAL_MISSED_COVERAGE`` of the time."""
+BIMODAL_MISSED_COVERAGE = "0.6-0.7"
+"""The replication interval's measured coverage in the half-learned cells ``shape_of`` reads as
+normal, from 5 to 18 runs (the same benchmark; beyond, too few such cells are left to measure)."""
 
 
-def bimodality(x: np.ndarray) -> float:
-    """Sarle's bimodality coefficient of ``x``: (skewness^2 + 1) / (excess kurtosis + 3 (n - 1)^2 /
-    ((n - 2)(n - 3))), both bias-corrected; 1/3 for normal scores, near 1 for two separated modes,
-    above ``BIMODAL`` where they look bimodal. NaN below 4 values or for constant ones."""
-    x = np.asarray(x, dtype=float)
-    n = len(x)
-    if n < 4 or np.ptp(x) == 0:
-        return float("nan")
-    skew, kurt = float(sps.skew(x, bias=False)), float(sps.kurtosis(x, bias=False))
-    return (skew**2 + 1) / (kurt + 3 * (n - 1) ** 2 / ((n - 2) * (n - 3)))
+def two_groups(x: np.ndarray) -> float:
+    """The share of the variance of ``x`` that its best split into a lower and an upper group explains
+    (one-dimensional two-means: 1 - within-group / total sum of squares); near 1 where the runs fall
+    in two separated groups (some learned, others failed), lower for one spread of scores."""
+    return float(_two_groups(finite_scores(x, "two_groups")[None, :])[0])
+
+
+def _two_groups(rows: np.ndarray) -> np.ndarray:
+    """``two_groups`` of each row; sums run in order (``cumsum``), so the same bits on any CPU."""
+    x = np.sort(rows, axis=1)
+    n = x.shape[1]
+    spread = x[:, -1:] - x[:, :1]
+    if n < 2:
+        return np.zeros(len(x))
+    x = (x - x[:, :1]) / np.where(spread > 0, spread, 1.0)
+    s, q = np.cumsum(x, axis=1), np.cumsum(x * x, axis=1)
+    k = np.arange(1, n)
+    lower = q[:, :-1] - s[:, :-1] ** 2 / k
+    upper = (q[:, -1:] - q[:, :-1]) - (s[:, -1:] - s[:, :-1]) ** 2 / (n - k)
+    total = q[:, -1] - s[:, -1] ** 2 / n
+    explained = 1.0 - np.min(lower + upper, axis=1) / np.where(total > 0, total, 1.0)
+    return np.where(spread[:, 0] > 0, explained, 0.0)
+
+
+@functools.cache
+def two_groups_threshold(n: int) -> float:
+    """The ``1 - SHAPE_FALSE_ALARM`` quantile of ``two_groups`` over ``SHAPE_NULL_SAMPLES`` seeded
+    normal samples of ``n`` runs (the statistic does not depend on the normal's mean or spread)."""
+    null = _two_groups(np.random.default_rng([20240708, n]).normal(size=(SHAPE_NULL_SAMPLES, n)))
+    return float(np.quantile(null, 1 - SHAPE_FALSE_ALARM))
 
 
 def shape_of(x: np.ndarray) -> str:
-    """``"bimodal"`` where the scores look it (``bimodality`` above ``BIMODAL``), else ``"normal"``."""
-    return "bimodal" if bimodality(x) > BIMODAL else "normal"
+    """``"bimodal"`` where the runs' scores split into two groups more cleanly than all but
+    ``SHAPE_FALSE_ALARM`` of normal samples of their size do (``two_groups``), else ``"normal"``;
+    "normal" below 4 runs, too few to tell (no interval is given there). NaN is refused."""
+    x = finite_scores(x, "shape_of")
+    if len(x) < 4:
+        return "normal"
+    return "bimodal" if two_groups(x) > two_groups_threshold(len(x)) else "normal"
 
 
 def _paper_file(compare: str | None, file: str) -> pd.DataFrame:
@@ -101,16 +144,20 @@ def median_table(
     generations: pd.DataFrame,
     seed: int,
     in_sample: set[tuple[str, str]],
+    schedules_of: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
     """Per cell the paper reports: its median beside ours scored as the paper did (the validation
     episodes; each run's mean, and its median, over morphologies), ours on fresh episodes, and where
     an independent 30-run median of ours would fall, with the scoring that interval used and its
     measured coverage. ``selection_gap`` (in-sample minus fresh: the selection bias) only on the
-    (task, set) cells of ``in_sample``, whose every morphology was in the validation set."""
+    (task, set) cells of ``in_sample``, whose every morphology was in the validation set. The variant
+    of each cell is found as the claims find theirs (``schedules_of``, ``_matching``)."""
+    labels = dict(schedules_of or {}) or {v: v for v in dict.fromkeys(means["variant"])}
     rows = []
     for row in reported_medians(compare).itertuples(index=False):
-        as_paper = _cell(means, "validation", row.task, row.schedule, row.set)
-        fresh = _cell(means, "fresh", row.task, row.schedule, row.set)
+        variant, how = _matching(row.schedule, labels)
+        as_paper = _cell(means, "validation", row.task, variant, row.set)
+        fresh = _cell(means, "fresh", row.task, variant, row.set)
         scoring = "validation" if len(as_paper) else "fresh"
         basis = as_paper if len(as_paper) else fresh
         if basis.empty:
@@ -121,15 +168,17 @@ def median_table(
                     "set": row.set,
                     "paper_median": row.median_score,
                     "n": 0,
-                    "paper_note": _not_run(row.task, row.schedule, set(means["task"])),
+                    "paper_note": _not_run(row.task, row.schedule, set(means["task"]), [how] if how else None),
                 }
             )
             continue
         shape = shape_of(basis.to_numpy())
         lo, hi = st.median_interval(basis.to_numpy(), PAPER_RUNS, seed)
-        done = generations[(generations["task"] == row.task) & (generations["variant"] == row.schedule)]
+        done = generations[(generations["task"] == row.task) & (generations["variant"] == variant)]
         gens = int(done.groupby("seed")["generation"].max().median()) + 1 if not done.empty else 0
-        of_medians = _cell(medians, "validation", row.task, row.schedule, row.set)
+        of_medians = _cell(medians, "validation", row.task, variant, row.set)
+        notes = [how.removeprefix("schedule: ")] if how != "label" else []
+        notes += [] if pd.isna(row.paper_note) else [row.paper_note]
         median_as_paper = float(as_paper.median()) if len(as_paper) else float("nan")
         median_fresh = float(fresh.median()) if len(fresh) else float("nan")
         gap = median_as_paper - median_fresh if (row.task, row.set) in in_sample else float("nan")
@@ -151,7 +200,7 @@ def median_table(
                 "paper_inside": None if pd.isna(lo) else bool(lo <= row.median_score <= hi),
                 "n": len(basis),
                 "generations": gens,
-                "paper_note": "" if pd.isna(row.paper_note) else row.paper_note,
+                "paper_note": "; ".join(notes),
             }
         )
     return pd.DataFrame(rows, columns=MEDIAN_COLUMNS)
@@ -178,24 +227,36 @@ def verdict(significant: bool, better: str, pair: pd.Series, ours_better: str, p
             return "disagree"
         return "agree" if ours_better == better else "opposite"
     if power < pw.ADEQUATE:
-        return f"inconclusive (power {power:.2f} at n = {int(pair['n_a'])} vs {int(pair['n_b'])})"
+        return f"inconclusive (power {judged(power, [pw.ADEQUATE])} at n = {int(pair['n_a'])} vs {int(pair['n_b'])})"
     return "disagree" if significant else "agree"
 
 
-def _not_run(task: str, missing: str, tasks_run: set[str]) -> str:
-    """Why a cell or claim of the paper has no numbers of ours."""
-    return f"not run ({task} not in this experiment)" if task not in tasks_run else f"not run ({missing} missing)"
+def _not_run(task: str, missing: str, tasks_run: set[str], ambiguous: list[str] | None = None) -> str:
+    """Why a cell or claim of the paper has no numbers of ours: its task or ``missing`` was not run,
+    or (``ambiguous``: ``_matching``'s reasons) several variants could stand for one schedule."""
+    if task not in tasks_run:
+        return f"not run ({task} not in this experiment)"
+    if ambiguous:
+        return f"not matched ({'; '.join(ambiguous)})"
+    return f"not run ({missing} missing)"
 
 
 def _matching(name: str, labels: Mapping[str, str]) -> tuple[str | None, str]:
     """The variant that stands for the paper's schedule ``name``, and how it was matched: the variant
     labelled ``name``, else the one variant running schedule ``name`` with the paper's (default)
-    settings (``labels``: each such variant's schedule)."""
+    settings (``labels``: each such variant's schedule). None and why where none is, or where several
+    run it and none is labelled ``name``, so it cannot be told which one stands for the paper's."""
     if name in labels and labels[name] == name:
         return name, "label"
     same = [label for label, schedule in labels.items() if schedule == name]
     if len(same) == 1:
         return same[0], f"schedule: variant {same[0]!r} runs {name}"
+    if same:
+        named = " and ".join(repr(label) for label in same)
+        return (
+            None,
+            f"variants {named} both run {name} with the paper's settings: label the one that stands for it {name!r}",
+        )
     return None, ""
 
 
@@ -228,7 +289,9 @@ def claims_table(
             hit = cell[((cell["a"] == a) & (cell["b"] == b)) | ((cell["a"] == b) & (cell["b"] == a))]
             if a is None or b is None or hit.empty:
                 missing = ", ".join(n for n, v in ((claim.a, a), (claim.b, b)) if v is None) or claim.set
-                rows.append({**row, "verdict": _not_run(claim.task, missing, set(table["task"])), "matched_by": ""})
+                ambiguous = [how for v, how in ((a, how_a), (b, how_b)) if v is None and how]
+                verdict_text = _not_run(claim.task, missing, set(table["task"]), ambiguous)
+                rows.append({**row, "verdict": verdict_text, "matched_by": ""})
                 continue
             pair = hit.iloc[0]
             first_wins = pair["a12"] > 0.5  # A12: the chance that a run of `a` scores lower than one of `b`

@@ -9,8 +9,9 @@ power 0.10 at 4 vs 4 runs, 0.34 at 10 vs 10, 0.83 at 30 vs 30 for A12 = 0.71, Va
 Power is simulated: normal scores shifted so that A12 is the given value (A12 = Phi(shift / sqrt 2)),
 ``TRIALS`` seeded draws tested by scipy's ``mannwhitneyu`` as ``stats.mann_whitney`` calls it
 (exact at small sizes, the normal approximation above), so it is the power of the very test the
-report runs; its standard error is at most 0.005. The runs needed for a given A12 come from
-Noether's (1987) formula for the Mann-Whitney test.
+report runs; its standard error is at most 0.005. The runs needed for a given A12 are the fewest
+at which that same simulated power reaches its target, searched from Noether's (1987) formula for
+the Mann-Whitney test (which asks for one or two runs more at these sizes).
 """
 
 from __future__ import annotations
@@ -29,13 +30,16 @@ LEVEL = 0.05
 """The paper's significance level."""
 TRIALS = 10_000
 """Simulated experiments behind each power."""
+MAX_SIMULATED = 100
+"""Runs per side up to which ``runs_needed`` simulates; past it, Noether's formula, whose asymptotics
+hold there (within a run or two, on the safe side)."""
 
 
 def _shift(a12: float) -> float:
     return math.sqrt(2.0) * float(sps.norm.ppf(a12))
 
 
-@functools.cache
+@functools.lru_cache(maxsize=8)
 def _noise(n_a: int, n_b: int) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng([20240708, n_a, n_b])
     return rng.normal(size=(TRIALS, n_a)), rng.normal(size=(TRIALS, n_b))
@@ -69,11 +73,20 @@ def detectable_a12(n_a: int, n_b: int, target: float = ADEQUATE) -> float:
     return round(high, 3)
 
 
-def runs_needed(a12: float, target: float = ADEQUATE) -> float:
-    """Runs per side that detect a true ``a12`` with power ``target`` (Noether 1987, equal sides):
-    (z_0.975 + z_power)^2 / (6 (A12 - 0.5)^2), rounded up; infinite for no effect (0.5)."""
+def runs_needed(a12: float, target: float = ADEQUATE) -> int | float:
+    """Runs per side (equal sides) at which the report's own test detects a true ``a12`` with power
+    ``target`` (``power``, as every verdict's): the fewest found searching down and up from Noether's
+    (1987) (z_0.975 + z_power)^2 / (6 (A12 - 0.5)^2), which is used as it is past ``MAX_SIMULATED``;
+    infinite for no effect (0.5)."""
     effect = abs(a12 - 0.5)
     if not effect > 0:
         return math.inf
     z = float(sps.norm.ppf(1 - LEVEL / 2) + sps.norm.ppf(target))
-    return float(math.ceil(z * z / (6 * effect * effect)))
+    n = math.ceil(z * z / (6 * effect * effect))
+    if n > MAX_SIMULATED:
+        return n
+    while n > 1 and power(n - 1, n - 1, a12) >= target:
+        n -= 1
+    while power(n, n, a12) < target:
+        n += 1
+    return n

@@ -243,7 +243,7 @@ def _shown_effects(effects: pd.DataFrame) -> pd.DataFrame:
     poor = ~effects["reliable"].astype(bool)
     numbers = ["main", "main_low", "main_high", "total", "total_low", "total_high", "unexplained"]
     for k in np.flatnonzero(poor.to_numpy()):
-        withheld = f"withheld (Q2 {effects['q2'].iloc[k]:.2f} < {decomposition.RELIABLE_Q2})"
+        withheld = f"withheld (Q2 {st.cell_text(effects['q2'].iloc[k], 'q2')} < {decomposition.RELIABLE_Q2})"
         shown.iloc[k, [shown.columns.get_loc(c) for c in numbers]] = [withheld] + [""] * (len(numbers) - 1)
     return shown.drop(columns=["reliable"])
 
@@ -256,13 +256,17 @@ def _effects_notes(effects: pd.DataFrame) -> list[str]:
         "Main and total effects on designs come from a polynomial chaos fitted to the mean score per "
         "morphology; its leave-one-out Q2 says how much of the variance of points it did not see it "
         "predicts, and the share it cannot explain is the 'unexplained' column, not spread over the "
-        f"parameters. Effects of a fit with Q2 below {decomposition.RELIABLE_Q2} are withheld."
+        f"parameters. Effects of a fit with Q2 below {decomposition.RELIABLE_Q2} are withheld. Each 95% interval "
+        "is a residual bootstrap of the fit's shares, reflected about them, its top raised by the unexplained share "
+        "(which could belong to any parameter); on known functions (benchmarks/interval_coverage.py) the intervals "
+        f"of reliable fits held the analytic index at least {st.cell_text(decomposition.MEASURED_COVERAGE)} of the "
+        "time, most 0.98-1.00."
     ]
     for (task, variant), rows in effects.groupby(["task", "variant"], sort=False):
         if not bool(rows["reliable"].iloc[0]):
             lines.append(
-                f"{task}/{variant}: the surrogate predicts only Q2 = {rows['q2'].iloc[0]:.2f} of the variance "
-                "(more runs, episodes or scored morphologies would sharpen it): its effects are not reliable"
+                f"{task}/{variant}: the surrogate predicts only Q2 = {st.cell_text(rows['q2'].iloc[0], 'q2')} of the "
+                "variance (more runs, episodes or scored morphologies would sharpen it): its effects are not reliable"
             )
     return lines
 
@@ -333,7 +337,8 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str, a
             f"Stars: Holm-corrected {st.TEST_METHOD} over the pairs of a task and set, * p < 0.05, ** p < 0.01"
             + (" (one comparison per task and set: uncorrected, nothing to correct)." if one_each else ".")
         ),
-        f"Intervals: percentile bootstrap, {st.RESAMPLES:,} resamples; none below {st.MIN_RUNS_FOR_INTERVAL} runs.",
+        f"Intervals: the IQM's is a percentile bootstrap, {st.RESAMPLES:,} resamples, none below "
+        f"{st.MIN_RUNS_FOR_INTERVAL} runs" + _iqm_coverage(runs) + ".",
     ]
     fewest = int(runs.groupby(["task", "variant"], observed=True)["seed"].nunique().min()) if len(runs) else 0
     if 0 < fewest < st.MIN_RUNS_FOR_INTERVAL:
@@ -342,18 +347,55 @@ def _notes(runs: pd.DataFrame, pairs: pd.DataFrame, mode: str, criterion: str, a
             "and they get no interval."
         )
     if not pairs.empty:
-        floor = float(pairs["min_p"].min())
-        if floor >= 0.05:
-            notes.append(
-                f"With this many runs the smallest two-sided Mann-Whitney p the design can reach is "
-                f"{st.cell_text(floor, 'p')}: "
-                "no difference here can be significant at 0.05."
-            )
-        else:
-            notes.append(
-                f"The smallest two-sided Mann-Whitney p this design can reach is {st.cell_text(floor, 'p')} (min_p)."
-            )
+        notes.extend(_floor_notes(pairs))
     return notes
+
+
+def _floor_notes(pairs: pd.DataFrame) -> list[str]:
+    """The smallest p the design can reach on distinct scores (``min_p``), and the pairs whose tied
+    scores took the normal approximation below it: a floor at or above 0.05 says that no difference
+    can be significant only where no tie took a p under it."""
+    floor = float(pairs["min_p"].min())
+    below = pairs[pairs["p"] < pairs["min_p"]]
+    if floor >= 0.05 and below.empty:
+        return [
+            f"With this many runs the smallest two-sided Mann-Whitney p the design can reach is "
+            f"{st.cell_text(floor, 'p')}: no difference here can be significant at 0.05."
+        ]
+    lines = [
+        f"The smallest two-sided Mann-Whitney p this design can reach on distinct scores is "
+        f"{st.cell_text(floor, 'p')} (min_p)"
+        + (", so on distinct scores none could be significant at 0.05." if floor >= 0.05 else ".")
+    ]
+    if not below.empty:
+        shown = "; ".join(
+            f"{r.task} {r.set} {r.a} vs {r.b} (p = {st.cell_text(r.p, 'p')}, min_p {st.cell_text(r.min_p, 'p')})"
+            for r in below.itertuples(index=False)
+        )
+        lines.append(
+            f"Tied scores took these pairs below that floor: {shown}. scipy tests tied scores by the normal "
+            "approximation, which is rough at so few runs: read their p and stars as approximate."
+        )
+    return lines
+
+
+def _iqm_coverage(runs: pd.DataFrame) -> str:
+    """The IQM interval's measured coverage at this page's numbers of runs (the nearest measured
+    below each), over the shapes of scores measured, as the end of a sentence ("" where no cell has
+    an interval)."""
+    counts = sorted(set(runs.groupby(["task", "variant"], observed=True)["seed"].nunique())) if len(runs) else []
+    parts = []
+    for n in (c for c in counts if c >= st.MIN_RUNS_FOR_INTERVAL):
+        measured = max(k for k in st.IQM_COVERAGE["normal"] if k <= n)
+        values = [table[measured] for table in st.IQM_COVERAGE.values()]
+        parts.append(f"{st.cell_text(min(values))}-{st.cell_text(max(values))} of the time at {n} runs")
+    if not parts:
+        return ""
+    return (
+        "; called 95%, it held the true IQM in seeded simulations "
+        + ", ".join(parts)
+        + " (benchmarks/interval_coverage.py)"
+    )
 
 
 def _schedules_of(spec: Spec) -> dict[str, str]:
@@ -389,10 +431,10 @@ def _claims_notes(claims: pd.DataFrame, reported: pd.DataFrame, aggregate: str) 
         "how many runs a side each claim's observed difference would need (Noether's formula)."
     ]
     if not inconclusive.empty:
-        powers = sorted(set(inconclusive["power"].round(2)))
+        powers = sorted(set(inconclusive["power"]))
         lines.append(
             "Inconclusive means not significant here at a power of "
-            + ", ".join(st.cell_text(float(x)) for x in powers)
+            + ", ".join(dict.fromkeys(st.cell_text(float(x), "power") for x in powers))
             + ": a real large difference would usually be missed, so agreeing or disagreeing with the paper is not"
             " shown by these runs."
         )
@@ -450,20 +492,28 @@ def _paper_notes(reported: pd.DataFrame) -> list[str]:
             f"{st.cell_text(c)} of the time at {n} runs"
             for n, c in sorted(set(zip(small["n"], small["interval_coverage"], strict=True)))
         )
+        found = ", ".join(
+            f"{st.cell_text(paper.BIMODAL_FOUND[n])} at {n} runs"
+            for n in sorted(set(small["n"]))
+            if n in paper.BIMODAL_FOUND
+        )
         notes.append(
             "Below 30 runs the replication interval is approximate: in seeded simulations it held an "
             f"independent 30-run median {covered}, not 95% (interval_coverage). That is on normal "
             f"scores; lognormal ones fare 0.01-0.04 worse, and bimodal ones (runs that learned and runs that "
             f"failed) far worse: {st.cell_text(paper.interval_coverage(5, 'bimodal'))} at 5 runs, "
             f"{st.cell_text(paper.interval_coverage(10, 'bimodal'))} at 10, "
-            f"{st.cell_text(paper.interval_coverage(30, 'bimodal'))} at 30."
+            f"{st.cell_text(paper.interval_coverage(30, 'bimodal'))} at 30. Few runs hide such a mix: the shape check "
+            f"(scores_shape) finds one in {found} of half-learned cells, and where it misses one the interval holds "
+            f"the replication's median only {paper.BIMODAL_MISSED_COVERAGE} of the time."
         )
     bimodal = reported[reported["scores_shape"] == "bimodal"]
     if not bimodal.empty:
         notes.append(
-            f"The scores of {_cells(bimodal)} look bimodal (Sarle's coefficient above 5/9: some runs learned, others "
-            "failed): there the interval holds a replication's median far less often than 95%, as "
-            "interval_coverage says per row; read it as a rough range."
+            f"The scores of {_cells(bimodal)} look bimodal (their runs split into a lower and an upper group more "
+            f"cleanly than all but {st.cell_text(paper.SHAPE_FALSE_ALARM)} of normal samples of their size do: some "
+            "runs learned, others failed): there the interval holds a replication's median far less often than "
+            "95%, as interval_coverage says per row; read it as a rough range."
         )
     if reported["selection_gap"].isna().any():
         notes.append(
@@ -533,14 +583,15 @@ def _build(exp: Path, out: Path, seed: int) -> Path:
     mode = _shown_mode(spec, chosen)
     criterion = "paper" if compare is not None else "holm"
     in_sample = _in_sample(loaded.spaced, spec.scoring["split"])
-    reported = paper.median_table(compare, means, medians, generations, seed, in_sample)
+    schedules_of = _schedules_of(spec)
+    reported = paper.median_table(compare, means, medians, generations, seed, in_sample, schedules_of)
     variance = _variance_table(scores[scores["mode"] == mode], loaded.spaced)
     effects, surrogates = _effects_table(scores[scores["mode"] == mode], loaded.spaced)
     judged = {}  # the paper's claims under both aggregates, the chosen one first
     for name, runs in sorted(by_aggregate.items(), key=lambda item: item[0] != aggregate):
         table = pairs if name == aggregate or compare is None else st.pairwise(runs)
         judged[name] = table[table["mode"] == mode]
-    claims = paper.claims_table(compare, judged, _schedules_of(spec))
+    claims = paper.claims_table(compare, judged, schedules_of)
     tables = {"per-run": chosen, "summary": summary, "pairwise": pairs, "variance": variance}
     if not effects.empty:
         tables["effects"] = effects

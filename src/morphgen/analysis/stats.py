@@ -9,14 +9,17 @@ from __future__ import annotations
 
 import html
 import itertools
-from typing import Any
 
 import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from morphgen.analysis import power as pw
+from morphgen.core.checks import finite_scores
+from morphgen.core.numbers import judged
 from morphgen.errors import ConfigError
 from morphgen.experiment.spec import AGGREGATES
+from morphgen.space.decomposition import RELIABLE_Q2
 
 REPORTED_SETS = ("train", "test", "all")
 """robustness (training set), generalization (test set), and both together."""
@@ -24,6 +27,20 @@ RESAMPLES = 50_000
 """Bootstrap resamples, rliable's number."""
 MIN_RUNS_FOR_INTERVAL = 5
 """Below this many runs a cell gets no interval: nothing is trimmed and a percentile interval is the data's range."""
+IQM_COVERAGE = {
+    "normal": {
+        5: 0.905, 6: 0.914, 7: 0.918, 8: 0.932, 10: 0.931, 12: 0.935, 15: 0.949, 20: 0.951, 25: 0.942, 30: 0.942,
+    },
+    "lognormal": {
+        5: 0.887, 6: 0.892, 7: 0.920, 8: 0.934, 10: 0.957, 12: 0.934, 15: 0.931, 20: 0.948, 25: 0.952, 30: 0.959,
+    },
+    "bimodal": {
+        5: 0.902, 6: 0.920, 7: 0.923, 8: 0.917, 10: 0.927, 12: 0.935, 15: 0.927, 20: 0.939, 25: 0.932, 30: 0.928,
+    },
+}  # fmt: skip
+"""How often the IQM's 95% interval from n runs held the true interquartile mean, in seeded
+simulations per shape of the scores (``benchmarks/interval_coverage.py iqm``: 1,000 cells, 2,000
+resamples): about 0.89-0.91 at 5 runs, 0.93 at 10, 0.93-0.96 at 30."""
 
 
 def _with_mode(frame: pd.DataFrame) -> pd.DataFrame:
@@ -48,15 +65,15 @@ def per_run(scores: pd.DataFrame, aggregate: str = "mean") -> pd.DataFrame:
 
 
 def iqm(x: np.ndarray) -> float:
-    """Interquartile mean: the mean of the middle 50% (rliable's aggregate)."""
-    return float(sps.trim_mean(np.asarray(x, dtype=float), 0.25))
+    """Interquartile mean: the mean of the middle 50% (rliable's aggregate). NaN is refused."""
+    return float(sps.trim_mean(finite_scores(x, "iqm"), 0.25))
 
 
 def iqm_ci(x: np.ndarray, seed: int = 0, confidence: float = 0.95, resamples: int = RESAMPLES) -> tuple[float, float]:
     """Percentile-bootstrap interval of the IQM over runs (rliable's stratified bootstrap: one stratum
     per task, so within a (task, variant, set) cell a plain resampling of runs), reproducible from ``seed``;
-    none (NaN) below ``MIN_RUNS_FOR_INTERVAL`` runs."""
-    x = np.asarray(x, dtype=float)
+    none (NaN) below ``MIN_RUNS_FOR_INTERVAL`` runs. A NaN score is refused."""
+    x = finite_scores(x, "iqm_ci")
     if len(x) < MIN_RUNS_FOR_INTERVAL:
         return float("nan"), float("nan")
     res = sps.bootstrap(
@@ -79,9 +96,9 @@ def median_interval(
 
     An interval for the true median covers another sample's median less often than its level says
     (both vary: at 30 vs 30 runs a 95% interval holds it about 83% of the time); this one holds it at
-    its level. None (NaN) below ``MIN_RUNS_FOR_INTERVAL`` runs.
+    its level. None (NaN) below ``MIN_RUNS_FOR_INTERVAL`` runs; a NaN score is refused.
     """
-    x = np.asarray(x, dtype=float)
+    x = finite_scores(x, "median_interval")
     if len(x) < MIN_RUNS_FOR_INTERVAL:
         return float("nan"), float("nan")
     rng = np.random.default_rng(seed)
@@ -146,7 +163,8 @@ def arm_frequencies(arms: pd.DataFrame, n_arms: int) -> pd.DataFrame:
 
 def summary(runs: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     """Per scoring mode, task, variant and set: n, median, quartiles, mean, IQM and its 95% bootstrap
-    interval (none below ``MIN_RUNS_FOR_INTERVAL`` runs)."""
+    interval (none below ``MIN_RUNS_FOR_INTERVAL`` runs). NaN scores are refused."""
+    finite_scores(runs["score"], "summary")
     rows = []
     cells = _with_mode(runs).groupby(["mode", "task", "variant", "set"], sort=False, observed=True)
     for (mode, task, variant, set_name), group in cells:
@@ -205,19 +223,6 @@ def correction_of(tests: int) -> str:
     return "uncorrected (one comparison)" if tests == 1 else f"Holm over {tests} pairs"
 
 
-def finite_scores(values: Any, where: str) -> np.ndarray:
-    """``values`` as floats; ConfigError naming ``where`` and the first bad entry if any is NaN or
-    infinite (a NaN would make p NaN, read as "not significant", and A12 lopsided)."""
-    out = np.asarray(values, dtype=float)
-    bad = np.flatnonzero(~np.isfinite(out))
-    if len(bad):
-        raise ConfigError(
-            f"{where}: score {float(out.flat[bad[0]])!r} at position {int(bad[0])} is not a finite number "
-            f"({len(bad)} such); drop or rescore those runs (`morphgen score` rescores damaged rows)"
-        )
-    return out
-
-
 def pairwise(runs: pd.DataFrame) -> pd.DataFrame:
     """Every pair of variants within a scoring mode, task and set: two-sided Mann-Whitney U p and its
     stars (the paper's criterion: uncorrected, * p < 0.05, ** p < 0.01), A12 of the first over the
@@ -272,6 +277,10 @@ P_COLUMNS = ("p", "p_holm", "min_p", "paper_p")
 
 P_THRESHOLDS = (0.05, 0.01, 0.001)
 """The levels stars and verdicts are read at: a p below one is never printed as a value at or past it."""
+COUNT_COLUMNS = ("runs_needed",)
+"""Columns of whole numbers that a missing or infinite entry makes a float column: printed as counts."""
+JUDGED_COLUMNS = {"power": (pw.ADEQUATE,), "q2": (RELIABLE_Q2,)}
+"""Columns judged against a level (a verdict's power, a fit's Q²): printed never at or across it."""
 
 
 def format_p(p: float) -> str:
@@ -287,7 +296,8 @@ def format_p(p: float) -> str:
 
 def cell_text(value: object, column: str = "") -> str:
     """How every output (Markdown, HTML, LaTeX, sentences) writes one value of column ``column``:
-    p-values by ``format_p``, other numbers fixed-point with the paper's two decimals, integers as
+    p-values by ``format_p``, other numbers fixed-point with the paper's two decimals (``judged``: a
+    power or a Q² never at or across its level, a small number never "-0.00"), counts and integers as
     they are, a missing value as an empty cell."""
     if value is None or (isinstance(value, float | np.floating) and np.isnan(value)):
         return ""
@@ -298,9 +308,9 @@ def cell_text(value: object, column: str = "") -> str:
     if isinstance(value, float | np.floating):
         if column in P_COLUMNS:
             return format_p(float(value))
-        if value != 0 and round(float(value), 2) == 0:
-            return f"{float(value):.1g}"  # -0.004, not "-0.00": a small number keeps its sign and size
-        return f"{float(value) + 0.0:.2f}"  # + 0.0: a negative zero prints as 0.00
+        if column in COUNT_COLUMNS and float(value).is_integer():
+            return str(int(value))
+        return judged(float(value), JUDGED_COLUMNS.get(column, ()))
     return str(value)
 
 

@@ -7,6 +7,8 @@ import math
 from collections.abc import Collection, Iterable
 from typing import Any
 
+import numpy as np
+
 from morphgen.errors import ConfigError
 
 
@@ -42,3 +44,19 @@ def did_you_mean(name: Any, names: Iterable[str]) -> str:
     """``"; did you mean 'x'?"`` naming the closest of ``names`` to ``name``, or "" where none is close."""
     close = difflib.get_close_matches(str(name), list(names), n=1)
     return f"; did you mean {close[0]!r}?" if close else ""
+
+
+RESCORE = "drop or rescore those runs (`morphgen score` rescores damaged rows)"
+
+
+def finite_scores(values: Any, where: str, fix: str = RESCORE) -> np.ndarray:
+    """``values`` as floats; ConfigError naming ``where``, the first bad entry and ``fix`` if any is
+    NaN or infinite (a NaN would make p NaN, read as "not significant", A12 lopsided and a fit perfect)."""
+    out = np.asarray(values, dtype=float)
+    bad = np.flatnonzero(~np.isfinite(out))
+    if len(bad):
+        raise ConfigError(
+            f"{where}: score {float(out.flat[bad[0]])!r} at position {int(bad[0])} is not a finite number "
+            f"({len(bad)} such); {fix}"
+        )
+    return out

@@ -18,7 +18,7 @@ from morphgen import config as cfgmod
 from morphgen import schedules
 from morphgen.core import seeds as seedmod
 from morphgen.core.renames import fingerprinted
-from morphgen.errors import ConfigError, RunDirError
+from morphgen.errors import ConfigError, RunDirError, SimulationError
 from morphgen.evolution.searcher import Searcher
 from morphgen.rollout import EpisodeBatch, backends
 from morphgen.store import CHECKPOINT, TABLE, RunStore, tail_of
@@ -72,7 +72,21 @@ class Trainer:
         shared = rollout.episode_seeds == "shared"
         seeds = seedmod.validation_seeds(rollout.validation_seeds, self.cfg.seed, generation, v, shared)
         res = self.backend.run(self._batch(self._validation_bodies, np.tile(weights, (v, 1)), seeds))
-        return -res.returns, int(res.lengths.sum())
+        return -self._finite(res.returns, generation, self.validation, "validation"), int(res.lengths.sum())
+
+    def _finite(self, returns: np.ndarray, generation: int, points: np.ndarray, what: str) -> np.ndarray:
+        """``returns``, if every one is a number; SimulationError naming the generation and the first
+        body whose episode diverged otherwise (the optimiser would take NaN for a score)."""
+        bad = np.flatnonzero(~np.isfinite(returns))
+        if len(bad):
+            rows = np.atleast_2d(points)  # the validation set's rows, or the population's one body
+            body = self.task.describe(self.task.full(rows[min(bad[0], len(rows) - 1)]))
+            raise SimulationError(
+                f"generation {generation}: {len(bad)} of {len(returns)} {what} episodes returned no number "
+                f"({float(returns[bad[0]])!r}, on the body {body}): the simulation diverged there; narrow the "
+                "ranges that reach such bodies or the settings that make them unstable"
+            )
+        return returns
 
     def step(self) -> dict[str, Any]:
         """Run one generation of Algorithm 1, write its row (and G if it grew), and return the row."""
@@ -104,7 +118,7 @@ class Trainer:
             seeds = seedmod.episode_seeds(self.cfg.seed, seedmod.POPULATION, generation, len(weights), shared)
             res = self.backend.run(self._batch(np.tile(body, (len(weights), 1)), weights, seeds))
             steps += int(res.lengths.sum())
-            return -res.returns
+            return -self._finite(res.returns, generation, morphology, "population")
 
         population, scores = self.optimizer.step(rollouts)
         return population, scores, steps

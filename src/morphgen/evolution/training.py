@@ -44,11 +44,14 @@ class Summary:
     final_f: float
     generalists: int
     steps_per_s: float
+    trained: int | None = None
+    """Generations trained by this call (None: not counted); 0 for a run resumed at its length."""
 
     def line(self) -> str:
+        speed = "nothing left to train" if self.trained == 0 else f"{self.steps_per_s:,.0f} env-steps/s"
         return (
             f"{self.generations} generations: final generalist validation f = {self.final_f:.2f}, "
-            f"generalist set size {self.generalists}, {self.steps_per_s:,.0f} env-steps/s; files in {self.path}"
+            f"generalist set size {self.generalists}, {speed}; files in {self.path}"
         )
 
 
@@ -271,7 +274,7 @@ def _stopped_message(trainer: Trainer | None, store: RunStore, new: bool) -> str
 
 def _loop(trainer: Trainer, progress: bool, lock: RunLock, tracker: tracking.Guarded | None) -> Summary:
     cfg = trainer.cfg
-    total = cfg.generations
+    total, start = cfg.generations, trainer.generation
     steps, wall = 0, 0.0
     bar = tqdm(
         total=total,
@@ -300,4 +303,5 @@ def _loop(trainer: Trainer, progress: bool, lock: RunLock, tracker: tracking.Gua
         float(trainer.generalists.best_f),
         len(trainer.generalists),
         steps / wall if wall else 0.0,
+        trainer.generation - start,
     )

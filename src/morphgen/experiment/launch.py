@@ -7,8 +7,11 @@ import copy
 import ctypes
 import multiprocessing as mp
 import os
+import select
 import signal
 import sys
+import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -47,6 +50,7 @@ from morphgen.store import (
     write_scores,
     write_spec,
 )
+from morphgen.store.lock import alive
 from morphgen.store.scores_file import is_unchecked
 
 Todo = dict[str, tuple[cfgmod.RunConfig, tracking.Tracked | None]]
@@ -147,15 +151,46 @@ def _run_processes() -> mp.context.BaseContext:
     return ctx
 
 
-def _run_process() -> None:
-    """In a run process: end when its parent ends, however it ends (Linux; the parent is the
-    experiment's process or its fork server, which ends with it), leave Ctrl-C to the experiment's
-    process (its own process group), which stops each run once, and end on SIGTERM between runs
-    too as Python ends, releasing what the process holds."""
+ORPHAN_GRACE_S = 60.0
+"""How long a run process whose experiment process died waits for its run to stop at a safe point
+before it ends outright."""
+_TRAINING = threading.Event()
+"""Set in a run process while it trains a run (``_train_one``)."""
+
+
+def _run_process(experiment: int) -> None:
+    """In a run process: stop when the experiment's process ``experiment`` ends, however it ends
+    (``_end_with``), leave Ctrl-C to the experiment's process (its own process group), which stops
+    each run once, and end on SIGTERM between runs too as Python ends, releasing what it holds."""
     with contextlib.suppress(OSError):
-        ctypes.CDLL("libc.so.6").prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        ctypes.CDLL("libc.so.6").prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: a spawned one's parent
     os.setpgrp()
     signal.signal(signal.SIGTERM, _exit)
+    threading.Thread(target=_end_with, args=(experiment,), name="morphgen-experiment-watch", daemon=True).start()
+
+
+def _end_with(pid: int) -> None:
+    """Wait for the process ``pid`` to end, then stop this run process as SIGTERM does (the run
+    checkpoints nothing more and leaves its directory resumable), ending it outright after
+    ``ORPHAN_GRACE_S``. A process forked from the fork server needs this: the server lives while any
+    of its processes holds its pipe, so an experiment killed outright left them training on."""
+    try:
+        fd = os.pidfd_open(pid)
+    except ProcessLookupError:
+        fd = None
+    except (AttributeError, OSError):  # no pidfd here: ask every second
+        while alive(pid):
+            time.sleep(1.0)
+        fd = None
+    if fd is not None:
+        select.select([fd], [], [])
+    os.kill(os.getpid(), signal.SIGTERM)
+    waited = 0.0
+    while _TRAINING.is_set() and waited < ORPHAN_GRACE_S:  # the run stopping: released its lock, closed its workers
+        time.sleep(0.1)
+        waited += 0.1
+    os._exit(128 + signal.SIGTERM)
+
 
 
 def _exit(signum: int, frame: FrameType | None) -> None:
@@ -190,23 +225,27 @@ def _train_one(
         os.environ.update(environment)
     registry.adopt(plugins)
     path = Path(exp) / rel
-    if (path / CHECKPOINT).exists():
-        resume_run(
-            path,
-            placement=placement,
-            generations=config.generations,
-            accept_kernel_change=accept_kernel_change,
-            progress=False,
-            track=track,
-        )
-    else:
-        start_run(
-            cfgmod.derived(config, placement=placement),
-            path,
-            force=(path / CONFIG).exists(),
-            progress=False,
-            track=track,
-        )
+    _TRAINING.set()
+    try:
+        if (path / CHECKPOINT).exists():
+            resume_run(
+                path,
+                placement=placement,
+                generations=config.generations,
+                accept_kernel_change=accept_kernel_change,
+                progress=False,
+                track=track,
+            )
+        else:
+            start_run(
+                cfgmod.derived(config, placement=placement),
+                path,
+                force=(path / CONFIG).exists(),
+                progress=False,
+                track=track,
+            )
+    finally:
+        _TRAINING.clear()
     return rel
 
 
@@ -322,7 +361,9 @@ def _train_locally(exp: Path, todo: Todo, jobs: int, tick: Callable[[], None], a
     ctx = _run_processes()
     pending = list(todo.items())
     running: dict[Future, str] = {}
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_run_process) as pool:
+    with ProcessPoolExecutor(
+        max_workers=jobs, mp_context=ctx, initializer=_run_process, initargs=(os.getpid(),)
+    ) as pool:
         try:
             _keep_busy(pool, pending, running, jobs, exp, tick, accept)
         except BaseException:

@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from morphgen.core.checks import int_at_least, one_of, unit_interval
+from morphgen.core.checks import finite_scores, int_at_least, one_of, unit_interval
+from morphgen.core.numbers import judged
 from morphgen.errors import ConfigError
 from morphgen.schedules import make
 from morphgen.schedules.state import FieldState, later
@@ -120,7 +121,12 @@ class FeatureCurriculum(FieldState):
         """Gather the validation scores ``"auto"`` decides from, and decide once there are enough."""
         if self.first >= 0:
             return
-        self.sums = self.sums + np.asarray(scores, dtype=float)
+        scores = finite_scores(
+            scores,
+            "schedule 'feature-curriculum' (order 'auto'): a validation",
+            "the order is decided from finite validation scores: the task's episodes returned no number",
+        )
+        self.sums = self.sums + scores
         self.seen += 1
         if self.seen >= self.decide_after:
             means = self.sums / self.seen
@@ -153,4 +159,4 @@ class FeatureCurriculum(FieldState):
         if self.fit_q2 is None:
             return "exact"
         poor = " poor" if self.fit_q2 < decomposition.RELIABLE_Q2 else ""
-        return f"Q2 {self.fit_q2:.3f}{poor}"
+        return f"Q2 {judged(self.fit_q2, [decomposition.RELIABLE_Q2], 3)}{poor}"

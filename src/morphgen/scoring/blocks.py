@@ -20,7 +20,8 @@ from morphgen.store import SCORE_KEYS
 
 @dataclass(frozen=True)
 class ScoredRun:
-    """One run as scoring sees it: its key in ``scores.csv``, its directory, its space and training box."""
+    """One run as scoring sees it: its key in ``scores.csv``, its directory, its space, training box
+    and body file (a body-file task is registered from it wherever the run is read back)."""
 
     task: str
     variant: str
@@ -28,16 +29,18 @@ class ScoredRun:
     path: Path
     train_box: dict[str, Any] = field(default_factory=dict, hash=False)
     space: Any = field(default="paper", hash=False)
+    body: dict[str, Any] = field(default_factory=dict, hash=False)
 
     @classmethod
     def of(cls, config: dict[str, Any], variant: str, path: Path) -> ScoredRun:
         """The run whose settings (``config.json``'s or a spec's) are ``config``, under ``variant``."""
-        box, space = config.get("train_box", {}), config.get("space", "paper")
-        return cls(config["task"], variant, config["seed"], path, box, space)
+        box, space, body = config.get("train_box", {}), config.get("space", "paper"), config.get("body") or {}
+        return cls(config["task"], variant, config["seed"], path, box, space, body)
 
     @property
     def task_obj(self) -> tasks.Task:
-        return tasks.spaced(self.task, self.space, self.train_box)
+        settings = {"task": self.task, "space": self.space, "train_box": self.train_box}
+        return tasks.of_run({**settings, "body": self.body} if self.body else settings)
 
     @property
     def key(self) -> tuple[str, str, int]:

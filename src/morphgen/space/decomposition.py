@@ -27,6 +27,8 @@ import numpy as np
 from numpy.polynomial import legendre
 
 from morphgen.core import fixedmath
+from morphgen.core.checks import finite_scores
+from morphgen.core.numbers import judged
 from morphgen.errors import ConfigError
 
 PARTS = ("param1", "param2", "interaction")
@@ -79,9 +81,16 @@ RELIABLE_Q2 = 0.5
 see: its effects are not reliable, and the report withholds them."""
 BOOTSTRAP = 200
 """Residual-bootstrap refits behind each effect's 95% interval."""
+MEASURED_COVERAGE = 0.88
+"""The lowest share of reliable fits whose 95% effect intervals held the analytic Sobol index, over
+every parameter of the known functions of ``benchmarks/interval_coverage.py effects`` (Ishigami at
+256 and 400 points with and without noise, the 4-D G-function at 128 and 256 points; 40 designs
+each): most parameters 0.98-1.00, the lowest Ishigami's x2 with noise at 256 points."""
 MAX_TERMS = 300
 """The largest basis tried: fitting costs grow with its square, and 300 terms already resolve the
 Ishigami function's effects to 0.003."""
+MAX_DEGREE = 20
+"""The highest total degree tried (where the term budget allows): Ishigami's effects need 9 to 10."""
 Q_NORMS = (1.0, 0.75, 0.5)
 """Hyperbolic truncations tried at each degree (1: the full total-degree basis; smaller keeps fewer
 interactions, so high degrees fit in few points: Blatman & Sudret 2011)."""
@@ -94,7 +103,7 @@ def effects(morphologies: np.ndarray, values: np.ndarray, low: Any = None, high:
     points' own range) with its leave-one-out ``q2``, ``degree``, ``terms``, the ``unexplained`` share
     and whether it is ``reliable`` (q2 >= ``RELIABLE_Q2``). All zero if ``values`` is constant."""
     points = np.asarray(morphologies, dtype=float)
-    values = np.asarray(values, dtype=float)
+    values = finite_scores(values, "effects", "a fit to them would be meaningless: score those morphologies again")
     d = points.shape[1]
     if is_full_grid(points):
         return _without_fit(*_grid_effects(points, values), np.full((d, 2), np.nan), GRID_ESTIMATOR)
@@ -204,12 +213,12 @@ class Chaos:
         refits of the fitted values plus resampled leave-one-out residuals, seeded, CPU-independent)."""
         main, total, unexplained = (x[..., 0] if np.ndim(x) else x for x in self.shares(self.coef[:, None]))
         bmain, btotal, _ = self.shares(self._bootstrap())
-        q = f"{self.q2:.2f}"
+        q = judged(self.q2, [RELIABLE_Q2])
         return {
             "main": main,
             "total": total,
-            "main_ci": _interval(bmain, main),
-            "total_ci": _interval(btotal, total),
+            "main_ci": _interval(bmain, main, float(unexplained)),
+            "total_ci": _interval(btotal, total, float(unexplained)),
             "estimator": f"degree-{self.degree} Legendre chaos, {len(self.indices) + 1} terms, "
             f"least squares on {self.n} points (leave-one-out Q2 {q})",
             "q2": self.q2,
@@ -227,43 +236,45 @@ class Chaos:
         return self.coef[:, None] + fixedmath.matmul(self.solver, self.loo[picks])
 
 
-def _interval(draws: np.ndarray, estimate: np.ndarray) -> np.ndarray:
-    """Per row of ``draws``: its 2.5% and 97.5% percentiles, widened to hold ``estimate``. A share is a
-    sum of squared coefficients, whose bootstrap lies above it on average (the square of a noisy
-    coefficient), so near 0 every draw can exceed the estimate: the interval then starts at it."""
+def _interval(draws: np.ndarray, estimate: np.ndarray, unexplained: float) -> np.ndarray:
+    """Per row of ``draws`` (bootstrap shares) a 95% interval for the share the parameter truly takes.
+
+    Two errors are in a fitted share, and the interval holds both. Sampling error: the basic
+    bootstrap interval (the percentiles reflected about ``estimate``), since a share is a sum of
+    squared coefficients whose bootstrap lies above it (the square of a noisy coefficient), so the
+    plain percentiles sit too high and never reach 0 for an inert parameter. What the basis misses:
+    the variance no term holds (``unexplained``) may belong to any parameter, so the upper end is
+    raised by it. Clipped to [0, 1] and widened to hold ``estimate``; its measured coverage is in
+    ``benchmarks/interval_coverage.py`` and docs/reports.md."""
     low, high = np.percentile(draws, [2.5, 97.5], axis=1)
+    low, high = 2 * estimate - high, 2 * estimate - low + unexplained
+    low, high = np.clip(low, 0.0, 1.0), np.clip(high, 0.0, 1.0)
     return np.stack([np.minimum(low, estimate), np.maximum(high, estimate)], axis=1)
 
 
 def chaos(points: np.ndarray, values: np.ndarray, low: np.ndarray, high: np.ndarray) -> Chaos:
-    """The chaos whose basis (total degree and hyperbolic truncation ``Q_NORMS``, at most half as many
-    terms as points and ``MAX_TERMS``) has the smallest corrected leave-one-out error (Blatman &
-    Sudret 2011), degrees tried upwards until two in a row do no better. The same bits on every CPU."""
+    """The chaos whose basis (total degree up to ``MAX_DEGREE`` and hyperbolic truncation ``Q_NORMS``,
+    at most half as many terms as points and ``MAX_TERMS``) has the smallest corrected leave-one-out
+    error (Blatman & Sudret 2011). Every degree that fits the budget is tried: an oscillating
+    response (the Ishigami function) fits worse at degrees 2 and 3 than at 1 and far better from 4
+    on, so stopping at the first degrees that do no better keeps a line. The same bits on every CPU."""
     points, values = np.asarray(points, dtype=float), np.asarray(values, dtype=float)
     n, d = points.shape
-    best: Chaos | None = None
-    best_error, worse = float("inf"), 0
+    best, best_error = _fit(points, values, low, high, ())
     seen: set[tuple[tuple[int, ...], ...]] = set()
-    degree = 1
-    while worse < 2:
-        tried = False
-        degree_best = float("inf")
-        for q in Q_NORMS:
-            indices = _indices(d, degree, q)
-            if indices in seen or len(indices) + 1 > _most_terms(n):
+    norms = list(Q_NORMS)  # a truncation over the budget at one degree is over it at every higher one
+    for degree in range(1, MAX_DEGREE + 1):
+        bases = {q: _indices(d, degree, q) for q in norms}
+        norms = [q for q in norms if len(bases[q]) + 1 <= _most_terms(n)]
+        if not norms:
+            break
+        for indices in (bases[q] for q in norms):
+            if indices in seen:
                 continue
             seen.add(indices)
-            tried = True
             fit, error = _fit(points, values, low, high, indices)
-            degree_best = min(degree_best, error)
             if error < best_error:
                 best, best_error = fit, error
-        if not tried and all(len(_indices(d, degree, q)) + 1 > _most_terms(n) for q in Q_NORMS):
-            break
-        worse = 0 if degree_best <= best_error else worse + 1
-        degree += 1
-    if best is None:
-        best, _ = _fit(points, values, low, high, ())
     return best
 
 

@@ -38,7 +38,7 @@ SPACE_SETTINGS = ("design", "design_seed", "set_size")
 MAX_SET_SIZE = 100_000
 """The most morphologies a scored set may hold (each is an episode per run and per scoring episode)."""
 
-_DECIMALS = 10
+DECIMALS = 10
 
 
 @dataclass(frozen=True)
@@ -216,7 +216,18 @@ class Space:
                 f"space.set_size must be at most {MAX_SET_SIZE:,} morphologies, got {settings['set_size']:,}"
             )
         ordered = tuple(n for n in names if n in varied)
-        return dataclasses.replace(self, params=tuple(params), names=ordered, **settings)
+        return dataclasses.replace(self, params=tuple(params), names=ordered, **settings)._with_test_room("space")
+
+    def _with_test_room(self, where: str) -> Space:
+        """This space, if its training box leaves some of the outer box to test on; ConfigError
+        naming ``where`` otherwise (a test set of no morphology would score generalization on nothing)."""
+        if all(p.train == p.outer for p in self.varied):
+            shown = ", ".join(f"{p.name} {list(p.outer)}" for p in self.varied)
+            raise ConfigError(
+                f"{where}: the training box is the whole outer box ({shown}), so no morphology is left to "
+                "test generalization on; narrow a training range or widen an outer one"
+            )
+        return self
 
     def _space_param(self, key: str, table: Any) -> Param:
         if not isinstance(table, Mapping):
@@ -242,7 +253,7 @@ class Space:
                 f"space.{key}.step must be a number in (0, {ohi - olo:g}] (the outer range), got {step!r}"
             )
         for which in ("outer", "train"):
-            _check_steps(f"space.{key}.{which}", bounds[which], float(step), f"space.{key}.step", p.limits)
+            check_steps(f"space.{key}.{which}", bounds[which], float(step), f"space.{key}.step", p.limits)
         return dataclasses.replace(p, train=bounds["train"], outer=bounds["outer"], step=float(step))
 
     def space_table(self) -> dict[str, Any]:
@@ -255,6 +266,10 @@ class Space:
     def _check(self, index: int, value: object) -> float:
         p = self.params[index]
         lo, hi = p.limits
+        if isinstance(value, bool):
+            raise ConfigError(
+                f"morphology parameter {p.name!r} must be a number in [{lo}, {hi}] {p.unit}, got {value!r}"
+            )
         try:
             v = float(value)  # type: ignore[arg-type]
         except (TypeError, ValueError):
@@ -279,9 +294,15 @@ class Space:
                 )
             i = self.all_names.index(key)
             train = self._range(i, f"train_box.{key}", list(bounds))
-            _check_steps(f"train_box.{key}", train, params[i].step, f"space.{key}.step", params[i].limits)
+            outer = params[i].outer
+            if train[0] < outer[0] or train[1] > outer[1]:
+                raise ConfigError(
+                    f"train_box.{key} {list(train)} must lie inside the outer range {list(outer)} of {key} (the "
+                    f"test set is the outer range minus the training box); narrow it or widen space.{key}.outer"
+                )
+            check_steps(f"train_box.{key}", train, params[i].step, f"space.{key}.step", params[i].limits)
             params[i] = dataclasses.replace(params[i], train=train)
-        return dataclasses.replace(self, params=tuple(params))
+        return dataclasses.replace(self, params=tuple(params))._with_test_room("train_box")
 
     def _range(self, index: int, where: str, pair: Any) -> tuple[float, float]:
         """``pair`` as a range (low, high) of parameter ``index``; ConfigError naming ``where`` otherwise."""
@@ -333,7 +354,7 @@ class Space:
 
     def _design(self, which: str, n: int, low: np.ndarray, high: np.ndarray, hole: Any = None) -> np.ndarray:
         points = designs.draw(self.design, n, low, high, (self.design_seed, designs.STREAMS.index(which)), hole)
-        return np.round(points, _DECIMALS)
+        return np.round(points, DECIMALS)
 
     def set_quality(self) -> list[dict[str, Any]]:
         """Per set (validation, train, test): how it is made (``grid`` or the design), its size, and
@@ -417,7 +438,7 @@ class Space:
         if not self.is_full_grid("validation"):
             return self._design("validation", VALIDATION_BUDGET, self.train_low, self.train_high)
         n = self.validation_points
-        return _grid([np.round(np.linspace(p.train[0], p.train[1], n), _DECIMALS) for p in self.varied])
+        return _grid([np.round(np.linspace(p.train[0], p.train[1], n), DECIMALS) for p in self.varied])
 
 
 def _is_number(value: object) -> bool:
@@ -429,7 +450,7 @@ def _did_you_mean(key: str, names: Sequence[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def _check_steps(
+def check_steps(
     where: str, bounds: tuple[float, float], step: float, step_key: str, limits: tuple[float, float]
 ) -> None:
     """ConfigError unless ``step`` divides the range ``bounds``: a grid stepped from its low end
@@ -437,7 +458,7 @@ def _check_steps(
     lo, hi = bounds
     steps = (hi - lo) / step
     if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-        ends = [round(lo + k * step, _DECIMALS) for k in (math.floor(steps), math.ceil(steps))]
+        ends = [round(lo + k * step, DECIMALS) for k in (math.floor(steps), math.ceil(steps))]
         fits = [f"[{lo:g}, {end:g}]" for end in ends if lo < end <= limits[1]]
         example = f" (e.g. {' or '.join(fits)})" if fits else ""
         raise ConfigError(
@@ -449,7 +470,7 @@ def _check_steps(
 def _stepped(bounds: tuple[float, float], step: float) -> np.ndarray:
     lo, hi = bounds
     n = round((hi - lo) / step) + 1
-    return np.round(lo + step * np.arange(n), _DECIMALS)
+    return np.round(lo + step * np.arange(n), DECIMALS)
 
 
 def _grid_size(axes: list[np.ndarray]) -> int:

@@ -126,6 +126,8 @@ class Task:
                     f"env.{key}: unknown setting for task {self.name!r}; allowed: {', '.join(sorted(defaults))}"
                 )
             _check_like(f"env.{key}", value, defaults[key])
+            if key in ENV_RULES:
+                ENV_RULES[key](f"env.{key}", value, self.name)
 
     def make_env(self, morphology: Morphology = None, **env_kwargs: object) -> object:
         """The unwrapped environment at this morphology (no time limit, no checker wrappers)."""
@@ -141,6 +143,30 @@ _SPACE_NAMES = frozenset(
 MAX_ENV_NUMBER = 1e6
 """The largest size of a numeric environment setting (a weight, a scale, a count): beyond it the
 rewards overflow or the episode never ends."""
+
+
+MAX_FRAME_SKIP = 100
+"""The most physics steps per control step (gymnasium's MuJoCo tasks take 4 or 5): far more makes a
+5-step episode take hours."""
+
+
+def _frame_skip(name: str, value: Any, task: str) -> None:
+    if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= MAX_FRAME_SKIP:
+        raise ConfigError(
+            f"{name} must be an integer in [1, {MAX_FRAME_SKIP}] (physics steps per control step; gymnasium's "
+            f"are 4 or 5), got {value!r}"
+        )
+
+
+def _xml_file(name: str, value: Any, task: str) -> None:
+    raise ConfigError(
+        f"{name}: task {task!r} edits its own model, so another model file cannot stand in for it; for your "
+        "own MJCF write a body file that names it (xml = ..., docs/bodies.md)"
+    )
+
+
+ENV_RULES: dict[str, Callable[[str, Any, str], None]] = {"frame_skip": _frame_skip, "xml_file": _xml_file}
+"""Environment settings whose allowed values the type of their default does not say, by key."""
 
 
 RENDERERS = ("opengl", "pygame")

@@ -25,6 +25,8 @@ import dataclasses
 import functools
 import hashlib
 import inspect
+import itertools
+import math
 import re
 import tomllib
 import warnings
@@ -43,6 +45,8 @@ from gymnasium.envs.registration import load_env_creator
 from morphgen import tasks
 from morphgen.core.checks import did_you_mean
 from morphgen.errors import ConfigError, PluginError
+from morphgen.space.space import DECIMALS, check_steps
+from morphgen.store.layout import CONFIG, SPEC
 from morphgen.tasks.base import Morphology, Param, Task
 from morphgen.tasks.mujoco_model import (
     MorphologyModelMixin,
@@ -63,12 +67,20 @@ CHANGES: dict[str, tuple[str, ...]] = {
 cylinders), its radius (spheres, capsules, cylinders), its mass (its density where the model gives
 none), its sliding friction; a body's mass (every geom's of it); a joint's range (both ends) or
 damping; an actuator's gear."""
+KINDS = {
+    kind: (f"{'an' if kind[0] in 'aeiou' else 'a'} {kind}", "bodies" if kind == "body" else f"{kind}s")
+    for kind in CHANGES
+}
+"""Each kind of element in words: one of it, and several."""
 LENGTHS = (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER)
 RADII = (mujoco.mjtGeom.mjGEOM_SPHERE, *LENGTHS)
 TOP_KEYS = ("name", "gymnasium", "xml", "space", "params")
 PARAM_KEYS = (*CHANGES, "change", "default", "range", "outer", "step")
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 WORLD = world_params(unit="x the model's")
+FACTORS = (0.01, 100.0)
+"""The factors a body file's parameter may take (its default, range, outer range and every body
+scored): beyond, a model's numbers are too far from those its simulation was written for."""
 
 
 @dataclass(frozen=True)
@@ -116,15 +128,45 @@ def register(path: str | Path) -> tuple[str, str]:
             raise ConfigError(
                 f"{path}: name = {task.name!r} is taken (by task {task.name!r}, {other}); give the body another name"
             )
+        if Path(other).resolve() == path:
+            raise PluginError(
+                f"{path} changed since the body {task.name!r} was read from it (its digest was {theirs[:12]}, now "
+                f"{sha[:12]}): a changed body is another body; restore it, or give it another name"
+            )
+        if not _is_kept_copy(Path(other)):
+            raise PluginError(
+                f"two body files are named {task.name!r}: {other} and {path}, with other contents; give one of "
+                "them another name"
+            )
+        changed = ", ".join(str(f) for f in _changed(path, Path(other)))
         raise PluginError(
-            f"{path}: the body {task.name!r} is already read from {other} with other contents (digest "
-            f"{theirs[:12]}, this file's {sha[:12]}): a body file changed since a run or experiment was made "
-            "with it is another body; restore it, or give it another name"
+            f"{path}: {changed or 'it'} changed since the body {task.name!r} was kept in {Path(other).parent} "
+            "(the copy its runs were made with): a changed body is another body; restore it, or give it another name"
         )
     tasks.register(task.name, f"{path}#{sha}")
     if task.env_id not in gym.registry:  # gym.make(task.env_id) as for the built-ins
         gym.register(id=task.env_id, entry_point=task.env_factory, max_episode_steps=tasks.MAX_EPISODE_STEPS)
     return task.name, sha
+
+
+def _is_kept_copy(path: Path) -> bool:
+    """Whether ``path`` is a run's or an experiment's own copy of a body file (under their ``body/``)."""
+    return any((folder / CONFIG).is_file() or (folder / SPEC).is_file() for folder in path.resolve().parents)
+
+
+def _changed(path: Path, kept: Path) -> list[Path]:
+    """The files of body file ``path`` (the TOML, then the MJCF it names) that differ from those of
+    its kept copy ``kept``."""
+    pairs = itertools.zip_longest(files_of(path), files_of(kept))
+    return [
+        mine
+        for mine, theirs in pairs
+        if mine is not None and (theirs is None or _read_bytes(mine) != _read_bytes(theirs))
+    ]
+
+
+def _read_bytes(path: Path) -> bytes | None:
+    return path.read_bytes() if path.is_file() else None
 
 
 def from_entry(entry: str) -> Task:
@@ -156,14 +198,20 @@ def resolved(data: dict[str, Any]) -> dict[str, Any]:
         return {**data, "task": name, "body": {"file": str(path), "sha256": sha}}
     if body:
         if not isinstance(body, dict) or not isinstance(body.get("file"), str) or "sha256" not in body:
-            raise ConfigError(f"body must be a table with file and sha256, got {body!r}")
+            raise ConfigError(
+                "body is what a run records of its body file, not a setting: give the body file as the task "
+                '(--task bodies/NAME.toml, task = "bodies/NAME.toml")'
+            )
         path = Path(body["file"])
         if not path.is_file():
             raise ConfigError(f"body.file {path} not found (the body file this run was made with)")
         if digest(path) != body["sha256"]:
-            raise ConfigError(
-                f"body file {path} is not the body this run was made with (its digest differs from "
-                f"body.sha256 {body['sha256'][:12]}...): a run keeps the body it started with"
+            files = files_of(path)
+            them = "it" if len(files) == 1 else "them"
+            raise PluginError(
+                f"{' or '.join(str(f) for f in files)} changed since the run or experiment keeping {them} was made "
+                f"(the digest is no longer body.sha256 {body['sha256'][:12]}...): a run keeps the body it started "
+                f"with; restore {them}"
             )
         name, _ = register(path)
         if data.get("task", name) != name:
@@ -184,7 +232,7 @@ def _task(path: Path, raw: dict[str, Any]) -> Task:
     _refuse_unknown(where, raw, TOP_KEYS, "")
     name = raw.get("name")
     if not isinstance(name, str) or not NAME.fullmatch(name):
-        raise ConfigError(f"{where}: name must be a word of letters, digits, '_', '-' or '.', got {name!r}")
+        raise ConfigError(f"{where}: name must be a word of ASCII letters, digits, '_', '-' or '.', got {name!r}")
     env_cls, env_kwargs = _environment(where, raw.get("gymnasium"))
     xml = _model_file(where, path, raw.get("xml"), env_cls, env_kwargs)
     try:
@@ -198,6 +246,12 @@ def _task(path: Path, raw: dict[str, Any]) -> Task:
     params, edits = [], []
     for pname, table in params_raw.items():
         param, edit = _param(where, pname, table, spec)
+        twin = next((e for e in edits if (e.kind, e.element, e.change) == (edit.kind, edit.element, edit.change)), None)
+        if twin is not None:
+            raise ConfigError(
+                f"{where}: params.{pname} changes the {edit.change} of {edit.kind} {edit.element!r}, as params."
+                f"{twin.param} does: their factors would compound; one parameter per change of an element"
+            )
         params.append(param)
         edits.append(edit)
     params += WORLD
@@ -265,7 +319,7 @@ def _param(where: str, pname: str, table: Any, spec: mujoco.MjSpec) -> tuple[Par
     if not isinstance(table, dict):
         raise ConfigError(f"{at} must be a table, got {table!r}")
     if not NAME.fullmatch(pname):
-        raise ConfigError(f"{at}: a parameter name is a word of letters, digits, '_', '-' or '.'")
+        raise ConfigError(f"{at}: a parameter name is a word of ASCII letters, digits, '_', '-' or '.'")
     if pname in {p.name for p in WORLD}:
         raise ConfigError(
             f"{at}: {pname} is the world parameter every body has (a factor of every geom's); pick another name"
@@ -278,7 +332,7 @@ def _param(where: str, pname: str, table: Any, spec: mujoco.MjSpec) -> tuple[Par
     element = _element(at, kind, table[kind], spec)
     change = table.get("change")
     if change not in CHANGES[kind]:
-        raise ConfigError(f"{at}.change must be one of {', '.join(CHANGES[kind])} for a {kind}, got {change!r}")
+        raise ConfigError(f"{at}.change must be one of {', '.join(CHANGES[kind])} for {KINDS[kind][0]}, got {change!r}")
     if kind == "geom":
         geom_type = spec.geom(element).type
         allowed = {"length": LENGTHS, "radius": RADII}.get(change)
@@ -291,13 +345,27 @@ def _param(where: str, pname: str, table: Any, spec: mujoco.MjSpec) -> tuple[Par
     default = _factor(f"{at}.default", table.get("default", 1.0), change)
     train = _bounds(f"{at}.range", table.get("range"), change)
     width = train[1] - train[0]
-    outer = _bounds(f"{at}.outer", table["outer"], change) if "outer" in table else (train[0] / 2, train[1] + width / 2)
+    step = table.get("step", round(width / 5, DECIMALS))
+    if not isinstance(step, int | float) or isinstance(step, bool) or not 0 < step <= width:
+        raise ConfigError(f"{at}.step must be a number in (0, {width:g}] (the range's width), got {step!r}")
+    step = float(step)
+    check_steps(f"{at}.range", train, step, f"params.{pname}.step", FACTORS)
+    outer = _bounds(f"{at}.outer", table["outer"], change) if "outer" in table else _default_outer(train, step)
     if not outer[0] <= train[0] < train[1] <= outer[1]:
         raise ConfigError(f"{at}.outer {list(outer)} must contain range {list(train)}")
-    step = _factor(f"{at}.step", table.get("step", width / 5), "step")
-    limits = (min(outer[0], default) / 2, max(outer[1], default) * 2)
-    param = Param(pname, default, "x the model's", train, outer, step, limits)
+    check_steps(f"{at}.outer", outer, step, f"params.{pname}.step", FACTORS)
+    param = Param(pname, default, "x the model's", train, outer, step, FACTORS)
     return param, Edit(pname, kind, element, change)
+
+
+def _default_outer(train: tuple[float, float], step: float) -> tuple[float, float]:
+    """The outer range a body file leaves out: half the range wider on each side, rounded up to
+    whole steps (so its grid ends on its edges), the low side stopping at the last step above
+    ``FACTORS``' low end."""
+    (lo, hi), k = train, math.ceil(round((train[1] - train[0]) / step, 6) / 2)
+    below = next(j for j in range(k, -1, -1) if lo - j * step >= FACTORS[0])
+    above = next(j for j in range(k, -1, -1) if hi + j * step <= FACTORS[1])
+    return round(lo - below * step, DECIMALS), round(hi + above * step, DECIMALS)
 
 
 def _element(at: str, kind: str, name: Any, spec: mujoco.MjSpec) -> str:
@@ -310,7 +378,7 @@ def _element(at: str, kind: str, name: Any, spec: mujoco.MjSpec) -> str:
     if isinstance(name, str) and name in names:
         return name
     hint = did_you_mean(name, names)
-    raise ConfigError(f"{at}.{kind}: the model has no {kind} {name!r}{hint} (its {kind}s: {', '.join(names)})")
+    raise ConfigError(f"{at}.{kind}: the model has no {kind} {name!r}{hint} (its {KINDS[kind][1]}: {', '.join(names)})")
 
 
 def _factor(at: str, value: Any, change: str) -> float:
@@ -320,6 +388,11 @@ def _factor(at: str, value: Any, change: str) -> float:
         sized = change in ("length", "radius", "mass", "density")
         what = f"makes the {change} zero or negative" if sized else "is not positive"
         raise ConfigError(f"{at} {value!r} {what}: every factor must be > 0")
+    if not FACTORS[0] <= value <= FACTORS[1]:
+        raise ConfigError(
+            f"{at} {value!r} is outside [{FACTORS[0]:g}, {FACTORS[1]:g}]: a body file's factors keep a body "
+            "within a hundredth and a hundred times the model's own value, which its simulation can still step"
+        )
     return float(value)
 
 

@@ -46,7 +46,7 @@ class MorphHopper(MorphologyModelMixin, HopperEnv):
         for root in ("rootx", "rootz"):
             spec.joint(root).pos[2] += drop
         tall = START0 - drop + 2 * (m["torso"] - TORSO0)
-        spec.camera("track").pos *= max(tall, 0.5) / (START0 + TORSO0)  # films it whole
+        spec.camera("track").pos *= max(tall, 0.5) / START0  # films it whole; gymnasium's camera at the default
         apply_world(spec, m)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import socket
 import tempfile
 import time
 from collections.abc import Iterator, Mapping
@@ -20,6 +21,13 @@ from morphgen.tracking import RunInfo, Settings
 
 DEFAULT_STORE = "mlruns"
 """The file store's directory, under the working directory, when nothing else names one."""
+
+REACH_S = 5.0
+"""How long a tracking server has to accept a connection before the run goes on untracked (MLflow's
+own client retries for minutes before it gives up)."""
+HTTP_SETTINGS = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2", "MLFLOW_HTTP_REQUEST_TIMEOUT": "20"}
+"""MLflow's request settings where the user set none: a server that goes away mid-run costs seconds
+per call, not minutes."""
 
 RUN_KEY = "morphgen.run_key"
 """The tag that finds a run directory's MLflow run again on resume: a hash of its absolute path."""
@@ -49,13 +57,30 @@ def _one_at_a_time(uri: str) -> Iterator[None]:
         yield
 
 
+def check_reachable(uri: str) -> None:
+    """ConnectionError naming the server if an http(s) tracking URI accepts no connection within
+    ``REACH_S`` seconds (said once, the run going on untracked); nothing for other stores."""
+    parsed = urlparse(uri)
+    if parsed.scheme not in ("http", "https") or not parsed.hostname:
+        return
+    port = parsed.port or (443 if parsed.scheme == "https" else 80)
+    try:
+        socket.create_connection((parsed.hostname, port), timeout=REACH_S).close()
+    except OSError as exc:
+        raise ConnectionError(
+            f"the MLflow tracking server {uri} does not answer ({exc.strerror or exc}) within {REACH_S:g} s"
+        ) from None
+
+
 def run_key(path: Path) -> str:
     return hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:32]
 
 
 class MlflowTracker:
     """One morphgen run as one MLflow run; a resumed run directory (``start`` > 0) continues its
-    newest MLflow run, where it has one."""
+    newest MLflow run, where it has one, logging only the generations that run has not logged yet:
+    MLflow keeps every point of a metric's history, so a run resumed from a checkpoint behind its
+    last logged generation would log those generations twice (a resumed run repeats them exactly)."""
 
     holds_files = True
 
@@ -63,6 +88,9 @@ class MlflowTracker:
         from mlflow.tracking import MlflowClient
 
         uri = store_uri(settings.uri)
+        check_reachable(uri)
+        for key, value in HTTP_SETTINGS.items():
+            os.environ.setdefault(key, value)
         with _one_at_a_time(uri):
             self.client = MlflowClient(tracking_uri=uri)
             found = self.client.get_experiment_by_name(run.group)
@@ -79,9 +107,13 @@ class MlflowTracker:
             earlier = self.client.search_runs(
                 [experiment], filter_string=f"tags.`{RUN_KEY}` = '{key}'", max_results=1, order_by=["start_time DESC"]
             )
+        self.logged: dict[str, int] = {}  # each metric's newest step in the MLflow run
         if earlier:
             self.run_id = earlier[0].info.run_id
             self.client.update_run(self.run_id, status="RUNNING")
+            for key in self.client.get_run(self.run_id).data.metrics:
+                steps = [point.step for point in self.client.get_metric_history(self.run_id, key)]
+                self.logged[key] = max(steps, default=-1)
         else:
             tags = {**run.tags, RUN_KEY: key, "morphgen.run_dir": str(run.path.resolve())}
             self.run_id = self.client.create_run(experiment, run_name=run.name, tags=tags).info.run_id
@@ -98,7 +130,9 @@ class MlflowTracker:
         from mlflow.entities import Metric
 
         now = int(time.time() * 1000)
-        self.client.log_batch(self.run_id, metrics=[Metric(k, v, now, generation) for k, v in metrics.items()])
+        new = [Metric(k, v, now, generation) for k, v in metrics.items() if generation > self.logged.get(k, -1)]
+        if new:
+            self.client.log_batch(self.run_id, metrics=new)
 
     def attach(self, path: Path) -> None:
         if path.is_dir():
