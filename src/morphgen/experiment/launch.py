@@ -192,7 +192,6 @@ def _end_with(pid: int) -> None:
     os._exit(128 + signal.SIGTERM)
 
 
-
 def _exit(signum: int, frame: FrameType | None) -> None:
     # Killed outright, a process leaves its named semaphores (tqdm's lock, a queue's) to the
     # resource tracker, which then warns on the experiment's stderr.
