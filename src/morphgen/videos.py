@@ -30,6 +30,16 @@ from morphgen.store import SCORES, SPEC, load_run, read_scores, read_spec, run_p
 
 FORMATS = (".gif", ".mp4")
 TILE = (320, 240)  # width, height of one morphology's picture
+FILM_FRAME = (150, 200)
+"""Width, height of one frame of a filmstrip: taller than wide, as a standing body is."""
+FILM_RENDER = {"opengl": (640, 480), "pygame": (600, 400)}
+"""The picture a filmstrip's frame is cut from, by the task's renderer (bipedal's is gymnasium's own size)."""
+FILM_FILL = 0.8
+"""The share of a frame's height (or width) the body's bounding box takes in a filmstrip."""
+FILM_BAND = 22
+"""Pixels above each row of a filmstrip for its label."""
+ABBREVIATIONS = (("_right", "_r"), ("_left", "_l"), ("terrain_roughness", "roughness"))
+"""How a filmstrip's label shortens a parameter's name."""
 
 
 def choose_gl() -> str:
@@ -52,11 +62,14 @@ def choose_gl() -> str:
 
 @dataclass
 class Clip:
-    """What was rendered: the frames and, per morphology, its return and episode length."""
+    """What was rendered: the frames and, per morphology, its return and episode length; with
+    ``boxes``, where the first morphology's body is in each frame (``robot_box``; None where its
+    environment cannot say)."""
 
     frames: list[np.ndarray]
     returns: list[float]
     lengths: list[int]
+    boxes: list[tuple[float, float, float, float] | None] | None = None
 
 
 def _plan(config: cfgmod.RunConfig | dict[str, Any]) -> cfgmod.RunConfig:
@@ -96,9 +109,11 @@ def rollout_frames(
     seeds: Sequence[int],
     steps: int | None = None,
     size: tuple[int, int] = TILE,
+    labelled: bool = True,
 ) -> Clip:
     """Run one episode per morphology (a point of the run's space) exactly as the run did, keeping a
-    tiled, labelled frame per step."""
+    tiled frame per step, labelled with the body, return and step (``labelled``) or bare, with
+    where the first body is in it (``Clip.boxes``)."""
     from PIL import Image, ImageDraw
 
     plan = _plan(config)
@@ -113,7 +128,7 @@ def rollout_frames(
         returns = [0.0] * len(envs)
         lengths = [0] * len(envs)
         last: list[Image.Image | None] = [None] * len(envs)
-        frames = []
+        frames, boxes = [], []
         for t in range(1, cap + 1):
             if all(lengths):
                 break
@@ -125,11 +140,14 @@ def rollout_frames(
                 returns[k] += reward
                 if terminated or truncated or t == cap:
                     lengths[k] = t
-                picture = Image.fromarray(np.ascontiguousarray(env.render())).convert("RGB").resize(size)
-                label = task.describe(bodies[k])
-                draw = ImageDraw.Draw(picture)
-                draw.rectangle((0, 0, size[0], 26), fill=(255, 255, 255))
-                draw.text((4, 2), f"{label}\nreturn {returns[k]:.2f} (step {t})", fill=(0, 0, 0))
+                drawn = Image.fromarray(np.ascontiguousarray(env.render())).convert("RGB")
+                if k == 0:
+                    boxes.append(_scaled(getattr(env, "robot_box", lambda: None)(), drawn.size, size))
+                picture = drawn.resize(size)
+                if labelled:
+                    draw = ImageDraw.Draw(picture)
+                    draw.rectangle((0, 0, size[0], 26), fill=(255, 255, 255))
+                    draw.text((4, 2), f"{task.describe(bodies[k])}\nreturn {returns[k]:.2f} (step {t})", fill=(0, 0, 0))
                 last[k] = picture
             strip = Image.new("RGB", (size[0] * len(envs), size[1]), "white")
             for k, picture in enumerate(last):
@@ -138,7 +156,15 @@ def rollout_frames(
     finally:
         for env in envs:
             env.close()
-    return Clip(frames, returns, lengths)
+    return Clip(frames, returns, lengths, boxes)
+
+
+def _scaled(box: tuple[float, float, float, float] | None, drawn: tuple[int, int], size: tuple[int, int]):
+    """``box`` (pixels of a picture ``drawn`` big) in a picture resized to ``size``."""
+    if box is None:
+        return None
+    sx, sy = size[0] / drawn[0], size[1] / drawn[1]
+    return box[0] * sx, box[1] * sy, box[2] * sx, box[3] * sy
 
 
 def filming_env(task: tasks.Task, morphology: np.ndarray, size: tuple[int, int], settings: dict) -> Any:
@@ -314,21 +340,89 @@ def _score_row(run: Path, task: tasks.Task, row: int) -> tuple[list[np.ndarray],
 
 
 def filmstrip(
-    run: str | Path, morphologies: Sequence[np.ndarray], out: str | Path, frames: int = 6, steps: int = 120
+    run: str | Path,
+    morphologies: Sequence[np.ndarray],
+    out: str | Path,
+    frames: int = 6,
+    steps: int = 120,
+    labels: Sequence[str] | None = None,
 ) -> Path:
     """A still: ``frames`` evenly spaced moments of the final generalist's first ``steps`` steps on each
-    morphology, one row each."""
-    from PIL import Image
+    morphology, one row each. Each frame is cut around the body so that it takes ``FILM_FILL`` of the
+    frame, at one scale along a row (a body that falls is seen falling); each row's label
+    (``labels``, default ``film_label``) stands in a band above it in a font fitted to the row, and
+    each frame says its step."""
+    from PIL import Image, ImageDraw
 
     loaded = load_run(run)
     plan = cfgmod.of_run(loaded.config)
+    task = plan.spaced
     generation, _, weights = loaded.generalists[-1]
-    rows = []
-    for m in morphologies:
-        clip = rollout_frames(plan, weights, [m], [episode_seed(plan, generation, m)], steps, size=(200, 150))
+    labels = list(labels) if labels is not None else [film_label(task, m) for m in morphologies]
+    width, height = FILM_FRAME[0] * frames, FILM_FRAME[1]
+    strip = Image.new("RGB", (width, (FILM_BAND + height) * len(morphologies)), "white")
+    draw = ImageDraw.Draw(strip)
+    for row, (m, label) in enumerate(zip(morphologies, labels, strict=True)):
+        seed = episode_seed(plan, generation, m)
+        size = FILM_RENDER[task.renderer]
+        clip = rollout_frames(plan, weights, [m], [seed], steps, size=size, labelled=False)
         picks = np.linspace(0, len(clip.frames) - 1, frames).round().astype(int)
-        rows.append(np.concatenate([clip.frames[i] for i in picks], axis=1))
+        boxes = [clip.boxes[i] for i in picks] if clip.boxes else [None] * frames
+        scale = _film_scale([b for b in boxes if b is not None], size)
+        top = row * (FILM_BAND + height)
+        _write_fitted(draw, (4, top + 2, width - 4, top + FILM_BAND - 2), label)
+        for n, i in enumerate(picks):
+            strip.paste(_framed(Image.fromarray(clip.frames[i]), boxes[n], scale), (n * FILM_FRAME[0], top + FILM_BAND))
+            area = (n * FILM_FRAME[0] + 3, top + FILM_BAND + 2, (n + 1) * FILM_FRAME[0] - 3, top + FILM_BAND + 14)
+            _write_fitted(draw, area, f"step {i + 1}", box=True)
     buf = io.BytesIO()
-    Image.fromarray(np.concatenate(rows, axis=0)).save(buf, format="PNG")
+    strip.save(buf, format="PNG")
     write_atomic(Path(out), buf.getvalue())
     return Path(out)
+
+
+def film_label(task: tasks.Task, morphology: np.ndarray) -> str:
+    """A body in a filmstrip's words: its space's parameters, names shortened (``ABBREVIATIONS``),
+    values to 3 significant digits: ``"thigh_r 0.337, shin_r 0.528"``."""
+    parts = []
+    for name, value in zip(task.param_names, np.asarray(morphology, dtype=float), strict=True):
+        for long, short in ABBREVIATIONS:
+            name = name.replace(long, short)
+        parts.append(f"{name} {value:.3g}")
+    return ", ".join(parts)
+
+
+def _film_scale(boxes: list[tuple[float, float, float, float]], size: tuple[int, int]) -> float:
+    """The height of the picture region a row's frames are cut from: the body's largest box over
+    the row taking ``FILM_FILL`` of it, no more than the picture holds."""
+    aspect = FILM_FRAME[0] / FILM_FRAME[1]
+    largest = min(size[1], size[0] / aspect)
+    if not boxes:
+        return largest
+    return min(max(max(b[3] - b[1], (b[2] - b[0]) / aspect) for b in boxes) / FILM_FILL, largest)
+
+
+def _framed(picture: Any, box: tuple[float, float, float, float] | None, scale: float) -> Any:
+    """``picture`` cut to a ``FILM_FRAME``-shaped region ``scale`` pixels high centred on ``box``
+    (kept inside the picture), resized to ``FILM_FRAME``."""
+    w, h = scale * FILM_FRAME[0] / FILM_FRAME[1], scale
+    cx, cy = (picture.width / 2, picture.height / 2) if box is None else ((box[0] + box[2]) / 2, (box[1] + box[3]) / 2)
+    left = min(max(cx - w / 2, 0.0), picture.width - w)
+    top = min(max(cy - h / 2, 0.0), picture.height - h)
+    return picture.crop((round(left), round(top), round(left + w), round(top + h))).resize(FILM_FRAME)
+
+
+def _write_fitted(draw: Any, area: tuple[int, int, int, int], text: str, box: bool = False) -> None:
+    """``text`` in ``area`` (left, top, right, bottom), in the largest size of the default font up
+    to the area's height that fits its width (a white box behind it with ``box``)."""
+    from PIL import ImageFont
+
+    left, top, right, bottom = area
+    for size in range(bottom - top, 5, -1):
+        font = ImageFont.load_default(size=size)
+        x0, y0, x1, y1 = draw.textbbox((left, top), text, font=font)
+        if x1 <= right and y1 <= bottom:
+            break
+    if box:
+        draw.rectangle((x0 - 2, y0 - 1, x1 + 2, y1 + 1), fill=(255, 255, 255))
+    draw.text((left, top), text, fill=(0, 0, 0), font=font)

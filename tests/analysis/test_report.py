@@ -96,7 +96,8 @@ def test_a_report_holds_every_table_and_figure(tiny, capsys):
     assert len(pairs) == 6 and {"p", "stars_paper", "a12", "p_holm", "stars", "min_p"} <= set(pairs.columns)
     answers = re.findall(r"<li>(.*?)</li>", page)
     assert [a.split(":")[0] for a in answers[:3]] == ["bipedal, train", "bipedal, test", "bipedal, all"]
-    assert all("median" in a and "A12 =" in a and "Holm p =" in a for a in answers[:3])
+    assert all("median" in a and "A12 =" in a and ", uncorrected (one comparison) (runs" in a for a in answers[:3])
+    assert set(pairs["correction"]) == {"uncorrected (one comparison)"}, "the bullets name the table's correction"
     assert "the smallest two-sided Mann-Whitney p the design can reach is 0.100: no difference here can be" in page
     assert "50,000 resamples" in page and "only 3 runs" in page
     variance = pd.read_csv(out / "variance.csv")

@@ -23,6 +23,9 @@ from morphgen.space.decomposition import RELIABLE_Q2, Chaos
 from morphgen.tasks import Task
 
 COLUMN = 3.4  # inches: one column of a two-column paper
+FEW_RUNS = 10
+"""Below this many runs a side a box plot's points lead and its box is faint: quartiles and whiskers
+of a handful of numbers are not the data (rliable; Weissgerber et al. 2015, "Beyond bar and line graphs")."""
 plt.rcParams.update({"font.size": 7, "axes.titlesize": 7, "axes.labelsize": 7, "legend.fontsize": 6})
 
 
@@ -50,20 +53,38 @@ def boxplot(
     aggregate: str = "mean",
 ) -> Path:
     """One box per variant of one task and set, of each run's ``aggregate`` score over the set's
-    morphologies; bars with stars join significantly different pairs (``stars``: the column of
-    ``pairs`` to mark, Holm's or the paper's); a red diamond marks the paper's reported median where
-    there is one, labelled with the statistic it is (by the paper's text, a median of per-run means)."""
+    morphologies, with every run's score a point over it; below ``FEW_RUNS`` runs a side the points
+    lead and the box is drawn faint (a box of three numbers says little more than they do); bars
+    with stars join significantly different pairs (``stars``: the column of ``pairs`` to mark,
+    Holm's or the paper's); a red diamond marks the paper's reported median where there is one,
+    labelled with the statistic it is (by the paper's text, a median of per-run means)."""
     cell = runs[(runs["task"] == task) & (runs["set"] == set_name)]
     variants = list(dict.fromkeys(cell["variant"]))
     data = [cell.loc[cell["variant"] == v, "score"].to_numpy() for v in variants]
     fig, ax = plt.subplots(figsize=(COLUMN, 2.4))
-    ax.boxplot(data, tick_labels=variants, showmeans=True, meanprops={"marker": "^", "markersize": 3})
+    few = min((len(d) for d in data), default=0) < FEW_RUNS
+    faint = {"color": "0.75"} if few else {}
+    ax.boxplot(
+        data,
+        tick_labels=variants,
+        showmeans=not few,
+        meanprops={"marker": "^", "markersize": 3},
+        boxprops=faint,
+        whiskerprops=faint,
+        capprops=faint,
+        medianprops={"color": "0.55"} if few else {},
+        flierprops={"markersize": 0} if few else {},
+    )
+    for i, d in enumerate(data, start=1):
+        spread = np.linspace(-0.12, 0.12, len(d)) if len(d) > 1 else np.zeros(len(d))
+        order = np.argsort(np.argsort(d, kind="stable"), kind="stable")  # by rank: the same offsets each time
+        ax.scatter(i + spread[order], d, s=16 if few else 5, color="tab:blue", alpha=0.9 if few else 0.5, zorder=3,
+                   linewidths=0, label="a run" if i == 1 else None)  # fmt: skip
     marked = [(i, v) for i, v in enumerate(variants, start=1) if v in (paper or {})]
     for k, (i, v) in enumerate(marked):
         label = "paper's median of per-run means" if k == 0 else None
         ax.plot(i, paper[v], "D", color="red", markersize=4, label=label)
-    if marked:
-        ax.legend(loc="best", frameon=False)
+    ax.legend(loc="best", frameon=False)
     sig = pairs[(pairs["task"] == task) & (pairs["set"] == set_name) & (pairs[stars] != "")]
     top = max((float(np.max(d)) for d in data if len(d)), default=0.0)
     span = (top - min((float(np.min(d)) for d in data if len(d)), default=0.0)) or 1.0
@@ -74,7 +95,9 @@ def boxplot(
         ax.text((i + j) / 2, y, getattr(row, stars), ha="center", va="bottom", color="red")
     ax.set_ylabel(f"run's {aggregate} score on {set_name}\n(lower is better)")
     counts = sorted({len(d) for d in data})
-    ax.set_title(f"{task}, {set_name}: {'-'.join(map(str, counts[:: max(1, len(counts) - 1)]))} runs per variant")
+    runs_per = "-".join(map(str, counts[:: max(1, len(counts) - 1)]))
+    shown = f"each run a point; box faint below {FEW_RUNS} runs" if few else "each run a point"
+    ax.set_title(f"{task}, {set_name}: {runs_per} runs per variant ({shown})")
     ax.tick_params(axis="x", labelrotation=20)
     return _save(fig, out, f"box-{task}-{set_name}")
 
@@ -239,13 +262,49 @@ def _surrogate_of(surrogates: Mapping[tuple[str, str], Chaos | None] | None, tas
     return None if surrogates is None else surrogates.get((task.name, variant))
 
 
+def _withheld(chaos: Chaos) -> str:
+    return f"withheld (Q2 {judged(chaos.q2, [RELIABLE_Q2])} < {RELIABLE_Q2})"
+
+
+def _fit_of(chaos: Chaos | None) -> str:
+    """How a variant's curves and maps are drawn, in words for a title."""
+    if chaos is None:
+        return "exact (full grid)"
+    if chaos.q2 < RELIABLE_Q2:
+        return _withheld(chaos)
+    return f"Q2 {judged(chaos.q2, [RELIABLE_Q2])}"
+
+
 def _what(surrogates: Mapping[tuple[str, str], Chaos | None] | None, task: Task) -> str:
     """What the curves of ``task`` are, for the figure's title."""
-    fits = [c for (name, _), c in (surrogates or {}).items() if name == task.name and c is not None]
+    fits = {v: c for (name, v), c in (surrogates or {}).items() if name == task.name and c is not None}
     if not fits:
         return "mean over the other parameters (a full grid, every cell once)"
-    q2 = ", ".join(judged(c.q2, [RELIABLE_Q2]) for c in fits)
-    return f"chaos surrogate averaged over the other parameters (leave-one-out Q2 {q2})"
+    fitted = [f"{v} {_fit_of(c)}" for v, c in fits.items() if c.q2 >= RELIABLE_Q2]
+    withheld = [f"{v} {_fit_of(c)}" for v, c in fits.items() if c.q2 < RELIABLE_Q2]
+    parts = [f"chaos fit averaged over the other parameters, 95% band: {', '.join(fitted)}"] if fitted else []
+    parts += [f"raw bin means with 95% intervals, dashed: {', '.join(withheld)}"] if withheld else []
+    return "; ".join(parts)
+
+
+def _band(chaos: Chaos, keep: list[int], at: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The surrogate's marginal curve over ``keep`` at ``at`` and its 95% band: the 2.5% and 97.5%
+    percentiles of the same residual-bootstrap draws the effects' intervals come from."""
+    low, high = np.percentile(chaos.marginal(keep, at, chaos.bootstrap()), [2.5, 97.5], axis=1)
+    return chaos.marginal(keep, at), low, high
+
+
+def _bin_means(values: np.ndarray, scores: np.ndarray, bounds: tuple[float, float]):
+    """The scored morphologies' mean score per level of one parameter (``_levels``) and its 95%
+    t-interval over the morphologies in the level (none for a level of one): raw data, the other
+    parameters neither fixed nor averaged out."""
+    from scipy import stats as sps
+
+    level, centres = _levels(values, bounds)
+    groups = pd.Series(scores).groupby(level)
+    mean, sd, n = groups.mean(), groups.std(ddof=1), groups.count()
+    half = sps.t.ppf(0.975, np.maximum(n - 1, 1)) * sd / np.sqrt(n)
+    return centres[mean.index], mean.to_numpy(), np.where(n > 1, half, np.nan)
 
 
 def main_effects(
@@ -253,8 +312,10 @@ def main_effects(
 ) -> Path:
     """One panel per parameter, one line per variant: how the score moves with the parameter, the
     others averaged out uniformly over the outer box. On a design that is the variant's fitted chaos
-    (``decomposition.Chaos.marginal``), not the bin means of a set half of whose points lie in the
-    training box; on a full grid, the mean over the other parameters at each value."""
+    (``decomposition.Chaos.marginal``) with a 95% band from the bootstrap behind the effects' intervals;
+    where that fit is withheld, no curve of it, but the raw mean score per bin of the scored
+    morphologies with its 95% interval, dashed; on a full grid, the mean over the other parameters
+    at each value."""
     means = _morphology_means(scores, task)
     d = len(task.varied)
     cols = min(d, 4)
@@ -262,19 +323,26 @@ def main_effects(
     fig, axes = plt.subplots(
         rows, cols, figsize=(COLUMN * cols / 2, 1.7 * rows + 0.6), squeeze=False, sharey=True, layout="constrained"
     )
+    colours = dict(zip(means, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4, strict=False))
     for k, p in enumerate(task.varied):
         ax = axes[k // cols][k % cols]
         for v, frame in means.items():
-            chaos = _surrogate_of(surrogates, task, v)
-            if chaos is not None:
+            chaos, colour = _surrogate_of(surrogates, task, v), colours[v]
+            if chaos is not None and chaos.q2 >= RELIABLE_Q2:
                 xs = np.linspace(*p.outer, CURVE_POINTS)
                 at = np.tile((chaos.low + chaos.high) / 2, (len(xs), 1))
                 at[:, k] = xs
-                ax.plot(xs, chaos.marginal([k], at), linewidth=1, label=v)
+                curve, low, high = _band(chaos, [k], at)
+                ax.plot(xs, curve, linewidth=1, label=v, color=colour)
+                ax.fill_between(xs, low, high, color=colour, alpha=0.2, linewidth=0)
+            elif chaos is not None:
+                x, mean, half = _bin_means(frame[p.name].to_numpy(), frame["score"].to_numpy(), p.outer)
+                ax.errorbar(x, mean, yerr=half, fmt=".--", linewidth=0.8, capsize=1.5, color=colour,
+                            label=f"{v} (raw bin means)")  # fmt: skip
             else:
                 level, centres = _levels(frame[p.name].to_numpy(), p.outer)
                 mean = pd.Series(frame["score"].to_numpy()).groupby(level).mean()
-                ax.plot(centres[mean.index], mean.to_numpy(), marker=".", linewidth=1, label=v)
+                ax.plot(centres[mean.index], mean.to_numpy(), marker=".", linewidth=1, label=v, color=colour)
         ax.axvspan(*p.train, color="red", alpha=0.08)
         ax.set_xlabel(_label(task, k))
     for k in range(d, rows * cols):
@@ -297,44 +365,57 @@ def partial_dependence(
     surrogates: Mapping[tuple[str, str], Chaos | None] | None = None,
 ) -> Path:
     """Heat maps of one pair of parameters, one panel per variant, one colour scale: the score with
-    the other parameters averaged out (a variant's chaos on a design, the cell means on a full grid),
-    training box in red."""
+    the other parameters averaged out (a variant's chaos on a design, titled with its Q², the cell
+    means on a full grid), training box in red; a variant whose fit is withheld draws no map, only a
+    line saying so, as the effects table does."""
     means = _morphology_means(scores, task)
     (i, j), (pi, pj) = pair, (task.varied[pair[0]], task.varied[pair[1]])
-    tables = {}
+    tables: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray] | None] = {}
     for v, frame in means.items():
         chaos = _surrogate_of(surrogates, task, v)
-        if chaos is not None:
+        if chaos is not None and chaos.q2 < RELIABLE_Q2:
+            tables[v] = None
+        elif chaos is not None:
             ci, cj = np.linspace(*pi.outer, BINS * 2), np.linspace(*pj.outer, BINS * 2)
             at = np.tile((chaos.low + chaos.high) / 2, (len(ci) * len(cj), 1))
             at[:, i], at[:, j] = np.tile(ci, len(cj)), np.repeat(cj, len(ci))
             tables[v] = (chaos.marginal([i, j], at).reshape(len(cj), len(ci)), ci, cj)
-            continue
-        li, ci = _levels(frame[pi.name].to_numpy(), pi.outer)
-        lj, cj = _levels(frame[pj.name].to_numpy(), pj.outer)
-        cells = pd.Series(frame["score"].to_numpy()).groupby([lj, li]).mean().unstack()
-        tables[v] = (cells.reindex(index=range(len(cj)), columns=range(len(ci))).to_numpy(), ci, cj)
-    lo = min(float(np.nanmin(t[0])) for t in tables.values())
-    hi = max(float(np.nanmax(t[0])) for t in tables.values())
+        else:
+            li, ci = _levels(frame[pi.name].to_numpy(), pi.outer)
+            lj, cj = _levels(frame[pj.name].to_numpy(), pj.outer)
+            cells = pd.Series(frame["score"].to_numpy()).groupby([lj, li]).mean().unstack()
+            tables[v] = (cells.reindex(index=range(len(cj)), columns=range(len(ci))).to_numpy(), ci, cj)
+    drawn = [t for t in tables.values() if t is not None]
+    lo = min((float(np.nanmin(t[0])) for t in drawn), default=0.0)
+    hi = max((float(np.nanmax(t[0])) for t in drawn), default=1.0)
     cols = min(len(tables), 3)
     rows = -(-len(tables) // cols)
     fig, axes = plt.subplots(
         rows, cols, figsize=(COLUMN * cols / 1.5, 2.0 * rows + 0.5), squeeze=False, sharey=True, layout="constrained"
     )
     image = None
-    for n, (v, (grid, ci, cj)) in enumerate(tables.items()):
+    for n, (v, table) in enumerate(tables.items()):
         ax = axes[n // cols][n % cols]
+        chaos = _surrogate_of(surrogates, task, v)
+        ax.set_title(f"{v} ({_fit_of(chaos)})", fontsize=7)
+        ax.set_xlabel(_label(task, i))
+        ax.set_ylabel(_label(task, j))
+        if table is None:
+            ax.set_xlim(*pi.outer)
+            ax.set_ylim(*pj.outer)
+            ax.text(0.5, 0.5, f"{_withheld(chaos)}:\nno map of a fit\nthat predicts so little", transform=ax.transAxes,
+                    ha="center", va="center", fontsize=6, color="0.3")  # fmt: skip
+            continue
+        grid, ci, cj = table
         xe, ye = _centre_edges(ci), _centre_edges(cj)
         image = ax.pcolormesh(xe, ye, grid, vmin=lo, vmax=hi, cmap="viridis_r")
         (x0, x1), (y0, y1) = pi.train, pj.train
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color="red", lw=1))
-        ax.set_title(v, fontsize=7)
-        ax.set_xlabel(_label(task, i))
-        ax.set_ylabel(_label(task, j))
     for n in range(len(tables), rows * cols):
         axes[n // cols][n % cols].axis("off")
-    fig.colorbar(image, ax=axes.ravel().tolist(), label="score (lower is better)")
-    fig.suptitle(f"{task.name}: {_what(surrogates, task)}", fontsize=7)
+    if image is not None:
+        fig.colorbar(image, ax=axes.ravel().tolist(), label="score (lower is better)")
+    fig.suptitle(f"{task.name}: {pi.name} and {pj.name}, the other parameters averaged out", fontsize=7)
     return _save(fig, out, f"pd-{task.name}-{pi.name}-{pj.name}")
 
 

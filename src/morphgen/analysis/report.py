@@ -132,8 +132,10 @@ def _task(grid: list[tuple[RunSpec, Path]], name: str) -> tasks.Task:
 
 
 def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list[str]:
-    """One sentence per task and set: the best median against the runner-up, with effect size and test."""
-    p_col, star_col, p_name = ("p", "stars_paper", "p") if criterion == "paper" else ("p_holm", "stars", "Holm p")
+    """One sentence per task and set: the best median against the runner-up, with effect size and test,
+    its p named by the correction the pairwise table gives it (``correction``; the paper's criterion:
+    uncorrected)."""
+    p_col, star_col = ("p", "stars_paper") if criterion == "paper" else ("p_holm", "stars")
     text = st.cell_text
     lines = []
     for (task, set_name), cell in summary.groupby(["task", "set"], sort=False, observed=True):
@@ -155,11 +157,11 @@ def _answers(summary: pd.DataFrame, pairs: pd.DataFrame, criterion: str) -> list
             )
         ].iloc[0]
         effect = pair["a12"] if pair["a"] == best.variant else 1 - pair["a12"]
+        correction = "uncorrected as in the paper" if criterion == "paper" else pair["correction"]
         lines.append(
             f"{task}, {set_name}: {best.variant} median {text(best['median'])} vs {second.variant} "
-            f"{text(second['median'])}, A12 = {text(effect)}, {p_name} = {text(pair[p_col], 'p')} "
-            f"{pair[star_col]}".rstrip()
-            + f" (runs: {best.n} and {second.n})"
+            f"{text(second['median'])}, A12 = {text(effect)}, p = {text(pair[p_col], 'p')} {pair[star_col]}".rstrip()
+            + f", {correction} (runs: {best.n} and {second.n})"
         )
     return lines
 
@@ -704,11 +706,11 @@ def _filmstrip(exp: Path, summary: pd.DataFrame, runs: pd.DataFrame, task: tasks
     seed = (per_seed - best["median"]).abs().idxmin()
     train, test = task.train_set(), task.test_set()
     morphs = [train[len(train) // 2], test[0]]
+    labels = [f"{which}: {videos.film_label(task, m)}" for which, m in zip(("training", "test"), morphs, strict=True)]
     run = run_path(task.name, best.variant, seed)
     try:
-        path = videos.filmstrip(exp / run, morphs, out / f"film-{task.name}.png")
+        path = videos.filmstrip(exp / run, morphs, out / f"film-{task.name}.png", labels=labels)
     except (RenderUnavailable, RunDirError) as exc:
         notes.append(f"No filmstrip of {task.name} ({best.variant}, seed {seed}): {exc}")
         return None
-    label = ", ".join(f"({task.describe(task.full(m))})" for m in morphs)
-    return f"{task.name}: {best.variant}, seed {seed}, on a training and a test morphology {label}", path
+    return f"{task.name}: {best.variant}, seed {seed}, on a training and a test morphology ({'; '.join(labels)})", path

@@ -181,14 +181,17 @@ class Chaos:
         """The chaos at ``points`` (rows)."""
         return self.marginal(range(len(self.low)), points)
 
-    def marginal(self, keep: Sequence[int], points: np.ndarray) -> np.ndarray:
+    def marginal(self, keep: Sequence[int], points: np.ndarray, coef: np.ndarray | None = None) -> np.ndarray:
         """The chaos averaged over every parameter not in ``keep`` (uniformly over the box), at
         ``points`` (rows of every parameter; only ``keep``'s columns matter): the constant and the
-        terms of ``keep``'s parameters alone, since every other term averages to 0."""
+        terms of ``keep``'s parameters alone, since every other term averages to 0. ``coef``: other
+        coefficients than the fit's, one column per draw (``bootstrap``), giving a column each."""
         kept = [k for k, a in enumerate(self.indices) if all(j in keep for j, e in enumerate(a) if e)]
         indices = [self.indices[k] for k in kept]
-        coef = np.concatenate([self.coef[:1], self.coef[1:][kept]])
-        return fixedmath.matmul(_basis(np.asarray(points, float), self.low, self.high, indices), coef[:, None])[:, 0]
+        drawn = self.coef[:, None] if coef is None else coef
+        rows = np.concatenate([drawn[:1], drawn[1:][kept]])
+        values = fixedmath.matmul(_basis(np.asarray(points, float), self.low, self.high, indices), rows)
+        return values[:, 0] if coef is None else values
 
     def shares(self, coef: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """Main and total shares, and the unexplained one, of the chaos with coefficients ``coef``
@@ -212,7 +215,7 @@ class Chaos:
         """``effects``' answer for this chaos, with residual-bootstrap 95% intervals (``BOOTSTRAP``
         refits of the fitted values plus resampled leave-one-out residuals, seeded, CPU-independent)."""
         main, total, unexplained = (x[..., 0] if np.ndim(x) else x for x in self.shares(self.coef[:, None]))
-        bmain, btotal, _ = self.shares(self._bootstrap())
+        bmain, btotal, _ = self.shares(self.bootstrap())
         q = judged(self.q2, [RELIABLE_Q2])
         return {
             "main": main,
@@ -229,8 +232,9 @@ class Chaos:
             "surrogate": self,
         }
 
-    def _bootstrap(self) -> np.ndarray:
-        """Coefficients refitted to fitted values plus leave-one-out residuals drawn with replacement."""
+    def bootstrap(self) -> np.ndarray:
+        """Coefficients refitted to fitted values plus leave-one-out residuals drawn with replacement,
+        one column per draw: what the effects' intervals and the main-effect curves' bands come from."""
         rng = np.random.default_rng(20240708)  # fixed: the intervals are the same on every run of the report
         picks = rng.integers(0, self.n, size=(self.n, BOOTSTRAP))
         return self.coef[:, None] + fixedmath.matmul(self.solver, self.loo[picks])

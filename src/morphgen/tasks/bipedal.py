@@ -237,6 +237,20 @@ class MorphBipedalWalker(gbw.BipedalWalker):
                 poly.append((px, y + 5 * gbw.TERRAIN_STEP * math.cos(3.14 * 2 * a / 5) + next(draws)))
             self.cloud_poly.append((poly, min(p[0] for p in poly), max(p[0] for p in poly)))
 
+    def robot_box(self) -> tuple[float, float, float, float] | None:
+        """Where the walker stands in a picture ``render`` draws now: (left, top, right, bottom) in
+        pixels, from its hull's and legs' fixtures as gymnasium's renderer places them (the picture
+        is the last ``VIEWPORT_W`` columns of a surface as wide as the scroll, flipped upright)."""
+        if self.hull is None:
+            return None
+        offset = max(0.0, self.scroll) * gbw.SCALE
+        points = [
+            f.body.transform * v for body in (self.hull, *self.legs) for f in body.fixtures for v in f.shape.vertices
+        ]
+        xs = [p[0] * gbw.SCALE - offset for p in points]
+        ys = [gbw.VIEWPORT_H - p[1] * gbw.SCALE for p in points]
+        return min(xs), min(ys), max(xs), max(ys)
+
     def box2d_lidar(self) -> list[float]:
         """The ten lidar fractions from the hull's position, cast by Box2D as gymnasium casts them."""
         pos = self.hull.position

@@ -265,3 +265,22 @@ class MorphologyModelMixin:
                 viewer.make_context_current()  # a renderer holds the ground it drew last: give it this one
                 mujoco.mjr_uploadHField(self.model, viewer.con, self._terrain_id)
         return super().reset(seed=seed, options=options)
+
+    def robot_box(self) -> tuple[float, float, float, float] | None:
+        """Where the robot stands in a picture ``render`` draws now: (left, top, right, bottom) in
+        pixels, each robot geom's bounding sphere seen through the model camera the renderer films
+        with (None for the free camera), so a filmstrip can frame the body whatever its size. It reads
+        the positions ``render`` draws (those of the last step's kinematics) and changes nothing: an
+        episode filmed is the episode scored."""
+        renderer = getattr(self, "mujoco_renderer", None)
+        cam = getattr(renderer, "camera_id", -1)
+        if renderer is None or cam is None or cam < 0:
+            return None
+        robot = self.model.geom_bodyid > 0
+        seen = (self.data.geom_xpos[robot] - self.data.cam_xpos[cam]) @ self.data.cam_xmat[cam].reshape(3, 3)
+        depth = np.maximum(-seen[:, 2], 1e-6)  # a camera looks along its -z
+        focal = renderer.height / 2 / np.tan(np.radians(self.model.cam_fovy[cam]) / 2)
+        u = renderer.width / 2 + focal * seen[:, 0] / depth
+        v = renderer.height / 2 - focal * seen[:, 1] / depth
+        r = focal * self.model.geom_rbound[robot] / depth
+        return float(np.min(u - r)), float(np.min(v - r)), float(np.max(u + r)), float(np.max(v + r))
