@@ -27,6 +27,14 @@ SETTINGS: dict[str, dict[str, Any]] = {
 }
 
 
+def schedule_defaults(profile: str, name: str) -> dict[str, Any]:
+    """The settings schedule ``name`` takes under ``profile`` where a config sets none of them: its
+    defaults, with what the profile sets for it (the authors' bandit's reward rule, say)."""
+    prefix = f"schedule.{name}."
+    own = {k.removeprefix(prefix): v for k, v in SETTINGS.get(profile, {}).items() if k.startswith(prefix)}
+    return {**schedules.default_settings(name), **own}
+
+
 def apply(data: dict[str, Any], task: tasks.Task | None) -> dict[str, Any]:
     """A copy of ``data`` with every setting its profile sets for ``task`` (the task ``data`` names;
     None if it names none) and ``data`` leaves out filled in."""

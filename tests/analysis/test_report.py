@@ -697,3 +697,15 @@ def test_a_withheld_fit_draws_no_bars_in_the_effects_figure(tmp_path, monkeypatc
     withheld, fitted = drawn[0].axes[:2]
     assert not withheld.patches and "withheld (Q2 0.40 < 0.5)" in " ".join(t.get_text() for t in withheld.texts)
     assert len(fitted.patches) == 2 * len(task.param_names) + 1
+
+
+def test_the_paper_presets_variants_stand_for_the_paper_s_schedules_under_the_authors_profile():
+    for preset in ("paper-mab", "paper-scheduling", "paper-heterogeneity"):
+        spec = experiment.load_spec(None, preset=preset)
+        assert report._schedules_of(spec) == {label: label for label in spec.variants}, preset
+    settings = {"schedule": {"name": "bandit", "gamma": 0.5}}
+    base = tiny_spec()
+    mine = experiment.spec_from_dict(
+        {**base, "run": {**base["run"], "profile": "authors"}, "variants": {"bandit": settings}}
+    )
+    assert report._schedules_of(mine) == {"bandit": "bandit (other settings)"}

@@ -402,14 +402,17 @@ def _iqm_coverage(runs: pd.DataFrame) -> str:
 
 def _schedules_of(spec: Spec) -> dict[str, str]:
     """Each variant's schedule as the paper names it, where it runs that schedule with the paper's
-    (default) settings; ``"<name> (other settings)"`` where not, so no claim is matched to it."""
-    from morphgen import schedules
+    settings: its defaults, or those its run's profile gives it (the authors' profile's bandit
+    reward rule is what produced the paper's numbers); ``"<name> (other settings)"`` where not, so
+    no claim or reported median is matched to it."""
+    from morphgen import profiles, schedules
 
     out = {}
     for label in spec.variants:
-        schedule = spec.variant_config(spec.tasks[0], label).schedule
-        name = schedules.canonical(schedule.name)
-        out[label] = name if schedule.settings == schedules.default_settings(name) else f"{name} (other settings)"
+        plan = spec.variant_config(spec.tasks[0], label)
+        name = schedules.canonical(plan.schedule.name)
+        papers = (schedules.default_settings(name), profiles.schedule_defaults(plan.profile, name))
+        out[label] = name if plan.schedule.settings in papers else f"{name} (other settings)"
     return out
 
 
