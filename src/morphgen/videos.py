@@ -360,11 +360,11 @@ def filmstrip(
     generation, _, weights = loaded.generalists[-1]
     labels = list(labels) if labels is not None else [film_label(task, m) for m in morphologies]
     width, height = FILM_FRAME[0] * frames, FILM_FRAME[1]
+    size = FILM_RENDER[task.renderer]
     strip = Image.new("RGB", (width, (FILM_BAND + height) * len(morphologies)), "white")
     draw = ImageDraw.Draw(strip)
     for row, (m, label) in enumerate(zip(morphologies, labels, strict=True)):
         seed = episode_seed(plan, generation, m)
-        size = FILM_RENDER[task.renderer]
         clip = rollout_frames(plan, weights, [m], [seed], steps, size=size, labelled=False)
         picks = np.linspace(0, len(clip.frames) - 1, frames).round().astype(int)
         boxes = [clip.boxes[i] for i in picks] if clip.boxes else [None] * frames

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 from gymnasium.envs.mujoco.mujoco_env import expand_model_path
+from helpers import tiny_run
 
 import morphgen
 from morphgen import experiment, tasks, testing
@@ -320,13 +321,9 @@ def test_a_body_changed_beside_its_kept_copy_is_named_with_the_file_that_changed
     text += '[params.thigh]\ngeom = "thigh_geom"\nchange = "length"\nrange = [1.0, 1.5]\n'
     path = body(tmp_path, text, "strider.toml")
     out = tmp_path / "run"
-    data = {
-        "task": str(path),
-        "generations": 1,
-        "optimizer": {"popsize": 4},
-        "rollout": {"backend": "serial", "max_steps": 5},
-    }
-    morphgen.train(data, out=out, progress=False)
+    morphgen.train(
+        tiny_run(task=str(path), generations=1, rollout={"backend": "serial", "max_steps": 5}), out=out, progress=False
+    )
     (tmp_path / "strider.xml").write_text(xml.replace('name="torso"', 'name="torso" ') + "<!-- edited -->")
     with pytest.raises(PluginError, match=r"strider.toml changed since the body 'kept-strider' was read from it"):
         body_file.register(path)  # the user's file changed under the name it was read by

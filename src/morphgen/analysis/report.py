@@ -433,7 +433,7 @@ def _claims_notes(claims: pd.DataFrame, reported: pd.DataFrame, aggregate: str) 
         f"{len(not_run)} were not run. A claim is decided where our test is significant, or where it is not but "
         f"the design had power of at least {pw.ADEQUATE} to find a large difference (A12 = {pw.LARGE_A12}, Vargha "
         f"and Delaney's 'large'), which takes {int(pw.runs_needed(pw.LARGE_A12))} runs a side; runs_needed says "
-        "how many runs a side each claim's observed difference would need (Noether's formula)."
+        "how many runs a side each claim's observed difference would need (by the verdicts' own simulated power)."
     ]
     if not inconclusive.empty:
         powers = sorted(set(inconclusive["power"]))

@@ -12,7 +12,6 @@ def judged(value: float, levels: Iterable[float], digits: int = 2) -> str:
     and size (-0.001 is ``-0.001``, never ``-0.00``), and a zero prints without a sign."""
     levels = tuple(levels)
     value = float(value) + 0.0  # + 0.0: a negative zero prints as 0
-    text = f"{value:.{digits}f}"
     for places in range(digits, digits + 8):
         text = f"{value:.{places}f}"
         shown = float(text)

@@ -136,6 +136,16 @@ def json_bytes(obj: Any) -> bytes:
     return (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode()
 
 
+def holding_dir(path: str | Path) -> Path | None:
+    """The run or experiment directory ``path`` is, or lies in (the nearest), or None: where a file
+    written at ``path`` would sit among files only morphgen writes."""
+    path = Path(path)
+    for folder in (path, *path.resolve().parents):
+        if (folder / CONFIG).is_file() or (folder / SPEC).is_file():
+            return folder
+    return None
+
+
 def run_path(task: str, variant: str, seed: int) -> str:
     """Where the run (task, variant, seed) of an experiment lives, relative to the experiment directory."""
     return f"{RUNS}/{task}/{variant}/seed-{seed}"

@@ -46,7 +46,7 @@ from morphgen import tasks
 from morphgen.core.checks import did_you_mean
 from morphgen.errors import ConfigError, PluginError
 from morphgen.space.space import DECIMALS, check_steps
-from morphgen.store.layout import CONFIG, SPEC
+from morphgen.store.layout import holding_dir
 from morphgen.tasks.base import Morphology, Param, Task
 from morphgen.tasks.mujoco_model import (
     MorphologyModelMixin,
@@ -133,7 +133,7 @@ def register(path: str | Path) -> tuple[str, str]:
                 f"{path} changed since the body {task.name!r} was read from it (its digest was {theirs[:12]}, now "
                 f"{sha[:12]}): a changed body is another body; restore it, or give it another name"
             )
-        if not _is_kept_copy(Path(other)):
+        if holding_dir(other) is None:  # not a run's or an experiment's own copy (under their body/)
             raise PluginError(
                 f"two body files are named {task.name!r}: {other} and {path}, with other contents; give one of "
                 "them another name"
@@ -147,11 +147,6 @@ def register(path: str | Path) -> tuple[str, str]:
     if task.env_id not in gym.registry:  # gym.make(task.env_id) as for the built-ins
         gym.register(id=task.env_id, entry_point=task.env_factory, max_episode_steps=tasks.MAX_EPISODE_STEPS)
     return task.name, sha
-
-
-def _is_kept_copy(path: Path) -> bool:
-    """Whether ``path`` is a run's or an experiment's own copy of a body file (under their ``body/``)."""
-    return any((folder / CONFIG).is_file() or (folder / SPEC).is_file() for folder in path.resolve().parents)
 
 
 def _changed(path: Path, kept: Path) -> list[Path]:

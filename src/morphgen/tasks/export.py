@@ -19,7 +19,7 @@ import pandas as pd
 from morphgen import tasks
 from morphgen.errors import ConfigError
 from morphgen.space.designs import STREAMS
-from morphgen.store.layout import CONFIG, SPEC, write_atomic
+from morphgen.store.layout import holding_dir, write_atomic
 from morphgen.tasks.base import Morphology, Task
 from morphgen.tasks.mujoco_model import TERRAIN, TERRAIN_STREAM, MorphologyModelMixin, terrain_heights
 
@@ -117,12 +117,12 @@ def check_out(out: str | Path, one_body: bool) -> None:
     body), or a non-empty folder that is not an earlier export's (a set: one holding ``bodies.csv``
     and only the files it names). Checked before anything is written."""
     out = Path(out)
-    for folder in (out, *out.resolve().parents):
-        if (folder / CONFIG).is_file() or (folder / SPEC).is_file():
-            raise ConfigError(
-                f"export-body --out {out}: that is inside the run or experiment directory {folder}, whose files "
-                "an export must not touch; give a path outside it"
-            )
+    folder = holding_dir(out)
+    if folder is not None:
+        raise ConfigError(
+            f"export-body --out {out}: that is inside the run or experiment directory {folder}, whose files "
+            "an export must not touch; give a path outside it"
+        )
     if one_body:
         if out.is_dir():
             raise ConfigError(
