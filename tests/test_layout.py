@@ -40,13 +40,13 @@ def test_the_readmes_first_commands_set_up_run_the_main_job_and_test_and_its_lin
     first = text.split("```bash\n", 1)[1].split("```", 1)[0]
     commands = [line.split("#", 1)[0].strip() for line in first.splitlines()]
     assert commands == [
-        "pip install -e '.[dev,video]'",
+        "pip install -e '.[dev,video,warp]'",
         "morphgen experiment run --preset quick --out runs/quick",
         "pytest",
     ]
     assert text.index("```") == text.index("```bash\n"), "no other code block comes before the three commands"
     ci = (ROOT / ".ci" / "run").read_text()
-    assert "-e '.[dev,video]'" in ci and ci.strip().endswith("pytest"), (
+    assert "-e '.[dev,video,warp]'" in ci and ci.strip().endswith("pytest"), (
         "CI installs as the README says and runs its tests"
     )
     links = re.findall(r"\]\(([^)#]+)\)", text)

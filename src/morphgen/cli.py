@@ -31,6 +31,7 @@ _FLAGS = {
     "workers": "rollout.workers",
     "ray_address": "rollout.ray_address",
     "max_steps": "rollout.max_steps",
+    "engine": "rollout.engine",
     "checkpoint_every": "checkpoint_every",
 }
 
@@ -104,7 +105,11 @@ def _experiment_run(args: argparse.Namespace) -> int:
         raise ConfigError("give a SPEC.toml or --preset NAME (one of them)")
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be an integer >= 1, got {args.jobs}")
-    spec = experiment.load_spec(args.spec, preset=args.preset)
+    run = _sets(args.set)
+    if args.engine:
+        run["rollout.engine"] = args.engine
+    spec = experiment.load_spec(args.spec, preset=args.preset, run=run)
+    lockstep = args.lockstep or any(r.plan.rollout.engine == "warp" for r in spec.runs())
     watch = spec.tracking
     if args.track:  # the tracker; where and under which group stay the spec's
         watch = tracking.settings({**(watch.to_dict() if watch else {}), "tracker": args.track}, "--track")
@@ -118,7 +123,14 @@ def _experiment_run(args: argparse.Namespace) -> int:
             print(line)
         hours, rates = experiment.measure_cost(spec)
         speeds = ", ".join(f"{task} {rate:,.0f} steps/s" for task, rate in rates.items())
-        print(f"{len(runs)} runs; ≈ {hours:,.1f} core-hours at most on this machine ({speeds} per core)")
+        on_warp = [r.plan.rollout.device for r in runs if r.plan.rollout.engine == "warp"]
+        if on_warp:
+            print(
+                f"{len(runs)} runs; ≈ {hours:,.2f} device-hours at most on this machine's {on_warp[0]} device, "
+                f"in lock-step ({speeds} at the lock-step's worlds)"
+            )
+        else:
+            print(f"{len(runs)} runs; ≈ {hours:,.1f} core-hours at most on this machine ({speeds} per core)")
         return 0
     if not args.out:
         raise ConfigError("--out EXP is required (the experiment directory)")
@@ -132,6 +144,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         accept_kernel_change=args.accept_kernel_change,
         track=watch,
+        lockstep=lockstep,
     )
     from morphgen.store import SCORES
 
@@ -332,6 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--workers", type=int, help="default: every core")
     tr.add_argument("--ray-address", dest="ray_address", help="auto or HOST:PORT of a running Ray cluster")
     tr.add_argument("--max-steps", dest="max_steps", type=int, help="episode cap (default 1000)")
+    tr.add_argument("--engine", help="mujoco (default) or warp: MuJoCo Warp, a body per world, on the GPU if any")
     tr.add_argument("--checkpoint-every", dest="checkpoint_every", type=int)
     tr.add_argument("--config", help="a TOML file of settings; flags and --set override it")
     tr.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="e.g. schedule.gamma=0.02")
@@ -350,7 +364,16 @@ def build_parser() -> argparse.ArgumentParser:
     er.add_argument("spec", nargs="?", help="an experiment spec (TOML)")
     er.add_argument("--preset", help="a shipped spec (see `morphgen experiment presets`)")
     er.add_argument("--out", help="the experiment directory")
-    er.add_argument("--jobs", type=int, help="runs at once (default: every core)")
+    er.add_argument("--jobs", type=int, help="runs at once; with --lockstep, episode workers (default: every core)")
+    er.add_argument("--engine", help="mujoco or warp (MuJoCo Warp; implies --lockstep): sets run.rollout.engine")
+    er.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="a [run] setting, e.g. rollout.device=cpu"
+    )
+    er.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="train the runs together in one process, each generation's episodes of every run in one batch",
+    )
     _backend(er, "where runs train (ray: on the cluster; any other: on this machine) and episodes are scored")
     er.add_argument("--ray-address", dest="ray_address", help="auto or HOST:PORT of a running Ray cluster")
     er.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours")

@@ -15,6 +15,7 @@ import copy
 import dataclasses
 import json
 import os
+import sys
 import tomllib
 import warnings
 from collections.abc import Iterator
@@ -78,6 +79,11 @@ class RolloutConfig:
     validation_seeds: str = "fixed"
     """fixed: the same reset seed per validation morphology at every generation, so f is not noisy;
     per-generation: fresh ones each generation; zero: seed 0 everywhere (the authors' code)."""
+    engine: str = "mujoco"
+    """mujoco: each task's own stepping (C MuJoCo, Box2D), float64; warp: MuJoCo Warp, a body per world,
+    float32 (``rollout.warp_engine``; ``pip install 'morphgen[warp]'``)."""
+    device: str | None = None
+    """Where the warp engine runs: cuda or cpu (None: the GPU where there is one, else the CPU)."""
 
 
 @dataclass(frozen=True)
@@ -138,6 +144,8 @@ class RunConfig:
             del out["space"]
         if not out["body"]:
             del out["body"]
+        if out["rollout"]["engine"] == "mujoco":  # every run before the warp engine, unchanged
+            del out["rollout"]["engine"], out["rollout"]["device"]
         return out
 
 
@@ -376,6 +384,7 @@ def check(cfg: RunConfig) -> None:
         task = cfg.spaced  # resolved here once: the controller's check below and the plan reuse it
         schedules.for_task(cfg.schedule.name, task, task.validation_set(), cfg.schedule.settings)
         _check_placement(cfg.rollout)
+        _check_engine(cfg.rollout, task, cfg.env)
     except PluginError:
         raise
     except ValueError as exc:
@@ -474,6 +483,36 @@ def _check_seed(seed: Any) -> None:
         raise ConfigError(f"seed must be at most {MAX_SEED} (2**63 - 1: it is stored as a 64-bit integer), got {seed}")
 
 
+ENGINES = ("mujoco", "warp")
+
+
+def _check_engine(rollout: RolloutConfig, task: tasks.Task, env: dict[str, Any]) -> None:
+    """ConfigError naming ``rollout.engine`` or ``rollout.device`` where the engine cannot serve the task."""
+    one_of("rollout.engine", rollout.engine, ENGINES)
+    if rollout.engine == "mujoco":
+        if rollout.device is not None:
+            raise ConfigError("rollout.device applies to rollout.engine = 'warp' only")
+        return
+    from morphgen.rollout import warp_engine
+
+    if rollout.device is not None:
+        one_of("rollout.device", rollout.device, warp_engine.DEVICES)
+    if task.lockstep != warp_engine.SERVED:
+        raise ConfigError(
+            f"rollout.engine = 'warp' cannot run the task {task.name!r}: MuJoCo Warp steps MuJoCo models "
+            "(walker2d, hopper, halfcheetah, swimmer, ant and body files of those)"
+        )
+    ground = [p.name for p in task.varied if p.name in warp_engine.PER_EPISODE]
+    if ground:
+        raise ConfigError(
+            f"rollout.engine = 'warp' cannot vary {', '.join(ground)}: a height field is shared by every "
+            "MuJoCo Warp world, and these draw one per episode; use rollout.engine = 'mujoco'"
+        )
+    warp_engine.check_installed()
+    warp_engine.check_env(task.make_env(**env))
+    warp_engine.check_device(rollout.device or "cpu")
+
+
 def _check_placement(rollout: RolloutConfig) -> None:
     backends.check(rollout.backend, rollout.workers, rollout.ray_address)
     if rollout.ray_address is not None and rollout.backend != "ray":
@@ -524,6 +563,13 @@ def _resolved(cfg: RunConfig) -> RunConfig:
         space=cfg.space if cfg.space == "paper" else spaced.space_table(),
         train_box={p.name: list(p.train) for p in spaced.varied},
     )
+    if out.rollout.engine == "warp" and out.rollout.device is None:
+        from morphgen.rollout import warp_engine
+
+        device = warp_engine.default_device()
+        if device == "cpu":
+            print("note: rollout.engine = 'warp' runs on warp's CPU device here (no GPU): for testing", file=sys.stderr)
+        out = dataclasses.replace(out, rollout=dataclasses.replace(out.rollout, device=device))
     object.__setattr__(out, "_spaced", spaced)  # the space resolved once, for every layer above
     return out
 

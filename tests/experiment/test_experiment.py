@@ -882,3 +882,25 @@ def test_a_spec_that_adds_a_setting_under_an_empty_table_names_that_setting(tmp_
         ConfigError, match=r"run.space.foot.step is not set in the stored experiment \(the spec sets 0.025\)"
     ):
         plan(asked, tmp_path)
+
+
+def test_a_grid_trained_in_lock_step_writes_the_runs_and_scores_of_one_run_per_core(scored_once, tmp_path, capsys):
+    spec = write_spec(tmp_path / "tiny.toml", {**TINY, "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}})
+    exp = tmp_path / "lockstep"
+    assert cli_main(["experiment", "run", str(spec), "--out", str(exp), "--lockstep", "--jobs", "2", "--quiet"]) == 0
+    assert "2 runs trained" in capsys.readouterr().out and (exp / store.REPORT / "index.html").exists()
+    for seed in (0, 1):
+        rel = store.run_path("bipedal", "random", seed)
+        assert table(exp / rel).equals(table(scored_once / rel))
+        for name in ("generalists.npz", "checkpoints"):
+            mine, theirs = exp / rel / name, scored_once / rel / name
+            if mine.is_dir():
+                assert sorted(p.name for p in mine.iterdir()) == sorted(p.name for p in theirs.iterdir())
+                mine, theirs = max(mine.iterdir()), max(theirs.iterdir())
+            assert mine.read_bytes() == theirs.read_bytes()
+    mine, theirs = store.read_scores(exp / store.SCORES), store.read_scores(scored_once / store.SCORES)
+    assert (
+        mine.sort_values(list(mine.columns))
+        .reset_index(drop=True)
+        .equals(theirs.sort_values(list(theirs.columns)).reset_index(drop=True))
+    )

@@ -63,7 +63,15 @@ class Trainer:
     def _batch(self, morphologies: np.ndarray, weights: np.ndarray, seeds: np.ndarray) -> EpisodeBatch:
         rollout = self.cfg.rollout
         return EpisodeBatch(
-            self.cfg.task, self.controller, morphologies, weights, seeds, rollout.max_steps, self.cfg.env
+            self.cfg.task,
+            self.controller,
+            morphologies,
+            weights,
+            seeds,
+            rollout.max_steps,
+            self.cfg.env,
+            engine=rollout.engine,
+            device=rollout.device,
         )
 
     def validate(self, weights: np.ndarray, generation: int) -> tuple[np.ndarray, int]:

@@ -23,11 +23,12 @@ from morphgen.rollout import backends
 from morphgen.store import RunLock, RunStore, read_config, run_settings
 
 _PACKAGES = ("morphgen", "numpy", "torch", "evotorch", "gymnasium", "mujoco", "box2d", "ray")
+_ENGINE_PACKAGES = {"mujoco": (), "warp": ("mujoco-warp", "warp-lang")}
 
 
-def _versions() -> dict[str, str]:
+def _versions(engine: str) -> dict[str, str]:
     out = {"python": platform.python_version()}
-    for pkg in _PACKAGES:
+    for pkg in (*_PACKAGES, *_ENGINE_PACKAGES[engine]):
         try:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
@@ -223,33 +224,52 @@ def _pinned_record() -> dict[str, Any]:
 
 def _stored(cfg: cfgmod.RunConfig, here: dict[str, Any]) -> dict[str, Any]:
     """What ``config.json`` holds: the resolved settings, the package versions, the kernel record."""
-    return {**cfg.to_dict(), "versions": _versions(), "kernels": here}
+    return {**cfg.to_dict(), "versions": _versions(cfg.rollout.engine), "kernels": here}
 
 
 def run(prepared: Prepared, *, progress: bool = True, track: Any = None) -> Summary:
     """Train the ``prepared`` run to its plan's generations under its lock, with a progress bar, watched
-    live if ``track`` names a tracker; a stop or failure puts back what the start replaced and ends
-    the workers (and the tracked run)."""
+    live if ``track`` names a tracker, its episodes on the plan's backend (ended with the run)."""
+    backend = engine_backend(prepared.plan.rollout)
+    finished = False
+    try:
+        with stop_on_signals():
+            summary = train_on(prepared, backend, progress=progress, track=track)
+        finished = True
+        return summary
+    finally:
+        backend.close(abort=not finished)
+
+
+def engine_backend(rollout: cfgmod.RolloutConfig) -> backends.Backend:
+    """Where a plan's episodes run: its backend, or this process for the warp engine (its device is the
+    parallel part, and each worker process would compile the engine's kernels again)."""
+    if rollout.engine == "warp":
+        return backends.start_checked("serial", 1, None)
+    return backends.start_checked(rollout.backend, rollout.workers, rollout.ray_address)
+
+
+def train_on(prepared: Prepared, backend: backends.Backend, *, progress: bool = True, track: Any = None) -> Summary:
+    """``run``'s work with the episodes on ``backend``, which the caller starts and closes (a lock-step
+    shares one among its runs): a stop or failure puts back what the start replaced and ends the
+    tracked run."""
     cfg, store = prepared.plan, prepared.store
     watch = tracking.tracked(track)
-    rollout = cfg.rollout
-    backend = backends.start_checked(rollout.backend, rollout.workers, rollout.ray_address)
     lock = RunLock(store.path)
     trainer: Trainer | None = None
     tracker: tracking.Guarded | None = None
     status = "FAILED"
     try:
-        with stop_on_signals():
-            trainer = Trainer(cfg, store, backend)
-            prepared.begin(trainer, lock)
-            if watch is not None:
-                settings = cfgmod.flatten(cfg.to_dict())
-                info = watch.info(store.path, cfg.task, cfg.schedule.name, cfg.seed)
-                tracker = tracking.Guarded(watch.settings, info, trainer.generation)
-                tracker.params(settings)
-            summary = _loop(trainer, progress, lock, tracker)
-            status = "FINISHED"
-            return summary
+        trainer = Trainer(cfg, store, backend)
+        prepared.begin(trainer, lock)
+        if watch is not None:
+            settings = cfgmod.flatten(cfg.to_dict())
+            info = watch.info(store.path, cfg.task, cfg.schedule.name, cfg.seed)
+            tracker = tracking.Guarded(watch.settings, info, trainer.generation)
+            tracker.params(settings)
+        summary = _loop(trainer, progress, lock, tracker)
+        status = "FINISHED"
+        return summary
     except BaseException as exc:
         store.abandon()
         if isinstance(exc, Stopped):
@@ -258,7 +278,6 @@ def run(prepared: Prepared, *, progress: bool = True, track: Any = None) -> Summ
         raise
     finally:
         lock.release()
-        backend.close(abort=status != "FINISHED")
         if tracker is not None:
             tracker.close(status)
 

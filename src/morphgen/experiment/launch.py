@@ -258,9 +258,13 @@ def run_experiment(
     progress: bool = True,
     accept_kernel_change: bool = False,
     track: Any = None,
+    lockstep: bool = False,
 ) -> pd.DataFrame:
     """Train every unfinished run of ``spec`` in ``out``, then score every unscored one; returns the scores.
 
+    ``lockstep``: train the runs together in this process, every run's episodes of a generation in
+    one batch on ``backend`` over ``jobs`` workers (``evolution.lockstep``): the same files as
+    runs trained one per core, in larger batches.
     ``accept_kernel_change``: runs computed under other kernels than this machine's continue and
     are scored here, recording it (``train``, ``score_experiment``). ``track``: "mlflow",
     "tensorboard" or a ``[tracking]`` table (else the spec's own), to watch every run live and log
@@ -290,7 +294,9 @@ def run_experiment(
     try:
         with stop_on_signals():
             with bar:
-                if backend == "ray":
+                if lockstep:
+                    _train_lockstep(exp, todo, backend, jobs, ray_address, tick, accept_kernel_change)
+                elif backend == "ray":
                     _train_on_ray(exp, todo, ray_address, tick, accept_kernel_change)
                 else:
                     cores = jobs or backends.default_workers()
@@ -352,6 +358,42 @@ class Watch:
         bar.n = min(self.generations(), bar.total)
         bar.set_postfix_str(f"{len(self.finished)}/{len(self.lengths)} runs done")
         bar.refresh()
+
+
+def _train_lockstep(
+    exp: Path,
+    todo: Todo,
+    backend: str,
+    jobs: int | None,
+    address: str | None,
+    tick: Callable[[], None],
+    accept: bool,
+) -> None:
+    """Every run of ``todo`` in lock-step in this process, their episodes on ``backend`` with ``jobs``
+    workers (default: every core), which each run records as its placement."""
+    from morphgen.evolution import lockstep, training
+
+    placement = {"backend": backend, "workers": jobs or backends.default_workers(), "ray_address": address}
+    prepared, tracks = [], []
+    for rel, (config, track) in todo.items():
+        path = exp / rel
+        if (path / CHECKPOINT).exists():
+            prepared.append(
+                training.prepare_resume(
+                    path, placement=placement, generations=config.generations, accept_kernel_change=accept
+                )
+            )
+        else:
+            planned = cfgmod.derived(config, placement=placement)
+            prepared.append(training.prepare_new(planned, path, force=(path / CONFIG).exists()))
+        tracks.append(track)
+    engine = backends.start_checked(backend, placement["workers"], address)
+    finished = False
+    try:
+        lockstep.train_together(prepared, engine, tracks=tracks, tick=tick)
+        finished = True
+    finally:
+        engine.close(abort=not finished)
 
 
 def _train_locally(exp: Path, todo: Todo, jobs: int, tick: Callable[[], None], accept: bool) -> None:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import statistics
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -164,22 +166,29 @@ def describe_space(task: tasks.Task) -> list[str]:
 
 def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, float]]:
     """Core-hours the grid takes at most (every episode to its step cap), from a short calibration
-    of each task's steps per second on this machine; also returns the calibrated rates."""
-    from morphgen.controller import Controller
-    from morphgen.rollout import EnvPool, EpisodeBatch, run_batch
+    of each task's steps per second on this machine; also returns the calibrated rates. On the warp
+    engine: device-hours, calibrated on the device at the number of worlds its lock-step batches
+    hold at once (every run of the task's population)."""
+    from morphgen.rollout import EnvPool
 
     rates: dict[str, float] = {}
     for name in spec.tasks:
-        task = spec.space_of(name)
-        controller = Controller(task.obs_dim, task.act_dim)
-        pool, steps, start = EnvPool(), 0, time.perf_counter()
-        rng = np.random.default_rng(0)
-        while time.perf_counter() - start < seconds / len(spec.tasks):
-            w = rng.normal(0, 0.1, size=(8, controller.n_weights))
-            res = run_batch(EpisodeBatch(name, controller, np.tile(task.defaults, (8, 1)), w, np.arange(8), 100), pool)
-            steps += int(res.lengths.sum())
-        rates[name] = steps / (time.perf_counter() - start)
-        pool.close()
+        rollout = spec.variant_config(name, next(iter(spec.variants))).rollout
+        budget = seconds / len(spec.tasks)
+        pool = EnvPool()
+        calibrate = functools.partial(_rate, spec.space_of(name), name, rollout, pool)
+        try:
+            if rollout.engine == "mujoco":
+                rates[name] = calibrate(8, budget)
+            else:
+                population, validation = _worlds_at_once(spec, name)  # a generation's two batches
+                calibrate(min(population, 8), 0.0)  # compiles or loads the kernels
+                per_step = population / calibrate(population, budget / 2) + validation / calibrate(
+                    validation, budget / 2
+                )
+                rates[name] = (population + validation) / per_step
+        finally:
+            pool.close()
     total = 0.0
     for name in spec.tasks:
         for label in spec.variants:
@@ -190,3 +199,34 @@ def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, flo
             seconds = (cfg.generations * per_generation + scoring * cfg.rollout.max_steps) / rates[name]
             total += seconds * len(spec.seeds)
     return total / 3600, rates
+
+
+def _rate(task: Any, name: str, rollout: Any, pool: Any, k: int, budget: float) -> float:
+    """Env-steps/s of batches of ``k`` episodes of ``task``'s default body on ``rollout``'s engine, for ``budget`` s."""
+    from morphgen.controller import Controller
+    from morphgen.rollout import EpisodeBatch, run_batch
+
+    controller, rng = Controller(task.obs_dim, task.act_dim), np.random.default_rng(0)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < budget or not steps:
+        w = rng.normal(0, 0.1, size=(k, controller.n_weights))
+        bodies = np.tile(task.defaults, (k, 1))
+        batch = EpisodeBatch(
+            name, controller, bodies, w, np.arange(k), 100, engine=rollout.engine, device=rollout.device
+        )
+        steps += int(run_batch(batch, pool).lengths.sum())
+    return steps / (time.perf_counter() - start)
+
+
+WARP_CALIBRATION_WORLDS = {"cuda": 16384, "cpu": 64}
+"""The most worlds a warp calibration batch holds on each device (the CPU device is for testing)."""
+
+
+def _worlds_at_once(spec: Spec, task: str) -> tuple[int, int]:
+    """The worlds of the two batches a lock-step of ``spec``'s runs of ``task`` hands the engine each
+    generation: every run's population, every run's validation (each at most the device's calibration size)."""
+    cfgs = [spec.variant_config(task, label) for label in spec.variants]
+    cap = WARP_CALIBRATION_WORLDS[cfgs[0].rollout.device or "cpu"]
+    population = sum(cfg.optimizer.popsize for cfg in cfgs) * len(spec.seeds)
+    validation = sum(len(cfg.spaced.validation_set()) for cfg in cfgs) * len(spec.seeds)
+    return min(population, cap), min(validation, cap)

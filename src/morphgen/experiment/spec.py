@@ -142,14 +142,19 @@ def presets() -> dict[str, str]:
     return out
 
 
-def load_spec(path: str | Path | None = None, preset: str | None = None) -> Spec:
-    """Read and check a spec from a TOML file or a shipped preset; ConfigError naming the key otherwise."""
+def load_spec(path: str | Path | None = None, preset: str | None = None, run: dict[str, Any] | None = None) -> Spec:
+    """Read and check a spec from a TOML file or a shipped preset; ConfigError naming the key otherwise.
+    ``run``: dotted settings laid over its ``[run]`` table (``experiment run --engine/--set``)."""
     if preset is not None:
         if preset not in presets():
             raise ConfigError(f"unknown preset {preset!r}; allowed: {', '.join(presets())}")
         data = tomllib.loads(resources.files("morphgen.presets").joinpath(f"{preset}.toml").read_text())
     else:
         data = cfgmod.load_toml(path)
+    for key, value in (run or {}).items():
+        if not isinstance(data.setdefault("run", {}), dict):
+            break  # the spec's own check names it
+        cfgmod.set_dotted(data["run"], key, value)
     return spec_from_dict(
         data, f"spec {path}" if preset is None else f"preset {preset}", Path(path).parent if preset is None else None
     )

@@ -6,6 +6,7 @@ workers, and any reuse of environments, gives the same returns and lengths.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -31,6 +32,10 @@ class EpisodeBatch:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     task_entry: str = ""
     """The task's entry point (filled in from the registry): how a worker process finds a user's task."""
+    engine: str = "mujoco"
+    """What steps the simulations: ``mujoco`` (the task's own stepping) or ``warp`` (MuJoCo Warp worlds)."""
+    device: str | None = None
+    """Where the warp engine runs: ``cuda`` or ``cpu``."""
 
     def __post_init__(self) -> None:
         if not self.task_entry:
@@ -41,15 +46,11 @@ class EpisodeBatch:
 
     def rows(self, start: int, stop: int) -> EpisodeBatch:
         """Episodes start..stop-1 as a batch of their own."""
-        return EpisodeBatch(
-            self.task,
-            self.controller,
-            self.morphologies[start:stop],
-            self.weights[start:stop],
-            self.seeds[start:stop],
-            self.max_steps,
-            self.env_kwargs,
-            self.task_entry,
+        return dataclasses.replace(
+            self,
+            morphologies=self.morphologies[start:stop],
+            weights=self.weights[start:stop],
+            seeds=self.seeds[start:stop],
         )
 
 
@@ -103,8 +104,12 @@ def run_batch(batch: EpisodeBatch, pool: EnvPool) -> EpisodeResults:
     All episodes start together, so every one still running has taken the same number of steps.
     The task's ``lockstep`` (``OneByOne`` if it has none) steps the running ones together.
     """
-    k = len(batch)
     tasks.REGISTRY.adopt({batch.task: batch.task_entry})
+    if batch.engine == "warp":
+        from morphgen.rollout.warp_engine import run_on_device
+
+        return run_on_device(batch, pool)
+    k = len(batch)
     task = tasks.get(batch.task)
     envs = pool.take(batch.task, batch.env_kwargs, batch.morphologies)
     stepper = stepper_for(task.lockstep, envs)

@@ -44,6 +44,7 @@ def score_run(
     task = cfg.spaced
     controller = cfg.network
     rows = blocks.expected(task, split, 1 if mode == "validation" else episodes)
+    here = backends.start_checked("serial", 1, None) if cfg.rollout.engine == "warp" else None  # its device
     frames = []
     for set_name, frame in rows.groupby("set", sort=False):
         morphologies = frame[list(task.param_names)].to_numpy()
@@ -58,9 +59,13 @@ def score_run(
             reset,
             cfg.rollout.max_steps,
             cfg.env,
+            engine=cfg.rollout.engine,
+            device=cfg.rollout.device,
         )
-        res = backend.run(batch)
+        res = backend.run(batch) if here is None else here.run(batch)
         frames.append(frame.assign(reset_seed=reset, score=-res.returns, steps=res.lengths))
+    if here is not None:
+        here.close()
     return pd.concat(frames, ignore_index=True)
 
 

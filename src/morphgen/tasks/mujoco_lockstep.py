@@ -96,7 +96,7 @@ class MujocoLockstep:
         if self._exact_only:
             return
         self._sim = np.arange(len(self.envs))  # the simulation each slot's episode runs in
-        self._settings = _Settings(self.envs)  # by simulation
+        self._settings = Settings(self.envs)  # by simulation
         self._physics.take_over(self.envs)  # simulation i runs slot i's body, in today's order
         if self._main is not None:
             self._before[:] = [env.data.xpos[self._main, 0] for env in self.envs]
@@ -173,36 +173,38 @@ class Reading:
     x_of_body: bool
     skipped: int
     clip: float | None
-    healthy: Callable[[np.ndarray, np.ndarray, _Settings, np.ndarray], np.ndarray] | None
+    healthy: Callable[[np.ndarray, np.ndarray, Settings, np.ndarray], np.ndarray] | None
     relative_height: bool = False
+    check: str | None = None
+    """The healthy check's name, for engines that compute it themselves (the warp engine)."""
 
 
-def _upright(qpos: np.ndarray, qvel: np.ndarray, s: _Settings, sims: np.ndarray) -> np.ndarray:
+def _upright(qpos: np.ndarray, qvel: np.ndarray, s: Settings, sims: np.ndarray) -> np.ndarray:
     """Walker2d-v5: torso height and angle inside their ranges."""
     z, angle = qpos[:, 1], qpos[:, 2]
     healthy = (s.z_range[sims, 0] < z) & (z < s.z_range[sims, 1])
     return healthy & (s.angle_range[sims, 0] < angle) & (angle < s.angle_range[sims, 1])
 
 
-def _upright_and_bounded(qpos: np.ndarray, qvel: np.ndarray, s: _Settings, sims: np.ndarray) -> np.ndarray:
+def _upright_and_bounded(qpos: np.ndarray, qvel: np.ndarray, s: Settings, sims: np.ndarray) -> np.ndarray:
     """Hopper-v5: upright as the walker, and every state value after the first two inside its range."""
     low, high = s.state_range[sims, 0, None], s.state_range[sims, 1, None]
     bounded = ((low < qpos[:, 2:]) & (qpos[:, 2:] < high)).all(axis=1) & ((low < qvel) & (qvel < high)).all(axis=1)
     return bounded & _upright(qpos, qvel, s, sims)
 
 
-def _ant_healthy(qpos: np.ndarray, qvel: np.ndarray, s: _Settings, sims: np.ndarray) -> np.ndarray:
+def _ant_healthy(qpos: np.ndarray, qvel: np.ndarray, s: Settings, sims: np.ndarray) -> np.ndarray:
     height = qpos[:, 2] - s.height_offset[sims]
     finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
     return finite & (s.z_range[sims, 0] <= height) & (height <= s.z_range[sims, 1])
 
 
 READINGS: dict[type, Reading] = {
-    Walker2dEnv: Reading(x_of_body=False, skipped=1, clip=10.0, healthy=_upright),
-    HopperEnv: Reading(x_of_body=False, skipped=1, clip=10.0, healthy=_upright_and_bounded),
+    Walker2dEnv: Reading(x_of_body=False, skipped=1, clip=10.0, healthy=_upright, check="upright"),
+    HopperEnv: Reading(x_of_body=False, skipped=1, clip=10.0, healthy=_upright_and_bounded, check="bounded"),
     HalfCheetahEnv: Reading(x_of_body=False, skipped=1, clip=None, healthy=None),
     SwimmerEnv: Reading(x_of_body=False, skipped=2, clip=None, healthy=None),
-    AntEnv: Reading(x_of_body=True, skipped=2, clip=None, healthy=_ant_healthy, relative_height=True),
+    AntEnv: Reading(x_of_body=True, skipped=2, clip=None, healthy=_ant_healthy, relative_height=True, check="ant"),
 }
 """The gymnasium classes whose step the lock-step computes on the batch's arrays."""
 
@@ -297,8 +299,9 @@ class _LoopPhysics:
         return self._cfrc[sims]
 
 
-class _Settings:
-    """Each simulation's reward and termination settings, read from its environment at reset."""
+class Settings:
+    """Each simulation's reward and termination settings, read from its environment at reset (the
+    warp engine reads them too)."""
 
     def __init__(self, envs: list[Any]):
         first = envs[0]
@@ -314,6 +317,9 @@ class _Settings:
         self.height_offset = np.array([getattr(env, "height_offset", 0.0) for env in envs])
         self.contact_weight = np.array([getattr(env, "_contact_cost_weight", 0.0) for env in envs])
         self.contact_range = np.array([getattr(env, "_contact_force_range", (-1.0, 1.0)) for env in envs], dtype=float)
+        self.contact_cost_range = np.array(
+            [getattr(env, "_contact_cost_range", (-np.inf, np.inf)) for env in envs], dtype=float
+        )
 
     def contact_cost(self, cfrc: np.ndarray, sims: np.ndarray) -> np.ndarray:
         lo, hi = self.contact_range[sims, 0], self.contact_range[sims, 1]
