@@ -105,10 +105,12 @@ def _experiment_run(args: argparse.Namespace) -> int:
         raise ConfigError("give a SPEC.toml or --preset NAME (one of them)")
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be an integer >= 1, got {args.jobs}")
-    run = _sets(args.set)
+    data, source, base = experiment.spec_data(args.spec, preset=args.preset, run=_sets(args.set))
+    spec = experiment.spec_from_dict(data, source, base)
     if args.engine:
-        run["rollout.engine"] = args.engine
-    spec = experiment.load_spec(args.spec, preset=args.preset, run=run)
+        spec, kept = experiment.on_engine(spec, data, args.engine, source, base)
+        for line in kept:
+            print(f"note: {line}", file=sys.stderr)
     lockstep = args.lockstep or any(r.plan.rollout.engine == "warp" for r in spec.runs())
     watch = spec.tracking
     if args.track:  # the tracker; where and under which group stay the spec's
@@ -121,16 +123,24 @@ def _experiment_run(args: argparse.Namespace) -> int:
             print(f"{run.rel}")
         for line in experiment.describe(spec):
             print(line)
-        hours, rates = experiment.measure_cost(spec)
-        speeds = ", ".join(f"{task} {rate:,.0f} steps/s" for task, rate in rates.items())
-        on_warp = [r.plan.rollout.device for r in runs if r.plan.rollout.engine == "warp"]
-        if on_warp:
+        costs = experiment.measure_costs(spec)
+        on_cores = {task: c for task, c in costs.items() if c.engine == "mujoco"}
+        on_device = {task: c for task, c in costs.items() if c.engine == "warp"}
+        if on_cores:
+            hours = sum(c.hours for c in on_cores.values())
+            speeds = ", ".join(f"{task} {c.rate:,.0f} steps/s" for task, c in on_cores.items())
+            what = f"{len(runs)} runs" if not on_device else f"{', '.join(on_cores)} on the mujoco engine"
+            print(f"{what}; ≈ {hours:,.1f} core-hours at most on this machine ({speeds} per core)")
+        if on_device:
+            hours = sum(c.hours for c in on_device.values())
+            device = next(iter(on_device.values())).device
+            speeds = ", ".join(f"{task} {c.rate:,.0f} steps/s" for task, c in on_device.items())
+            updates = sum(c.optimiser_hours for c in on_device.values())
             print(
-                f"{len(runs)} runs; ≈ {hours:,.2f} device-hours at most on this machine's {on_warp[0]} device, "
-                f"in lock-step ({speeds} at the lock-step's worlds)"
+                f"{', '.join(on_device)} on the warp engine, in lock-step; ≈ {hours:,.2f} device-hours at most on "
+                f"this machine's {device} device ({speeds} at the lock-step's batches; {updates:,.2f} h of it "
+                "the optimiser updates on the CPU cores)"
             )
-        else:
-            print(f"{len(runs)} runs; ≈ {hours:,.1f} core-hours at most on this machine ({speeds} per core)")
         return 0
     if not args.out:
         raise ConfigError("--out EXP is required (the experiment directory)")
@@ -365,7 +375,9 @@ def build_parser() -> argparse.ArgumentParser:
     er.add_argument("--preset", help="a shipped spec (see `morphgen experiment presets`)")
     er.add_argument("--out", help="the experiment directory")
     er.add_argument("--jobs", type=int, help="runs at once; with --lockstep, episode workers (default: every core)")
-    er.add_argument("--engine", help="mujoco or warp (MuJoCo Warp; implies --lockstep): sets run.rollout.engine")
+    er.add_argument(
+        "--engine", help="mujoco or warp: every task the engine serves runs on it (warp implies --lockstep)"
+    )
     er.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="a [run] setting, e.g. rollout.device=cpu"
     )

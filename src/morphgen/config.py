@@ -83,7 +83,8 @@ class RolloutConfig:
     """mujoco: each task's own stepping (C MuJoCo, Box2D), float64; warp: MuJoCo Warp, a body per world,
     float32 (``rollout.warp_engine``; ``pip install 'morphgen[warp]'``)."""
     device: str | None = None
-    """Where the warp engine runs: cuda or cpu (None: the GPU where there is one, else the CPU)."""
+    """Where the warp engine runs: cuda or cpu (None: the GPU where there is one, else the CPU); the
+    mujoco engine runs on the CPU, and a device given for it is dropped."""
 
 
 @dataclass(frozen=True)
@@ -489,14 +490,12 @@ ENGINES = ("mujoco", "warp")
 def _check_engine(rollout: RolloutConfig, task: tasks.Task, env: dict[str, Any]) -> None:
     """ConfigError naming ``rollout.engine`` or ``rollout.device`` where the engine cannot serve the task."""
     one_of("rollout.engine", rollout.engine, ENGINES)
-    if rollout.engine == "mujoco":
-        if rollout.device is not None:
-            raise ConfigError("rollout.device applies to rollout.engine = 'warp' only")
-        return
     from morphgen.rollout import warp_engine
 
     if rollout.device is not None:
         one_of("rollout.device", rollout.device, warp_engine.DEVICES)
+    if rollout.engine == "mujoco":
+        return
     if task.lockstep != warp_engine.SERVED:
         raise ConfigError(
             f"rollout.engine = 'warp' cannot run the task {task.name!r}: MuJoCo Warp steps MuJoCo models "
@@ -563,6 +562,8 @@ def _resolved(cfg: RunConfig) -> RunConfig:
         space=cfg.space if cfg.space == "paper" else spaced.space_table(),
         train_box={p.name: list(p.train) for p in spaced.varied},
     )
+    if out.rollout.engine == "mujoco" and out.rollout.device is not None:  # it runs on the CPU
+        out = dataclasses.replace(out, rollout=dataclasses.replace(out.rollout, device=None))
     if out.rollout.engine == "warp" and out.rollout.device is None:
         from morphgen.rollout import warp_engine
 

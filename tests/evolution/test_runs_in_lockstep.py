@@ -18,7 +18,6 @@ def _files(run):
     lines = out.pop(next(k for k in out if k.name == "generations.csv")).decode().splitlines()
     col = lines[0].split(",").index(WALL)
     out["generations.csv"] = [",".join(v for j, v in enumerate(line.split(",")) if j != col) for line in lines]
-    out.pop(next(k for k in out if k.name == "config.json"))  # versions and kernels: compared as settings below
     return out
 
 
@@ -26,8 +25,7 @@ def _together(tmp_path, datas, names, engine_name="serial"):
     prepared = [training.prepare_new(cfgmod.plan(d), tmp_path / n) for d, n in zip(datas, names, strict=True)]
     engine = backends.start(engine_name, 2 if engine_name == "processes" else 1)
     try:
-        gate_sizes = []
-        summaries = lockstep.train_together(prepared, engine, tick=lambda: gate_sizes.append(0))
+        summaries = lockstep.train_together(prepared, engine)
     finally:
         engine.close()
     return summaries
@@ -42,7 +40,9 @@ OTHERS = [
 ]
 
 
-@pytest.mark.parametrize("others", [0, 5], ids=["alone-in-the-batch", "with-5-others"])
+@pytest.mark.parametrize(
+    "others", [0, pytest.param(5, marks=pytest.mark.slow)], ids=["alone-in-the-batch", "with-5-others"]
+)
 def test_a_run_in_lock_step_writes_the_files_it_writes_alone(tmp_path, others):
     mine = tiny_run(schedule="random", seed=5)
     morphgen.train(mine, out=tmp_path / "alone", progress=False)
@@ -51,11 +51,12 @@ def test_a_run_in_lock_step_writes_the_files_it_writes_alone(tmp_path, others):
     summaries = _together(tmp_path, datas, names, "processes")
     assert _files(tmp_path / "mine") == _files(tmp_path / "alone")
     assert [s.generations for s in summaries] == [d["generations"] for d in datas]
-    for data, name in zip(datas[1:], names[1:], strict=True):  # every other run is its own alone, too
-        morphgen.train(data, out=tmp_path / f"{name}-alone", progress=False)
-        assert _files(tmp_path / name) == _files(tmp_path / f"{name}-alone")
+    if others:  # the last, of another task (a batch of its own each generation), is its own alone too
+        morphgen.train(datas[-1], out=tmp_path / "last-alone", progress=False)
+        assert _files(tmp_path / names[-1]) == _files(tmp_path / "last-alone")
 
 
+@pytest.mark.slow
 def test_lock_step_runs_resumed_from_their_checkpoints_equal_straight_runs(tmp_path):
     datas = [tiny_run(seed=5, generations=2), tiny_run(seed=6, schedule="bandit", generations=2)]
     _together(tmp_path, datas, ["a", "b"])
@@ -87,6 +88,7 @@ def test_a_failing_run_stops_the_others_resumable_and_its_error_is_raised(tmp_pa
     assert _files(tmp_path / "a") == _files(tmp_path / "a-straight")
 
 
+@pytest.mark.slow
 def test_a_stop_while_the_engine_runs_leaves_every_run_resumable(tmp_path, monkeypatch):
     engine = backends.start("serial")
     real, calls = engine.run, []

@@ -884,6 +884,7 @@ def test_a_spec_that_adds_a_setting_under_an_empty_table_names_that_setting(tmp_
         plan(asked, tmp_path)
 
 
+@pytest.mark.slow
 def test_a_grid_trained_in_lock_step_writes_the_runs_and_scores_of_one_run_per_core(scored_once, tmp_path, capsys):
     spec = write_spec(tmp_path / "tiny.toml", {**TINY, "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}})
     exp = tmp_path / "lockstep"

@@ -7,11 +7,11 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-from helpers import cli, table
+from helpers import cli, table, tiny_run
 
 import morphgen
 from morphgen import config as cfgmod
-from morphgen import tasks
+from morphgen import experiment, tasks
 from morphgen.errors import ConfigError
 from morphgen.evolution import lockstep, training
 from morphgen.rollout import EnvPool, EpisodeBatch, backends, run_batch
@@ -80,15 +80,12 @@ def test_each_body_of_a_mixed_batch_gets_what_it_gets_alone():
 
 
 def _warp_run(**extra):
-    data = {
-        "task": "walker2d",
-        "seed": 2,
-        "generations": 3,
-        "checkpoint_every": 2,
-        "optimizer": {"popsize": 4},
-        "rollout": {"engine": "warp", "device": "cpu", "max_steps": 5},
-    }
-    return {**data, **extra}
+    """``tiny_run`` on walker2d and the warp engine's CPU device: 6 validation bodies (the CPU device's
+    cost grows with the worlds), 5-step episodes, 3 generations."""
+    rollout = {"engine": "warp", "device": "cpu", "max_steps": 5}
+    return tiny_run(
+        **{"task": "walker2d", "seed": 2, "generations": 3, "rollout": rollout, "space": {"thigh": {}}, **extra}
+    )
 
 
 def test_a_warp_runs_table_is_the_same_whether_0_or_5_other_runs_share_its_batch(tmp_path):
@@ -111,13 +108,17 @@ def test_a_tiny_study_trains_scores_and_reports_on_warp(tmp_path, capsys):
     spec = tmp_path / "tiny.toml"
     spec.write_text(
         'name = "tiny-warp"\ntasks = ["walker2d"]\nseeds = [0, 1]\n[run]\ngenerations = 3\ncheckpoint_every = 1\n'
-        '[run.optimizer]\npopsize = 4\n[run.rollout]\nmax_steps = 5\n[variants.random]\nschedule = "random"\n'
+        "[run.optimizer]\npopsize = 4\n[run.rollout]\nmax_steps = 5\n[run.space.thigh]\n"
+        '[variants.random]\nschedule = "random"\n'
         '[variants.uniform]\nschedule = "uniform"\n[scoring]\nepisodes = 1\n'
     )
     out = tmp_path / "exp"
     args = ["experiment", "run", str(spec), "--out", str(out), "--engine", "warp", "--set", "rollout.device=cpu"]
     code, err = cli(capsys, *args, "--quiet")
     assert code == 0, err
+    assert morphgen.experiment.stored_spec(out).engines == {"walker2d": "warp"}
+    code, err = cli(capsys, *args[:5], "--set", "rollout.device=cpu", "--quiet")  # without --engine warp
+    assert code == 2 and "engines.walker2d is 'warp' in the stored experiment (the spec leaves it out)" in err
     scores = morphgen.store.read_scores(out / morphgen.store.SCORES)
     assert len(scores) and scores["score"].notna().all() and (out / "report" / "index.html").exists()
     assert "warp" in (out / "report" / "index.html").read_text()
@@ -132,7 +133,6 @@ def test_a_tiny_study_trains_scores_and_reports_on_warp(tmp_path, capsys):
         ({"task": "ant", "space": {"upper_leg": {}, "terrain_roughness": {}}}, "cannot vary terrain_roughness"),
         ({"task": "walker2d", "rollout": {"engine": "warp", "device": "tpu"}}, "rollout.device"),
         ({"task": "walker2d", "rollout": {"engine": "jax"}}, "rollout.engine"),
-        ({"task": "walker2d", "rollout": {"device": "cpu"}}, "applies to rollout.engine = 'warp' only"),
     ],
 )
 def test_what_the_engine_cannot_serve_is_one_line(settings, match):
@@ -158,3 +158,18 @@ def test_an_overflow_of_the_preallocated_constraints_is_refused_naming_the_body(
     )
     with pytest.raises(RuntimeError, match=r"overflowed for the bodies at morphologies \(thigh "):
         run_batch(batch, EnvPool())
+
+
+def test_engine_warp_takes_the_tasks_it_serves_and_says_why_it_leaves_the_others(capsys):
+    data, source, base = experiment.spec_data(preset="paper-scheduling", run={"rollout.device": "cpu"})
+    spec, kept = experiment.on_engine(experiment.spec_from_dict(data, source, base), data, "warp", source, base)
+    assert spec.engines == {"walker2d": "warp", "ant": "warp"}
+    assert kept == [
+        "bipedal stays on rollout.engine = 'mujoco': rollout.engine = 'warp' cannot run the task 'bipedal': "
+        "MuJoCo Warp steps MuJoCo models (walker2d, hopper, halfcheetah, swimmer, ant and body files of those)"
+    ]
+    engines = {r.task: (r.plan.rollout.engine, r.plan.rollout.device) for r in spec.runs()}
+    assert engines == {"bipedal": ("mujoco", None), "walker2d": ("warp", "cpu"), "ant": ("warp", "cpu")}
+    assert experiment.spec_from_dict(spec.to_dict(), None).engines == spec.engines  # stored, read back
+    with pytest.raises(ConfigError, match="engines.humanoid: not a task of this spec"):
+        experiment.spec_from_dict({**data, "engines": {"humanoid": "warp"}}, source)

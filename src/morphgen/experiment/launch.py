@@ -75,6 +75,7 @@ def plan(spec: Spec, out: str | Path) -> Spec:
         changed = [
             *_changes("run", old.run, spec.run),
             *_changes("scoring", old.scoring, spec.scoring),
+            *_changes("engines", old.engines, spec.engines),
             *(
                 c
                 for k, v in old.variants.items()

@@ -166,12 +166,33 @@ def describe_space(task: tasks.Task) -> list[str]:
 
 def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, float]]:
     """Core-hours the grid takes at most (every episode to its step cap), from a short calibration
-    of each task's steps per second on this machine; also returns the calibrated rates. On the warp
-    engine: device-hours, calibrated on the device at the number of worlds its lock-step batches
-    hold at once (every run of the task's population)."""
+    of each task's steps per second on this machine; also returns the calibrated rates. A task on the
+    warp engine counts its device-hours (``costs`` tells them apart)."""
+    costs = measure_costs(spec, seconds)
+    return sum(c.hours for c in costs.values()), {task: c.rate for task, c in costs.items()}
+
+
+@dataclasses.dataclass(frozen=True)
+class Cost:
+    """What one task's runs of a grid take at most on this machine: ``hours`` on ``engine`` (core-hours
+    on ``mujoco``; device-hours on ``warp``'s ``device``, in lock-step, ``optimiser_hours`` of them the
+    runs' optimiser updates, on the CPU cores beside the device) at ``rate`` env-steps/s."""
+
+    engine: str
+    device: str | None
+    hours: float
+    rate: float
+    optimiser_hours: float = 0.0
+
+
+def measure_costs(spec: Spec, seconds: float = 2.0) -> dict[str, Cost]:
+    """Each task's ``Cost``, calibrated here: on ``mujoco``, one core's env-steps/s on batches of 8; on
+    ``warp``, the device's at the two batches a lock-step generation hands it (every run's
+    population, then every run's validation), and one optimiser update timed on the CPU, the runs'
+    updates spread over the cores."""
     from morphgen.rollout import EnvPool
 
-    rates: dict[str, float] = {}
+    out: dict[str, Cost] = {}
     for name in spec.tasks:
         rollout = spec.variant_config(name, next(iter(spec.variants))).rollout
         budget = seconds / len(spec.tasks)
@@ -179,26 +200,51 @@ def measure_cost(spec: Spec, seconds: float = 2.0) -> tuple[float, dict[str, flo
         calibrate = functools.partial(_rate, spec.space_of(name), name, rollout, pool)
         try:
             if rollout.engine == "mujoco":
-                rates[name] = calibrate(8, budget)
+                rate = calibrate(8, budget)
             else:
-                population, validation = _worlds_at_once(spec, name)  # a generation's two batches
+                population, validation = _worlds_at_once(spec, name)
                 calibrate(min(population, 8), 0.0)  # compiles or loads the kernels
-                per_step = population / calibrate(population, budget / 2) + validation / calibrate(
-                    validation, budget / 2
-                )
-                rates[name] = (population + validation) / per_step
+                pop_rate, val_rate = calibrate(population, budget / 2), calibrate(validation, budget / 2)
+                rate = (population + validation) / (population / pop_rate + validation / val_rate)
         finally:
             pool.close()
-    total = 0.0
-    for name in spec.tasks:
+        seconds_at_most, optimiser = 0.0, 0.0
         for label in spec.variants:
             cfg = spec.variant_config(name, label)
             task = cfg.spaced
             per_generation = (cfg.optimizer.popsize + len(task.validation_set())) * cfg.rollout.max_steps
             scoring = (len(task.train_set()) + len(task.test_set())) * spec.scoring["episodes"]
-            seconds = (cfg.generations * per_generation + scoring * cfg.rollout.max_steps) / rates[name]
-            total += seconds * len(spec.seeds)
-    return total / 3600, rates
+            seconds_at_most += (
+                len(spec.seeds) * (cfg.generations * per_generation + scoring * cfg.rollout.max_steps) / rate
+            )
+            if rollout.engine == "warp":
+                runs = len(spec.seeds)
+                optimiser += cfg.generations * _update_seconds(cfg) * runs / min(runs, backends.default_workers())
+        hours = (seconds_at_most + optimiser) / 3600
+        out[name] = Cost(rollout.engine, rollout.device, hours, rate, optimiser / 3600)
+    return out
+
+
+def _update_seconds(cfg: Any, repeats: int = 3) -> float:
+    """Seconds one optimiser update of ``cfg``'s takes here (the scores it is told are made up)."""
+    from morphgen.evolution.searcher import Searcher
+
+    opt = cfg.optimizer
+    searcher = Searcher(
+        opt.name,
+        cfg.network.n_weights,
+        popsize=opt.popsize,
+        stdev_init=opt.stdev_init,
+        center_init=opt.center_init,
+        seed=0,
+        options=opt.options,
+    )
+    scores = np.random.default_rng(0)
+    searcher.step(lambda w: scores.normal(size=len(w)))
+    start = time.perf_counter()
+    for _ in range(repeats):
+        searcher.step(lambda w: scores.normal(size=len(w)))
+    return (time.perf_counter() - start) / repeats
 
 
 def _rate(task: Any, name: str, rollout: Any, pool: Any, k: int, budget: float) -> float:

@@ -30,7 +30,7 @@ from morphgen.store import (
     warn_old,
 )
 
-SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "scoring", "report")
+SPEC_KEYS = ("name", "tasks", "seeds", "run", "variants", "scoring", "report", "engines")
 
 
 SCORING_KEYS = ("episodes", "modes", "split")
@@ -85,6 +85,9 @@ class Spec:
     """Where its runs are watched live (the spec's ``[tracking]``): never stored, so it may change."""
     bodies: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)
     """The body-file tasks among ``tasks``, by name: each one's ``file`` and ``sha256`` (a run's ``body``)."""
+    engines: dict[str, str] = dataclasses.field(default_factory=dict)
+    """The engine of a task's runs where it is not ``[run]``'s (``rollout.engine``), by task:
+    ``experiment run --engine warp`` sets it for every task MuJoCo Warp serves (``on_engine``)."""
     _resolved: dict[str, cfgmod.RunConfig] = dataclasses.field(
         default_factory=dict, init=False, repr=False, compare=False
     )
@@ -92,6 +95,8 @@ class Spec:
 
     def to_dict(self) -> dict[str, Any]:
         out = {"format": _FORMAT, **{key: copy.deepcopy(getattr(self, key)) for key in SPEC_KEYS}}
+        if not self.engines:
+            del out["engines"]  # the spec of every experiment before the warp engine
         if self.bodies:
             out[BODIES] = copy.deepcopy(self.bodies)
         return out
@@ -118,6 +123,8 @@ class Spec:
     def run_of(self, task: str, label: str, seed: int) -> RunSpec:
         """The run of ``task``, variant ``label`` and ``seed``: the spec's [run] with the variant's overrides."""
         own = {"task": task, "seed": seed, **({"body": self.bodies[task]} if task in self.bodies else {})}
+        if task in self.engines:
+            own["rollout"] = {"engine": self.engines[task]}
         settings = cfgmod.layered(self.run, self.variants[label], own)
         key = json.dumps({**settings, "seed": None}, sort_keys=True, default=repr)
         if key not in self._resolved:  # one check for all the seeds of a task and variant
@@ -144,7 +151,15 @@ def presets() -> dict[str, str]:
 
 def load_spec(path: str | Path | None = None, preset: str | None = None, run: dict[str, Any] | None = None) -> Spec:
     """Read and check a spec from a TOML file or a shipped preset; ConfigError naming the key otherwise.
-    ``run``: dotted settings laid over its ``[run]`` table (``experiment run --engine/--set``)."""
+    ``run``: dotted settings laid over its ``[run]`` table (``experiment run --set``)."""
+    return spec_from_dict(*spec_data(path, preset, run))
+
+
+def spec_data(
+    path: str | Path | None = None, preset: str | None = None, run: dict[str, Any] | None = None
+) -> tuple[dict[str, Any], str, Path | None]:
+    """What ``load_spec`` checks: a spec file's or preset's table (``run`` laid over its ``[run]``), the
+    name of where it came from, and the folder its body files are read from."""
     if preset is not None:
         if preset not in presets():
             raise ConfigError(f"unknown preset {preset!r}; allowed: {', '.join(presets())}")
@@ -155,9 +170,7 @@ def load_spec(path: str | Path | None = None, preset: str | None = None, run: di
         if not isinstance(data.setdefault("run", {}), dict):
             break  # the spec's own check names it
         cfgmod.set_dotted(data["run"], key, value)
-    return spec_from_dict(
-        data, f"spec {path}" if preset is None else f"preset {preset}", Path(path).parent if preset is None else None
-    )
+    return data, f"spec {path}" if preset is None else f"preset {preset}", Path(path).parent if preset is None else None
 
 
 def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()", base: Path | None = None) -> Spec:
@@ -246,6 +259,7 @@ def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()"
         name, list(task_names), [int(s) for s in seeds], run, variants, scoring, _report(data.get("report")), watch
     )
     spec.bodies = {task: bodies[task] for task in task_names if task in bodies}
+    spec.engines = _engines(data.get("engines", {}), spec.tasks)
     size = len(spec.tasks) * len(spec.variants) * len(spec.seeds)
     if size > MAX_RUNS:
         raise ConfigError(f"the grid has {size:,} runs (tasks x variants x seeds); at most {MAX_RUNS:,}")
@@ -275,6 +289,36 @@ def spec_from_dict(data: dict[str, Any], source: str | None = "spec_from_dict()"
     if source is not None:
         warn_old(source, found or [])
     return spec
+
+
+def _engines(raw: Any, task_names: list[str]) -> dict[str, str]:
+    """The ``[engines]`` table: a task of the spec = an engine (``config.ENGINES``)."""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"[engines] must be a table of task = engine, got {raw!r}")
+    for task, engine in raw.items():
+        if task not in task_names:
+            raise ConfigError(f"engines.{task}: not a task of this spec; allowed: {', '.join(task_names)}")
+        one_of(f"engines.{task}", engine, cfgmod.ENGINES)
+    return dict(raw)
+
+
+def on_engine(
+    spec: Spec, data: dict[str, Any], engine: str, source: str | None, base: Path | None = None
+) -> tuple[Spec, list[str]]:
+    """``spec`` (checked from ``data``, ``source`` and ``base``: ``spec_data``) with its runs on ``engine``
+    wherever it can run them, and one line for each task it cannot, saying why that task's runs stay
+    on the engine they had."""
+    served, kept = {}, []
+    for task in spec.tasks:
+        first = spec.run_of(task, next(iter(spec.variants)), spec.seeds[0])
+        try:
+            cfgmod.plan(first.config, {"rollout": {"engine": engine}})
+        except ConfigError as exc:
+            kept.append(f"{task} stays on rollout.engine = {first.plan.rollout.engine!r}: {exc}")
+            continue
+        served[task] = engine
+    data = {**data, "engines": {**data.get("engines", {}), **served}}
+    return spec_from_dict(data, source, base), kept
 
 
 def _check_one_space(spec: Spec, task: str) -> None:
