@@ -13,6 +13,7 @@ import contextlib
 import contextvars
 import copy
 import dataclasses
+import functools
 import json
 import os
 import sys
@@ -512,6 +513,12 @@ def _check_engine(rollout: RolloutConfig, task: tasks.Task, env: dict[str, Any])
     warp_engine.check_device(rollout.device or "cpu")
 
 
+@functools.cache
+def _note_cpu_device() -> None:
+    """Once a process: the warp engine's default device here is the CPU's."""
+    print("note: rollout.engine = 'warp' runs on warp's CPU device here (no GPU): for testing", file=sys.stderr)
+
+
 def _check_placement(rollout: RolloutConfig) -> None:
     backends.check(rollout.backend, rollout.workers, rollout.ray_address)
     if rollout.ray_address is not None and rollout.backend != "ray":
@@ -569,7 +576,7 @@ def _resolved(cfg: RunConfig) -> RunConfig:
 
         device = warp_engine.default_device()
         if device == "cpu":
-            print("note: rollout.engine = 'warp' runs on warp's CPU device here (no GPU): for testing", file=sys.stderr)
+            _note_cpu_device()
         out = dataclasses.replace(out, rollout=dataclasses.replace(out.rollout, device=device))
     object.__setattr__(out, "_spaced", spaced)  # the space resolved once, for every layer above
     return out

@@ -60,8 +60,6 @@ class Gate:
         self._failed: BaseException | None = None
         self._cond = threading.Condition()
         self._here: backends.Backend | None = None
-        self.batches: list[int] = []
-        """The size of every batch the engine ran, in order (what the lock-step buys)."""
 
     def port(self, index: int) -> _Port:
         """Run ``index``'s backend: its ``run`` waits for the flush, its ``close`` does nothing."""
@@ -117,10 +115,9 @@ class Gate:
         out: dict[int, EpisodeResults] = {}
         for indices in groups.values():
             batch = merged([asked[i] for i in indices])
-            self.batches.append(len(batch))
-            if batch.engine == "warp":  # its device is the parallel part: in this process
+            if batch.engine == "warp":
                 if self._here is None:
-                    self._here = backends.start_checked("serial", 1, None)
+                    self._here = backends.on_device()
                 res = self._here.run(batch)
             else:
                 res = self.engine.run(batch)

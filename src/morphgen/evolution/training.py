@@ -230,7 +230,7 @@ def _stored(cfg: cfgmod.RunConfig, here: dict[str, Any]) -> dict[str, Any]:
 def run(prepared: Prepared, *, progress: bool = True, track: Any = None) -> Summary:
     """Train the ``prepared`` run to its plan's generations under its lock, with a progress bar, watched
     live if ``track`` names a tracker, its episodes on the plan's backend (ended with the run)."""
-    backend = engine_backend(prepared.plan.rollout)
+    backend = _backend_of(prepared.plan.rollout)
     finished = False
     try:
         with stop_on_signals():
@@ -241,11 +241,10 @@ def run(prepared: Prepared, *, progress: bool = True, track: Any = None) -> Summ
         backend.close(abort=not finished)
 
 
-def engine_backend(rollout: cfgmod.RolloutConfig) -> backends.Backend:
-    """Where a plan's episodes run: its backend, or this process for the warp engine (its device is the
-    parallel part, and each worker process would compile the engine's kernels again)."""
+def _backend_of(rollout: cfgmod.RolloutConfig) -> backends.Backend:
+    """Where a plan's episodes run: its backend, or ``backends.on_device`` for the warp engine."""
     if rollout.engine == "warp":
-        return backends.start_checked("serial", 1, None)
+        return backends.on_device()
     return backends.start_checked(rollout.backend, rollout.workers, rollout.ray_address)
 
 

@@ -198,11 +198,12 @@ class DeviceEpisodes:
         self._wp, self._mjw = _loaded()
         self._torch = torch
         self._model, self._data = world_model([env.model for env in envs], device)
-        self.qpos, self.qvel = (self._wp.to_torch(getattr(self._data, name)) for name in ("qpos", "qvel"))
-        self._ctrl = self._wp.to_torch(self._data.ctrl)
-        self.tensor = lambda a, dtype=torch.float32: torch.as_tensor(
-            np.asarray(a), dtype=dtype, device=self.qpos.device
-        )
+        # torch's views of warp's arrays (shared memory, made once: the arrays stay where they are)
+        views = ("qpos", "qvel", "ctrl", "xpos", "xipos", "cfrc_ext", "qfrc_actuator", "overflow")
+        self._view = {name: self._wp.to_torch(getattr(self._data, name)) for name in views}
+        self.qpos, self.qvel = self._view["qpos"], self._view["qvel"]
+        # on a GPU, warp launches on torch's stream, so each side sees the other's writes in order
+        self._stream = self._wp.stream_from_torch(torch.cuda.current_stream()) if device == "cuda" else None
         s = Settings(envs)
         self.s = {
             k: self.tensor(v, torch.bool if k == "terminate" else torch.float32)
@@ -222,6 +223,11 @@ class DeviceEpisodes:
         self._stepped = False
         self._refused = sum(int(self._mjw.OverflowType[name]) for name in REFUSED_OVERFLOW)
         self.overflowed = torch.zeros(len(envs), dtype=torch.bool, device=self.qpos.device)
+
+    def tensor(self, values: Any, dtype: Any = None) -> Any:
+        """``values`` as a tensor on the engine's device (float32 unless ``dtype``)."""
+        dtype = self._torch.float32 if dtype is None else dtype
+        return self._torch.as_tensor(np.asarray(values), dtype=dtype, device=self.qpos.device)
 
     def reset(self, seeds: Any, obs: np.ndarray) -> Any:
         """Reset env i with ``seeds[i]`` (its first observation into ``obs[i]``) and world i to its state."""
@@ -245,7 +251,7 @@ class DeviceEpisodes:
     def physics(self) -> None:
         """One control step of every world: ``frame_skip`` physics steps (captured once as a CUDA graph on a GPU)."""
         wp = self._wp
-        with wp.ScopedDevice(self.device):
+        with wp.ScopedDevice(self.device), wp.ScopedStream(self._stream):
             if self._graph is not None:
                 wp.capture_launch(self._graph)
             elif self.device == "cuda" and self._stepped:  # the kernels are loaded: capture them
@@ -267,25 +273,18 @@ class DeviceEpisodes:
         """Every world one control step under ``actions`` (n, act) on the device: the observations, the
         rewards and whether each episode ended; ``alive``: the worlds whose episodes still run, where
         an overflow of the preallocated contacts is recorded (``overflowed``)."""
-        torch, s, wp = self._torch, self.s, self._wp
-        self._ctrl.copy_(actions)
+        torch, s, view = self._torch, self.s, self._view
+        view["ctrl"].copy_(actions)
         self.physics()
-        overflow = wp.to_torch(self._data.overflow)
-        self.overflowed |= ((overflow & self._refused) != 0) & alive
+        self.overflowed |= ((view["overflow"] & self._refused) != 0) & alive
         qpos, qvel = self.qpos, self.qvel
-        xpos = wp.to_torch(self._data.xpos) if self._main is not None else None
-        xipos = wp.to_torch(self._data.xipos) if self.reading.humanoid else None
-        x = self._x_of(xpos, xipos)
+        x = self._x_of(view["xpos"], view["xipos"])
         forward = s["forward_weight"] * ((x - self._x) / s["dt"])
         self._x = x
         costs = s["ctrl_weight"] * (actions * actions).sum(dim=1)
-        cfrc = (
-            wp.to_torch(self._data.cfrc_ext).reshape(len(self.envs), -1)
-            if self._contact or self.reading.humanoid
-            else None
-        )
+        cfrc = view["cfrc_ext"].reshape(len(self.envs), -1)
         if self.reading.humanoid:
-            forces = wp.to_torch(self._data.qfrc_actuator)[:, 6:]
+            forces = view["qfrc_actuator"][:, 6:]
             obs = torch.cat([qpos[:, 2:], qvel, forces], dim=1)
             contact = torch.clamp(
                 s["contact_weight"] * (cfrc * cfrc).sum(dim=1),

@@ -44,7 +44,7 @@ def score_run(
     task = cfg.spaced
     controller = cfg.network
     rows = blocks.expected(task, split, 1 if mode == "validation" else episodes)
-    here = backends.start_checked("serial", 1, None) if cfg.rollout.engine == "warp" else None  # its device
+    here = backends.on_device() if cfg.rollout.engine == "warp" else None
     frames = []
     for set_name, frame in rows.groupby("set", sort=False):
         morphologies = frame[list(task.param_names)].to_numpy()

@@ -123,6 +123,12 @@ def start_checked(name: str, workers: int | None, ray_address: str | None) -> Ba
     return REGISTRY.load(name)(workers=workers or default_workers(), address=ray_address)
 
 
+def on_device() -> Backend:
+    """Where the warp engine's batches run: this process, whose device is the parallel part (each
+    worker process would compile the engine's kernels again, and share the one device)."""
+    return start_checked("serial", 1, None)
+
+
 def split_batch(batch: EpisodeBatch, workers: int) -> list[tuple[int, int]]:
     """How a backend splits ``batch`` over ``workers``: as ``(start, stop)`` row ranges.
 
