@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import logging
+import os
 from importlib import metadata
 from typing import Any
 
@@ -70,14 +71,27 @@ def check_env(env: Any) -> None:
         env.close()
 
 
+_STARTED: list[bool] = []
+"""Whether this process started warp (``_loaded``)."""
+
+
 def _loaded() -> tuple[Any, Any]:
     """warp (started quietly: no banner, no line per kernel loaded, no warning that this machine has no
     CUDA driver, which ``rollout.device`` says already) and mujoco_warp."""
     import warp as wp
 
-    wp.config.log_level = logging.ERROR
-    wp.init()
-    wp.config.log_level = logging.WARNING
+    if not _STARTED:
+        wp.config.log_level = logging.ERROR
+        stderr, null = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 2)  # the warning comes from warp's C++, straight to the process's stderr
+        try:
+            wp.init()
+        finally:
+            os.dup2(stderr, 2)
+            os.close(stderr)
+            os.close(null)
+        wp.config.log_level = logging.WARNING
+        _STARTED.append(True)
     import mujoco_warp as mjw
 
     return wp, mjw
