@@ -74,14 +74,16 @@ def _train(args: argparse.Namespace) -> int:
         plan = cfgmod.plan(data)
         prepared = training.prepare_new(plan, args.out, force=args.force)
     else:
-        allowed = ("generations", *cfgmod.PLACEMENT)
+        allowed = ("generations", "engine", *cfgmod.PLACEMENT)
         given = [f"--{k.replace('_', '-')}" for k in _FLAGS if k not in allowed and getattr(args, k) is not None]
         sets = _sets(args.set)
+        device = {"device": sets.pop("rollout.device")} if "rollout.device" in sets else {}
         given += [f"--set {key}" for key in sets if not key.startswith("tracking.")]
         if given or args.config or args.out:
             raise ConfigError(
-                "--resume takes only --generations, --backend, --workers, --ray-address, --accept-kernel-change, "
-                f"--track and --set tracking.KEY=VALUE; drop {' '.join(given) or '--config/--out'}"
+                "--resume takes only --generations, --backend, --workers, --ray-address, --engine, "
+                "--accept-kernel-change, --track, --set rollout.device=... and --set tracking.KEY=VALUE; drop "
+                f"{' '.join(given) or '--config/--out'}"
             )
         table = {key.removeprefix("tracking."): value for key, value in sets.items()}
         if args.track:
@@ -89,7 +91,10 @@ def _train(args: argparse.Namespace) -> int:
         track = tracking.settings(table, "--set tracking") if table else None
         prepared = training.prepare_resume(
             args.resume,
-            placement={key: getattr(args, key) for key in cfgmod.PLACEMENT if getattr(args, key) is not None},
+            placement={
+                **{key: getattr(args, key) for key in (*cfgmod.PLACEMENT, "engine") if getattr(args, key) is not None},
+                **device,
+            },
             generations=args.generations,
             accept_kernel_change=args.accept_kernel_change,
         )

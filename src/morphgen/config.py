@@ -486,6 +486,9 @@ def _check_seed(seed: Any) -> None:
 
 
 ENGINES = ("mujoco", "warp")
+ENGINE = ("engine", "device")
+"""The settings that say what simulates the episodes: in a run's kernel record, not its fingerprint,
+so that a resume may change them as it may change kernels (accepted, recorded)."""
 
 
 def _check_engine(rollout: RolloutConfig, task: tasks.Task, env: dict[str, Any]) -> None:

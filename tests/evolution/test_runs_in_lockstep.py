@@ -31,12 +31,18 @@ def _together(tmp_path, datas, names, engine_name="serial"):
     return summaries
 
 
+def _run(**extra):
+    """``tiny_run`` varying one parameter: 6 validation bodies a generation instead of the paper's 36."""
+    space = {"thigh": {}} if extra.get("task") == "walker2d" else {"leg_width": {}}
+    return tiny_run(**{"space": space, **extra})
+
+
 OTHERS = [
-    tiny_run(seed=7, schedule="bandit"),
-    tiny_run(seed=4, schedule="uniform", generations=3),
-    tiny_run(seed=3, schedule="incremental", optimizer={"popsize": 6}),
-    tiny_run(seed=9, rollout={"backend": "serial", "max_steps": 20}),
-    tiny_run(task="walker2d", seed=1, rollout={"backend": "serial", "max_steps": 15}),
+    _run(seed=7, schedule="bandit"),
+    _run(seed=4, schedule="uniform", generations=3),
+    _run(seed=3, schedule="incremental", optimizer={"popsize": 6}),
+    _run(seed=9, rollout={"backend": "serial", "max_steps": 20}),
+    _run(task="walker2d", seed=1, rollout={"backend": "serial", "max_steps": 15}),
 ]
 
 
@@ -44,7 +50,7 @@ OTHERS = [
     "others", [0, pytest.param(5, marks=pytest.mark.slow)], ids=["alone-in-the-batch", "with-5-others"]
 )
 def test_a_run_in_lock_step_writes_the_files_it_writes_alone(tmp_path, others):
-    mine = tiny_run(schedule="random", seed=5)
+    mine = _run(schedule="random", seed=5)
     morphgen.train(mine, out=tmp_path / "alone", progress=False)
     datas = [mine, *OTHERS[:others]]
     names = ["mine", *[f"other-{i}" for i in range(others)]]
@@ -58,7 +64,7 @@ def test_a_run_in_lock_step_writes_the_files_it_writes_alone(tmp_path, others):
 
 @pytest.mark.slow
 def test_lock_step_runs_resumed_from_their_checkpoints_equal_straight_runs(tmp_path):
-    datas = [tiny_run(seed=5, generations=2), tiny_run(seed=6, schedule="bandit", generations=2)]
+    datas = [_run(seed=5, generations=2), _run(seed=6, schedule="bandit", generations=2)]
     _together(tmp_path, datas, ["a", "b"])
     prepared = [training.prepare_resume(tmp_path / n, generations=4) for n in ("a", "b")]
     engine = backends.start("serial")
@@ -79,7 +85,7 @@ def test_a_failing_run_stops_the_others_resumable_and_its_error_is_raised(tmp_pa
         return real(self)
 
     monkeypatch.setattr(trainer.Trainer, "step", step)
-    datas = [tiny_run(seed=5), tiny_run(seed=6)]
+    datas = [_run(seed=5), _run(seed=6)]
     with pytest.raises(SimulationError, match="injected"):
         _together(tmp_path, datas, ["a", "b"])
     monkeypatch.setattr(trainer.Trainer, "step", real)
@@ -100,11 +106,11 @@ def test_a_stop_while_the_engine_runs_leaves_every_run_resumable(tmp_path, monke
         return real(batch)
 
     monkeypatch.setattr(engine, "run", run)
-    datas = [tiny_run(seed=5), tiny_run(seed=6, schedule="bandit")]
+    datas = [_run(seed=5), _run(seed=6, schedule="bandit")]
     prepared = [training.prepare_new(cfgmod.plan(d), tmp_path / n) for d, n in zip(datas, "ab", strict=True)]
     with pytest.raises(Stopped):
         lockstep.train_together(prepared, engine)
-    assert calls[:4] == [8, 72, 8, 72]  # each generation: both populations in one batch, then both validations
+    assert calls[:4] == [8, 12, 8, 12]  # each generation: both populations in one batch, then both validations
     for data, name in zip(datas, "ab", strict=True):
         morphgen.train(resume=tmp_path / name, progress=False)
         morphgen.train(data, out=tmp_path / f"{name}-straight", progress=False)

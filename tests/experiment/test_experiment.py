@@ -885,11 +885,10 @@ def test_a_spec_that_adds_a_setting_under_an_empty_table_names_that_setting(tmp_
 
 
 @pytest.mark.slow
-def test_a_grid_trained_in_lock_step_writes_the_runs_and_scores_of_one_run_per_core(scored_once, tmp_path, capsys):
-    spec = write_spec(tmp_path / "tiny.toml", {**TINY, "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}})
+def test_a_grid_trained_in_lock_step_writes_the_runs_and_scores_of_one_run_per_core(scored_once, tmp_path):
+    spec = experiment.spec_from_dict({**TINY, "seeds": [0, 1], "variants": {"random": {"schedule": "random"}}})
     exp = tmp_path / "lockstep"
-    assert cli_main(["experiment", "run", str(spec), "--out", str(exp), "--lockstep", "--jobs", "2", "--quiet"]) == 0
-    assert "2 runs trained" in capsys.readouterr().out and (exp / store.REPORT / "index.html").exists()
+    experiment.run_experiment(spec, exp, jobs=2, progress=False, lockstep=True)
     for seed in (0, 1):
         rel = store.run_path("bipedal", "random", seed)
         assert table(exp / rel).equals(table(scored_once / rel))

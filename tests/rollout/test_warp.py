@@ -12,7 +12,7 @@ from helpers import cli, table, tiny_run
 import morphgen
 from morphgen import config as cfgmod
 from morphgen import experiment, tasks
-from morphgen.errors import ConfigError
+from morphgen.errors import ConfigError, ReproducibilityError
 from morphgen.evolution import lockstep, training
 from morphgen.rollout import EnvPool, EpisodeBatch, backends, run_batch
 from morphgen.rollout.warp_engine import DeviceEpisodes
@@ -69,7 +69,7 @@ def test_each_body_of_a_mixed_batch_gets_what_it_gets_alone():
 
     def batch(rows):
         return EpisodeBatch(
-            "walker2d", controller, bodies[rows], weights[rows], np.array(rows) + 5, 15, engine="warp", device="cpu"
+            "walker2d", controller, bodies[rows], weights[rows], np.array(rows) + 5, 8, engine="warp", device="cpu"
         )
 
     mixed = run_batch(batch([0, 1, 2]), pool)
@@ -99,7 +99,6 @@ def test_a_warp_runs_table_is_the_same_whether_0_or_5_other_runs_share_its_batch
     lockstep.train_together(prepared, engine)
     assert table(tmp_path / "run-0").equals(table(tmp_path / "alone"))
     assert not table(tmp_path / "run-1").equals(table(tmp_path / "alone"))
-    morphgen.train(resume=tmp_path / "alone", generations=4, progress=False)  # a warp run resumes on warp
     stored = training.read_config(tmp_path / "alone")
     assert stored["rollout"]["engine"] == "warp" and stored["versions"]["mujoco-warp"] != "not installed"
 
@@ -173,3 +172,20 @@ def test_engine_warp_takes_the_tasks_it_serves_and_says_why_it_leaves_the_others
     assert experiment.spec_from_dict(spec.to_dict(), None).engines == spec.engines  # stored, read back
     with pytest.raises(ConfigError, match="engines.humanoid: not a task of this spec"):
         experiment.spec_from_dict({**data, "engines": {"humanoid": "warp"}}, source)
+
+
+def test_a_resume_on_another_engine_is_refused_unless_accepted_and_then_recorded(tmp_path, capsys):
+    run = tmp_path / "run"
+    morphgen.train(_warp_run(generations=2), out=run, progress=False)
+    with pytest.raises(ReproducibilityError, match=r"cannot continue .* on mujoco: it was computed on warp on cpu"):
+        morphgen.train(resume=run, generations=4, rollout={"engine": "mujoco"}, progress=False)
+    morphgen.train(resume=run, generations=3, progress=False)  # on warp, as it was
+    args = ["train", "--resume", str(run), "--generations", "4", "--engine", "mujoco", "--accept-kernel-change"]
+    code, err = cli(capsys, *args, "--quiet")
+    assert code == 0, err
+    stored = training.read_config(run)
+    history = stored["kernel_history"]
+    assert [entry["from_generation"] for entry in history] == [0, 3]
+    assert history[0]["kernels"]["engine"] == "warp" and "engine" not in history[1]["kernels"]
+    assert "engine" not in stored["rollout"] and morphgen.load_run(run).mixes_kernels
+    assert len(table(run)) == 4

@@ -26,11 +26,14 @@ from morphgen.store.generalists import GeneralistSet
 
 
 def fingerprint(cfg: cfgmod.RunConfig) -> str:
-    """SHA-256 of everything in a config that decides the run's numbers (not its length or where it runs)."""
+    """SHA-256 of everything in a config that decides the run's numbers (not its length, where it runs,
+    or what kernels and engine compute it: the kernel record's, checked on resume)."""
     data = cfg.to_dict()
     data.pop("generations")
     for key in cfgmod.PLACEMENT:
         data["rollout"].pop(key)
+    for key in cfgmod.ENGINE:  # the kernel record's (``training._pinned_record``)
+        data["rollout"].pop(key, None)
     if "body" in data:
         data["body"] = {"sha256": data["body"]["sha256"]}  # where the body file is read from is no setting
     return hashlib.sha256(json.dumps(fingerprinted(data), sort_keys=True, default=repr).encode()).hexdigest()

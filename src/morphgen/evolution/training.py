@@ -17,7 +17,7 @@ from morphgen import config as cfgmod
 from morphgen import tracking
 from morphgen.core import kernels
 from morphgen.core.stopping import stop_on_signals
-from morphgen.errors import ConfigError, RunDirError, Stopped
+from morphgen.errors import ConfigError, ReproducibilityError, RunDirError, Stopped
 from morphgen.evolution.trainer import Trainer
 from morphgen.rollout import backends
 from morphgen.store import RunLock, RunStore, read_config, run_settings
@@ -129,7 +129,7 @@ def prepare_new(plan: cfgmod.RunConfig, out: str | Path, *, force: bool = False)
     store = RunStore(Path(out))
     store.recover_replaced()
     store.refuse_existing(force)
-    here = _pinned_record()
+    here = _pinned_record(plan.rollout)
 
     def begin(trainer: Trainer, lock: RunLock) -> None:
         store.create(_stored(plan, here), force=force)
@@ -151,11 +151,14 @@ def prepare_resume(
     accept_kernel_change: bool = False,
 ) -> Prepared:
     """The run in ``path``, to continue from its newest checkpoint (to ``generations``, where episodes
-    run as ``placement`` says), under this machine's kernels only if they are the run's or accepted."""
+    run as ``placement`` says), under this machine's kernels only if they are the run's or accepted.
+    ``placement`` may also name another engine (``rollout.engine``, ``rollout.device``): accepted as
+    a kernel change is, and recorded in the same history."""
     path, placement = Path(path), placement or {}
     for key in placement:
-        if key not in cfgmod.PLACEMENT:
-            raise ConfigError(f"rollout.{key} cannot change on resume; allowed: {', '.join(cfgmod.PLACEMENT)}")
+        if key not in (*cfgmod.PLACEMENT, *cfgmod.ENGINE):
+            allowed = ", ".join((*cfgmod.PLACEMENT, *cfgmod.ENGINE))
+            raise ConfigError(f"rollout.{key} cannot change on resume; allowed: {allowed}")
     store = RunStore(path)
     store.recover_replaced()
     try:
@@ -164,13 +167,16 @@ def prepare_resume(
         raise RunDirError(f"cannot resume: {exc}") from None
     data = run_settings(previous)
     data["rollout"] = {**data.get("rollout", {}), **placement}
+    if "engine" in placement and "device" not in placement:
+        data["rollout"].pop("device", None)  # the new engine's default device here
     if "backend" in placement and placement["backend"] != "ray" and "ray_address" not in placement:
         data["rollout"]["ray_address"] = None
     if generations is not None:
         data["generations"] = generations
     plan = cfgmod.plan(data)
-    here = _pinned_record()
+    here = _pinned_record(plan.rollout)
     if not accept_kernel_change:
+        _check_same_engine(path, previous.get("kernels") or {}, here)
         kernels.check_same(path, previous.get("kernels"), here)
 
     def begin(trainer: Trainer, lock: RunLock) -> None:
@@ -216,10 +222,23 @@ def resume_run(
     return run(prepared, progress=progress, track=track)
 
 
-def _pinned_record() -> dict[str, Any]:
-    """Pin torch's kernels (before any work) and return what decides this machine's arithmetic."""
+def _pinned_record(rollout: cfgmod.RolloutConfig) -> dict[str, Any]:
+    """Pin torch's kernels (before any work) and return what decides the run's arithmetic here: this
+    machine's kernels, and the engine where it is not ``mujoco`` (whose runs' records are as before)."""
     kernels.pinned_torch()
-    return kernels.record()
+    engine = {} if rollout.engine == "mujoco" else {"engine": rollout.engine, "device": rollout.device}
+    return {**kernels.record(), **engine}
+
+
+def _check_same_engine(path: Path, stored: dict[str, Any], here: dict[str, Any]) -> None:
+    """ReproducibilityError if the run was computed on another engine or device than it would continue on
+    (a record without an engine: ``mujoco``), and the flag that accepts the change."""
+    was, now = (" on ".join(filter(None, (r.get("engine", "mujoco"), r.get("device")))) for r in (stored, here))
+    if was != now:
+        raise ReproducibilityError(
+            f"cannot continue {path} on {now}: it was computed on {was}, so its numbers would differ; "
+            f"{kernels.ACCEPT_FLAG} (accept_kernel_change=True) goes on anyway and records the change"
+        )
 
 
 def _stored(cfg: cfgmod.RunConfig, here: dict[str, Any]) -> dict[str, Any]:
