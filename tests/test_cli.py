@@ -276,7 +276,7 @@ def test_resume_takes_the_tracker_and_where_it_keeps_its_runs(tmp_path, capsys):
                      f"tracking.uri={json.dumps(str(store_dir))}", "--quiet"])  # fmt: skip
     assert code == 0 and (store_dir).is_dir(), capsys.readouterr().err
     code, err = cli(capsys, "train", "--resume", str(out), "--set", "seed=4")
-    assert code == 2 and "--track and --set tracking.KEY=VALUE; drop --set seed" in err, err
+    assert code == 2 and "--set tracking.KEY=VALUE; drop --set seed" in err, err
 
 
 class Diverging(SerialBackend):

@@ -374,6 +374,8 @@ def _train_lockstep(
     workers (default: every core), which each run records as its placement."""
     from morphgen.evolution import lockstep, training
 
+    if not todo:
+        return
     placement = {"backend": backend, "workers": jobs or backends.default_workers(), "ray_address": address}
     prepared, tracks = [], []
     for rel, (config, track) in todo.items():
