@@ -44,6 +44,16 @@ class Controller:
     def n_weights(self) -> int:
         return (self.obs_dim + 1) * self.hidden + (self.hidden + 1) * self.act_dim
 
+    def layers(self, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """K candidates' flat weights (K, n_weights) as their layers: W1 (K, obs, hidden), b1 (K, hidden),
+        W2 (K, hidden, act) and the output bias times ``output_bias_input`` (K, act)."""
+        weights = np.asarray(weights, dtype=np.float64)
+        if weights.ndim != 2 or weights.shape[1] != self.n_weights:
+            raise ConfigError(f"weights must have shape (K, {self.n_weights}), got {weights.shape}")
+        k, i, h, o = len(weights), self.obs_dim, self.hidden, self.act_dim
+        w1, b1, w2, b2 = np.split(weights, np.cumsum([i * h, h, h * o]), axis=1)
+        return w1.reshape(k, i, h), b1, w2.reshape(k, h, o), b2 * self.output_bias_input
+
     def policy(self, weights: np.ndarray) -> BatchPolicy:
         """A batched policy for ``weights`` of shape (K, n_weights): one call acts for all K."""
         return BatchPolicy(self, weights)
@@ -56,18 +66,12 @@ class BatchPolicy:
     """
 
     def __init__(self, controller: Controller, weights: np.ndarray):
-        weights = np.asarray(weights, dtype=np.float64)
-        if weights.ndim != 2 or weights.shape[1] != controller.n_weights:
-            raise ConfigError(f"weights must have shape (K, {controller.n_weights}), got {weights.shape}")
-        k, i, h, o = len(weights), controller.obs_dim, controller.hidden, controller.act_dim
-        cuts = np.cumsum([i * h, h, h * o])
-        w1, b1, w2, b2 = np.split(weights, cuts, axis=1)
+        w1, b1, w2, self.b2 = controller.layers(weights)
         # Input-major (inputs, K, units): each input's slice of the products is one contiguous block.
-        self.w1 = np.ascontiguousarray(w1.reshape(k, i, h).transpose(1, 0, 2))
+        self.w1 = np.ascontiguousarray(w1.transpose(1, 0, 2))
         self.b1 = np.ascontiguousarray(b1)
-        self.w2 = np.ascontiguousarray(w2.reshape(k, h, o).transpose(1, 0, 2))
-        self.b2 = b2 * controller.output_bias_input
-        self.obs = np.zeros((k, 1, i))
+        self.w2 = np.ascontiguousarray(w2.transpose(1, 0, 2))
+        self.obs = np.zeros((len(b1), 1, controller.obs_dim))
         self._tanh_hidden = controller.hidden_activation == "tanh"
 
     def act(self, n: int) -> np.ndarray:

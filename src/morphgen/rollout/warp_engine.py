@@ -116,8 +116,11 @@ class Reading:
 
     lockstep: Any
     humanoid: bool
-    healthy: str | None
-    """Which healthy check: upright (walker2d), bounded (hopper), ant, humanoid, or None (never unhealthy)."""
+
+    @property
+    def healthy(self) -> str | None:
+        """Which healthy check: upright (walker2d), bounded (hopper), ant, humanoid, or None (never unhealthy)."""
+        return "humanoid" if self.humanoid else self.lockstep.check
 
 
 def reading_for(env: Any) -> Reading:
@@ -141,9 +144,7 @@ def reading_for(env: Any) -> Reading:
             "reads observations and rewards from the worlds' arrays (walker2d, hopper, halfcheetah, swimmer, "
             "ant and humanoid, without contact forces, body inertias or velocities in the observation)"
         )
-    if reading is None:
-        return Reading(None, True, "humanoid")
-    return Reading(reading, False, reading.check)
+    return Reading(reading, reading is None)
 
 
 def differing(models: list[Any]) -> list[str]:
@@ -349,11 +350,7 @@ class DevicePolicy:
     def __init__(self, controller: Any, weights: np.ndarray, tensor: Any):
         import torch
 
-        k, i, h, o = len(weights), controller.obs_dim, controller.hidden, controller.act_dim
-        cuts = np.cumsum([i * h, h, h * o])
-        w1, b1, w2, b2 = np.split(np.asarray(weights, dtype=np.float64), cuts, axis=1)
-        self.w1, self.b1 = tensor(w1.reshape(k, i, h)), tensor(b1)
-        self.w2, self.b2 = tensor(w2.reshape(k, h, o)), tensor(b2 * controller.output_bias_input)
+        self.w1, self.b1, self.w2, self.b2 = (tensor(layer) for layer in controller.layers(weights))
         self._tanh_hidden = controller.hidden_activation == "tanh"
         self._torch = torch
 
